@@ -1,0 +1,30 @@
+# Quick start: `make train` (trains scene A with the SA reward on CPU) and `make test`.
+# Each target creates the virtual environment it needs from a fresh clone.
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+export JAX_COMPILATION_CACHE_DIR ?= $(CURDIR)/.jax_cache
+export JAX_PLATFORMS ?= cpu
+
+.PHONY: venv test train bench clean
+
+venv: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -c 'import sys; assert sys.version_info >= (3, 11), f"Python >= 3.11 needed, found {sys.version}"'
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $@
+
+test: venv
+	$(PY) -m pytest -n 2 --dist loadgroup -q
+
+train: venv
+	$(VENV)/bin/mjxreward train --scene A --reward sa --algo ppo --out runs/quickstart
+
+bench: venv
+	$(PY) -m mjxreward.bench all
+
+clean:
+	rm -rf $(VENV) .jax_cache
