@@ -18,7 +18,7 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 test: venv
-	$(PY) -m pytest -n 2 --dist loadgroup -q
+	$(PY) -m pytest -n 2 --dist loadgroup -q --nbmake tests mjxreward notebooks
 
 train: venv
 	$(VENV)/bin/mjxreward train --scene A --reward sa --algo ppo --out runs/quickstart
