@@ -1,0 +1,430 @@
+"""Declarative reproductions of the paper's tables: grids of training runs and a report.
+
+An experiment spec is a TOML file in ``train/`` (``train/table2.toml`` ...)::
+
+    name = "table5"
+    title = "SA reward vs sparse, subtask and azimuth"
+    [grid]                      # the cells: the Cartesian product of these lists
+    scene = ["A", "B"]
+    reward = ["sparse", "subtask", "azimuth", "sa"]
+    algorithm = ["ppo"]
+    [scales.smoke]              # TrainConfig fields for each scale
+    seeds = 2
+    timesteps = 20000
+    [scales.paper]
+    seeds = 30
+    [[claims]]                  # the paper's figures, printed beside ours
+    text = "SA: convergence over +200% faster than sparse (DPPO)"
+    reward = "sa"
+    algorithm = "ppo"
+    metric = "convergence"
+    value = 200.0
+
+Grid keys other than ``scene``/``reward``/``algorithm`` that name a ``RewardParams``
+field (e.g. ``sequence_length``) become reward overrides. ``run_experiment`` trains each
+cell (seeds vmapped in one program) into ``OUT/cells/<cell>/``, skips cells already marked
+done (so a killed experiment resumes without redoing them, and a half-done cell resumes
+from its checkpoint), then writes ``OUT/report.md``, ``OUT/curves.csv`` and figures.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import itertools
+import json
+import math
+import pathlib
+import tomllib
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from mjxreward import stats
+
+SPEC_DIR = pathlib.Path(__file__).resolve().parent.parent / "train"
+SCALES = ("smoke", "default", "paper")
+DONE = "DONE"
+_BASE_KEYS = ("scene", "reward", "algorithm")
+
+
+@dataclasses.dataclass(frozen=True)
+class Claim:
+    """One figure the paper states, compared against the matching cells."""
+
+    text: str
+    metric: str  # "convergence", "mean" or "std" (% change vs sparse)
+    value: float  # the paper's % change (positive = better)
+    reward: str | None = None
+    algorithm: str | None = None
+    scene: str | None = None
+    at_least: bool = True
+
+
+@dataclasses.dataclass(frozen=True)
+class ExperimentSpec:
+    """A parsed experiment spec (see the module docstring)."""
+
+    name: str
+    title: str
+    grid: Mapping[str, Sequence[Any]]
+    scales: Mapping[str, Mapping[str, Any]]
+    claims: tuple[Claim, ...] = ()
+    baseline_reward: str = "sparse"
+    threshold: float = 0.9
+
+    def cells(self) -> list[dict]:
+        """Every cell of the grid, as a dict of grid key -> value, in a stable order."""
+        keys = list(self.grid)
+        return [dict(zip(keys, vals)) for vals in itertools.product(*(self.grid[k] for k in keys))]
+
+    def scale(self, name: str) -> dict:
+        if name not in self.scales:
+            raise ValueError(f"unknown scale {name!r} for {self.name}; choose one of {sorted(self.scales)}")
+        return dict(self.scales[name])
+
+
+def list_specs(spec_dir: pathlib.Path = SPEC_DIR) -> list[str]:
+    return sorted(p.stem for p in pathlib.Path(spec_dir).glob("*.toml"))
+
+
+def load_spec(name_or_path: str | pathlib.Path, spec_dir: pathlib.Path = SPEC_DIR) -> ExperimentSpec:
+    """Reads ``train/<name>.toml`` (or a path) into an :class:`ExperimentSpec`."""
+    path = pathlib.Path(name_or_path)
+    if path.suffix != ".toml":
+        path = pathlib.Path(spec_dir) / f"{name_or_path}.toml"
+    if not path.exists():
+        raise ValueError(f"unknown experiment {str(name_or_path)!r}; choose one of {list_specs(spec_dir)}")
+    raw = tomllib.loads(path.read_text())
+    try:
+        grid = {k: list(v) if isinstance(v, list) else [v] for k, v in raw["grid"].items()}
+        for k in _BASE_KEYS:
+            if k not in grid:
+                raise ValueError(f"{path.name}: [grid] must list {k!r}")
+        claims = tuple(Claim(**c) for c in raw.get("claims", []))
+        return ExperimentSpec(
+            name=raw.get("name", path.stem),
+            title=raw.get("title", path.stem),
+            grid=grid,
+            scales=raw.get("scales", {}),
+            claims=claims,
+            baseline_reward=raw.get("baseline_reward", "sparse"),
+            threshold=float(raw.get("threshold", 0.9)),
+        )
+    except (KeyError, TypeError) as e:
+        raise ValueError(f"malformed experiment spec {path}: {e}") from e
+
+
+def cell_name(cell: Mapping[str, Any]) -> str:
+    return "_".join(f"{k}-{v}" for k, v in cell.items())
+
+
+# ----------------------------------------------------------------- statistics per cell
+
+
+@dataclasses.dataclass
+class CellStats:
+    cell: dict
+    seeds: int
+    converged: int
+    convergence_steps: list  # per seed, None = not converged
+    convergence_mean: float | None
+    convergence_ci: tuple | None
+    success_mean: float | None
+    success_mean_ci: tuple | None
+    success_std: float | None
+    return_mean: float | None
+    return_mean_ci: tuple | None
+    return_std: float | None
+    return_std_ci: tuple | None
+    final_success: float
+
+
+def cell_stats(cell: Mapping, rows: Sequence[Mapping], threshold: float = 0.9) -> CellStats:
+    """Convergence and after-convergence statistics of one cell's evaluation rows.
+
+    Per seed: the convergence step (first evaluation with success rate >= threshold), and
+    the mean and std of success rate and return over the evaluations from then on.
+    Across seeds: means of those, with percentile-bootstrap 95% intervals over seeds.
+    """
+    from mjxreward.plots import curves_by_seed
+
+    succ = curves_by_seed(rows, "success_rate")
+    ret = curves_by_seed(rows, "return")
+    conv, s_mean, s_std, r_mean, r_std, final = [], [], [], [], [], []
+    for seed, (steps, sv) in sorted(succ.items()):
+        c = stats.convergence_step(steps, sv, threshold)
+        conv.append(c)
+        final.append(float(sv[-1]))
+        if c is None:
+            continue
+        after = steps >= c
+        s_mean.append(float(sv[after].mean()))
+        s_std.append(float(sv[after].std()))
+        if seed in ret:
+            rs, rv = ret[seed]
+            tail = rv[rs >= c]
+            if tail.size:
+                r_mean.append(float(tail.mean()))
+                r_std.append(float(tail.std()))
+
+    def mean_ci(xs):
+        if not xs:
+            return None, None
+        return float(np.mean(xs)), stats.bootstrap_ci(xs)
+
+    done = [c for c in conv if c is not None]
+    cm, cci = mean_ci(done)
+    sm, sci = mean_ci(s_mean)
+    rm, rci = mean_ci(r_mean)
+    rs_, rsci = mean_ci(r_std)
+    return CellStats(
+        cell=dict(cell), seeds=len(conv), converged=len(done), convergence_steps=conv,
+        convergence_mean=cm, convergence_ci=cci, success_mean=sm, success_mean_ci=sci,
+        success_std=float(np.mean(s_std)) if s_std else None, return_mean=rm,
+        return_mean_ci=rci, return_std=rs_, return_std_ci=rsci,
+        final_success=float(np.mean(final)) if final else float("nan"),
+    )
+
+
+def comparisons(spec: ExperimentSpec, table: Sequence[CellStats]) -> list[dict]:
+    """% change of each cell against the baseline-reward cell with the same other keys.
+
+    Convergence: ``base_steps / steps - 1`` (the paper's convergence *rate*); mean:
+    ``mean / base_mean - 1``; std: ``base_std / std - 1`` (lower std is better), all in %.
+    """
+    def key(c):
+        return tuple((k, v) for k, v in c.cell.items() if k != "reward")
+
+    base = {key(c): c for c in table if c.cell["reward"] == spec.baseline_reward}
+    out = []
+    for c in table:
+        b = base.get(key(c))
+        if b is None or c is b:
+            continue
+        out.append({
+            "cell": c.cell,
+            "convergence": stats.percent_change(c.convergence_mean, b.convergence_mean, True),
+            "mean": stats.percent_change(c.return_mean, b.return_mean),
+            "std": stats.percent_change(c.return_std, b.return_std, True),
+            "baseline_converged": b.converged,
+            "converged": c.converged,
+        })
+    return out
+
+
+def _fmt(v, digits=3):
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "–"
+    if isinstance(v, tuple):
+        return f"[{_fmt(v[0], digits)}, {_fmt(v[1], digits)}]"
+    if abs(v) >= 1000:
+        return f"{v:,.0f}"
+    return f"{v:.{digits}g}"
+
+
+def claim_verdicts(spec: ExperimentSpec, comps: Sequence[dict]) -> list[str]:
+    """A plain sentence per paper claim: reproduced, not reproduced, or not measurable."""
+    lines = []
+    for cl in spec.claims:
+        match = [c for c in comps
+                 if (cl.reward is None or c["cell"]["reward"] == cl.reward)
+                 and (cl.algorithm is None or c["cell"]["algorithm"] == cl.algorithm)
+                 and (cl.scene is None or c["cell"]["scene"] == cl.scene)]
+        vals = [c[cl.metric] for c in match if c[cl.metric] is not None]
+        if not vals:
+            lines.append(f"- {cl.text} — **not measurable here**: no matching cell has a value "
+                         f"(the baseline or the cell did not converge, or the cell was not run).")
+            continue
+        ours = ", ".join(f"{v:+.1f}%" for v in vals)
+        ok = all(v >= cl.value for v in vals) if cl.at_least else all(
+            abs(v - cl.value) <= 0.5 * abs(cl.value) for v in vals)
+        verdict = "reproduces" if ok else "does **not** reproduce"
+        lines.append(f"- {cl.text} (paper: {cl.value:+.1f}%) — ours: {ours}: {verdict}.")
+    return lines
+
+
+# ------------------------------------------------------------------------- running
+
+
+def _read_rows(run_dir: pathlib.Path) -> list[dict]:
+    path = run_dir / "metrics.jsonl"
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def default_train_cell(cell: Mapping, scale: Mapping, run_dir: pathlib.Path) -> None:
+    """Trains one cell with :func:`mjxreward.training.train` (resuming if interrupted)."""
+    from mjxreward import rewards
+    from mjxreward.training import TrainConfig, train
+
+    reward_fields = {f.name for f in dataclasses.fields(rewards.RewardParams)}
+    overrides = {k: v for k, v in cell.items() if k in reward_fields}
+    other = {k: v for k, v in cell.items() if k not in reward_fields}
+    scale = dict(scale)
+    reward_overrides = dict(scale.pop("reward_overrides", {}), **overrides)
+    config = TrainConfig(**other, **scale, reward_overrides=reward_overrides)
+    resume = (run_dir / "config.json").exists()
+    train(config, run_dir=str(run_dir), resume=resume)
+
+
+def run_experiment(
+    spec: ExperimentSpec | str,
+    scale: str = "smoke",
+    out: str | pathlib.Path = "runs/experiment",
+    train_cell: Callable[[Mapping, Mapping, pathlib.Path], None] = default_train_cell,
+    log: Callable[[str], None] = print,
+) -> pathlib.Path:
+    """Runs every cell of ``spec`` at ``scale`` into ``out`` and writes the report.
+
+    Cells whose folder holds a ``DONE`` marker are not trained again; a cell interrupted
+    mid-way resumes from its last checkpoint.
+
+    Returns:
+      The path of ``report.md``.
+    """
+    spec = load_spec(spec) if isinstance(spec, str) else spec
+    settings = spec.scale(scale)
+    out = pathlib.Path(out)
+    (out / "cells").mkdir(parents=True, exist_ok=True)
+    cells = spec.cells()
+    for i, cell in enumerate(cells):
+        run_dir = out / "cells" / cell_name(cell)
+        if (run_dir / DONE).exists():
+            log(f"[{i + 1}/{len(cells)}] {cell_name(cell)}: done earlier, skipped")
+            continue
+        log(f"[{i + 1}/{len(cells)}] {cell_name(cell)}: training")
+        run_dir.mkdir(parents=True, exist_ok=True)
+        train_cell(cell, settings, run_dir)
+        (run_dir / DONE).write_text("ok\n")
+    return write_report(spec, scale, out, cells)
+
+
+def write_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
+                 cells: Sequence[Mapping] | None = None) -> pathlib.Path:
+    """Computes the statistics from the cells' ``metrics.jsonl`` and writes the report."""
+    from mjxreward import plots
+
+    cells = spec.cells() if cells is None else cells
+    all_rows, table = {}, []
+    for cell in cells:
+        rows = _read_rows(out / "cells" / cell_name(cell))
+        all_rows[cell_name(cell)] = rows
+        if rows:
+            table.append(cell_stats(cell, rows, spec.threshold))
+    with open(out / "curves.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(list(cells[0]) + ["seed", "env_steps", "success_rate", "return"])
+        for cell in cells:
+            for r in all_rows[cell_name(cell)]:
+                w.writerow(list(cell.values()) + [r.get("seed"), r.get("env_steps"),
+                                                  r.get("success_rate"), r.get("return")])
+    figures = _figures(spec, cells, all_rows, out, plots)
+    comps = comparisons(spec, table)
+    lines = [f"# {spec.title}", "",
+             f"Experiment `{spec.name}`, scale `{scale}`, {len(cells)} cells. Convergence: "
+             f"environment steps until the evaluation success rate first reaches "
+             f"{spec.threshold}. Means and stds are over the evaluations after convergence, "
+             f"averaged over the converged seeds; brackets are bootstrap 95% intervals over seeds.",
+             "", "## Cells", ""]
+    keys = list(cells[0])
+    lines.append("| " + " | ".join(keys) + " | seeds converged | convergence steps | success after conv. (std) "
+                 "| return after conv. | return std | final success |")
+    lines.append("|" + "---|" * (len(keys) + 6))
+    by_name = {cell_name(c.cell): c for c in table}
+    for cell in cells:
+        c = by_name.get(cell_name(cell))
+        head = "| " + " | ".join(str(v) for v in cell.values()) + " | "
+        if c is None:
+            lines.append(head + "not run | – | – | – | – | – |")
+            continue
+        conv = ("not converged" if c.converged == 0
+                else f"{_fmt(c.convergence_mean)} {_fmt(c.convergence_ci)}")
+        lines.append(head + f"{c.converged}/{c.seeds} | {conv} | {_fmt(c.success_mean)} "
+                     f"({_fmt(c.success_std)}) | {_fmt(c.return_mean)} {_fmt(c.return_mean_ci)} | "
+                     f"{_fmt(c.return_std)} {_fmt(c.return_std_ci)} | {_fmt(c.final_success)} |")
+    lines += ["", f"## Against `{spec.baseline_reward}`", "",
+              "Positive is better: faster convergence, higher mean return, lower std.", ""]
+    if comps:
+        lines.append("| cell | convergence | mean | std |")
+        lines.append("|---|---|---|---|")
+        for c in comps:
+            pc = lambda v: "–" if v is None else f"{v:+.1f}%"  # noqa: E731
+            lines.append(f"| {cell_name(c['cell'])} | {pc(c['convergence'])} | {pc(c['mean'])} | {pc(c['std'])} |")
+    else:
+        lines.append("No cell has a baseline to compare with.")
+    lines += ["", "## The paper's claims", ""]
+    lines += claim_verdicts(spec, comps) or ["This table states no figure to compare."]
+    lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
+    lines += ["", "Raw per-seed curves: `curves.csv` (and each cell's `metrics.jsonl`)."]
+    report = out / "report.md"
+    report.write_text("\n".join(lines) + "\n")
+    return report
+
+
+def _figures(spec, cells, all_rows, out, plots) -> list[pathlib.Path]:
+    """One learning-curve figure per group of cells differing only in the reward, and
+    the sequence-length sweep (the paper's Fig. 12) when the grid varies it."""
+    import matplotlib.pyplot as plt
+
+    paths = []
+    groups: dict = {}
+    for cell in cells:
+        key = tuple((k, v) for k, v in cell.items() if k not in ("reward", "sequence_length"))
+        groups.setdefault(key, []).append(cell)
+    for key, members in groups.items():
+        fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+        drew = False
+        for i, cell in enumerate(members):
+            rows = all_rows[cell_name(cell)]
+            label = cell["reward"] + (f" n={cell['sequence_length']}" if "sequence_length" in cell else "")
+            for ax, metric in zip(axes, ("success_rate", "return")):
+                curves = plots.curves_by_seed(rows, metric)
+                if not curves:
+                    continue
+                grid, mean, std = plots.mean_band(curves)
+                ax.plot(grid, mean, color=f"C{i % 10}", label=label)
+                ax.fill_between(grid, mean - std, mean + std, color=f"C{i % 10}", alpha=0.2)
+                drew = True
+        if not drew:
+            plt.close(fig)
+            continue
+        for ax, metric in zip(axes, ("success rate", "return")):
+            ax.set_xlabel("environment steps")
+            ax.set_ylabel(metric)
+            ax.grid(alpha=0.3)
+        axes[0].legend(fontsize=7)
+        title = ", ".join(f"{k}={v}" for k, v in key)
+        fig.suptitle(title)
+        fig.tight_layout()
+        path = out / f"curves_{'_'.join(str(v) for _, v in key)}.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+    if "sequence_length" in spec.grid:
+        fig, ax = plt.subplots(figsize=(6, 3.8))
+        scenes = spec.grid["scene"]
+        for j, scene in enumerate(scenes):
+            ns, ys = [], []
+            for cell in cells:
+                if cell["scene"] != scene:
+                    continue
+                rows = all_rows[cell_name(cell)]
+                if not rows:
+                    continue
+                c = cell_stats(cell, rows, spec.threshold)
+                ns.append(cell["sequence_length"])
+                ys.append(c.convergence_mean if c.convergence_mean is not None else np.nan)
+            if ns:
+                ax.plot(ns, ys, "o-", color=f"C{j}", label=f"scene {scene}")
+        ax.set_xlabel("sequence length n")
+        ax.set_ylabel("steps to convergence (NaN: not converged)")
+        ax.grid(alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        path = out / "n_sweep.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+    return paths
