@@ -1,0 +1,179 @@
+"""Host-side rendering of episodes to MP4/GIF (MuJoCo's renderer, headless).
+
+The GL backend is chosen before MuJoCo's renderer loads: ``MUJOCO_GL`` if the user set it,
+else EGL, else OSMesa. When neither works, :class:`RenderingUnavailable` names the system
+package to install. Videos are written with mediapy through the ffmpeg binary that the
+``imageio-ffmpeg`` wheel ships (nothing to install system-wide); GIFs through imageio.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+from typing import Sequence
+
+import numpy as np
+
+_BACKENDS = ("egl", "osmesa")
+_SELECTED: str | None = None
+_PACKAGES = {"egl": "libegl1 and libgl1-mesa-dri (Debian)", "osmesa": "libosmesa6 (Debian)"}
+
+
+class RenderingUnavailable(RuntimeError):
+    """No headless OpenGL backend could be started."""
+
+
+def _try_backend(name: str) -> str | None:
+    """Starts a 1x1 offscreen context with ``name``; returns an error text or None."""
+    import subprocess
+    import sys
+
+    code = (
+        "import mujoco\n"
+        "m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\".1\"/></worldbody></mujoco>')\n"
+        "r = mujoco.Renderer(m, 8, 8); r.update_scene(mujoco.MjData(m)); r.render(); r.close()\n"
+    )
+    env = dict(os.environ, MUJOCO_GL=name, PYOPENGL_PLATFORM=name)
+    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       timeout=120)
+    if p.returncode == 0:
+        return None
+    return (p.stderr.strip().splitlines() or ["unknown error"])[-1]
+
+
+def select_gl_backend() -> str:
+    """Sets ``MUJOCO_GL`` to a working headless backend and returns its name.
+
+    A user's own ``MUJOCO_GL`` is respected as is. Otherwise EGL, then OSMesa, are
+    probed in a subprocess (a failed GL start can crash the process that tries it).
+
+    Raises:
+      RenderingUnavailable: naming each backend's error and the package it needs.
+    """
+    global _SELECTED
+    if _SELECTED:
+        return _SELECTED
+    if os.environ.get("MUJOCO_GL"):
+        _SELECTED = os.environ["MUJOCO_GL"]
+        return _SELECTED
+    errors = []
+    for name in _BACKENDS:
+        err = _try_backend(name)
+        if err is None:
+            os.environ["MUJOCO_GL"] = name
+            os.environ.setdefault("PYOPENGL_PLATFORM", name)
+            _install_context(name)
+            _SELECTED = name
+            return name
+        errors.append(f"{name}: {err} (needs {_PACKAGES[name]})")
+    raise RenderingUnavailable(
+        "no headless OpenGL backend works here; install one of the system packages named: "
+        + "; ".join(errors)
+    )
+
+
+def _install_context(name: str) -> None:
+    """Points MuJoCo's renderer at ``name``'s context class.
+
+    MuJoCo picks its GL context class from ``MUJOCO_GL`` when it is first imported, which
+    may have happened before this module chose a backend.
+    """
+    import importlib
+
+    from mujoco.rendering.classic import gl_context
+
+    module = importlib.import_module(f"mujoco.{name}")
+    gl_context.GLContext = module.GLContext
+
+
+def _add_sphere(scene, pos, radius, rgba):
+    import mujoco
+
+    if scene.ngeom >= scene.maxgeom:
+        return
+    g = scene.geoms[scene.ngeom]
+    mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_SPHERE, np.array([radius, 0, 0]),
+                        np.asarray(pos, np.float64), np.eye(3).flatten(),
+                        np.asarray(rgba, np.float32))
+    scene.ngeom += 1
+
+
+def render_frames(
+    model,
+    qpos: np.ndarray,
+    ee_path: np.ndarray | None = None,
+    target: Sequence[float] | None = None,
+    width: int = 480,
+    height: int = 360,
+    camera: str | int | None = None,
+    trail_every: int = 1,
+) -> np.ndarray:
+    """Renders one frame per row of ``qpos``, with the end-effector trail and target.
+
+    Args:
+      model: a ``mujoco.MjModel`` of the scene.
+      qpos: (T, nq) joint positions, one per frame.
+      ee_path: (T, 3) end-effector positions for the trail (optional).
+      target: (3,) target drawn as a red sphere (optional; scenes also have a marker).
+      width, height: frame size in pixels.
+      camera: a camera name or id of the model; default: a free camera looking at the arm.
+      trail_every: draw every k-th trail point.
+
+    Returns:
+      (T, height, width, 3) uint8 frames.
+    """
+    select_gl_backend()
+    import mujoco
+
+    qpos = np.asarray(qpos, np.float64)
+    if qpos.ndim != 2 or qpos.shape[1] != model.nq:
+        raise ValueError(f"qpos must have shape (T, {model.nq}), got {qpos.shape}")
+    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+    model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+    data = mujoco.MjData(model)
+    renderer = mujoco.Renderer(model, height, width)
+    cam = mujoco.MjvCamera()
+    if camera is None:
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.lookat[:] = (0.3, 0.0, 0.35)
+        cam.distance, cam.azimuth, cam.elevation = 1.8, 135.0, -25.0
+    frames = []
+    try:
+        for t in range(qpos.shape[0]):
+            data.qpos[:] = qpos[t]
+            mujoco.mj_forward(model, data)
+            renderer.update_scene(data, camera=cam if camera is None else camera)
+            if ee_path is not None:
+                for p in np.asarray(ee_path)[: t + 1 : trail_every]:
+                    _add_sphere(renderer.scene, p, 0.006, (0.1, 0.6, 1.0, 0.9))
+            if target is not None:
+                _add_sphere(renderer.scene, target, 0.02, (1.0, 0.1, 0.1, 0.8))
+            frames.append(renderer.render().copy())
+    finally:
+        renderer.close()
+    return np.stack(frames)
+
+
+def write_video(frames: np.ndarray, path: str | os.PathLike, fps: float = 25.0) -> str:
+    """Writes frames to ``path``: ``.mp4`` with mediapy + imageio-ffmpeg, ``.gif`` with imageio.
+
+    Returns:
+      The path written.
+    """
+    path = pathlib.Path(path)
+    frames = np.asarray(frames)
+    if frames.ndim != 4 or frames.shape[-1] != 3:
+        raise ValueError(f"frames must have shape (T, H, W, 3), got {frames.shape}")
+    if path.suffix == ".gif":
+        import imageio.v3 as iio
+
+        iio.imwrite(path, frames, duration=1000.0 / fps, loop=0)
+    elif path.suffix == ".mp4":
+        import imageio_ffmpeg
+        import mediapy
+
+        mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+        mediapy.write_video(path, frames, fps=fps)
+    else:
+        raise ValueError(f"unknown video format {path.suffix!r}; choose one of ['.gif', '.mp4']")
+    return str(path)

@@ -1,0 +1,60 @@
+"""Headless rendering: frames are non-blank, change when the arm moves, videos are written."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from mjxreward import render
+
+XML = """
+<mujoco>
+  <worldbody>
+    <light pos="0 0 3"/>
+    <geom type="plane" size="2 2 .1" rgba=".8 .8 .8 1"/>
+    <body pos="0 0 .3">
+      <joint name="j" type="hinge" axis="0 0 1"/>
+      <geom type="capsule" fromto="0 0 0 .5 0 0" size=".04" rgba=".2 .3 .9 1"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+@pytest.fixture(scope="module")
+def frames():
+    m = mujoco.MjModel.from_xml_string(XML)
+    qpos = np.array([[0.0], [0.0], [1.2]])
+    ee = np.array([[0.5, 0, 0.3], [0.5, 0, 0.3], [0.18, 0.47, 0.3]])
+    return render.render_frames(m, qpos, ee_path=ee, target=[0.3, 0.3, 0.3], width=96, height=72)
+
+
+def test_frames_nonblank_and_move(frames):
+    assert frames.shape == (3, 72, 96, 3) and frames.dtype == np.uint8
+    assert frames[0].std() > 5  # not a uniform image
+    np.testing.assert_array_equal(frames[0], frames[1])  # same state, same picture
+    assert np.abs(frames[2].astype(int) - frames[0].astype(int)).mean() > 1.0
+
+
+def test_write_videos(frames, tmp_path):
+    mp4 = render.write_video(frames, tmp_path / "a.mp4", fps=5)
+    gif = render.write_video(frames, tmp_path / "a.gif", fps=5)
+    assert (tmp_path / "a.mp4").stat().st_size > 100 and open(mp4, "rb").read(12)[4:8] == b"ftyp"
+    assert open(gif, "rb").read(6) in (b"GIF89a", b"GIF87a")
+    with pytest.raises(ValueError, match="unknown video format"):
+        render.write_video(frames, tmp_path / "a.avi")
+    with pytest.raises(ValueError, match="shape"):
+        render.write_video(frames[0], tmp_path / "b.gif")
+
+
+def test_bad_qpos_shape():
+    m = mujoco.MjModel.from_xml_string(XML)
+    with pytest.raises(ValueError, match=r"qpos must have shape \(T, 1\)"):
+        render.render_frames(m, np.zeros((2, 3)))
+
+
+def test_missing_backend_names_package(monkeypatch):
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.setattr(render, "_SELECTED", None)
+    monkeypatch.setattr(render, "_try_backend", lambda name: "cannot open display")
+    with pytest.raises(render.RenderingUnavailable, match="libosmesa6"):
+        render.select_gl_backend()
