@@ -1,6 +1,6 @@
 """Declarative reproductions of the paper's tables: grids of training runs and a report.
 
-An experiment spec is a TOML file in ``train/`` (``train/table2.toml`` ...)::
+An experiment spec is a TOML file in ``train/experiments/`` (``table2.toml`` ...)::
 
     name = "table5"
     title = "SA reward vs sparse, subtask and azimuth"
@@ -42,7 +42,14 @@ import numpy as np
 
 from mjxreward import stats
 
-SPEC_DIR = pathlib.Path(__file__).resolve().parent.parent / "train"
+def _spec_dir() -> pathlib.Path:
+    """``train/experiments`` of the repository, installed as ``mjxreward.experiment_specs``."""
+    import importlib.resources
+
+    return pathlib.Path(str(importlib.resources.files("mjxreward.experiment_specs")))
+
+
+SPEC_DIR = _spec_dir()
 SCALES = ("smoke", "default", "paper")
 DONE = "DONE"
 _BASE_KEYS = ("scene", "reward", "algorithm")
@@ -262,11 +269,18 @@ def default_train_cell(cell: Mapping, scale: Mapping, run_dir: pathlib.Path) -> 
     reward_fields = {f.name for f in dataclasses.fields(rewards.RewardParams)}
     overrides = {k: v for k, v in cell.items() if k in reward_fields}
     other = {k: v for k, v in cell.items() if k not in reward_fields}
-    scale = dict(scale)
+    scale = {k: tuple(v) if isinstance(v, list) else v for k, v in scale.items()}
     reward_overrides = dict(scale.pop("reward_overrides", {}), **overrides)
     config = TrainConfig(**other, **scale, reward_overrides=reward_overrides)
     resume = (run_dir / "config.json").exists()
     train(config, run_dir=str(run_dir), resume=resume)
+
+
+def available_algorithms() -> set[str]:
+    """The algorithms this installation can train (cells of others are reported as not run)."""
+    from mjxreward import training
+
+    return set(training.ALGORITHMS)
 
 
 def run_experiment(
@@ -289,8 +303,13 @@ def run_experiment(
     out = pathlib.Path(out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
     cells = spec.cells()
+    algos = available_algorithms() if train_cell is default_train_cell else None
     for i, cell in enumerate(cells):
         run_dir = out / "cells" / cell_name(cell)
+        if algos is not None and cell["algorithm"] not in algos:
+            log(f"[{i + 1}/{len(cells)}] {cell_name(cell)}: not run, algorithm "
+                f"{cell['algorithm']!r} is not available (have {sorted(algos)})")
+            continue
         if (run_dir / DONE).exists():
             log(f"[{i + 1}/{len(cells)}] {cell_name(cell)}: done earlier, skipped")
             continue
@@ -337,7 +356,10 @@ def write_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
         c = by_name.get(cell_name(cell))
         head = "| " + " | ".join(str(v) for v in cell.values()) + " | "
         if c is None:
-            lines.append(head + "not run | – | – | – | – | – |")
+            why = "not run"
+            if cell["algorithm"] not in _safe_algorithms():
+                why = f"not run: no {cell['algorithm']!r} in this version"
+            lines.append(head + f"{why} | – | – | – | – | – |")
             continue
         conv = ("not converged" if c.converged == 0
                 else f"{_fmt(c.convergence_mean)} {_fmt(c.convergence_ci)}")
@@ -361,6 +383,13 @@ def write_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
     report = out / "report.md"
     report.write_text("\n".join(lines) + "\n")
     return report
+
+
+def _safe_algorithms() -> set[str]:
+    try:
+        return available_algorithms()
+    except ImportError:  # reports can be rebuilt without the training stack
+        return set()
 
 
 def _figures(spec, cells, all_rows, out, plots) -> list[pathlib.Path]:
