@@ -102,6 +102,7 @@ def render_frames(
     model,
     qpos: np.ndarray,
     ee_path: np.ndarray | None = None,
+    mocap_pos: np.ndarray | None = None,
     target: Sequence[float] | None = None,
     width: int = 480,
     height: int = 360,
@@ -114,6 +115,8 @@ def render_frames(
       model: a ``mujoco.MjModel`` of the scene.
       qpos: (T, nq) joint positions, one per frame.
       ee_path: (T, 3) end-effector positions for the trail (optional).
+      mocap_pos: (T, nmocap, 3) mocap body positions per frame (the scenes' target and
+        obstacles; optional).
       target: (3,) target drawn as a red sphere (optional; scenes also have a marker).
       width, height: frame size in pixels.
       camera: a camera name or id of the model; default: a free camera looking at the arm.
@@ -141,6 +144,8 @@ def render_frames(
     try:
         for t in range(qpos.shape[0]):
             data.qpos[:] = qpos[t]
+            if mocap_pos is not None:
+                data.mocap_pos[:] = mocap_pos[t]
             mujoco.mj_forward(model, data)
             renderer.update_scene(data, camera=cam if camera is None else camera)
             if ee_path is not None:
@@ -177,3 +182,72 @@ def write_video(frames: np.ndarray, path: str | os.PathLike, fps: float = 25.0) 
     else:
         raise ValueError(f"unknown video format {path.suffix!r}; choose one of ['.gif', '.mp4']")
     return str(path)
+
+
+def rollout(env, policy, key, steps: int):
+    """Runs ``policy`` in the raw arm env for ``steps`` control steps (one episode, stops
+    moving once done) and returns host arrays for rendering.
+
+    Returns:
+      dict with ``qpos`` (T+1, nq), ``mocap_pos`` (T+1, nmocap, 3), ``ee`` (T+1, 3),
+      ``done`` (T+1,) and ``metrics`` {name: (T+1,)}.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    def body(state, _):
+        nxt = env.step(state, policy(state.obs))
+        # Hold the final frame once the episode has ended (success or collision).
+        nxt = jax.tree.map(lambda a, b: jnp.where(state.done > 0, a, b), state, nxt)
+        return nxt, nxt
+
+    @jax.jit
+    def run(key):
+        s0 = env.reset(key)
+        _, traj = jax.lax.scan(body, s0, None, length=steps)
+        return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), s0, traj)
+
+    traj = jax.device_get(run(key))
+    ps = traj.pipeline_state
+    return {
+        "qpos": np.asarray(ps.qpos),
+        "mocap_pos": np.asarray(ps.mocap_pos),
+        "ee": np.asarray(ps.site_xpos[:, env.scene.ee_site]),
+        "done": np.asarray(traj.done),
+        "metrics": {k: np.asarray(v) for k, v in traj.metrics.items()},
+    }
+
+
+def render_run(run_dir, out, episodes: int = 1, seed_index: int = 0, width: int = 480,
+               height: int = 360, fps: float | None = None, seed: int = 0) -> str:
+    """Renders ``episodes`` deterministic evaluation episodes of a trained run to a video.
+
+    Args:
+      run_dir: a training run directory (its config and latest checkpoint).
+      out: ``.mp4`` or ``.gif`` path.
+      episodes: episodes rendered one after the other.
+      seed_index: which of the run's seeds.
+      width, height: frame size in pixels.
+      fps: frames per second (default: real time, 1 / control_dt).
+      seed: RNG seed of the episodes' starts.
+
+    Returns:
+      The path written.
+    """
+    import jax
+
+    from mjxreward import training
+
+    cfg, _ = training._read_run_config(pathlib.Path(run_dir))
+    env = training.make_env(cfg)
+    if not hasattr(env, "mj_model"):
+        raise ValueError(f"scene {cfg.scene!r} has no MuJoCo model to render")
+    policy = training.load_policy(run_dir, seed_index=seed_index)
+    frames = []
+    for k in jax.random.split(jax.random.PRNGKey(seed), episodes):
+        r = rollout(env, policy, k, env.episode_length)
+        last = int(np.argmax(r["done"] > 0)) if np.any(r["done"] > 0) else len(r["done"]) - 1
+        sl = slice(0, last + 1)
+        frames.append(render_frames(env.mj_model, r["qpos"][sl], ee_path=r["ee"][sl],
+                                    mocap_pos=r["mocap_pos"][sl], width=width, height=height))
+    return write_video(np.concatenate(frames), out, fps=fps or 1.0 / env.dt)
