@@ -137,7 +137,7 @@ def render(
       width: frame width in pixels.
       height: frame height in pixels.
     """
-    from mjxreward import render as render_lib
+    from mjxreward import rendering as render_lib
 
     path = render_lib.render_run(run_dir, out or run_dir / "rollout.mp4", episodes=episodes,
                                  seed_index=seed_index, width=width, height=height)

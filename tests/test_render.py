@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjxreward import render
+from mjxreward import rendering as render
 
 XML = """
 <mujoco>
