@@ -18,6 +18,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 
+def _save(fig, path, dpi: int = 100) -> str:
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return str(path)
+
+
 def curves_by_seed(rows: Iterable[Mapping], metric: str):
     """Groups evaluation rows into one (steps, values) curve per seed.
 
@@ -93,10 +100,7 @@ def learning_curve_png(
         ax.legend(loc="best", fontsize=8)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return str(path)
+    return _save(fig, path, dpi=110)
 
 
 def reward_field_png(
@@ -168,10 +172,7 @@ def reward_field_png(
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
     fig.suptitle(f"reward slice at z = {z:.2f} m (solid: obstacle, dashed: danger, dotted: warning)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return str(path)
+    return _save(fig, path, dpi=100)
 
 
 def reward_terms_png(terms: Mapping[str, Sequence[float]], path: str | os.PathLike,
@@ -195,10 +196,7 @@ def reward_terms_png(terms: Mapping[str, Sequence[float]], path: str | os.PathLi
         ax.set_ylabel(name, rotation=0, ha="right", fontsize=8)
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time (s)" if dt else "control step")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return str(path)
+    return _save(fig, path, dpi=100)
 
 
 def discipline_bits_png(bits_over_time: np.ndarray, path: str | os.PathLike,
@@ -225,10 +223,7 @@ def discipline_bits_png(bits_over_time: np.ndarray, path: str | os.PathLike,
     ax.imshow(b.T, aspect="auto", cmap="Greys", vmin=0, vmax=1, interpolation="nearest")
     ax.set_xlabel("control step")
     ax.set_ylabel("ring slot")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return str(path)
+    return _save(fig, path, dpi=100)
 
 
 def path_png(ee_path: np.ndarray, path: str | os.PathLike, target: Sequence[float],
@@ -279,7 +274,4 @@ def path_png(ee_path: np.ndarray, path: str | os.PathLike, target: Sequence[floa
     ax.set_title("top view")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return str(path)
+    return _save(fig, path, dpi=100)
