@@ -348,6 +348,11 @@ class DisciplineSequence(NamedTuple):
       count: (...) int32, P: the number of ones among the filled nodes.
       filled: (...) int32, m = min(updates so far, n).
       prev_distance: (...) float, the watched distance at the previous update, m.
+      next_old: (...) uint8, the bit in slot ``index`` (the one the next update
+        overwrites), read right after each write. Carrying it means an update never reads
+        the buffer before writing it, which lets XLA update the buffer in place inside
+        ``lax.scan`` (a read-then-write of the same slot made it copy the whole
+        ``(..., n)`` buffer every step, an O(n) cost).
     """
 
     bits: Array
@@ -355,6 +360,7 @@ class DisciplineSequence(NamedTuple):
     count: Array
     filled: Array
     prev_distance: Array
+    next_old: Array
 
 
 def discipline_init(n: int, distance) -> DisciplineSequence:
@@ -383,28 +389,33 @@ def discipline_init(n: int, distance) -> DisciplineSequence:
         count=zeros,
         filled=zeros,
         prev_distance=distance,
+        next_old=jnp.zeros(batch, jnp.uint8),
     )
 
 
 def _update_one(seq: DisciplineSequence, distance: Array) -> DisciplineSequence:
     n = seq.bits.shape[-1]
     bit = (distance < seq.prev_distance).astype(jnp.uint8)
-    old = jax.lax.dynamic_index_in_dim(seq.bits, seq.index, keepdims=False)
+    # The overwritten bit counts only once the ring is full (before that the slot is empty).
+    old = jnp.where(seq.filled >= n, seq.next_old, 0).astype(jnp.int32)
     bits = jax.lax.dynamic_update_index_in_dim(seq.bits, bit, seq.index, axis=0)
+    index = (seq.index + 1) % n
     return DisciplineSequence(
         bits=bits,
-        index=(seq.index + 1) % n,
-        count=seq.count + bit.astype(jnp.int32) - old.astype(jnp.int32),
+        index=index,
+        count=seq.count + bit.astype(jnp.int32) - old,
         filled=jnp.minimum(seq.filled + 1, n),
         prev_distance=distance,
+        next_old=jax.lax.dynamic_index_in_dim(bits, index, keepdims=False),
     )
 
 
 def discipline_update(seq: DisciplineSequence, distance) -> DisciplineSequence:
     """Appends the bit "``distance`` < previous distance", O(1) in n.
 
-    The running count P adds the new bit and subtracts the one it overwrites (unfilled
-    slots hold 0), so no step sums the buffer.
+    The running count P adds the new bit and subtracts the one it overwrites (read after
+    the previous write, see :class:`DisciplineSequence`; nothing is subtracted until the
+    ring is full), so no step sums, copies or reads-then-writes the buffer.
 
     Args:
       seq: the carry, batch shape (...).
@@ -531,7 +542,7 @@ def reward_carry_init(target_distance, nearest_obstacle_distance, params: Reward
     (1, (9,))
     """
     n = params.sequence_length
-    d_eo = jnp.asarray(nearest_obstacle_distance, dtype=jnp.result_type(float))
+    d_eo = jnp.maximum(jnp.asarray(nearest_obstacle_distance, dtype=jnp.result_type(float)), 0.0)
     active = subtask_update(jnp.zeros(d_eo.shape, jnp.int32), d_eo, params)
     return RewardCarry(active, discipline_init(n, target_distance), discipline_init(n, d_eo))
 
@@ -612,7 +623,7 @@ def _sparse_terms(x: RewardInput, params):
 
 def _advance_subtask(x: RewardInput, params, update_sequences: bool):
     """New active subtask, and (optionally) both sequences advanced one step."""
-    d_eo = jnp.min(x.obstacle_distances, axis=-1)
+    d_eo = jnp.maximum(jnp.min(x.obstacle_distances, axis=-1), 0.0)  # D_EO is clipped at 0 (spec)
     active = subtask_update(x.carry.active, d_eo, params)
     if not update_sequences:
         return RewardCarry(active, x.carry.approach, x.carry.avoid), d_eo
