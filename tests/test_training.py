@@ -1,0 +1,367 @@
+"""Training loop: end to end, resume after SIGKILL, SIGTERM, devices, NaNs, bad checkpoints.
+
+Runs on the tiny pure-JAX reaching task of :mod:`mjxreward.train_toy` (compiles in
+seconds); the MJX scenes are exercised by ``make train`` and the benchmark. Programs are
+cached per process by config, so the tests share compiles through module-scope fixtures
+and the persistent compilation cache (children inherit it).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import jax
+
+from mjxreward import checkpoint as ckpt_lib
+from mjxreward import training
+from mjxreward.train_toy import make_toy
+
+pytestmark = pytest.mark.xdist_group("train")
+
+training.register_scene("toy", make_toy)
+
+BASE = dict(
+    scene="toy", reward="position", seeds=2, num_envs=32, unroll_length=8, num_minibatches=2,
+    num_epochs=2, policy_hidden=(32, 32), value_hidden=(32, 32), learning_rate=3e-3,
+    episode_length=30, eval_episodes=16, eval_interval=5, checkpoint_interval=5,
+    checkpoint_keep=2,
+)
+ITERS = 40
+CFG = training.TrainConfig(**BASE, timesteps=256 * ITERS)
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _child_env(extra_xla: str = "") -> dict:
+    env = dict(os.environ)
+    env["JAX_PLATFORMS"] = "cpu"
+    env.setdefault("JAX_COMPILATION_CACHE_DIR", str(REPO / ".jax_cache"))
+    env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0.5"
+    if extra_xla:
+        env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " " + extra_xla).strip()
+    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def _run_child(code: str, tmp: Path, extra_xla: str = "", timeout: int = 240):
+    script = tmp / "child.py"
+    prelude = textwrap.dedent(
+        """
+        import json, os, signal, sys
+        import mjxreward
+        import jax
+        jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+        from mjxreward import training
+        from mjxreward.train_toy import make_toy
+        training.register_scene("toy", make_toy)
+        """
+    )
+    script.write_text(prelude + textwrap.dedent(code))
+    if timeout <= 1:
+        return None
+    return subprocess.run([sys.executable, str(script)], env=_child_env(extra_xla),
+                          capture_output=True, text=True, timeout=timeout, cwd=tmp)
+
+
+def _params_equal(a, b) -> bool:
+    la, lb = jax.tree.leaves(a), jax.tree.leaves(b)
+    return len(la) == len(lb) and all(np.array_equal(x, y) for x, y in zip(la, lb))
+
+
+# ----------------------------------------------------------------------------- fixtures
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """The uninterrupted reference run (2 seeds, 40 iterations) with a run dir."""
+    d = tmp_path_factory.mktemp("train") / "run"
+    return training.train(CFG, run_dir=d, verbose=False)
+
+
+@pytest.fixture(scope="module")
+def child_runs(tmp_path_factory):
+    """One child process: a run stopped by SIGTERM, then a run that SIGKILLs itself after
+    the checkpoint of iteration 10 (at iteration 12)."""
+    tmp = tmp_path_factory.mktemp("child")
+    code = f"""
+        cfg = training.TrainConfig(**{BASE!r}, timesteps=256 * {ITERS})
+
+        def term_at_3(it, m):
+            if it == 3:
+                os.kill(os.getpid(), signal.SIGTERM)
+
+        r = training.train(cfg, run_dir="term", verbose=False, callback=term_at_3)
+        print("TERM_RESULT", json.dumps({{"interrupted": r.interrupted, "iterations": r.iterations}}),
+              flush=True)
+
+        def kill_at_12(it, m):
+            if it == 12:
+                os.kill(os.getpid(), signal.SIGKILL)
+
+        training.train(cfg, run_dir="kill", verbose=False, callback=kill_at_12)
+        print("NOT KILLED", flush=True)
+    """
+    proc = _run_child(code, tmp)
+    return tmp, proc
+
+
+# ----------------------------------------------------------------------------- configs
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(algorithm="trpo"), r"unknown algorithm 'trpo'.*a2c.*ppo"),
+        (dict(seeds=0), r"seeds must be an integer >= 1, got 0"),
+        (dict(num_envs=30, num_minibatches=4), r"num_envs \(30\).*divisible.*num_minibatches \(4\)"),
+        (dict(scene="C"), r"unknown scene 'C'; choose one of"),
+        (dict(reward="dense"), r"unknown reward 'dense'; choose one of.*sa"),
+        (dict(learning_rate=-1.0), r"learning_rate must be a finite number > 0, got -1.0"),
+        (dict(discounting=1.5), r"discounting must be .*<= 1.0, got 1.5"),
+        (dict(policy_hidden=()), r"policy_hidden must be a non-empty tuple"),
+        (dict(reward_overrides={"nope": 1.0}), r"unknown reward_overrides \['nope'\]"),
+        (dict(reward_overrides={"danger_radius": 0.5, "warning_radius": 0.1}), r"invalid reward_overrides"),
+        (dict(timesteps=0), r"timesteps must be an integer >= 1"),
+    ],
+)
+def test_bad_config_raises_before_compiling(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        training.TrainConfig(**{**BASE, **kwargs})
+
+
+def test_presets_fill_unset_fields():
+    ppo = training.TrainConfig(scene="toy")
+    a2c = training.TrainConfig(scene="toy", algorithm="a2c")
+    assert (ppo.num_epochs, ppo.num_minibatches, ppo.clipping_epsilon) == (4, 8, 0.2)
+    assert (a2c.num_epochs, a2c.num_minibatches, a2c.gae_lambda) == (1, 1, 1.0)
+    assert a2c.clipping_epsilon >= 1e9
+    assert training.TrainConfig(scene="toy", algorithm="a2c", learning_rate=0.1).learning_rate == 0.1
+
+
+def test_bad_env_overrides_raise_value_error():
+    cfg = training.TrainConfig(**BASE, timesteps=256, env_overrides={"no_such_option": 1})
+    with pytest.raises(ValueError, match="no_such_option"):
+        training.train(cfg, verbose=False)
+
+
+# ----------------------------------------------------------------------------- end to end
+
+
+def test_tiny_run_improves_and_writes_run_dir(run):
+    assert run.iterations == ITERS and run.env_steps == ITERS * 256
+    rows = run.history
+    first = [r for r in rows if r["iteration"] == 0]
+    last = [r for r in rows if r["iteration"] == ITERS]
+    assert len(first) == len(last) == 2
+    assert np.mean([r["return"] for r in last]) > np.mean([r["return"] for r in first]) + 5
+    assert np.mean([r["success_rate"] for r in last]) > np.mean([r["success_rate"] for r in first])
+    d = Path(run.run_dir)
+    lines = [json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()]
+    assert lines == rows
+    for k in ("seed", "iteration", "env_steps", "success_rate", "collision_rate",
+              "final_distance", "path_length", "return", "reward_position", "reward_goal",
+              "wall_time"):
+        assert k in lines[-1], k
+    assert {r["seed"] for r in lines} == {0, 1}
+    conf = json.loads((d / "config.json").read_text())
+    assert conf["config"]["num_epochs"] == 2 and conf["versions"]["jax"] == jax.__version__
+    assert "revision" in conf["git"]
+    assert list((d / "tb").glob("events.out.tfevents.*"))
+    assert (d / "learning_curve.png").stat().st_size > 0
+    steps = ckpt_lib.Checkpointer(d / "checkpoints", {}, 2).all_steps()
+    assert steps == [35, 40]  # keep=2
+
+
+def test_policy_load_and_evaluate(run):
+    obs = np.zeros((3, 4), np.float32)
+    p_loaded = training.load_policy(run.run_dir, seed_index=1)
+    assert np.array_equal(np.asarray(p_loaded(obs)), np.asarray(run.policy_for(1)(obs)))
+    assert np.asarray(p_loaded(obs)).shape == (3, 2)
+    m = training.evaluate(run.run_dir, episodes=16)
+    assert 0.0 <= m["success_rate"] <= 1.0 and "final_distance" in m and "return" in m
+    m2 = training.evaluate(run.policy, config=CFG, episodes=16)
+    assert set(m2) == set(m)
+
+
+# ----------------------------------------------------------------------------- nothing lost
+
+
+def test_sigterm_saves_checkpoint_and_exits_cleanly(child_runs):
+    tmp, proc = child_runs
+    line = [x for x in proc.stdout.splitlines() if x.startswith("TERM_RESULT")]
+    assert line, proc.stdout + proc.stderr
+    res = json.loads(line[0].split(" ", 1)[1])
+    assert res == {"interrupted": True, "iterations": 4}
+    assert 4 in ckpt_lib.Checkpointer(tmp / "term" / "checkpoints", {}, 2).all_steps()
+
+
+def test_resume_after_sigkill_equals_uninterrupted_run(child_runs, run):
+    tmp, proc = child_runs
+    assert proc.returncode == -9, proc.stdout + proc.stderr
+    assert "NOT KILLED" not in proc.stdout
+    kill_dir = tmp / "kill"
+    assert ckpt_lib.Checkpointer(kill_dir / "checkpoints", {}, 2).latest_step() == 10
+    with pytest.raises(ValueError, match="resume=True"):
+        training.train(CFG, run_dir=kill_dir, verbose=False)
+    resumed = training.train(CFG, run_dir=kill_dir, resume=True, verbose=False)
+    assert resumed.iterations == ITERS
+    assert _params_equal(resumed.params, run.params)
+    assert _params_equal(resumed.normalizer, run.normalizer)
+    rows = [json.loads(x) for x in (kill_dir / "metrics.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in rows] == [r["iteration"] for r in run.history]  # no dupes
+    strip = lambda r: {k: v for k, v in r.items() if k != "wall_time"}  # noqa: E731
+    assert [strip(r) for r in rows] == [strip(r) for r in run.history]
+
+
+def test_resume_of_finished_run_is_a_no_op(run, tmp_path):
+    d = tmp_path / "done"
+    shutil.copytree(run.run_dir, d)
+    again = training.train(CFG, run_dir=d, resume=True, verbose=False)
+    assert again.iterations == ITERS and _params_equal(again.params, run.params)
+    assert len(again.metrics) == 2
+
+
+def test_mismatched_checkpoint_is_refused(run, tmp_path):
+    d = tmp_path / "mismatch"
+    shutil.copytree(run.run_dir, d)
+    with pytest.raises(ckpt_lib.CheckpointMismatchError, match=r"reward: checkpoint has 'position', this run has 'sparse'"):
+        training.train(CFG.replace(reward="sparse"), run_dir=d, resume=True, verbose=False)
+    with pytest.raises(ckpt_lib.CheckpointMismatchError, match=r"policy_hidden"):
+        training.train(CFG.replace(policy_hidden=(16,)), run_dir=d, resume=True, verbose=False)
+    with pytest.raises(ckpt_lib.CheckpointMismatchError, match=r"seeds"):
+        training.train(CFG.replace(seeds=3), run_dir=d, resume=True, verbose=False)
+
+
+@pytest.mark.parametrize("how", ["garbage_arrays", "flipped_byte", "broken_meta"])
+def test_corrupted_checkpoint_is_refused(run, tmp_path, how):
+    d = tmp_path / how
+    shutil.copytree(run.run_dir, d)
+    step_dir = d / "checkpoints" / "40"
+    if how == "broken_meta":
+        for f in (step_dir / "meta").rglob("*"):
+            if f.is_file():
+                f.write_text("{not json")
+    else:
+        files = sorted((f for f in (step_dir / "state").rglob("*") if f.is_file()),
+                       key=lambda f: f.stat().st_size)
+        if how == "garbage_arrays":
+            for f in files:
+                f.write_bytes(os.urandom(max(f.stat().st_size, 16)))
+        else:
+            f = files[-1]
+            b = bytearray(f.read_bytes())
+            b[len(b) // 2] ^= 0xFF
+            f.write_bytes(bytes(b))
+    with pytest.raises(ckpt_lib.CheckpointError, match=r"corrupted"):
+        training.train(CFG, run_dir=d, resume=True, verbose=False)
+
+
+def test_non_finite_env_stops_with_message(tmp_path):
+    cfg = training.TrainConfig(**{**BASE, "env_overrides": {"nan_after": 5},
+                                  "checkpoint_interval": 1}, timesteps=256 * 3)
+    with pytest.raises(training.NonFiniteError, match=r"non-finite loss at iteration 1 "
+                       r"\(env step 256\) for seed\(s\) \[0, 1\]; no checkpoint was written"):
+        training.train(cfg, run_dir=tmp_path / "nan", verbose=False)
+    assert ckpt_lib.Checkpointer(tmp_path / "nan" / "checkpoints", {}, 2).all_steps() == []
+
+
+def test_huge_learning_rate_stops_and_keeps_last_good_checkpoint(tmp_path):
+    cfg = training.TrainConfig(**{**BASE, "learning_rate": 1e30, "checkpoint_interval": 1},
+                               timesteps=256 * 6)
+    with pytest.raises(training.NonFiniteError, match=r"non-finite .* at iteration (\d+)") as e:
+        training.train(cfg, run_dir=tmp_path / "lr", verbose=False)
+    import re
+
+    failed = int(re.search(r"iteration (\d+)", str(e.value)).group(1))
+    steps = ckpt_lib.Checkpointer(tmp_path / "lr" / "checkpoints", {}, 2).all_steps()
+    assert all(s < failed for s in steps)
+    if steps:
+        assert f"last good checkpoint (iteration {steps[-1]})" in str(e.value)
+
+
+# ----------------------------------------------------------------------------- devices
+
+
+def test_two_devices_give_the_per_seed_results_of_one(tmp_path):
+    code = f"""
+        import numpy as np
+        assert len(jax.devices()) == 2, jax.devices()
+        cfg = training.TrainConfig(**{BASE!r}, timesteps=256 * 6)
+        one = training.train(cfg, verbose=False, devices=jax.devices()[:1])
+        two = training.train(cfg, verbose=False)
+        cfg1 = cfg.replace(seeds=1)
+        one1 = training.train(cfg1, verbose=False, devices=jax.devices()[:1])
+        two1 = training.train(cfg1, verbose=False)
+        la, lb = jax.tree.leaves(one.params), jax.tree.leaves(two.params)
+        lc, ld = jax.tree.leaves(one1.params), jax.tree.leaves(two1.params)
+        out = dict(
+            mesh=[dict(training.make_mesh(cfg.seeds, cfg.num_envs).shape),
+                  dict(training.make_mesh(1, cfg.num_envs).shape)],
+            bitwise=all(np.array_equal(a, b) for a, b in zip(la, lb)),
+            seed_sharded_maxdiff=max(float(np.max(np.abs(a - b))) for a, b in zip(la, lb)),
+            env_sharded_maxdiff=max(float(np.max(np.abs(a - b))) for a, b in zip(lc, ld)),
+            return_diff=max(abs(a["return"] - b["return"]) for a, b in zip(one.metrics, two.metrics)),
+            success_equal=[a["success_rate"] for a in one.metrics] == [b["success_rate"] for b in two.metrics],
+        )
+        print("RESULT", json.dumps(out), flush=True)
+    """
+    proc = _run_child(code, tmp_path, "--xla_force_host_platform_device_count=2")
+    line = [x for x in proc.stdout.splitlines() if x.startswith("RESULT")]
+    assert line, proc.stdout + proc.stderr
+    res = json.loads(line[0].split(" ", 1)[1])
+    assert res["mesh"] == [{"seed": 2, "env": 1}, {"seed": 1, "env": 2}], res
+    # Equal up to float rounding, not bitwise: with the seed axis split, each device runs
+    # the vmapped program at batch 1 instead of 2, and XLA:CPU's kernels then round the
+    # last bit differently (measured: ~1e-7 after 6 iterations).
+    assert res["seed_sharded_maxdiff"] < 1e-5, res
+    assert res["env_sharded_maxdiff"] < 1e-5, res
+    assert res["return_diff"] < 1e-3 and res["success_equal"], res
+
+
+def test_mesh_layout():
+    assert training.mesh_shape(seeds=30, num_envs=512, num_devices=4) == (2, 2)
+    assert training.mesh_shape(seeds=1, num_envs=512, num_devices=4) == (1, 4)
+    assert training.mesh_shape(seeds=4, num_envs=6, num_devices=4) == (4, 1)
+    assert training.mesh_shape(seeds=3, num_envs=5, num_devices=2) == (1, 1)
+    assert dict(training.make_mesh(2, 32).shape) == {"seed": math.gcd(2, jax.device_count()),
+                                                    "env": 1}
+
+
+def test_two_process_run_with_gloo(tmp_path):
+    """Two localhost processes (1 CPU device each) via ``jax.distributed.initialize`` and
+    gloo collectives train the 2 seeds as one program; both see the same result, and
+    orbax writes one checkpoint for both."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    code = f"""
+        import numpy as np
+        i = int(sys.argv[1])
+        training.initialize_distributed("127.0.0.1:{port}", 2, i)
+        assert jax.process_count() == 2 and len(jax.devices()) == 2
+        cfg = training.TrainConfig(**{BASE!r}, timesteps=256 * 6)
+        r = training.train(cfg, run_dir="mp", verbose=False)
+        np.save(f"p{{i}}.npy", np.concatenate([np.ravel(x) for x in jax.tree.leaves(r.params)]))
+        print("DONE", i, flush=True)
+    """
+    _run_child(code, tmp_path, timeout=0)  # only writes child.py
+    script = tmp_path / "child.py"
+    procs = [subprocess.Popen([sys.executable, str(script), str(i)], env=_child_env(),
+                              cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True) for i in range(2)]
+    outs = [p.communicate(timeout=240)[0] for p in procs]
+    assert all(p.returncode == 0 for p in procs), outs
+    a, b = np.load(tmp_path / "p0.npy"), np.load(tmp_path / "p1.npy")
+    assert np.array_equal(a, b)
+    assert ckpt_lib.Checkpointer(tmp_path / "mp" / "checkpoints", {}, 2).all_steps() == [5, 6]
