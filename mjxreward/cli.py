@@ -75,9 +75,11 @@ def train(
             )
         result = training.train(cfg, run_dir=out, verbose=not quiet)
         run_dir = out
-    final = getattr(result, "final_metrics", None)
-    if final is not None:
-        print(json.dumps({"run_dir": str(run_dir), "final": final}, default=float))
+    summary = {"run_dir": str(run_dir), "env_steps": result.env_steps,
+               "interrupted": result.interrupted,
+               "final": [{k: v for k, v in m.items() if not k.startswith("reward_")}
+                         for m in result.metrics]}
+    print(json.dumps(summary, default=float))
 
 
 def eval(  # noqa: A001 - the subcommand's name
