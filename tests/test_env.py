@@ -1,0 +1,284 @@
+"""The Brax env: API, batching, real physics, rewards equal to the library's, bad input."""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+
+from mjxreward import rewards as R
+from mjxreward.env import ENV_DEFAULTS, make
+
+BATCH = 4
+
+
+# ------------------------------------------------------------------ fixtures
+
+
+@pytest.fixture(scope="module")
+def env_a():
+    env = make("A", "sa")
+    return env, jax.jit(env.step)
+
+
+@pytest.fixture(scope="module", params=["A", "B"])
+def batched(request):
+    env = make(request.param, "sa")
+    return env, jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+
+
+def _ik(env, point):
+    """Joint pose (tool down) putting the ee at ``point`` (native MuJoCo, least squares)."""
+    m, sc = env.mj_model, env.scene
+    d = mujoco.MjData(m)
+
+    def pose(x):
+        return np.array([x[0], x[1], x[2], -(x[1] + x[2]), 0.0, 0.0])
+
+    def err(x):
+        d.qpos[:] = pose(x)
+        mujoco.mj_kinematics(m, d)
+        return d.site_xpos[sc.ee_site] - point
+
+    sol = least_squares(err, sc.home_qpos[:3])
+    assert np.linalg.norm(sol.fun) < 1e-4
+    return pose(sol.x).astype(np.float32)
+
+
+def _drive(env, step, waypoints, steps_per_waypoint):
+    """PD torques tracking straight joint-space segments through ``waypoints``."""
+    kp = np.array([400, 400, 400, 40, 40, 40.0])
+    state = env.reset(jax.random.PRNGKey(0))
+    prev = env.scene.home_qpos
+    for wp in waypoints:
+        for i in range(steps_per_waypoint):
+            q_des = prev + min(1.0, (i + 1) / (0.7 * steps_per_waypoint)) * (wp - prev)
+            q = np.asarray(state.pipeline_state.qpos)
+            state = step(state, jnp.asarray(kp * (q_des - q) / env.scene.ctrl_limit, jnp.float32))
+            if float(state.done):
+                return state
+        prev = wp
+    return state
+
+
+# ------------------------------------------------------------------ API
+
+
+@pytest.mark.parametrize("scene", ["A", "b"])
+@pytest.mark.parametrize("reward", sorted(R.REWARDS))
+def test_make_every_scene_and_reward(scene, reward):
+    env = make(scene, reward)
+    assert env.observation_size == 21 + 4 * env.num_obstacles
+    assert env.action_size == 6 and env.backend == "mjx"
+    assert env.params.sequence_length == {"A": 9, "B": 7}[scene.upper()]
+    state = env.reset(jax.random.PRNGKey(0))  # eager: no compile per variant
+    assert state.obs.shape == (env.observation_size,)
+    expected = {"success", "collision", "distance", "obstacle_distance", "path_length", "subtask"}
+    expected |= {f"reward_{t}" for t in R.reward_terms(reward)}
+    assert set(state.metrics) == expected
+
+
+@pytest.mark.xdist_group("env")
+def test_reset_step_and_scanned_episode_batched(batched):
+    env, reset, step = batched
+    keys = jax.random.split(jax.random.PRNGKey(0), BATCH)
+    state = reset(keys)
+    assert state.obs.shape == (BATCH, env.observation_size)
+    action = jax.random.uniform(jax.random.PRNGKey(1), (BATCH, 6), minval=-1, maxval=1)
+    nxt = step(state, action)
+    for leaf in jax.tree.leaves((nxt.obs, nxt.reward, nxt.done, nxt.metrics)):
+        assert np.all(np.isfinite(np.asarray(leaf)))
+    assert set(nxt.metrics) == set(state.metrics)
+    assert jax.tree.structure(nxt.info) == jax.tree.structure(state.info)
+    # second call, new values: no recompilation
+    step(nxt, -action)
+    assert step._cache_size() == 1
+
+    def episode(state, actions):
+        def body(s, a):
+            s = jax.vmap(env.step)(s, a)
+            return s, (s.reward, s.done, s.obs)
+
+        return jax.lax.scan(body, state, actions)
+
+    actions = 0.05 * jax.random.normal(jax.random.PRNGKey(2), (200, BATCH, 6))
+    final, (rew, done, obs) = jax.jit(episode)(state, actions)
+    assert rew.shape == (200, BATCH) and obs.shape == (200, BATCH, env.observation_size)
+    assert np.all(np.isfinite(np.asarray(rew))) and np.all(np.isfinite(np.asarray(obs)))
+
+
+@pytest.mark.xdist_group("env")
+def test_observation_layout(env_a):
+    env, step = env_a
+    state = step(env.reset(jax.random.PRNGKey(0)), jnp.full(6, 0.2))
+    obs, d = np.asarray(state.obs), state.pipeline_state
+    ee, target = np.asarray(d.site_xpos[env.scene.ee_site]), env.layout.target
+    np.testing.assert_allclose(obs[0:6], d.qpos, atol=1e-6)
+    np.testing.assert_allclose(obs[6:12], d.qvel, atol=1e-5)
+    np.testing.assert_allclose(obs[12:15], ee, atol=1e-6)
+    np.testing.assert_allclose(obs[15:18], target - ee, atol=1e-6)
+    np.testing.assert_allclose(obs[18], np.linalg.norm(target - ee), atol=1e-6)
+    o = env.layout.obstacles[0]
+    np.testing.assert_allclose(obs[19:22], o - ee, atol=1e-6)
+    np.testing.assert_allclose(obs[22], np.linalg.norm(o - ee) - env.scene.obstacle_radii[0], atol=1e-6)
+    assert obs[23:25].sum() == 1.0 and obs[23 + int(state.metrics["subtask"])] == 1.0
+
+
+# ------------------------------------------------------------------ physics
+
+
+@pytest.mark.xdist_group("env")
+def test_gravity_compensation_holds_still_in_mjx(env_a):
+    env, step = env_a
+    state = env.reset(jax.random.PRNGKey(0))
+    for _ in range(50):  # 2 s
+        state = step(state, jnp.zeros(6))
+    assert np.abs(np.asarray(state.pipeline_state.qpos) - env.scene.home_qpos).max() < 1e-4
+    assert float(state.done) == 0.0
+
+
+@pytest.mark.xdist_group("env")
+def test_driving_into_the_obstacle_collides_and_terminates(env_a):
+    env, step = env_a
+    state = _drive(env, step, [_ik(env, env.layout.obstacles[0])], 40)
+    assert float(state.done) == 1.0
+    assert float(state.metrics["collision"]) == 1.0 and float(state.metrics["success"]) == 0.0
+    assert float(state.metrics["reward_sparse"]) == -env.params.collision_penalty
+
+
+@pytest.mark.xdist_group("env")
+def test_scripted_path_over_the_obstacle_reaches_the_target(env_a):
+    env, step = env_a
+    over = _ik(env, np.array([0.45, 0.29, 0.33]))  # above the obstacle
+    state = _drive(env, step, [over, _ik(env, env.layout.target)], 25)
+    assert float(state.done) == 1.0
+    assert float(state.metrics["success"]) == 1.0 and float(state.metrics["collision"]) == 0.0
+    assert float(state.metrics["distance"]) < env.params.goal_tolerance
+    assert float(state.metrics["reward_sparse"]) == env.params.goal_bonus
+    assert float(state.metrics["path_length"]) > np.linalg.norm(env.layout.target - env.scene.home_ee)
+
+
+# ------------------------------------------------------------------ rewards
+
+
+@pytest.mark.xdist_group("env")
+@pytest.mark.parametrize("reward", sorted(R.REWARDS))
+def test_env_reward_equals_library(reward, env_a):
+    env = env_a[0] if reward == "sa" else make("A", reward)
+    step = env_a[1] if reward == "sa" else jax.jit(env.step)
+    p = env.params
+    fn = R.get_reward(reward)
+    state = env.reset(jax.random.PRNGKey(0))
+    r_o = env.scene.obstacle_radii[0]
+
+    def positions(obs):
+        ee = obs[12:15]
+        return ee, ee + obs[15:18], (ee + obs[19:22])[None], obs[22:23]
+
+    ee, target, obstacles, d_eo = positions(np.asarray(state.obs))
+    carry = R.reward_carry_init(jnp.linalg.norm(target - ee), jnp.min(d_eo), p)
+    rng = np.random.default_rng(0)
+    for t in range(8):
+        action = jnp.asarray(rng.uniform(-0.4, 0.4, 6), jnp.float32)
+        state = step(state, action)
+        obs = np.asarray(state.obs)
+        new_ee, target, obstacles, d_eo = positions(obs)
+        np.testing.assert_allclose(d_eo, np.maximum(np.linalg.norm(obstacles - new_ee, axis=-1) - r_o, 0), atol=1e-5)
+        inputs = R.RewardInput(
+            jnp.asarray(new_ee), jnp.asarray(target), jnp.asarray(obstacles), jnp.asarray(d_eo),
+            jnp.asarray(new_ee - ee), jnp.asarray(obs[18] < p.goal_tolerance),
+            jnp.asarray(state.metrics["collision"] > 0), carry,
+        )
+        total, carry, terms = fn(inputs, p)
+        np.testing.assert_allclose(float(state.reward), float(total), rtol=1e-4, atol=1e-4)
+        for name in R.reward_terms(reward):
+            np.testing.assert_allclose(float(state.metrics[f"reward_{name}"]), float(terms[name]),
+                                       rtol=1e-4, atol=1e-4, err_msg=name)
+        assert int(state.metrics["subtask"]) == int(carry.active)
+        np.testing.assert_array_equal(np.asarray(state.info["reward_carry"].approach.bits), np.asarray(carry.approach.bits))
+        ee = new_ee
+        if float(state.done):
+            break
+
+
+@pytest.mark.xdist_group("env")
+def test_carry_and_path_reset_under_brax_autoreset(env_a):
+    from brax.envs.wrappers.training import wrap
+
+    env = env_a[0]
+    wrapped = wrap(env, episode_length=3)
+    state = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), 2))
+    step = jax.jit(wrapped.step)
+    filled, paths = [], []
+    for _ in range(7):
+        state = step(state, jnp.full((2, 6), 0.3))
+        filled.append(np.asarray(state.info["reward_carry"].approach.filled))
+        paths.append(np.asarray(state.metrics["path_length"]))
+    # episodes of 3 steps: the discipline sequences restart after every auto-reset
+    np.testing.assert_array_equal(np.stack(filled)[:, 0], [1, 2, 3, 1, 2, 3, 1])
+    paths = np.stack(paths)[:, 0]
+    np.testing.assert_allclose(paths[3], paths[0], rtol=1e-4)  # path length restarts too
+    assert paths[2] > paths[1] > paths[0] > 0
+
+
+@pytest.mark.xdist_group("env")
+def test_randomized_layouts_change_per_episode_under_autoreset():
+    from brax.envs.wrappers.training import wrap
+
+    env = make("A", "sparse", randomize=True, control_dt=0.04, physics_dt=0.04)
+    wrapped = wrap(env, episode_length=2)
+    state = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), 2))
+    targets = [np.asarray(state.pipeline_state.mocap_pos[:, env.scene.target_mocap])]
+    step = jax.jit(wrapped.step)
+    for _ in range(4):
+        state = step(state, jnp.zeros((2, 6)))
+        targets.append(np.asarray(state.pipeline_state.mocap_pos[:, env.scene.target_mocap]))
+    assert not np.allclose(targets[0][0], targets[0][1])  # per env
+    assert np.allclose(targets[0], targets[1])  # fixed within an episode
+    assert not np.allclose(targets[0], targets[2])  # new after the auto-reset
+    obs_target = np.asarray(state.obs[:, 12:15] + state.obs[:, 15:18])
+    np.testing.assert_allclose(obs_target, targets[-1], atol=1e-5)
+
+
+# ------------------------------------------------------------------ bad input
+
+
+@pytest.mark.parametrize(
+    "args, kwargs, match",
+    [
+        (("C", "sa"), {}, r"unknown scene 'C'; choose one of \['A', 'B'\]"),
+        (("A", "dense"), {}, r"unknown reward 'dense'; choose one of \['azimuth'"),
+        (("A", "sa"), {"physics_dt": 0.0}, r"physics_dt must be a positive.*0\.0"),
+        (("A", "sa"), {"control_dt": -0.02}, r"control_dt must be a positive.*-0\.02"),
+        (("A", "sa"), {"control_dt": 0.05, "physics_dt": 0.02}, r"0\.05.*whole multiple.*0\.02"),
+        (("A", "sa"), {"episode_length": 0}, r"episode_length must be an integer >= 1"),
+        (("A", "sa"), {"target": [0.453, 0.283, 0.15]}, r"target \[.*\] is inside or within"),
+        (("A", "sa"), {"colour": "red"}, r"unknown override\(s\) \['colour'\]; allowed: env \[.*'control_dt'"),
+        (("A", "sa"), {"sequence_length": 0}, r"sequence_length must be an integer >= 1"),
+        (("A", "sa"), {"randomize": "yes"}, r"randomize must be True or False"),
+    ],
+)
+def test_bad_input_raises_value_error(args, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        make(*args, **kwargs)
+
+
+def test_malformed_user_mjcf(tmp_path):
+    bad = tmp_path / "broken.xml"
+    bad.write_text("<mujoco><worldbody><body></worldbody>")
+    with pytest.raises(ValueError, match=r"cannot load MJCF .*broken\.xml"):
+        make("A", "sa", xml_path=str(bad))
+    empty = tmp_path / "empty.xml"
+    empty.write_text("<mujoco/>")
+    with pytest.raises(ValueError, match=r"invalid scene .*empty\.xml: joints must be"):
+        make("A", "sa", xml_path=str(empty))
+
+
+def test_overrides_apply():
+    env = make("a", "SA", control_dt=0.05, physics_dt=0.01, episode_length=50, sequence_length=5,
+               goal_tolerance=0.03)
+    assert env.n_substeps == 5 and env.episode_length == 50
+    assert env.params.sequence_length == 5 and env.params.goal_tolerance == 0.03
+    assert env.mj_model.opt.timestep == pytest.approx(0.01)
+    assert set(ENV_DEFAULTS) >= {"control_dt", "physics_dt", "randomize", "episode_length", "xml_path"}
