@@ -9,6 +9,19 @@ Prints, at one env batch size:
 * time to first iteration (compile of the train and eval programs);
 * N vmapped seeds: compile time (one compile for all seeds) and aggregate steps/s.
 
+``--algorithms ppo ddpg sac`` times each algorithm in turn, at the same env batch and
+unroll length, so the off-policy rows (one actor step + ``grad_updates_per_step`` gradient
+steps per training step, their presets unless ``--grad-updates-per-step`` /
+``--batch-size`` / ``--max-replay-size`` say otherwise) print beside PPO, e.g.::
+
+    python -m mjxreward.bench train --scene A --algorithms ppo ddpg sac --seeds 1
+
+Time to 90 % success is not measured here (a long run); for DDPG on scene A::
+
+    mjxreward train --scene A --reward sa --algorithm ddpg --num-envs 128 \
+        --timesteps 5000000 --eval-interval 10 --out runs/ddpg-A
+    # then: first env_steps with success_rate >= 0.9 in runs/ddpg-A/metrics.jsonl
+
 Figures only; nothing is asserted.
 """
 
@@ -31,6 +44,14 @@ def _parse(argv):
     p.add_argument("--scene", default="A", help="A, B or toy (the pure-JAX smoke task)")
     p.add_argument("--reward", default="sa")
     p.add_argument("--algorithm", default="ppo")
+    p.add_argument("--algorithms", nargs="+", default=None,
+                   help="several algorithms to time one after the other (e.g. ppo ddpg sac); "
+                        "default: --algorithm")
+    p.add_argument("--grad-updates-per-step", type=int, default=None,
+                   help="off-policy: gradient steps per actor step (default: preset)")
+    p.add_argument("--batch-size", type=int, default=None, help="off-policy (default: preset)")
+    p.add_argument("--max-replay-size", type=int, default=None,
+                   help="off-policy (default: preset)")
     p.add_argument("--num-envs", type=int, default=512)
     p.add_argument("--unroll-length", type=int, default=10)
     p.add_argument("--iterations", type=int, default=5, help="timed iterations")
@@ -39,10 +60,19 @@ def _parse(argv):
     return p.parse_args(argv)
 
 
-def _config(a, seeds):
-    return training.TrainConfig(scene=a.scene, reward=a.reward, algorithm=a.algorithm,
+def _config(a, seeds, algorithm=None):
+    algorithm = algorithm or a.algorithm
+    extra = {}
+    if algorithm in training.OFF_POLICY:
+        extra = {k: v for k, v in (("grad_updates_per_step", a.grad_updates_per_step),
+                                   ("batch_size", a.batch_size),
+                                   ("max_replay_size", a.max_replay_size)) if v is not None}
+        # learn from the first step, so every timed iteration does its gradient steps
+        extra["min_replay_size"] = 0
+    return training.TrainConfig(scene=a.scene, reward=a.reward, algorithm=algorithm,
                                 seeds=seeds, num_envs=a.num_envs, unroll_length=a.unroll_length,
-                                timesteps=a.num_envs * a.unroll_length * (a.iterations + 1))
+                                timesteps=a.num_envs * a.unroll_length * (a.iterations + 1),
+                                **extra)
 
 
 def _time_raw_env(cfg, iterations):
@@ -100,16 +130,27 @@ def main(argv=None) -> None:
           f"unroll {a.unroll_length}  ({a.iterations} timed iterations)")
     raw, raw_compile = _time_raw_env(_config(a, 1), a.iterations)
     print(f"raw env unroll:   {raw:12,.0f} env steps/s   (compile {raw_compile:.1f}s)")
-    base = None
-    for s in a.seeds:
-        cfg = _config(a, s)
-        sps, first, comp, eval_s = _time_training(cfg, a.iterations)
-        line = (f"train {s:3d} seed(s): {sps:12,.0f} env steps/s (all seeds)  "
-                f"time to first iteration {first:.1f}s (compile {comp:.1f}s, one program)  "
-                f"eval {eval_s:.2f}s")
-        if s == 1:
-            base = sps
-            line += f"  overhead vs raw env {100 * (1 - sps / raw):.1f}%"
-        elif base:
-            line += f"  {sps / base:.2f}x the 1-seed throughput"
-        print(line, flush=True)
+    algorithms = a.algorithms or [a.algorithm]
+    first_1seed = None
+    for algo in algorithms:
+        base = None
+        for s in a.seeds:
+            cfg = _config(a, s, algo)
+            sps, first, comp, eval_s = _time_training(cfg, a.iterations)
+            tag = f"{algo:>4} " if len(algorithms) > 1 else ""
+            line = (f"{tag}train {s:3d} seed(s): {sps:12,.0f} env steps/s (all seeds)  "
+                    f"time to first iteration {first:.1f}s (compile {comp:.1f}s, one program)  "
+                    f"eval {eval_s:.2f}s")
+            if s == 1:
+                base = sps
+                line += f"  overhead vs raw env {100 * (1 - sps / raw):.1f}%"
+                if first_1seed is None:
+                    first_1seed = (algo, sps)
+                elif first_1seed[1]:
+                    line += f"  {sps / first_1seed[1]:.2f}x {first_1seed[0]}"
+            elif base:
+                line += f"  {sps / base:.2f}x the 1-seed throughput"
+            if algo in training.OFF_POLICY:
+                line += (f"  [{cfg.grad_updates_per_step} grad steps x batch {cfg.batch_size}"
+                         f" per actor step, buffer {cfg.max_replay_size:,}]")
+            print(line, flush=True)

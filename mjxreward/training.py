@@ -24,6 +24,11 @@ Algorithms (``TrainConfig.algorithm``) -- the paper's on-policy rows:
   gradient), n-step returns bootstrapped by the critic (GAE lambda = 1), no advantage
   normalisation, and a larger learning rate.
 
+Off-policy rows: ``"ddpg"`` (the paper's **DDPG** row) and ``"sac"`` (Brax's SAC) are built
+by :mod:`mjxreward.offpolicy` (replay buffer per seed, target networks) into a program
+with the same interface, so everything below applies to them too; their checkpoints also
+hold the replay buffers.
+
 Nothing is lost: with a ``run_dir`` the full state (params, optimiser state, normaliser,
 RNG keys, iteration, env batch) is checkpointed with orbax every ``checkpoint_interval``
 iterations (atomically, keeping ``checkpoint_keep``), ``resume=True`` continues
@@ -70,6 +75,7 @@ from mjxreward.rewards import REWARDS, RewardParams
 __all__ = [
     "ALGORITHMS",
     "NonFiniteError",
+    "OFF_POLICY",
     "TrainConfig",
     "TrainResult",
     "TrainState",
@@ -104,7 +110,38 @@ ALGORITHMS: dict[str, dict[str, Any]] = {
         normalize_advantage=False,
         learning_rate=1e-3,
     ),
+    # Paper row "DDPG" (mjxreward.offpolicy): replay buffer, Polyak targets, Gaussian noise.
+    # learning_rate is the actor's Adam step, critic_learning_rate the critic's.
+    "ddpg": dict(
+        learning_rate=1e-4,
+        critic_learning_rate=1e-3,
+        batch_size=256,
+        max_replay_size=2**18,
+        min_replay_size=8192,
+        tau=0.005,
+        exploration_noise=0.1,
+        grad_updates_per_step=32,
+    ),
+    # Brax's SAC (mjxreward.offpolicy): not a paper row, the stochastic modern variant.
+    "sac": dict(
+        learning_rate=3e-4,
+        critic_learning_rate=3e-4,
+        batch_size=256,
+        max_replay_size=2**18,
+        min_replay_size=8192,
+        tau=0.005,
+        grad_updates_per_step=32,
+    ),
 }
+
+#: Algorithms trained by :mod:`mjxreward.offpolicy` (replay buffer, target networks).
+OFF_POLICY = ("ddpg", "sac")
+
+#: ``TrainConfig`` fields only the off-policy algorithms use; ``None`` (their default, kept
+#: by the on-policy presets) leaves them out of ``fingerprint()``, so on-policy checkpoints
+#: written before these fields existed still match.
+OFF_POLICY_FIELDS = ("critic_learning_rate", "batch_size", "max_replay_size",
+                     "min_replay_size", "tau", "exploration_noise", "grad_updates_per_step")
 
 # ----------------------------------------------------------------------------- scenes
 
@@ -151,22 +188,25 @@ class TrainConfig:
         :func:`register_scene`.
       reward: a reward variant of :data:`mjxreward.rewards.REWARDS` (``"sparse"``,
         ``"position"``, ``"orientation"``, ``"azimuth"``, ``"subtask"``, ``"sa"``).
-      algorithm: ``"ppo"`` (paper's DPPO row) or ``"a2c"`` (paper's A3C row).
+      algorithm: ``"ppo"`` (paper's DPPO row), ``"a2c"`` (paper's A3C row), ``"ddpg"``
+        (paper's DDPG row) or ``"sac"`` (Brax's SAC); the last two are off-policy
+        (:mod:`mjxreward.offpolicy`).
       seeds: number of independent initialisations, trained together (paper: 30).
       seed: the first seed; seed ``i`` of the run uses ``PRNGKey(seed + i)``.
       timesteps: environment steps per seed (rounded up to whole iterations).
       num_envs: parallel environments per seed (keep <= 2048 on CPU).
-      unroll_length: steps per env per iteration; a batch is ``num_envs * unroll_length``.
-      num_minibatches: minibatches per epoch; must divide ``num_envs``.
-      num_epochs: passes over each batch.
+      unroll_length: steps per env per iteration; a batch is ``num_envs * unroll_length``
+        (off-policy: actor steps per iteration, each followed by gradient steps).
+      num_minibatches: minibatches per epoch; must divide ``num_envs`` (on-policy only).
+      num_epochs: passes over each batch (on-policy only).
       policy_hidden: hidden layer sizes of the policy MLP.
-      value_hidden: hidden layer sizes of the value MLP.
-      learning_rate: Adam step size.
-      entropy_cost: weight of the entropy bonus.
+      value_hidden: hidden layer sizes of the value MLP (off-policy: the Q MLP).
+      learning_rate: Adam step size (off-policy: the actor's).
+      entropy_cost: weight of the entropy bonus (on-policy only; SAC tunes its own).
       discounting: gamma.
-      gae_lambda: GAE lambda (1 gives n-step returns).
-      clipping_epsilon: PPO ratio clip (1e9: no clipping).
-      normalize_advantage: standardise advantages per minibatch.
+      gae_lambda: GAE lambda (1 gives n-step returns; on-policy only).
+      clipping_epsilon: PPO ratio clip (1e9: no clipping; on-policy only).
+      normalize_advantage: standardise advantages per minibatch (on-policy only).
       max_grad_norm: global gradient-norm clip (``None``: no clipping).
       reward_scaling: multiplier of rewards inside the loss.
       normalize_observations: Brax's running mean/std observation normaliser.
@@ -179,6 +219,15 @@ class TrainConfig:
       checkpoint_keep: how many checkpoints to keep.
       reward_overrides: ``RewardParams`` fields to change, e.g. ``{"sequence_length": 7}``.
       env_overrides: keyword arguments for the scene's env constructor.
+      critic_learning_rate: off-policy: the critic's Adam step size.
+      batch_size: off-policy: transitions per gradient step (<= ``max_replay_size``).
+      max_replay_size: off-policy: replay buffer capacity per seed (transitions; kept in
+        the checkpoints).
+      min_replay_size: off-policy: transitions stored (collected with uniform random
+        actions) before the first gradient step.
+      tau: off-policy: Polyak rate of the target networks, in (0, 1].
+      exploration_noise: DDPG: std of the Gaussian added to the action (then clipped).
+      grad_updates_per_step: off-policy: gradient steps per actor step of ``num_envs``.
     """
 
     scene: str = "A"
@@ -209,6 +258,14 @@ class TrainConfig:
     checkpoint_keep: int = 3
     reward_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
     env_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
+    # -- off-policy (ddpg, sac) only; None for ppo/a2c (see OFF_POLICY_FIELDS)
+    critic_learning_rate: float | None = None
+    batch_size: int | None = None
+    max_replay_size: int | None = None
+    min_replay_size: int | None = None
+    tau: float | None = None
+    exploration_noise: float | None = None
+    grad_updates_per_step: int | None = None
 
     def __post_init__(self):
         set_ = functools.partial(object.__setattr__, self)
@@ -239,22 +296,43 @@ class TrainConfig:
 
         need(self.scene in _SCENES, f"unknown scene {self.scene!r}; choose one of {sorted(_SCENES)}")
         need(self.reward in REWARDS, f"unknown reward {self.reward!r}; choose one of {sorted(REWARDS)}")
-        for name, lo in [
-            ("seeds", 1), ("timesteps", 1), ("num_envs", 1), ("unroll_length", 1),
-            ("num_minibatches", 1), ("num_epochs", 1),
-            ("eval_interval", 1), ("eval_episodes", 1), ("checkpoint_interval", 1),
-            ("checkpoint_keep", 1),
-        ]:
+        off = self.algorithm in OFF_POLICY
+        ints = [("seeds", 1), ("timesteps", 1), ("num_envs", 1), ("unroll_length", 1)]
+        ints += ([("batch_size", 1), ("max_replay_size", 1), ("min_replay_size", 0),
+                  ("grad_updates_per_step", 1)] if off else
+                 [("num_minibatches", 1), ("num_epochs", 1)])
+        ints += [("eval_interval", 1), ("eval_episodes", 1), ("checkpoint_interval", 1),
+                 ("checkpoint_keep", 1)]
+        for name, lo in ints:
             v = getattr(self, name)
             need(is_int(v) and v >= lo, f"{name} must be an integer >= {lo}, got {v!r}")
         need(self.episode_length is None or (is_int(self.episode_length) and self.episode_length >= 1),
              f"episode_length must be None or an integer >= 1, got {self.episode_length!r}")
         need(is_int(self.seed) and self.seed >= 0, f"seed must be an integer >= 0, got {self.seed!r}")
-        need(
-            self.num_envs % self.num_minibatches == 0,
-            f"num_envs ({self.num_envs}) must be divisible by num_minibatches "
-            f"({self.num_minibatches})",
-        )
+        if off:
+            if self.min_replay_size >= self.timesteps:
+                import warnings
+
+                warnings.warn(
+                    f"min_replay_size ({self.min_replay_size}) >= timesteps ({self.timesteps}):"
+                    f" this {self.algorithm} run only fills its replay buffer and never learns",
+                    stacklevel=3,
+                )
+            need(self.batch_size <= self.max_replay_size,
+                 f"batch_size ({self.batch_size}) must be <= max_replay_size "
+                 f"({self.max_replay_size})")
+            need(self.num_envs <= self.max_replay_size,
+                 f"num_envs ({self.num_envs}) must be <= max_replay_size "
+                 f"({self.max_replay_size}): one actor step inserts num_envs transitions")
+            need(self.min_replay_size <= self.max_replay_size,
+                 f"min_replay_size ({self.min_replay_size}) must be <= max_replay_size "
+                 f"({self.max_replay_size})")
+        else:
+            need(
+                self.num_envs % self.num_minibatches == 0,
+                f"num_envs ({self.num_envs}) must be divisible by num_minibatches "
+                f"({self.num_minibatches})",
+            )
         for name in ("policy_hidden", "value_hidden"):
             v = getattr(self, name)
             need(
@@ -272,15 +350,21 @@ class TrainConfig:
         pos("learning_rate")
         pos("entropy_cost", allow_zero=True)
         pos("discounting", upper=1.0)
-        pos("gae_lambda", allow_zero=True, upper=1.0)
-        pos("clipping_epsilon")
         pos("reward_scaling")
         if self.max_grad_norm is not None:
             pos("max_grad_norm")
-        need(
-            isinstance(self.normalize_advantage, bool),
-            f"normalize_advantage must be a bool, got {self.normalize_advantage!r}",
-        )
+        if off:
+            pos("critic_learning_rate")
+            pos("tau", upper=1.0)
+            if self.algorithm == "ddpg":
+                pos("exploration_noise", allow_zero=True)
+        else:
+            pos("gae_lambda", allow_zero=True, upper=1.0)
+            pos("clipping_epsilon")
+            need(
+                isinstance(self.normalize_advantage, bool),
+                f"normalize_advantage must be a bool, got {self.normalize_advantage!r}",
+            )
         need(
             isinstance(self.normalize_observations, bool),
             f"normalize_observations must be a bool, got {self.normalize_observations!r}",
@@ -325,6 +409,9 @@ class TrainConfig:
         for k in ("timesteps", "eval_interval", "eval_episodes", "checkpoint_interval",
                   "checkpoint_keep"):
             d.pop(k)
+        for k in OFF_POLICY_FIELDS:  # unset (on-policy): as before these fields existed
+            if d[k] is None:
+                d.pop(k)
         return d
 
     def replace(self, **kw) -> "TrainConfig":
@@ -659,6 +746,12 @@ def resolve_episode_length(config: TrainConfig, env) -> int:
 
 
 def make_network(config: TrainConfig, obs_size: int, action_size: int):
+    """The networks of ``config``: Brax's ``PPONetworks`` (on-policy) or those of
+    :func:`mjxreward.offpolicy.make_networks`; each has a ``policy_network``."""
+    if config.algorithm in OFF_POLICY:
+        from mjxreward import offpolicy
+
+        return offpolicy.make_networks(config, obs_size, action_size)
     normalize = (
         running_statistics.normalize if config.normalize_observations else (lambda x, y: x)
     )
@@ -722,13 +815,16 @@ def make_program(config: TrainConfig, env: brax_envs.Env | None = None, devices=
     of one configuration in a process (a resumed run, an experiment grid) compile once.
     An explicit ``env`` bypasses the cache.
     """
+    cls = Program
+    if config.algorithm in OFF_POLICY:
+        from mjxreward.offpolicy import OffPolicyProgram as cls  # noqa: N813
     if env is not None or not cache:
-        return Program(config, make_env(config) if env is None else env, devices)
+        return cls(config, make_env(config) if env is None else env, devices)
     devs = tuple(jax.devices() if devices is None else devices)
     key = (json.dumps(config.fingerprint(), sort_keys=True, default=str), config.eval_episodes,
            id(_SCENES[config.scene]), tuple((d.process_index, d.id) for d in devs))
     if key not in _PROGRAM_CACHE:
-        _PROGRAM_CACHE[key] = Program(config, make_env(config), list(devs))
+        _PROGRAM_CACHE[key] = cls(config, make_env(config), list(devs))
     return _PROGRAM_CACHE[key]
 
 
@@ -862,7 +958,8 @@ class TrainResult:
       iterations: completed iterations; ``env_steps`` the env steps per seed.
       metrics: the last evaluation of each seed (list, one dict per seed).
       history: every evaluation row (as in ``metrics.jsonl``).
-      params: host copy of the stacked (leading seed axis) ``PPONetworkParams``.
+      params: host copy of the stacked (leading seed axis) ``PPONetworkParams``
+        (off-policy: ``mjxreward.offpolicy.OffPolicyParams``).
       normalizer: host copy of the stacked normaliser state.
       interrupted: stopped by SIGINT/SIGTERM (a checkpoint was saved).
       compile_seconds, wall_seconds: timings of this call.
@@ -896,7 +993,12 @@ class TrainResult:
 
 
 def _policy_fn(network, normalizer, policy_params):
-    make = ppo_networks.make_inference_fn(network)
+    if isinstance(network, ppo_networks.PPONetworks):
+        make = ppo_networks.make_inference_fn(network)
+    else:
+        from mjxreward import offpolicy
+
+        make = offpolicy.make_inference_fn(network)
     pol = make((normalizer, policy_params), deterministic=True)
     key = jax.random.PRNGKey(0)
     return jax.jit(lambda obs: pol(obs, key)[0])

@@ -1,0 +1,260 @@
+"""Off-policy training (DDPG, SAC): learning on the toy task, run dir, resume, configs, CLI.
+
+Everything runs on the pure-JAX reaching task of :mod:`mjxreward.train_toy`; programs are
+cached per process by config fingerprint, so the runs of one config below compile once.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from mjxreward import checkpoint as ckpt_lib
+from mjxreward import offpolicy, training
+from mjxreward.train_toy import make_toy
+
+pytestmark = pytest.mark.xdist_group("offpolicy")
+
+training.register_scene("toy", make_toy)
+
+ITERS = 40
+BASE = dict(
+    scene="toy", reward="position", seeds=2, num_envs=16, unroll_length=8,
+    policy_hidden=(32, 32), value_hidden=(32, 32), episode_length=30, eval_episodes=16,
+    eval_interval=5, checkpoint_interval=5, checkpoint_keep=2, batch_size=128,
+    max_replay_size=4096, min_replay_size=256, grad_updates_per_step=4,
+    learning_rate=1e-3, critic_learning_rate=1e-3, timesteps=128 * ITERS,
+)
+DDPG = training.TrainConfig(**BASE, algorithm="ddpg")
+# SAC starts with temperature 1; scaling the toy's small rewards lets 40 iterations show it.
+SAC = training.TrainConfig(**BASE, algorithm="sac", reward_scaling=10.0)
+
+
+def _leaves_equal(a, b) -> bool:
+    la, lb = jax.tree.leaves(a), jax.tree.leaves(b)
+    return len(la) == len(lb) and all(np.array_equal(x, y) for x, y in zip(la, lb))
+
+
+def _improved(history, iters=ITERS):
+    first = [r for r in history if r["iteration"] == 0]
+    last = [r for r in history if r["iteration"] == iters]
+    assert len(first) == len(last) == 2
+    mean = lambda rows, k: float(np.mean([r[k] for r in rows]))  # noqa: E731
+    return {k: (mean(first, k), mean(last, k)) for k in ("return", "success_rate",
+                                                         "final_distance")}
+
+
+@pytest.fixture(scope="module")
+def ddpg_run(tmp_path_factory):
+    return training.train(DDPG, run_dir=tmp_path_factory.mktemp("ddpg") / "run", verbose=False)
+
+
+# ----------------------------------------------------------------------------- configs
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(batch_size=8192), r"batch_size \(8192\) must be <= max_replay_size \(4096\)"),
+        (dict(tau=0.0), r"tau must be a finite number > 0 and <= 1.0, got 0.0"),
+        (dict(tau=1.5), r"tau must be a finite number > 0 and <= 1.0, got 1.5"),
+        (dict(num_envs=8192), r"num_envs \(8192\) must be <= max_replay_size \(4096\)"),
+        (dict(min_replay_size=5000), r"min_replay_size \(5000\) must be <= max_replay_size"),
+        (dict(min_replay_size=-1), r"min_replay_size must be an integer >= 0, got -1"),
+        (dict(grad_updates_per_step=0), r"grad_updates_per_step must be an integer >= 1"),
+        (dict(exploration_noise=-0.1), r"exploration_noise must be a finite number >= 0"),
+        (dict(critic_learning_rate=float("nan")), r"critic_learning_rate must be a finite"),
+        (dict(batch_size=2.5), r"batch_size must be an integer >= 1, got 2.5"),
+    ],
+)
+def test_bad_config_raises_before_compiling(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        training.TrainConfig(**{**BASE, "algorithm": "ddpg", **kwargs})
+
+
+def test_presets_and_on_policy_fingerprints_unchanged():
+    ddpg = training.TrainConfig(scene="toy", algorithm="ddpg")
+    sac = training.TrainConfig(scene="toy", algorithm="sac")
+    for c in (ddpg, sac):
+        for k in training.OFF_POLICY_FIELDS:
+            if not (c.algorithm == "sac" and k == "exploration_noise"):
+                assert getattr(c, k) is not None, (c.algorithm, k)
+        assert c.num_minibatches is None  # on-policy-only fields stay unset
+    assert (ddpg.tau, ddpg.exploration_noise, ddpg.batch_size) == (0.005, 0.1, 256)
+    assert training.TrainConfig(scene="toy", algorithm="ddpg", tau=0.1).tau == 0.1
+    # PPO/A2C: the off-policy fields are unset and absent from the fingerprint, so
+    # checkpoints written before they existed still match.
+    for algo in ("ppo", "a2c"):
+        fp = training.TrainConfig(scene="toy", algorithm=algo).fingerprint()
+        assert not set(training.OFF_POLICY_FIELDS) & set(fp)
+    assert set(training.OFF_POLICY) == set(offpolicy.OFF_POLICY) <= set(training.ALGORITHMS)
+    with pytest.warns(UserWarning, match="never learns"):
+        training.TrainConfig(**{**BASE, "algorithm": "ddpg", "timesteps": 100})
+
+
+# ----------------------------------------------------------------------------- ddpg
+
+
+def test_ddpg_improves_and_writes_run_dir(ddpg_run):
+    run = ddpg_run
+    assert run.iterations == ITERS and run.env_steps == ITERS * 128
+    got = _improved(run.history)
+    assert got["return"][1] > got["return"][0] + 10, got
+    assert got["final_distance"][1] < 0.5 * got["final_distance"][0], got
+    assert got["success_rate"][1] > got["success_rate"][0], got
+    d = Path(run.run_dir)
+    rows = [json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()]
+    assert rows == run.history
+    for k in ("seed", "iteration", "env_steps", "success_rate", "collision_rate",
+              "final_distance", "path_length", "return"):
+        assert k in rows[-1], k
+    assert {r["seed"] for r in rows} == {0, 1}
+    conf = json.loads((d / "config.json").read_text())["config"]
+    assert conf["algorithm"] == "ddpg" and conf["tau"] == 0.005 and conf["batch_size"] == 128
+    assert (d / "learning_curve.png").stat().st_size > 0
+    assert list((d / "tb").glob("events.out.tfevents.*"))
+    assert ckpt_lib.Checkpointer(d / "checkpoints", {}, 2).all_steps() == [35, 40]
+    # the two seeds are independent initialisations, trained in one vmapped program
+    p = jax.tree.leaves(run.params.policy)[0]
+    assert p.shape[0] == 2 and not np.array_equal(p[0], p[1])
+    assert isinstance(run.params, offpolicy.OffPolicyParams)
+
+
+def test_ddpg_policy_load_and_evaluate(ddpg_run):
+    obs = np.zeros((3, 4), np.float32)
+    loaded = training.load_policy(ddpg_run.run_dir, seed_index=1)
+    a = np.asarray(loaded(obs))
+    assert a.shape == (3, 2) and np.all(np.abs(a) <= 1.0)
+    assert np.array_equal(a, np.asarray(ddpg_run.policy_for(1)(obs)))
+    m = training.evaluate(ddpg_run.run_dir, episodes=16, seed_index=1)
+    assert 0.0 <= m["success_rate"] <= 1.0 and "final_distance" in m and "return" in m
+
+
+def test_ddpg_resume_after_interruption_equals_uninterrupted(ddpg_run, tmp_path):
+    """A run that crashes at iteration 12 (last checkpoint: 10) and is resumed ends
+    bit-identical to the uninterrupted one -- replay buffer included."""
+    d = tmp_path / "crash"
+
+    def crash(it, m):
+        if it == 12:
+            raise RuntimeError("simulated crash")
+
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        training.train(DDPG, run_dir=d, verbose=False, callback=crash)
+    assert ckpt_lib.Checkpointer(d / "checkpoints", {}, 2).latest_step() == 10
+    resumed = training.train(DDPG, run_dir=d, resume=True, verbose=False)
+    assert resumed.iterations == ITERS
+    assert _leaves_equal(resumed.params, ddpg_run.params)
+    assert _leaves_equal(resumed.normalizer, ddpg_run.normalizer)
+    strip = lambda r: {k: v for k, v in r.items() if k != "wall_time"}  # noqa: E731
+    rows = [json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()]
+    assert [strip(r) for r in rows] == [strip(r) for r in ddpg_run.history]
+    # the checkpoints hold the whole state, replay buffers and target networks included
+    program = training.make_program(DDPG)
+    states = []
+    for run_dir in (d, Path(ddpg_run.run_dir)):
+        fp = {**DDPG.fingerprint(), "obs_size": 4, "action_size": 2, "episode_length": 30}
+        c = ckpt_lib.Checkpointer(Path(run_dir) / "checkpoints", fp, 2)
+        states.append(c.restore(program.abstract_state)[0])
+        c.close()
+    a, b = states
+    assert int(np.asarray(a.buffer.insert_position)[0]) == 4096  # full
+    assert _leaves_equal(a.buffer, b.buffer)
+    assert _leaves_equal(a.params.target_policy, b.params.target_policy)
+    assert not _leaves_equal(a.params.target_policy, a.params.policy)
+
+
+def test_ddpg_non_finite_env_stops_with_message(tmp_path):
+    cfg = DDPG.replace(env_overrides={"nan_after": 5}, min_replay_size=0, seeds=1,
+                       timesteps=128 * 3)
+    with pytest.raises(training.NonFiniteError, match=r"non-finite loss at iteration 1 "):
+        training.train(cfg, run_dir=tmp_path / "nan", verbose=False)
+
+
+def test_cli_train_ddpg(tmp_path, capsys):
+    from mjxreward import cli
+
+    out = tmp_path / "cli"
+    args = ["train", "--scene", "toy", "--reward", "position", "--algorithm", "ddpg", "--seeds", "2",
+            "--num-envs", "16", "--unroll-length", "8", "--policy-hidden", "32", "32",
+            "--value-hidden", "32", "32", "--episode-length", "30", "--eval-episodes", "16",
+            "--eval-interval", "5", "--checkpoint-interval", "5", "--checkpoint-keep", "2",
+            "--batch-size", "128", "--max-replay-size", "4096", "--min-replay-size", "256",
+            "--grad-updates-per-step", "4", "--learning-rate", "1e-3",
+            "--critic-learning-rate", "1e-3", "--timesteps", str(128 * 5),
+            "--out", str(out), "--quiet"]
+    cli.main(args)
+    conf = json.loads((out / "config.json").read_text())["config"]
+    assert training.TrainConfig.from_dict(conf) == DDPG.replace(timesteps=128 * 5)
+    assert ckpt_lib.Checkpointer(out / "checkpoints", {}, 2).all_steps() == [5]
+    cli.main(["train", "--resume", str(out), "--quiet"])  # finished: a no-op resume
+
+
+# ----------------------------------------------------------------------------- sac
+
+
+def test_sac_improves_and_evaluates(tmp_path):
+    run = training.train(SAC, run_dir=tmp_path / "sac", verbose=False)
+    got = _improved(run.history)
+    assert got["return"][1] > got["return"][0] + 10, got
+    assert got["final_distance"][1] < 0.5 * got["final_distance"][0], got
+    assert got["success_rate"][1] > got["success_rate"][0], got
+    rows = [json.loads(x) for x in (tmp_path / "sac" / "metrics.jsonl").read_text().splitlines()]
+    assert {"seed", "iteration", "env_steps", "success_rate", "collision_rate",
+            "final_distance", "path_length", "return"} <= set(rows[-1])
+    assert (tmp_path / "sac" / "learning_curve.png").exists()
+    assert float(np.min(run.params.log_alpha)) < 0.0  # the temperature was tuned down
+    m = training.evaluate(tmp_path / "sac", episodes=16)
+    assert 0.0 <= m["success_rate"] <= 1.0
+
+
+# ----------------------------------------------------------------------------- devices
+
+
+def test_two_devices_give_the_per_seed_results_of_one(tmp_path):
+    """One seed, its env batch sharded over 2 CPU devices (mesh seed 1 x env 2): the
+    env-sharded transitions go into the seed's (replicated) replay buffer, and the result
+    equals one device's up to float rounding. (The seed-sharded layout keeps each seed's
+    buffer on its own device; training.py's device test covers that mesh.)"""
+    import os
+    import subprocess
+    import sys
+    import textwrap
+
+    repo = Path(__file__).resolve().parent.parent
+    code = textwrap.dedent(f"""
+        import json, os
+        import mjxreward, jax, numpy as np
+        jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+        from mjxreward import training
+        from mjxreward.train_toy import make_toy
+        training.register_scene("toy", make_toy)
+        assert len(jax.devices()) == 2, jax.devices()
+        out = []
+        for seeds in (1,):
+            cfg = training.TrainConfig(**{{**{BASE!r}, "algorithm": "ddpg", "seeds": seeds,
+                                          "timesteps": 128 * 3}})
+            one = training.train(cfg, verbose=False, devices=jax.devices()[:1])
+            two = training.train(cfg, verbose=False)
+            diff = max(float(np.max(np.abs(a - b)))
+                       for a, b in zip(jax.tree.leaves(one.params), jax.tree.leaves(two.params)))
+            out.append([dict(training.make_mesh(seeds, cfg.num_envs).shape), diff])
+        print("RESULT", json.dumps(out), flush=True)
+    """)
+    script = tmp_path / "child.py"
+    script.write_text(code)
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    env.setdefault("JAX_COMPILATION_CACHE_DIR", str(repo / ".jax_cache"))
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2").strip()
+    env["PYTHONPATH"] = str(repo) + os.pathsep + env.get("PYTHONPATH", "")
+    proc = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True,
+                          timeout=240, cwd=tmp_path)
+    line = [x for x in proc.stdout.splitlines() if x.startswith("RESULT")]
+    assert line, proc.stdout + proc.stderr[-3000:]
+    [(mesh, diff)] = json.loads(line[0].split(" ", 1)[1])
+    assert mesh == {"seed": 1, "env": 2}
+    assert diff < 1e-5, diff
