@@ -56,15 +56,22 @@ class RewardParams:
       charge_obstacle: Q_O of eq. 5 (paper: 1).
       charge_target: Q_T of eq. 4 (paper: twice Q_O, 2).
       orientation_tau: tau of eq. 7, rad (paper: 0.785).
-      danger_radius: d_w of eq. 8, m; must be < ``warning_radius``.
-      warning_radius: d_m of eq. 8, m.
+      danger_radius: d_w of eq. 8, m; must be < ``warning_radius`` (the paper gives no
+        value; 0.03 m suits the scenes' 5-6 cm obstacles).
+      warning_radius: d_m of eq. 8, m (0.08 m: the start and target of the scenes lie
+        outside it, so episodes start in the approach subtask).
       switch_radius: obstacle distance below which avoidance becomes active, m;
         ``None`` means ``warning_radius`` (the spec's default).
       switch_hysteresis: avoidance stays active until D_EO > switch_radius + this, m.
       subtask_max: R_max of eqs. 10-11 (paper: 5).
       goal_tolerance: D_ET below which the target counts as reached, m.
       goal_bonus: r_goal of the sparse reward, paid on the step the target is reached.
-      collision_penalty: r_collision of the sparse reward, paid on a contact step.
+        Success ends the episode, so it must outweigh the dense terms an agent could
+        keep collecting instead (up to ~6 per step, ~200 discounted at gamma 0.97):
+        with 100, PPO learned to creep towards the target for ever (eq. 10 pays the
+        sign of the change, not its size); 500 makes arriving worth more.
+      collision_penalty: r_collision of the sparse reward, paid on a contact step
+        (500: never cheaper than living on with the most negative dense terms).
       eps_distance: floor on D_EO and D_ET inside the Coulomb terms (eqs. 4-5), m.
       eps: floor on |b||c| in eq. 6, and the motion below which the arm counts as still.
       sequence_length: n, the discipline-sequence length (static, >= 1; paper: 9 in
@@ -77,14 +84,14 @@ class RewardParams:
     charge_obstacle: Any = 1.0
     charge_target: Any = 2.0
     orientation_tau: Any = 0.785
-    danger_radius: Any = 0.05
-    warning_radius: Any = 0.15
+    danger_radius: Any = 0.03
+    warning_radius: Any = 0.08
     switch_radius: Any = None
     switch_hysteresis: Any = 0.0
     subtask_max: Any = 5.0
     goal_tolerance: Any = 0.05
-    goal_bonus: Any = 100.0
-    collision_penalty: Any = 100.0
+    goal_bonus: Any = 500.0
+    collision_penalty: Any = 500.0
     eps_distance: Any = 1e-3
     eps: Any = 1e-6
     sequence_length: int = struct.field(pytree_node=False, default=9)
@@ -303,7 +310,8 @@ def azimuth_weights(nearest_obstacle_distance: Array, params: RewardParams):
       A pair of (...) arrays that sum to 1.
 
     >>> import jax.numpy as jnp
-    >>> lam_l, lam_o = azimuth_weights(jnp.array(0.1), RewardParams())
+    >>> p = RewardParams(danger_radius=0.05, warning_radius=0.15)
+    >>> lam_l, lam_o = azimuth_weights(jnp.array(0.1), p)  # (0.1 - 0.05) / 0.1
     >>> round(float(lam_l), 6), round(float(lam_o), 6)
     (0.5, 0.5)
     """
@@ -499,7 +507,7 @@ def subtask_update(active, nearest_obstacle_distance, params: RewardParams) -> A
       (...) int32, the subtask active now.
 
     >>> import jax.numpy as jnp
-    >>> p = RewardParams(switch_hysteresis=0.05)  # switch at 0.15, release above 0.2
+    >>> p = RewardParams(warning_radius=0.15, switch_hysteresis=0.05)  # switch at 0.15, release above 0.2
     >>> [int(subtask_update(jnp.array(a), jnp.array(d), p))
     ...  for a, d in ((0, 0.14), (0, 0.17), (1, 0.17), (1, 0.21))]
     [1, 0, 1, 0]
@@ -537,7 +545,7 @@ def reward_carry_init(target_distance, nearest_obstacle_distance, params: Reward
       A :class:`RewardCarry`.
 
     >>> import jax.numpy as jnp
-    >>> c = reward_carry_init(jnp.array(0.5), jnp.array(0.1), RewardParams())
+    >>> c = reward_carry_init(jnp.array(0.5), jnp.array(0.05), RewardParams())
     >>> int(c.active), c.approach.bits.shape
     (1, (9,))
     """
@@ -583,7 +591,7 @@ def sparse_reward(reached, collided, params: RewardParams) -> Array:
 
     >>> import jax.numpy as jnp
     >>> float(sparse_reward(jnp.array(True), jnp.array(False), RewardParams()))
-    100.0
+    500.0
     """
     reached = jnp.asarray(reached, jnp.float32)
     collided = jnp.asarray(collided, jnp.float32)

@@ -1,20 +1,23 @@
 <!--
   Scene A (Xie et al. 2019): the UR5e-like arm reaches a target past ONE obstacle.
-  Start pose (keyframe "home", tool down): end effector at (0.288, 0.233, 0.235) m.
-  Target (mocap body "target" in common.xml, a site: no collision) at (0.618, 0.333,
-  0.135) m, 0.36 m from the start, out and down.
-  Obstacle 0 (mocap body, sphere r = 0.06 m) at (0.453, 0.283, 0.14) m: the straight
-  segment start -> target cuts 0.017 m into its top; the start and the target are 0.14 and
-  0.11 m from its surface, the arm's links at least 0.08 m from it at both ends, so the
-  arm can pass over it (tested: tests/test_env.py drives a scripted path over it).
-  The env sets the layout (target + obstacle centres) per episode through mocap_pos; the
-  positions written here are the default layout.
+  Start pose (keyframe "home"): tool down, end effector at about (0.288, 0.233, 0.235) m.
+  Target (mocap body "target", a site: no collision) at (0.618, 0.333, 0.135) m, 0.36 m away.
+  Obstacle 0 (mocap body, sphere r = 0.06 m) at (0.432, 0.277, 0.108) m, just below the
+  straight segment start -> target: the segment passes 0.02 m from its surface (inside the
+  default 0.03 m danger radius), so the end effector cannot take the straight line without
+  entering the danger zone and the forearm and wrist sweep past it. The start and the target
+  are both 0.14 m from its surface (outside the 0.08 m warning radius), so an episode starts
+  in the approach subtask and ends in it.
+  An earlier layout put the obstacle across the straight segment with the start and target
+  inside the warning radius: PPO then learned to hover in the avoidance subtask (eq. 11 pays
+  +R_max for P = Q) and never reached the target. The layout (target + obstacle centres) is
+  set per episode through mocap_pos by the env; the positions written here are the default.
 -->
 <mujoco model="mjxreward_scene_a">
   <include file="arm.xml"/>
   <include file="common.xml"/>
   <worldbody>
-    <body name="obstacle0" mocap="true" pos="0.453 0.283 0.14">
+    <body name="obstacle0" mocap="true" pos="0.432 0.277 0.108">
       <geom name="obstacle0" class="obstacle" size="0.06"/>
     </body>
   </worldbody>

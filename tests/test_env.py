@@ -253,7 +253,7 @@ def test_randomized_layouts_change_per_episode_under_autoreset():
         (("A", "sa"), {"control_dt": -0.02}, r"control_dt must be a positive.*-0\.02"),
         (("A", "sa"), {"control_dt": 0.05, "physics_dt": 0.02}, r"0\.05.*whole multiple.*0\.02"),
         (("A", "sa"), {"episode_length": 0}, r"episode_length must be an integer >= 1"),
-        (("A", "sa"), {"target": [0.453, 0.283, 0.15]}, r"target \[.*\] is inside or within"),
+        (("A", "sa"), {"target": [0.432, 0.277, 0.12]}, r"target \[.*\] is inside or within"),
         (("A", "sa"), {"colour": "red"}, r"unknown override\(s\) \['colour'\]; allowed: env \[.*'control_dt'"),
         (("A", "sa"), {"sequence_length": 0}, r"sequence_length must be an integer >= 1"),
         (("A", "sa"), {"randomize": "yes"}, r"randomize must be True or False"),

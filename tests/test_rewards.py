@@ -168,8 +168,21 @@ j_subtask_update = jax.jit(R.subtask_update)
 j_sparse = jax.jit(R.sparse_reward)
 
 
+# The hand-computed cases below were worked out with these values (the library's defaults
+# when they were written); test_defaults_are_documented pins the current defaults.
+HAND = dict(danger_radius=0.05, warning_radius=0.15, goal_bonus=100.0, collision_penalty=100.0)
+
+
 def P(**kw):
-    return R.RewardParams(**kw)
+    return R.RewardParams(**{**HAND, **kw})
+
+
+def test_defaults_are_documented():
+    p = R.RewardParams()
+    assert (p.triplet_margin, p.obstacle_sigma, p.orientation_tau) == (0.095, 1.0, 0.785)
+    assert (p.charge_ee, p.charge_obstacle, p.charge_target, p.subtask_max) == (1.0, 1.0, 2.0, 5.0)
+    assert (p.danger_radius, p.warning_radius, p.effective_switch_radius) == (0.03, 0.08, 0.08)
+    assert (p.goal_bonus, p.collision_penalty, p.sequence_length) == (500.0, 500.0, 9)
 
 
 def e_position(d, t, p=None):
@@ -924,7 +937,7 @@ def test_params_validation(kwargs, field):
     with pytest.raises(ValueError, match=field):
         R.RewardParams(**kwargs)
     with pytest.raises(ValueError, match=field):
-        R.RewardParams().replace(**kwargs)
+        P().replace(**kwargs)
 
 
 def test_params_defaults_are_the_papers():
