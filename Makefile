@@ -21,7 +21,7 @@ test: venv
 	$(PY) -m pytest -n 2 --dist loadgroup -q --nbmake tests mjxreward notebooks
 
 train: venv
-	$(VENV)/bin/mjxreward train --scene A --reward sa --algo ppo --out runs/quickstart
+	$(VENV)/bin/mjxreward train --scene A --reward sa --algorithm ppo --seeds 2 --out runs/quickstart
 
 bench: venv
 	$(PY) -m mjxreward.bench all

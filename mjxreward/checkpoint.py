@@ -189,18 +189,7 @@ class Checkpointer:
         step = self._resolve(step)
         meta = self.read_meta(step)
         self._check_structure(meta, "state_structure", abstract_state, step)
-        try:
-            flat = self._manager.restore(
-                step,
-                args=ocp.args.Composite(
-                    state=ocp.args.StandardRestore(_flatten(abstract_state)[0])),
-            ).state
-            state = _unflatten(flat, abstract_state)
-        except Exception as e:  # noqa: BLE001
-            raise CheckpointCorruptedError(
-                f"checkpoint {self.directory / str(step)} is corrupted or does not match "
-                f"this run's state structure ({type(e).__name__}: {e})"
-            ) from e
+        state = self._restore_item(step, "state", abstract_state, "this run's state structure")
         self._check_tree(state, abstract_state, step)
         digest = meta.get("state_sha256")
         if digest is not None:
@@ -212,23 +201,26 @@ class Checkpointer:
                 )
         return state, meta
 
+    def _restore_item(self, step: int, item: str, abstract: Any, what: str) -> Any:
+        """Reads item ``item`` of ``step`` onto ``abstract``'s shapes and shardings."""
+        try:
+            flat = self._manager.restore(
+                step,
+                args=ocp.args.Composite(**{item: ocp.args.StandardRestore(_flatten(abstract)[0])}),
+            )[item]
+            return _unflatten(flat, abstract)
+        except Exception as e:  # noqa: BLE001
+            raise CheckpointCorruptedError(
+                f"checkpoint {self.directory / str(step)} is corrupted or does not match "
+                f"{what} ({type(e).__name__}: {e})"
+            ) from e
+
     def restore_policy(self, abstract_policy: Any, step: int | None = None) -> tuple[Any, dict]:
         """Restores only the ``policy`` item (normaliser and policy parameters)."""
         step = self._resolve(step)
         meta = self.read_meta(step)
         self._check_structure(meta, "policy_structure", abstract_policy, step)
-        try:
-            flat = self._manager.restore(
-                step,
-                args=ocp.args.Composite(
-                    policy=ocp.args.StandardRestore(_flatten(abstract_policy)[0])),
-            ).policy
-            policy = _unflatten(flat, abstract_policy)
-        except Exception as e:  # noqa: BLE001
-            raise CheckpointCorruptedError(
-                f"checkpoint {self.directory / str(step)} is corrupted or does not match "
-                f"this network ({type(e).__name__}: {e})"
-            ) from e
+        policy = self._restore_item(step, "policy", abstract_policy, "this network")
         self._check_tree(policy, abstract_policy, step)
         return policy, meta
 

@@ -62,7 +62,6 @@ buffers.
 from __future__ import annotations
 
 import dataclasses
-import time
 from typing import Any
 
 import jax
@@ -76,6 +75,8 @@ from brax.training.agents.sac import losses as sac_losses
 from brax.training.agents.sac import networks as sac_networks
 from flax import struct
 from jax.sharding import NamedSharding, PartitionSpec as P
+
+from mjxreward.training import CompiledProgram
 
 __all__ = [
     "OFF_POLICY",
@@ -220,7 +221,7 @@ def _all_finite(tree) -> jax.Array:
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
 
 
-class OffPolicyProgram:
+class OffPolicyProgram(CompiledProgram):
     """The compiled pieces of an off-policy run (interface of ``training.Program``).
 
     Attributes:
@@ -466,35 +467,4 @@ class OffPolicyProgram:
                                 self.config.eval_episodes, self.episode_length)
         return t.summarize_eval(per_ep)
 
-    # -- compiled, vmapped, sharded programs (as training.Program)
-    def compile(self) -> "OffPolicyProgram":
-        if self._step is not None:
-            return self
-        t0 = time.perf_counter()
-        keys = self._training._seed_keys(self.config)
-        self._init = jax.jit(lambda: jax.vmap(self.init_one)(keys),
-                             out_shardings=self.state_sharding)
-        self._step = (
-            jax.jit(jax.vmap(self.train_iteration), in_shardings=(self.state_sharding,),
-                    out_shardings=(self.state_sharding, self.seed_sharding), donate_argnums=0)
-            .lower(self.abstract_state).compile()
-        )
-        self._eval = (
-            jax.jit(jax.vmap(self.eval_one), in_shardings=(self.state_sharding,),
-                    out_shardings=self.seed_sharding)
-            .lower(self.abstract_state).compile()
-        )
-        self.compile_seconds = time.perf_counter() - t0
-        return self
-
-    def init(self) -> OffPolicyState:
-        self.compile()
-        return self._init()
-
-    def step(self, state: OffPolicyState):
-        self.compile()
-        return self._step(state)
-
-    def evaluate(self, state: OffPolicyState):
-        self.compile()
-        return self._eval(state)
+    # compile / init / step / evaluate: inherited from training.CompiledProgram

@@ -532,7 +532,59 @@ def summarize_eval(per_episode: Mapping[str, Any], axis: int = -1) -> dict[str, 
     return out
 
 
-class Program:
+class CompiledProgram:
+    """Compiles a program's per-seed ``init_one``/``train_iteration``/``eval_one``: vmapped
+    over seeds, sharded on ``state_sharding``, jitted ahead of time, once.
+
+    Subclasses set ``config``, ``abstract_state``, ``state_sharding``, ``seed_sharding``
+    and ``_step = None`` before the first call (see :class:`Program`,
+    :class:`mjxreward.offpolicy.OffPolicyProgram`).
+    """
+
+    def compile(self) -> "CompiledProgram":
+        if self._step is not None:
+            return self
+        t0 = time.perf_counter()
+        keys = _seed_keys(self.config)
+        self._init = jax.jit(
+            lambda: jax.vmap(self.init_one)(keys), out_shardings=self.state_sharding
+        )
+        self._step = (
+            jax.jit(
+                jax.vmap(self.train_iteration),
+                in_shardings=(self.state_sharding,),
+                out_shardings=(self.state_sharding, self.seed_sharding),
+                donate_argnums=0,
+            )
+            .lower(self.abstract_state)
+            .compile()
+        )
+        self._eval = (
+            jax.jit(
+                jax.vmap(self.eval_one),
+                in_shardings=(self.state_sharding,),
+                out_shardings=self.seed_sharding,
+            )
+            .lower(self.abstract_state)
+            .compile()
+        )
+        self.compile_seconds = time.perf_counter() - t0
+        return self
+
+    def init(self) -> Any:
+        self.compile()
+        return self._init()
+
+    def step(self, state):
+        self.compile()
+        return self._step(state)
+
+    def evaluate(self, state):
+        self.compile()
+        return self._eval(state)
+
+
+class Program(CompiledProgram):
     """The compiled pieces of a run: per-seed functions, then vmapped, sharded and jitted.
 
     Attributes:
@@ -696,49 +748,6 @@ class Program:
         return summarize_eval(per_ep)
 
     # -- compiled, vmapped, sharded programs
-    def compile(self) -> "Program":
-        if self._step is not None:
-            return self
-        t0 = time.perf_counter()
-        keys = _seed_keys(self.config)
-        self._init = jax.jit(
-            lambda: jax.vmap(self.init_one)(keys), out_shardings=self.state_sharding
-        )
-        self._step = (
-            jax.jit(
-                jax.vmap(self.train_iteration),
-                in_shardings=(self.state_sharding,),
-                out_shardings=(self.state_sharding, self.seed_sharding),
-                donate_argnums=0,
-            )
-            .lower(self.abstract_state)
-            .compile()
-        )
-        self._eval = (
-            jax.jit(
-                jax.vmap(self.eval_one),
-                in_shardings=(self.state_sharding,),
-                out_shardings=self.seed_sharding,
-            )
-            .lower(self.abstract_state)
-            .compile()
-        )
-        self.compile_seconds = time.perf_counter() - t0
-        return self
-
-    def init(self) -> TrainState:
-        self.compile()
-        return self._init()
-
-    def step(self, state: TrainState):
-        self.compile()
-        return self._step(state)
-
-    def evaluate(self, state: TrainState):
-        self.compile()
-        return self._eval(state)
-
-
 def resolve_episode_length(config: TrainConfig, env) -> int:
     if config.episode_length is not None:
         return int(config.episode_length)
