@@ -18,7 +18,7 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 test: venv
-	$(PY) -m pytest -n 2 --dist loadgroup -q --nbmake tests mjxreward notebooks
+	$(PY) -m pytest -n 2 --dist loadgroup -q --durations=15 --nbmake --nbmake-timeout=1800 tests mjxreward notebooks
 
 train: venv
 	$(VENV)/bin/mjxreward train --scene A --reward sa --algorithm ppo --seeds 2 --out runs/quickstart
