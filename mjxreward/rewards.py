@@ -347,28 +347,42 @@ def azimuth_reward(ee_pos, target_pos, obstacle_pos, obstacle_distances, motion,
 # ------------------------------------------- eqs. 10-11: the discipline sequence
 
 
-class DisciplineSequence(NamedTuple):
+@struct.dataclass
+class DisciplineSequence:
     """Ring buffer of the last n "distance shrank" bits (a pytree; batch dims lead).
 
+    The bits are packed 32 to a ``uint32`` word: slot ``s`` is bit ``s % 32`` of word
+    ``s // 32``. An update writes one word and reads one word (after the write), so its
+    cost does not grow with n: no step sums, copies or reads-then-writes the buffer, and
+    the buffer stays small enough to live in cache (an unpacked ``uint8`` buffer of
+    4096 envs x 200 slots outgrew the L2 cache and cost ~30% more per step than n = 5;
+    reading a slot before writing it made XLA copy the whole buffer each step, 2-3x).
+
     Attributes:
-      bits: (..., n) uint8, the time nodes; slot ``index`` is overwritten next.
+      words: (..., ceil(n / 32)) uint32, the packed time nodes.
       index: (...) int32, the next slot to write, in [0, n).
       count: (...) int32, P: the number of ones among the filled nodes.
       filled: (...) int32, m = min(updates so far, n).
       prev_distance: (...) float, the watched distance at the previous update, m.
-      next_old: (...) uint8, the bit in slot ``index`` (the one the next update
-        overwrites), read right after each write. Carrying it means an update never reads
-        the buffer before writing it, which lets XLA update the buffer in place inside
-        ``lax.scan`` (a read-then-write of the same slot made it copy the whole
-        ``(..., n)`` buffer every step, an O(n) cost).
+      current: (...) uint32, the word holding slot ``index`` (equal to
+        ``words[..., index // 32]``), carried so an update never reads before writing.
+      n: the sequence length (static).
     """
 
-    bits: Array
+    words: Array
     index: Array
     count: Array
     filled: Array
     prev_distance: Array
-    next_old: Array
+    current: Array
+    n: int = struct.field(pytree_node=False, default=1)
+
+    @property
+    def bits(self) -> Array:
+        """(..., n) uint8, the time nodes unpacked (slot ``index`` is overwritten next)."""
+        k = np.arange(self.n)
+        shifted = self.words[..., k // 32] >> jnp.asarray(k % 32, jnp.uint32)
+        return (shifted & jnp.uint32(1)).astype(jnp.uint8)
 
 
 def discipline_init(n: int, distance) -> DisciplineSequence:
@@ -392,38 +406,48 @@ def discipline_init(n: int, distance) -> DisciplineSequence:
     batch = distance.shape
     zeros = jnp.zeros(batch, jnp.int32)
     return DisciplineSequence(
-        bits=jnp.zeros(batch + (int(n),), jnp.uint8),
+        words=jnp.zeros(batch + (-(-int(n) // 32),), jnp.uint32),
         index=zeros,
         count=zeros,
         filled=zeros,
         prev_distance=distance,
-        next_old=jnp.zeros(batch, jnp.uint8),
+        current=jnp.zeros(batch, jnp.uint32),
+        n=int(n),
     )
 
 
 def _update_one(seq: DisciplineSequence, distance: Array) -> DisciplineSequence:
-    n = seq.bits.shape[-1]
-    bit = (distance < seq.prev_distance).astype(jnp.uint8)
+    n = seq.n
+    one = jnp.uint32(1)
+    bit = (distance < seq.prev_distance).astype(jnp.uint32)
+    word = seq.index // 32
+    shift = (seq.index % 32).astype(jnp.uint32)
     # The overwritten bit counts only once the ring is full (before that the slot is empty).
-    old = jnp.where(seq.filled >= n, seq.next_old, 0).astype(jnp.int32)
-    bits = jax.lax.dynamic_update_index_in_dim(seq.bits, bit, seq.index, axis=0)
+    old = jnp.where(seq.filled >= n, (seq.current >> shift) & one, 0).astype(jnp.int32)
+    written = (seq.current & ~(one << shift)) | (bit << shift)
+    words = jax.lax.dynamic_update_index_in_dim(seq.words, written, word, axis=0)
     index = (seq.index + 1) % n
+    next_word = index // 32
+    current = jnp.where(
+        next_word == word, written, jax.lax.dynamic_index_in_dim(words, next_word, keepdims=False)
+    )
     return DisciplineSequence(
-        bits=bits,
+        words=words,
         index=index,
         count=seq.count + bit.astype(jnp.int32) - old,
         filled=jnp.minimum(seq.filled + 1, n),
         prev_distance=distance,
-        next_old=jax.lax.dynamic_index_in_dim(bits, index, keepdims=False),
+        current=current,
+        n=n,
     )
 
 
 def discipline_update(seq: DisciplineSequence, distance) -> DisciplineSequence:
     """Appends the bit "``distance`` < previous distance", O(1) in n.
 
-    The running count P adds the new bit and subtracts the one it overwrites (read after
-    the previous write, see :class:`DisciplineSequence`; nothing is subtracted until the
-    ring is full), so no step sums, copies or reads-then-writes the buffer.
+    The running count P adds the new bit and subtracts the one it overwrites (nothing is
+    subtracted until the ring is full); see :class:`DisciplineSequence` for why the
+    packed layout keeps the cost flat in n.
 
     Args:
       seq: the carry, batch shape (...).

@@ -685,19 +685,19 @@ def test_discipline_eager_jit_vmap_scan_agree(n, data):
     for k in range(3 * n):
         s_eager = R.discipline_update(s_eager, jnp.asarray(streams[:, k]))
         s_jit = _STEP_JIT(s_jit, jnp.asarray(streams[:, k]))
-        for a, b in zip(s_eager, s_jit):
+        for a, b in zip(jax.tree.leaves(s_eager), jax.tree.leaves(s_jit)):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
         eager_r.append(np.asarray(R.target_approaching_reward(s_eager, p)))
     # scan per stream and vmap(scan) over the batch
     final_v, out_v = disc_vscan(n)(jnp.asarray(initials), jnp.asarray(streams), p)
     for b in range(nb):
         final_s, out_s = disc_scan(n)(jnp.float32(initials[b]), jnp.asarray(streams[b]), p)
-        for a, e in zip(final_s, s_eager):
+        for a, e in zip(jax.tree.leaves(final_s), jax.tree.leaves(s_eager)):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(e)[b])
         for a, v in zip(out_s, out_v):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(v)[b])
         np.testing.assert_array_equal(np.asarray(out_s[5]), np.asarray(eager_r)[:, b])
-    for a, e in zip(final_v, s_eager):
+    for a, e in zip(jax.tree.leaves(final_v), jax.tree.leaves(s_eager)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(e))
     assert s_eager.bits.shape == (nb, n)
 
@@ -1003,3 +1003,30 @@ def test_jitted_reward_compiles_once():
     j_position(jnp.asarray([0.1, 0.2], jnp.float32), jnp.float32(0.3), R.RewardParams())
     j_position(jnp.asarray([0.7, 0.9], jnp.float32), jnp.float32(0.1), R.RewardParams(obstacle_sigma=2.0))
     assert j_position._cache_size() <= before + 1
+
+
+@pytest.mark.parametrize("n", [31, 32, 33, 70, 200])
+def test_packed_ring_across_word_boundaries(n):
+    """Sequences longer than one 32-bit word: rewards, count and unpacked bits equal brute
+    force over 3 n + 5 steps (the ring wraps across several words)."""
+    rng = np.random.default_rng(n)
+    stream = rng.uniform(0.0, 1.0, 3 * n + 5).astype(np.float32)
+    p = P(sequence_length=n)
+    all_bits = ref.brute_force_bits(stream, np.float32(2.0))
+
+    def body(s, d):
+        s = R.discipline_update(s, d)
+        return s, (s.count, s.filled, R.target_approaching_reward(s, p), R.obstacle_avoidance_reward(s, p))
+
+    final, (count, filled, r10, r11) = jax.jit(lambda st, xs: jax.lax.scan(body, st, xs))(
+        R.discipline_init(n, jnp.float32(2.0)), jnp.asarray(stream))
+    assert final.words.shape == (-(-n // 32),) and final.words.dtype == jnp.uint32
+    for k in range(1, len(stream) + 1):
+        P_, m = ref.brute_force_pm(all_bits[:k], n)
+        assert (int(count[k - 1]), int(filled[k - 1])) == (P_, m)
+        assert float(r10[k - 1]) == pytest.approx(ref.approach_value(P_, m, ref_params(p)), abs=1e-5)
+        assert float(r11[k - 1]) == pytest.approx(ref.avoid_value(P_, m, ref_params(p)), abs=1e-5)
+    bits = np.asarray(final.bits)
+    idx = int(final.index)
+    newest_first = [bits[(idx - 1 - j) % n] for j in range(n)]
+    assert newest_first == list(all_bits[::-1][:n])
