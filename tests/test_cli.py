@@ -60,3 +60,7 @@ def test_tiny_train_then_eval(tmp_path):
     assert p.returncode == 0, p.stderr[-3000:]
     metrics = json.loads(p.stdout[p.stdout.index("{"):])
     assert 0.0 <= metrics["success_rate"] <= 1.0 and "collision_rate" in metrics
+    p = run("render", str(out), "--out", str(tmp_path / "rollout.gif"), "--width", "64",
+            "--height", "48")
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert (tmp_path / "rollout.gif").read_bytes()[:6] in (b"GIF89a", b"GIF87a")
