@@ -37,6 +37,8 @@ def _parser():
     p.add_argument("--reps", type=int, default=3, help="timed calls per measurement (best kept)")
     p.add_argument("--threads", type=int, default=2, help="threads for mujoco.rollout")
     p.add_argument("--timeout", type=float, default=300.0, help="seconds per measurement")
+    p.add_argument("--host-devices", type=int, default=1,
+                   help="split the batch over N XLA CPU devices (one per core) in the worker")
     p.add_argument("--quick", action="store_true", help="scene A, rewards sa and sparse, batches 1 and 64")
     p.add_argument("--worker", nargs=2, metavar=("SCENE", "BATCH"), help=argparse.SUPPRESS)
     p.add_argument("--skip", type=int, default=0, help=argparse.SUPPRESS)
@@ -92,6 +94,12 @@ def _worker(scene: str, batch: int, rewards, steps: int, reps: int, skip: int):
                 return jax.lax.scan(lambda x, _: (vstep(x, action), None), s, None, length=steps)[0]
 
             args = (state,)
+        if jax.device_count() > 1:
+            # One XLA CPU device per core: the batch axis is split across them (SPMD).
+            from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+            mesh = Mesh(jax.devices(), ("batch",))
+            args = jax.device_put(args, NamedSharding(mesh, PartitionSpec("batch")))
         compile_s, best = _timed(jax.jit(run), args, reps)
         print(json.dumps({"job": job, "compile_s": compile_s, "steps_per_s": batch * steps / best,
                           "substeps": env.n_substeps}), flush=True)
@@ -156,8 +164,12 @@ def _run_group(scene, batch, rewards, args):
         cmd = [sys.executable, "-m", "mjxreward._bench_env", "--worker", scene, str(batch),
                "--rewards", *rewards, "--steps", str(args.steps), "--reps", str(args.reps),
                "--skip", str(done)]
+        env = dict(os.environ)
+        if args.host_devices > 1:
+            flag = f"--xla_force_host_platform_device_count={args.host_devices}"
+            env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " " + flag).strip()
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-                                env=dict(os.environ))
+                                env=env)
         os.set_blocking(proc.stdout.fileno(), False)
         buf, last = "", time.monotonic()
         while True:
