@@ -21,7 +21,7 @@ test: venv
 	$(PY) -m pytest -n 2 --dist loadgroup -q --durations=15 --nbmake --nbmake-timeout=1800 tests mjxreward notebooks
 
 train: venv
-	$(VENV)/bin/mjxreward train --scene A --reward sa --algorithm ppo --seeds 2 --out runs/quickstart
+	$(VENV)/bin/mjxreward train --scene A --reward sa --algo ppo --seeds 2 --out runs/quickstart
 
 bench: venv
 	$(PY) -m mjxreward.bench all

@@ -2,7 +2,7 @@
 
 Examples::
 
-    mjxreward train --scene A --reward sa --algorithm ppo --seeds 4 --timesteps 2000000
+    mjxreward train --scene A --reward sa --algo ppo --seeds 4 --timesteps 2000000
     mjxreward train --resume runs/quickstart          # continue a killed run
     mjxreward eval runs/quickstart --episodes 200
     mjxreward experiment table5 --scale smoke --out runs/table5
@@ -163,10 +163,17 @@ COMMANDS = {"train": train, "eval": eval, "experiment": experiment, "render": re
             "bench": bench}
 
 
+#: Short spellings accepted on the command line.
+ALIASES = {"--algo": "--algorithm"}
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``mjxreward`` console script."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    args = [ALIASES.get(a.split("=", 1)[0], a.split("=", 1)[0]) + a[len(a.split("=", 1)[0]):]
+            for a in args]
     tyro.extras.subcommand_cli_from_dict(
-        COMMANDS, args=sys.argv[1:] if argv is None else argv,
+        COMMANDS, args=args,
         description=__doc__.split("\n\n")[0],
     )
 

@@ -31,6 +31,14 @@ def test_help_lists_subcommands_and_defaults():
     assert "(default: sa)" in p.stdout and "(default: ppo)" in p.stdout
 
 
+def test_algo_alias():
+    # --algo reaches TrainConfig.algorithm (else tyro would reject the unknown flag)
+    p = run("train", "--algo", "nope", "--out", "/tmp/never-written")
+    assert p.returncode != 0 and "unknown algorithm 'nope'" in (p.stderr + p.stdout)
+    p = run("train", "--algo=nope", "--out", "/tmp/never-written")
+    assert "unknown algorithm 'nope'" in (p.stderr + p.stdout)
+
+
 def test_bad_option_is_refused_before_training():
     p = run("train", "--scene", "C", "--out", "/tmp/never-written")
     assert p.returncode != 0
