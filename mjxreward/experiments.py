@@ -211,7 +211,9 @@ def comparisons(spec: ExperimentSpec, table: Sequence[CellStats]) -> list[dict]:
             continue
         out.append({
             "cell": c.cell,
-            "convergence": stats.percent_change(c.convergence_mean, b.convergence_mean, True),
+            # A baseline that never converged, beaten by a cell that did: infinitely faster.
+            "convergence": (math.inf if b.converged == 0 and c.converged > 0 else
+                            stats.percent_change(c.convergence_mean, b.convergence_mean, True)),
             "mean": stats.percent_change(c.return_mean, b.return_mean),
             "std": stats.percent_change(c.return_std, b.return_std, True),
             "baseline_converged": b.converged,
@@ -243,7 +245,8 @@ def claim_verdicts(spec: ExperimentSpec, comps: Sequence[dict]) -> list[str]:
             lines.append(f"- {cl.text} — **not measurable here**: no matching cell has a value "
                          f"(the baseline or the cell did not converge, or the cell was not run).")
             continue
-        ours = ", ".join(f"{v:+.1f}%" for v in vals)
+        ours = ", ".join("+∞ (baseline never converged)" if v == math.inf else f"{v:+.1f}%"
+                         for v in vals)
         ok = all(v >= cl.value for v in vals) if cl.at_least else all(
             abs(v - cl.value) <= 0.5 * abs(cl.value) for v in vals)
         verdict = "reproduces" if ok else "does **not** reproduce"
@@ -372,7 +375,8 @@ def write_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
         lines.append("| cell | convergence | mean | std |")
         lines.append("|---|---|---|---|")
         for c in comps:
-            pc = lambda v: "–" if v is None else f"{v:+.1f}%"  # noqa: E731
+            pc = lambda v: "–" if v is None else (  # noqa: E731
+                f"+∞ ({spec.baseline_reward} never converged)" if v == math.inf else f"{v:+.1f}%")
             lines.append(f"| {cell_name(c['cell'])} | {pc(c['convergence'])} | {pc(c['mean'])} | {pc(c['std'])} |")
     else:
         lines.append("No cell has a baseline to compare with.")
@@ -414,7 +418,10 @@ def _figures(spec, cells, all_rows, out, plots) -> list[pathlib.Path]:
                     continue
                 grid, mean, std = plots.mean_band(curves)
                 ax.plot(grid, mean, color=f"C{i % 10}", label=label)
-                ax.fill_between(grid, mean - std, mean + std, color=f"C{i % 10}", alpha=0.2)
+                lo, hi = mean - std, mean + std
+                if metric == "success_rate":  # a rate's band stays in [0, 1]
+                    lo, hi = np.clip(lo, 0, 1), np.clip(hi, 0, 1)
+                ax.fill_between(grid, lo, hi, color=f"C{i % 10}", alpha=0.2)
                 drew = True
         if not drew:
             plt.close(fig)

@@ -91,7 +91,10 @@ def learning_curve_png(
             ax.plot(steps, vals, color="0.75", lw=0.8)
         grid, mean, std = mean_band(curves)
         ax.plot(grid, mean, color="C0", lw=2, label=f"mean of {len(curves)} seeds")
-        ax.fill_between(grid, mean - std, mean + std, color="C0", alpha=0.25, label="±1 std")
+        lo, hi = mean - std, mean + std
+        if metric.endswith("_rate"):  # a rate's band stays in [0, 1]
+            lo, hi = np.clip(lo, 0, 1), np.clip(hi, 0, 1)
+        ax.fill_between(grid, lo, hi, color="C0", alpha=0.25, label="±1 std")
         ax.set_xlabel("environment steps")
         ax.set_ylabel(metric.replace("_", " "))
         if metric.endswith("_rate"):

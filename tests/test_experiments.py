@@ -106,3 +106,15 @@ def test_not_converged_baseline_is_reported(spec, tmp_path):
 
     text = ex.run_experiment(spec, "smoke", tmp_path / "o", train_cell=never, log=lambda s: None).read_text()
     assert "not converged" in text and "not measurable here" in text
+
+
+def test_never_converged_baseline_beaten_is_infinitely_faster(spec, tmp_path):
+    def only_sa(cell, scale, run_dir):
+        ok = cell["reward"] == "sa"
+        rows = [{"seed": 0, "env_steps": t, "success_rate": float(ok and t >= 10), "return": 1.0}
+                for t in (0, 10, 20)]
+        (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+
+    text = ex.run_experiment(spec, "smoke", tmp_path / "o", train_cell=only_sa, log=lambda s: None).read_text()
+    assert "+∞ (sparse never converged)" in text
+    assert "ours: +∞ (baseline never converged), +∞ (baseline never converged): reproduces" in text
