@@ -68,7 +68,6 @@ import jax
 import jax.numpy as jnp
 import optax
 from brax import envs as brax_envs
-from brax.envs.wrappers import training as brax_wrappers
 from brax.training import acting, distribution, gradients, networks, replay_buffers, types
 from brax.training.acme import running_statistics, specs
 from brax.training.agents.sac import losses as sac_losses
@@ -236,17 +235,7 @@ class OffPolicyProgram(CompiledProgram):
         from mjxreward import training  # the shared pieces (lazy: no import cycle)
 
         self._training = training
-        self.config = c = config
-        self.raw_env = env
-        self.episode_length = training.resolve_episode_length(c, env)
-        self.env = brax_wrappers.wrap(env, episode_length=self.episode_length, action_repeat=1)
-        self.eval_env = brax_wrappers.EpisodeWrapper(
-            brax_wrappers.VmapWrapper(env), self.episode_length, 1
-        )
-        obs_size = env.observation_size
-        if not isinstance(obs_size, int):
-            raise ValueError(f"only flat array observations are supported, got {obs_size!r}")
-        self.obs_size, self.action_size = int(obs_size), int(env.action_size)
+        c = self._set_env(config, env)
         self.network = make_networks(c, self.obs_size, self.action_size)
         self.make_policy = make_inference_fn(self.network)
         self.policy_optimizer = _optimizer(c.learning_rate, c.max_grad_norm)

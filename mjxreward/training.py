@@ -541,6 +541,22 @@ class CompiledProgram:
     :class:`mjxreward.offpolicy.OffPolicyProgram`).
     """
 
+    def _set_env(self, config: TrainConfig, env: brax_envs.Env) -> TrainConfig:
+        """Wraps ``env`` for training (Brax's episode/auto-reset wrappers) and for evaluation,
+        and records its sizes; returns ``config``."""
+        self.config = config
+        self.raw_env = env
+        self.episode_length = resolve_episode_length(config, env)
+        self.env = brax_wrappers.wrap(env, episode_length=self.episode_length, action_repeat=1)
+        self.eval_env = brax_wrappers.EpisodeWrapper(
+            brax_wrappers.VmapWrapper(env), self.episode_length, 1
+        )
+        obs_size = env.observation_size
+        if not isinstance(obs_size, int):
+            raise ValueError(f"only flat array observations are supported, got {obs_size!r}")
+        self.obs_size, self.action_size = int(obs_size), int(env.action_size)
+        return config
+
     def compile(self) -> "CompiledProgram":
         if self._step is not None:
             return self
@@ -597,17 +613,7 @@ class Program(CompiledProgram):
     """
 
     def __init__(self, config: TrainConfig, env: brax_envs.Env, devices=None):
-        self.config = c = config
-        self.raw_env = env
-        self.episode_length = resolve_episode_length(c, env)
-        self.env = brax_wrappers.wrap(env, episode_length=self.episode_length, action_repeat=1)
-        self.eval_env = brax_wrappers.EpisodeWrapper(
-            brax_wrappers.VmapWrapper(env), self.episode_length, 1
-        )
-        obs_size = env.observation_size
-        if not isinstance(obs_size, int):
-            raise ValueError(f"only flat array observations are supported, got {obs_size!r}")
-        self.obs_size, self.action_size = int(obs_size), int(env.action_size)
+        c = self._set_env(config, env)
         self.network = make_network(c, self.obs_size, self.action_size)
         self.make_policy = ppo_networks.make_inference_fn(self.network)
         tx = [optax.adam(c.learning_rate)]
