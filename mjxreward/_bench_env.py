@@ -65,7 +65,6 @@ def _timed(fn, args, reps):
 def _worker(scene: str, batch: int, rewards, steps: int, reps: int, skip: int):
     import mjxreward  # noqa: F401  (XLA flags before JAX starts)
     import jax
-    import jax.numpy as jnp
     from mujoco import mjx
 
     from mjxreward.env import make

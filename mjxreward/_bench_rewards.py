@@ -47,7 +47,6 @@ def _time(fn, args, repeats):
 
 def _inputs(batch, k, seed=0):
     import jax
-    import jax.numpy as jnp
 
     keys = jax.random.split(jax.random.PRNGKey(seed), 5)
     ee = jax.random.uniform(keys[0], (batch, 3), minval=-0.5, maxval=0.5)

@@ -14,7 +14,6 @@ Examples::
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import pathlib
 import sys

@@ -36,7 +36,7 @@ import json
 import math
 import pathlib
 import tomllib
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 

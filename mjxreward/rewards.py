@@ -658,11 +658,11 @@ def _advance_subtask(x: RewardInput, params, update_sequences: bool):
     d_eo = jnp.maximum(jnp.min(x.obstacle_distances, axis=-1), 0.0)  # D_EO is clipped at 0 (spec)
     active = subtask_update(x.carry.active, d_eo, params)
     if not update_sequences:
-        return RewardCarry(active, x.carry.approach, x.carry.avoid), d_eo
+        return RewardCarry(active, x.carry.approach, x.carry.avoid)
     d_et = _safe_norm(x.target_pos - x.ee_pos)
     approach = discipline_update(x.carry.approach, d_et)
     avoid = discipline_update(x.carry.avoid, d_eo)
-    return RewardCarry(active, approach, avoid), d_eo
+    return RewardCarry(active, approach, avoid)
 
 
 def _dense_terms(x: RewardInput, params, position: bool, orientation: bool, azimuth: bool):
@@ -686,7 +686,7 @@ def _make_variant(name: str, position=False, orientation=False, azimuth=False, s
     def reward_fn(x: RewardInput, params: RewardParams):
         terms = _sparse_terms(x, params)
         terms.update(_dense_terms(x, params, position, orientation, azimuth))
-        carry, _ = _advance_subtask(x, params, update_sequences=subtask)
+        carry = _advance_subtask(x, params, update_sequences=subtask)
         total = terms["sparse"]
         if azimuth:
             total = total + terms["azimuth"]

@@ -1,9 +1,7 @@
 """The experiment runner and report, driven by a synthetic trainer with known curves."""
 
 import json
-import pathlib
 
-import numpy as np
 import pytest
 
 from mjxreward import experiments as ex
