@@ -37,8 +37,9 @@ def _parser():
     p.add_argument("--reps", type=int, default=3, help="timed calls per measurement (best kept)")
     p.add_argument("--threads", type=int, default=2, help="threads for mujoco.rollout")
     p.add_argument("--timeout", type=float, default=300.0, help="seconds per measurement")
-    p.add_argument("--host-devices", type=int, default=1,
-                   help="split the batch over N XLA CPU devices (one per core) in the worker")
+    p.add_argument("--host-devices", type=int, default=None,
+                   help="split the batch over N XLA CPU devices in the worker (default: --threads, "
+                        "so MJX and mujoco.rollout use the same cores; 1 = one XLA device)")
     p.add_argument("--quick", action="store_true", help="scene A, rewards sa and sparse, batches 1 and 64")
     p.add_argument("--worker", nargs=2, metavar=("SCENE", "BATCH"), help=argparse.SUPPRESS)
     p.add_argument("--skip", type=int, default=0, help=argparse.SUPPRESS)
@@ -93,8 +94,9 @@ def _worker(scene: str, batch: int, rewards, steps: int, reps: int, skip: int):
                 return jax.lax.scan(lambda x, _: (vstep(x, action), None), s, None, length=steps)[0]
 
             args = (state,)
-        if jax.device_count() > 1:
-            # One XLA CPU device per core: the batch axis is split across them (SPMD).
+        if jax.device_count() > 1 and batch % jax.device_count() == 0:
+            # One XLA CPU device per core: the batch axis is split across them (SPMD); a
+            # batch that does not divide runs on one device.
             from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
             mesh = Mesh(jax.devices(), ("batch",))
@@ -203,6 +205,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.worker:
         _worker(args.worker[0], int(args.worker[1]), args.rewards, args.steps, args.reps, args.skip)
         return
+    if args.host_devices is None:
+        args.host_devices = args.threads
     if args.quick:
         args.scenes, args.rewards, args.batches = ["A"], ["sa", "sparse"], [1, 64]
     import jax
@@ -210,7 +214,8 @@ def main(argv: list[str] | None = None) -> None:
     import mjxreward  # noqa: F401
 
     print(f"jax {jax.__version__}, devices {jax.devices()}, XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
-    print(f"cpu cores: {os.cpu_count()}; scan of {args.steps} control steps; best of {args.reps}")
+    print(f"cpu cores: {os.cpu_count()}; scan of {args.steps} control steps; best of {args.reps}; "
+          f"MJX batch split over {args.host_devices} XLA CPU device(s) where it divides")
     for scene in args.scenes:
         single, multi = _native(scene, args.threads)
         print(f"\nscene {scene}: native MuJoCo mj_step (1 thread) {single:,.0f} env steps/s, "

@@ -52,6 +52,9 @@ def _parse(argv):
     p.add_argument("--batch-size", type=int, default=None, help="off-policy (default: preset)")
     p.add_argument("--max-replay-size", type=int, default=None,
                    help="off-policy (default: preset)")
+    p.add_argument("--num-epochs", type=int, default=None, help="on-policy (default: preset)")
+    p.add_argument("--num-minibatches", type=int, default=None,
+                   help="on-policy (default: preset)")
     p.add_argument("--num-envs", type=int, default=512)
     p.add_argument("--unroll-length", type=int, default=10)
     p.add_argument("--iterations", type=int, default=5, help="timed iterations")
@@ -69,6 +72,9 @@ def _config(a, seeds, algorithm=None):
                                    ("max_replay_size", a.max_replay_size)) if v is not None}
         # learn from the first step, so every timed iteration does its gradient steps
         extra["min_replay_size"] = 0
+    else:
+        extra = {k: v for k, v in (("num_epochs", a.num_epochs),
+                                   ("num_minibatches", a.num_minibatches)) if v is not None}
     return training.TrainConfig(scene=a.scene, reward=a.reward, algorithm=algorithm,
                                 seeds=seeds, num_envs=a.num_envs, unroll_length=a.unroll_length,
                                 timesteps=a.num_envs * a.unroll_length * (a.iterations + 1),
@@ -150,6 +156,8 @@ def main(argv=None) -> None:
                     line += f"  {sps / first_1seed[1]:.2f}x {first_1seed[0]}"
             elif base:
                 line += f"  {sps / base:.2f}x the 1-seed throughput"
+            if algo not in training.OFF_POLICY:
+                line += f"  [{cfg.num_epochs} epochs x {cfg.num_minibatches} minibatches]"
             if algo in training.OFF_POLICY:
                 line += (f"  [{cfg.grad_updates_per_step} grad steps x batch {cfg.batch_size}"
                          f" per actor step, buffer {cfg.max_replay_size:,}]")

@@ -105,6 +105,7 @@ def experiment(
     name: tyro.conf.Positional[str],
     scale: Literal["smoke", "default", "paper"] = "smoke",
     out: Optional[pathlib.Path] = None,
+    workers: int = 1,
 ) -> None:
     """Run one of the paper's experiments (train/experiments/NAME.toml) and write report.md.
 
@@ -112,11 +113,13 @@ def experiment(
       name: table2, table3, table4 or table5 (or a path to a spec .toml).
       scale: smoke (CI, minutes), default (a workstation CPU, about an hour), paper (30 seeds).
       out: output directory (default runs/NAME-SCALE); rerunning resumes unfinished cells.
+      workers: cells trained at a time, one process each (2 on a 2-core CPU: ~1.7x faster).
     """
     from mjxreward import experiments
 
     spec = experiments.load_spec(name)
-    report = experiments.run_experiment(spec, scale, out or pathlib.Path(f"runs/{spec.name}-{scale}"))
+    report = experiments.run_experiment(spec, scale, out or pathlib.Path(f"runs/{spec.name}-{scale}"),
+                                        workers=workers)
     print(f"report: {report}")
 
 

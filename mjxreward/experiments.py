@@ -11,6 +11,8 @@ An experiment spec is a TOML file in ``train/experiments/`` (``table2.toml`` ...
     [scales.smoke]              # TrainConfig fields for each scale
     seeds = 2
     timesteps = 20000
+    [scales.smoke.ddpg]         # optional: overrides for the cells of one algorithm
+    timesteps = 10000
     [scales.paper]
     seeds = 30
     [[claims]]                  # the paper's figures, printed beside ours
@@ -24,7 +26,13 @@ Grid keys other than ``scene``/``reward``/``algorithm`` that name a ``RewardPara
 field (e.g. ``sequence_length``) become reward overrides. ``run_experiment`` trains each
 cell (seeds vmapped in one program) into ``OUT/cells/<cell>/``, skips cells already marked
 done (so a killed experiment resumes without redoing them, and a half-done cell resumes
-from its checkpoint), then writes ``OUT/report.md``, ``OUT/curves.csv`` and figures.
+from its checkpoint), then writes ``OUT/report.md``, ``OUT/curves.csv`` and figures. ``workers=N`` trains N cells
+at a time, each in its own process (its output in the cell's ``train.log``).
+
+A sub-table of a scale named after an algorithm (``[scales.default.ddpg]``) overrides that
+scale's fields for that algorithm's cells only: off-policy training costs many more CPU
+seconds per environment step, so its cells get their own budget (the report states each
+cell's budget).
 """
 
 from __future__ import annotations
@@ -85,10 +93,20 @@ class ExperimentSpec:
         keys = list(self.grid)
         return [dict(zip(keys, vals)) for vals in itertools.product(*(self.grid[k] for k in keys))]
 
-    def scale(self, name: str) -> dict:
+    def scale(self, name: str, algorithm: str | None = None) -> dict:
+        """The ``TrainConfig`` fields of scale ``name``; with ``algorithm``, its sub-table
+        (``[scales.NAME.ALGORITHM]``) merged over the shared fields."""
         if name not in self.scales:
             raise ValueError(f"unknown scale {name!r} for {self.name}; choose one of {sorted(self.scales)}")
-        return dict(self.scales[name])
+        raw = self.scales[name]
+        out = {k: v for k, v in raw.items() if not isinstance(v, Mapping)}
+        if algorithm is not None:
+            out.update(raw.get(algorithm, {}))
+        return out
+
+    def cell_settings(self, name: str, cell: Mapping[str, Any]) -> dict:
+        """The scale's fields for one cell (its algorithm's overrides applied)."""
+        return self.scale(name, cell["algorithm"])
 
 
 def list_specs(spec_dir: pathlib.Path = SPEC_DIR) -> list[str]:
@@ -109,6 +127,12 @@ def load_spec(name_or_path: str | pathlib.Path, spec_dir: pathlib.Path = SPEC_DI
             if k not in grid:
                 raise ValueError(f"{path.name}: [grid] must list {k!r}")
         claims = tuple(Claim(**c) for c in raw.get("claims", []))
+        for scale_name, fields in raw.get("scales", {}).items():
+            for k, v in fields.items():
+                if isinstance(v, Mapping) and k not in grid["algorithm"]:
+                    raise ValueError(
+                        f"{path.name}: [scales.{scale_name}.{k}] overrides an algorithm the "
+                        f"grid does not have; choose one of {sorted(grid['algorithm'])}")
         return ExperimentSpec(
             name=raw.get("name", path.stem),
             title=raw.get("title", path.stem),
@@ -264,17 +288,26 @@ def _read_rows(run_dir: pathlib.Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
-def default_train_cell(cell: Mapping, scale: Mapping, run_dir: pathlib.Path) -> None:
-    """Trains one cell with :func:`mjxreward.training.train` (resuming if interrupted)."""
+def cell_config(cell: Mapping, settings: Mapping):
+    """The :class:`mjxreward.training.TrainConfig` of one cell: the grid values (reward
+    parameters among them become ``reward_overrides``) over the scale's settings. Built, and
+    so validated, before anything trains."""
     from mjxreward import rewards
-    from mjxreward.training import TrainConfig, train
+    from mjxreward.training import TrainConfig
 
     reward_fields = {f.name for f in dataclasses.fields(rewards.RewardParams)}
     overrides = {k: v for k, v in cell.items() if k in reward_fields}
     other = {k: v for k, v in cell.items() if k not in reward_fields}
-    scale = {k: tuple(v) if isinstance(v, list) else v for k, v in scale.items()}
-    reward_overrides = dict(scale.pop("reward_overrides", {}), **overrides)
-    config = TrainConfig(**other, **scale, reward_overrides=reward_overrides)
+    settings = {k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()}
+    reward_overrides = dict(settings.pop("reward_overrides", {}), **overrides)
+    return TrainConfig(**other, **settings, reward_overrides=reward_overrides)
+
+
+def default_train_cell(cell: Mapping, scale: Mapping, run_dir: pathlib.Path) -> None:
+    """Trains one cell with :func:`mjxreward.training.train` (resuming if interrupted)."""
+    from mjxreward.training import train
+
+    config = cell_config(cell, scale)
     resume = (run_dir / "config.json").exists()
     train(config, run_dir=str(run_dir), resume=resume)
 
@@ -292,35 +325,121 @@ def run_experiment(
     out: str | pathlib.Path = "runs/experiment",
     train_cell: Callable[[Mapping, Mapping, pathlib.Path], None] = default_train_cell,
     log: Callable[[str], None] = print,
+    workers: int = 1,
 ) -> pathlib.Path:
     """Runs every cell of ``spec`` at ``scale`` into ``out`` and writes the report.
 
     Cells whose folder holds a ``DONE`` marker are not trained again; a cell interrupted
     mid-way resumes from its last checkpoint.
 
+    Args:
+      spec: an :class:`ExperimentSpec` or the name of one in ``train/experiments``.
+      scale: ``smoke``, ``default`` or ``paper`` (or any scale the spec defines).
+      out: the experiment directory.
+      train_cell: ``(cell, settings, run_dir) -> None``; a module-level function when
+        ``workers > 1`` (it is sent to the worker processes).
+      log: where progress lines go.
+      workers: cells trained at a time, each in a fresh process (``spawn``: JAX does not
+        survive ``fork``). On a CPU two processes use the two cores better than one
+        process does; with as many workers as cores each is pinned to its own core.
+
     Returns:
       The path of ``report.md``.
+
+    Raises:
+      ValueError: ``workers < 1`` or an unknown scale.
+      RuntimeError: a cell failed; the others still ran and were marked done, and the
+        message names the failed cells (rerun to retry just those).
     """
     spec = load_spec(spec) if isinstance(spec, str) else spec
-    settings = spec.scale(scale)
+    if not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    spec.scale(scale)  # unknown scale: fail before anything runs
     out = pathlib.Path(out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
     cells = spec.cells()
     algos = available_algorithms() if train_cell is default_train_cell else None
+    todo = []
     for i, cell in enumerate(cells):
         run_dir = out / "cells" / cell_name(cell)
+        tag = f"[{i + 1}/{len(cells)}] {cell_name(cell)}"
         if algos is not None and cell["algorithm"] not in algos:
-            log(f"[{i + 1}/{len(cells)}] {cell_name(cell)}: not run, algorithm "
-                f"{cell['algorithm']!r} is not available (have {sorted(algos)})")
+            log(f"{tag}: not run, algorithm {cell['algorithm']!r} is not available "
+                f"(have {sorted(algos)})")
             continue
         if (run_dir / DONE).exists():
-            log(f"[{i + 1}/{len(cells)}] {cell_name(cell)}: done earlier, skipped")
+            log(f"{tag}: done earlier, skipped")
             continue
-        log(f"[{i + 1}/{len(cells)}] {cell_name(cell)}: training")
+        settings = spec.cell_settings(scale, cell)
+        if train_cell is default_train_cell:
+            cell_config(cell, settings)  # a bad cell fails now, not hours in
         run_dir.mkdir(parents=True, exist_ok=True)
-        train_cell(cell, settings, run_dir)
-        (run_dir / DONE).write_text("ok\n")
-    return write_report(spec, scale, out, cells)
+        todo.append((tag, cell, settings, run_dir))
+    failed = []
+    if workers == 1:
+        for tag, cell, settings, run_dir in todo:
+            log(f"{tag}: training")
+            train_cell(cell, settings, run_dir)
+            (run_dir / DONE).write_text("ok\n")
+    else:
+        failed = _run_parallel(todo, train_cell, log, workers)
+    report = write_report(spec, scale, out, cells)
+    if failed:
+        raise RuntimeError(f"{len(failed)} cell(s) failed (see their train.log; rerun to retry "
+                           f"them): " + "; ".join(failed))
+    return report
+
+
+def _worker_init(counter, n_workers: int) -> None:
+    """Pins each worker process to its own core when there is one core per worker."""
+    import os
+
+    with counter.get_lock():
+        index = counter.value
+        counter.value += 1
+    cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    if cores and len(cores) >= n_workers:
+        share = len(cores) // n_workers
+        os.sched_setaffinity(0, cores[index * share:(index + 1) * share])
+
+
+def _train_logged(train_cell, cell, settings, run_dir: pathlib.Path) -> None:
+    """Runs in a worker process: one cell, its output appended to ``run_dir/train.log``."""
+    import contextlib
+    import sys
+
+    with open(run_dir / "train.log", "a") as f, contextlib.redirect_stdout(f), \
+            contextlib.redirect_stderr(f):
+        try:
+            train_cell(cell, settings, run_dir)
+        finally:
+            sys.stdout.flush()
+
+
+def _run_parallel(todo, train_cell, log, workers: int) -> list[str]:
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    counter = ctx.Value("i", 0)
+    failed = []
+    with cf.ProcessPoolExecutor(max_workers=min(workers, max(len(todo), 1)), mp_context=ctx,
+                                initializer=_worker_init, initargs=(counter, workers)) as pool:
+        futures = {}
+        for tag, cell, settings, run_dir in todo:
+            log(f"{tag}: training (log: {run_dir / 'train.log'})")
+            futures[pool.submit(_train_logged, train_cell, cell, settings, run_dir)] = (tag, run_dir)
+        for fut in cf.as_completed(futures):
+            tag, run_dir = futures[fut]
+            try:
+                fut.result()
+            except Exception as e:  # noqa: BLE001  (reported, the other cells go on)
+                failed.append(f"{tag}: {type(e).__name__}: {e}")
+                log(f"{tag}: FAILED ({type(e).__name__}: {e})")
+                continue
+            (run_dir / DONE).write_text("ok\n")
+            log(f"{tag}: done")
+    return failed
 
 
 def write_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
@@ -351,13 +470,14 @@ def write_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
              f"averaged over the converged seeds; brackets are bootstrap 95% intervals over seeds.",
              "", "## Cells", ""]
     keys = list(cells[0])
-    lines.append("| " + " | ".join(keys) + " | seeds converged | convergence steps | success after conv. (std) "
-                 "| return after conv. | return std | final success |")
-    lines.append("|" + "---|" * (len(keys) + 6))
+    lines.append("| " + " | ".join(keys) + " | budget (steps/seed) | seeds converged | convergence steps "
+                 "| success after conv. (std) | return after conv. | return std | final success |")
+    lines.append("|" + "---|" * (len(keys) + 7))
     by_name = {cell_name(c.cell): c for c in table}
     for cell in cells:
         c = by_name.get(cell_name(cell))
-        head = "| " + " | ".join(str(v) for v in cell.values()) + " | "
+        head = ("| " + " | ".join(str(v) for v in cell.values()) + " | "
+                + _fmt(_cell_budget(out / "cells" / cell_name(cell))) + " | ")
         if c is None:
             why = "not run"
             if cell["algorithm"] not in _safe_algorithms():
@@ -387,6 +507,15 @@ def write_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
     report = out / "report.md"
     report.write_text("\n".join(lines) + "\n")
     return report
+
+
+def _cell_budget(run_dir: pathlib.Path) -> float | None:
+    """Environment steps per seed the cell was configured for (its ``config.json``)."""
+    try:
+        d = json.loads((run_dir / "config.json").read_text())
+        return float(d["iterations"] * d["steps_per_iteration"])
+    except (OSError, KeyError, TypeError, ValueError):
+        return None
 
 
 def _safe_algorithms() -> set[str]:

@@ -92,9 +92,11 @@ __all__ = [
 
 #: Per-algorithm values of the ``TrainConfig`` fields left as ``None``.
 ALGORITHMS: dict[str, dict[str, Any]] = {
-    # Paper row "DPPO": clipped surrogate, several epochs of minibatches per batch.
+    # Paper row "DPPO": clipped surrogate, several epochs of minibatches per batch. Four
+    # minibatches, not eight: the same passes over the data in half the SGD steps (on CPU,
+    # 20% instead of 33% training overhead at 512 envs; both seeds of `make train` converged).
     "ppo": dict(
-        num_minibatches=8,
+        num_minibatches=4,
         num_epochs=4,
         clipping_epsilon=0.2,
         gae_lambda=0.95,

@@ -1,11 +1,13 @@
 <!--
   Shared by scene_a.xml and scene_b.xml: solver options, floor, light, target marker.
-  Solver: 2 Newton iterations, 4 line-search iterations, no warm start: contacts only
-  occur on the step that ends an episode, so the solver never has to converge a grasp.
+  Solver: 1 Newton iteration, 4 line-search iterations, no warm start: contacts only
+  occur on the step that ends an episode, so the solver never has to converge a grasp, and
+  with 6 DOF one Newton step settles the joint limits. (MJX runs every iteration it is given
+  under vmap: 2 iterations made scene B's physics 1.6x slower for no behaviour we use.)
   Timestep 0.01 s: the env default physics_dt (the env sets opt.timestep from physics_dt).
 -->
 <mujoco>
-  <option timestep="0.01" integrator="implicitfast" iterations="2" ls_iterations="4">
+  <option timestep="0.01" integrator="implicitfast" iterations="1" ls_iterations="4">
     <flag warmstart="disable"/>
   </option>
   <default>

@@ -44,8 +44,22 @@ def fake_trainer(calls):
                              "return": 10.0 * success + seed})
         with open(run_dir / "metrics.jsonl", "w") as f:
             f.writelines(json.dumps(r) + "\n" for r in rows)
+        (run_dir / "config.json").write_text(json.dumps({"iterations": 10, "steps_per_iteration": 100}))
 
     return train_cell
+
+
+def parallel_trainer(cell, scale, run_dir):
+    """Module level, so spawned workers can unpickle it; n = 9 cells fail on purpose."""
+    import os
+
+    print(f"training {cell} in process {os.getpid()}")
+    if cell.get("sequence_length") == 9 and cell["reward"] == "sa":
+        raise FloatingPointError("synthetic failure")
+    conv = 800 if cell["reward"] == "sparse" else 400
+    rows = [{"seed": 0, "env_steps": t, "success_rate": float(t >= conv), "return": 1.0, "pid": os.getpid()}
+            for t in range(0, 1001, 100)]
+    (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
 
 
 @pytest.fixture
@@ -83,7 +97,7 @@ def test_run_report_and_resume(spec, tmp_path):
     assert len(calls) == 4
     text = report.read_text()
     for cell in spec.cells():
-        assert "| " + " | ".join(str(v) for v in cell.values()) + " | 2/2 |" in text
+        assert "| " + " | ".join(str(v) for v in cell.values()) + " | 1,000 | 2/2 |" in text
     # sparse converges at 800 steps, sa at 400: convergence +100% for both n.
     assert text.count("+100.0%") >= 2
     assert "SA converges at least 50% faster (paper: +50.0%) — ours: +100.0%, +100.0%: reproduces" in text
@@ -116,3 +130,76 @@ def test_never_converged_baseline_beaten_is_infinitely_faster(spec, tmp_path):
     text = ex.run_experiment(spec, "smoke", tmp_path / "o", train_cell=only_sa, log=lambda s: None).read_text()
     assert "+∞ (sparse never converged)" in text
     assert "ours: +∞ (baseline never converged), +∞ (baseline never converged): reproduces" in text
+
+
+def test_per_algorithm_scale_overrides(tmp_path):
+    spec_text = SPEC.replace('algorithm = ["ppo"]', 'algorithm = ["ppo", "ddpg"]')
+    spec_text = spec_text.replace("timesteps = 1000\n", "timesteps = 1000\n[scales.smoke.ddpg]\ntimesteps = 300\nseeds = 1\n")
+    (tmp_path / "mixed.toml").write_text(spec_text)
+    spec = ex.load_spec("mixed", spec_dir=tmp_path)
+    assert spec.scale("smoke") == {"seeds": 2, "timesteps": 1000}
+    assert spec.scale("smoke", "ddpg") == {"seeds": 1, "timesteps": 300}
+    assert spec.scale("smoke", "ppo") == {"seeds": 2, "timesteps": 1000}
+    seen = {}
+
+    def record(cell, settings, run_dir):
+        seen[ex.cell_name(cell)] = dict(settings)
+        fake_trainer([])(cell, settings, run_dir)
+
+    ex.run_experiment(spec, "smoke", tmp_path / "o", train_cell=record, log=lambda s: None)
+    assert len(seen) == 8
+    for name, settings in seen.items():
+        want = 300 if "algorithm-ddpg" in name else 1000
+        assert settings["timesteps"] == want, name
+    bad = spec_text.replace("[scales.smoke.ddpg]", "[scales.smoke.sac]")
+    (tmp_path / "bad.toml").write_text(bad)
+    with pytest.raises(ValueError, match=r"\[scales.smoke.sac\] overrides an algorithm the grid does not have"):
+        ex.load_spec("bad", spec_dir=tmp_path)
+
+
+def test_parallel_workers_train_every_cell_and_report_failures(spec, tmp_path):
+    out = tmp_path / "par"
+    with pytest.raises(ValueError, match="workers must be an integer >= 1, got 0"):
+        ex.run_experiment(spec, "smoke", out, train_cell=parallel_trainer, workers=0)
+    logs = []
+    with pytest.raises(RuntimeError, match=r"1 cell\(s\) failed.*reward-sa_algorithm-ppo_sequence_length-9"
+                                           r".*FloatingPointError: synthetic failure"):
+        ex.run_experiment(spec, "smoke", out, train_cell=parallel_trainer, log=logs.append, workers=2)
+    cells = {ex.cell_name(c): out / "cells" / ex.cell_name(c) for c in spec.cells()}
+    failed = "scene-A_reward-sa_algorithm-ppo_sequence_length-9"
+    pids = set()
+    for name, d in cells.items():
+        assert "training {" in (d / "train.log").read_text(), name  # each cell's own output
+        assert (d / ex.DONE).exists() == (name != failed), name
+        if name != failed:
+            pids |= {json.loads(line)["pid"] for line in (d / "metrics.jsonl").read_text().splitlines()}
+    import os
+
+    assert os.getpid() not in pids  # trained in worker processes, not here
+    text = (out / "report.md").read_text()  # written despite the failure
+    assert text.count(" | 1/1 |") == 3 and "not run" in text
+    # A rerun retries only the failed cell (which fails again).
+    logs.clear()
+    with pytest.raises(RuntimeError, match="1 cell"):
+        ex.run_experiment(spec, "smoke", out, train_cell=parallel_trainer, log=logs.append, workers=2)
+    assert sum("done earlier, skipped" in line for line in logs) == 3
+
+
+@pytest.mark.parametrize("name", ex.list_specs())
+def test_shipped_specs_build_valid_configs(name):
+    """Every cell of every scale of train/experiments/*.toml is a valid TrainConfig, and no
+    off-policy cell is sized so that it only fills its replay buffer."""
+    import warnings
+
+    spec = ex.load_spec(name)
+    assert set(spec.scales) == set(ex.SCALES)
+    for scale in ex.SCALES:
+        for cell in spec.cells():
+            with warnings.catch_warnings():
+                warnings.simplefilter("error")  # "... never learns" is a spec bug
+                cfg = ex.cell_config(cell, spec.cell_settings(scale, cell))
+            assert cfg.scene == cell["scene"] and cfg.algorithm == cell["algorithm"]
+            if "sequence_length" in cell:
+                assert cfg.reward_overrides["sequence_length"] == cell["sequence_length"]
+            if scale == "paper":
+                assert cfg.seeds == 30
