@@ -1,7 +1,9 @@
-"""Benchmarks: ``python -m mjxreward.bench {rewards,env,train,all} [options]``.
+"""Benchmarks: ``python -m mjxreward.bench {rewards,env,train,converge,all} [options]``.
 
 Prints figures (never asserts them): speed targets live here, not in timed unit tests.
 Each suite is a module ``mjxreward._bench_<name>`` exposing ``main(argv) -> None``.
+``all`` runs rewards, env and train; ``converge`` (time to 90% success of whole training
+runs, ~30 min) only runs when named.
 """
 
 from __future__ import annotations
@@ -10,17 +12,18 @@ import importlib
 import sys
 
 SUITES = ("rewards", "env", "train")
+LONG = ("converge",)
 
 
 def main(argv: list[str] | None = None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
         print(__doc__)
-        print(f"suites: {', '.join(SUITES)}, all")
+        print(f"suites: {', '.join(SUITES + LONG)}, all")
         return
     name, rest = argv[0], argv[1:]
-    if name != "all" and name not in SUITES:
-        raise SystemExit(f"unknown benchmark {name!r}; choose one of {sorted(SUITES + ('all',))}")
+    if name != "all" and name not in SUITES + LONG:
+        raise SystemExit(f"unknown benchmark {name!r}; choose one of {sorted(SUITES + LONG + ('all',))}")
     for suite in SUITES if name == "all" else (name,):
         module = importlib.import_module(f"mjxreward._bench_{suite}")
         print(f"== {suite}")

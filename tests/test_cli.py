@@ -29,6 +29,10 @@ def test_help_lists_subcommands_and_defaults():
                 "--resume", "--out", "--reward-param"):
         assert opt in p.stdout, opt
     assert "(default: sa)" in p.stdout and "(default: ppo)" in p.stdout
+    p = run("experiment", "--help")
+    assert p.returncode == 0, p.stderr
+    for opt in ("--scale", "--out", "--workers"):
+        assert opt in p.stdout, opt
 
 
 def test_algo_alias():

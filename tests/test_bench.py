@@ -1,0 +1,27 @@
+"""The benchmark helpers that compute figures (the timings themselves are never asserted)."""
+
+import pytest
+
+from mjxreward import _bench_converge, bench
+
+
+def test_unknown_benchmark_names_the_choices():
+    with pytest.raises(SystemExit, match=r"unknown benchmark 'speed'; choose one of \['all', 'converge'"):
+        bench.main(["speed"])
+
+
+def test_converge_summary_known_answers():
+    # Seed 0 first reaches 0.9 at 200 steps (60 s), seed 1 never; evaluations every 100 steps.
+    rows = []
+    for step, wall in ((0, 50.0), (100, 55.0), (200, 60.0), (300, 65.0)):
+        rows.append({"seed": 0, "env_steps": step, "success_rate": [0.0, 0.5, 0.95, 1.0][step // 100],
+                     "wall_time": wall})
+        rows.append({"seed": 1, "env_steps": step, "success_rate": 0.89, "wall_time": wall})
+    s = _bench_converge.summarize(rows, 0.9)
+    assert s["seeds"] == 2 and s["converged"] == 1
+    assert s["steps"] == [200] and s["wall"] == [60.0]
+    assert s["final_success"] == pytest.approx((1.0 + 0.89) / 2)
+    assert s["steps_per_s"] == pytest.approx(2 * 300 / 15.0)  # both seeds, 300 steps in 15 s
+    assert s["compile_s"] == 50.0
+    # The threshold is inclusive, as in the experiment reports.
+    assert _bench_converge.summarize(rows, 0.89)["converged"] == 2
