@@ -404,16 +404,29 @@ def _worker_init(counter, n_workers: int) -> None:
 
 
 def _train_logged(train_cell, cell, settings, run_dir: pathlib.Path) -> None:
-    """Runs in a worker process: one cell, its output appended to ``run_dir/train.log``."""
-    import contextlib
+    """Runs in a worker process: one cell, its output appended to ``run_dir/train.log``.
+
+    File descriptors 1 and 2 are redirected, not just ``sys.stdout``: XLA's C++ logging
+    writes to them directly.
+    """
+    import os
     import sys
 
-    with open(run_dir / "train.log", "a") as f, contextlib.redirect_stdout(f), \
-            contextlib.redirect_stderr(f):
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    with open(run_dir / "train.log", "a") as f:
+        os.dup2(f.fileno(), 1)
+        os.dup2(f.fileno(), 2)
         try:
             train_cell(cell, settings, run_dir)
         finally:
             sys.stdout.flush()
+            sys.stderr.flush()
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
 
 
 def _run_parallel(todo, train_cell, log, workers: int) -> list[str]:
@@ -427,7 +440,7 @@ def _run_parallel(todo, train_cell, log, workers: int) -> list[str]:
                                 initializer=_worker_init, initargs=(counter, workers)) as pool:
         futures = {}
         for tag, cell, settings, run_dir in todo:
-            log(f"{tag}: training (log: {run_dir / 'train.log'})")
+            log(f"{tag}: queued (log: {run_dir / 'train.log'})")
             futures[pool.submit(_train_logged, train_cell, cell, settings, run_dir)] = (tag, run_dir)
         for fut in cf.as_completed(futures):
             tag, run_dir = futures[fut]

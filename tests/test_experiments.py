@@ -54,6 +54,7 @@ def parallel_trainer(cell, scale, run_dir):
     import os
 
     print(f"training {cell} in process {os.getpid()}")
+    os.write(2, b"written to fd 2, as XLA's C++ logging does\n")
     if cell.get("sequence_length") == 9 and cell["reward"] == "sa":
         raise FloatingPointError("synthetic failure")
     conv = 800 if cell["reward"] == "sparse" else 400
@@ -169,7 +170,8 @@ def test_parallel_workers_train_every_cell_and_report_failures(spec, tmp_path):
     failed = "scene-A_reward-sa_algorithm-ppo_sequence_length-9"
     pids = set()
     for name, d in cells.items():
-        assert "training {" in (d / "train.log").read_text(), name  # each cell's own output
+        log_text = (d / "train.log").read_text()
+        assert "training {" in log_text and "written to fd 2" in log_text, name  # its own output
         assert (d / ex.DONE).exists() == (name != failed), name
         if name != failed:
             pids |= {json.loads(line)["pid"] for line in (d / "metrics.jsonl").read_text().splitlines()}
