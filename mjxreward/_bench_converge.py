@@ -15,11 +15,13 @@ Figures only; nothing is asserted.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import pathlib
 import subprocess
 import sys
+
+from mjxreward import stats
+from mjxreward._xla import with_host_devices
+from mjxreward.experiments import _read_rows
 
 
 def _parse(argv):
@@ -46,9 +48,11 @@ def summarize(rows: list[dict], threshold: float) -> dict:
     seeds = sorted({r["seed"] for r in rows})
     first = {}
     for s in seeds:
-        hit = next((r for r in rows if r["seed"] == s and r["success_rate"] >= threshold), None)
-        if hit is not None:
-            first[s] = (hit["env_steps"], hit.get("wall_time"))
+        curve = sorted((r for r in rows if r["seed"] == s), key=lambda r: r["env_steps"])
+        step = stats.convergence_step([r["env_steps"] for r in curve],
+                                      [r["success_rate"] for r in curve], threshold)
+        if step is not None:
+            first[s] = (step, next(r.get("wall_time") for r in curve if r["env_steps"] == step))
     last = max(r["env_steps"] for r in rows)
     final = [r["success_rate"] for r in rows if r["env_steps"] == last]
     t0 = [r.get("wall_time") for r in rows if r["env_steps"] == 0]
@@ -70,12 +74,9 @@ def _run(a, algorithm, reward, run_dir: pathlib.Path) -> int:
            "--out", str(run_dir), *a.extra]
     if (run_dir / "config.json").exists():
         cmd = [sys.executable, "-m", "mjxreward.cli", "train", "--resume", str(run_dir)]
-    env = dict(os.environ)
-    if a.host_devices > 1:
-        flag = f"--xla_force_host_platform_device_count={a.host_devices}"
-        env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " " + flag).strip()
     with open(run_dir.parent / f"{run_dir.name}.log", "a") as log:
-        return subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
+        return subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT,
+                               env=with_host_devices(a.host_devices))
 
 
 def main(argv=None) -> None:
@@ -89,14 +90,13 @@ def main(argv=None) -> None:
     for algorithm in a.algorithms:
         for reward in a.rewards:
             run_dir = out / f"{algorithm}-{reward}"
-            done = (run_dir / "metrics.jsonl").exists() and _finished(run_dir, a.timesteps)
-            if not done:
-                run_dir.parent.mkdir(parents=True, exist_ok=True)
+            rows = _read_rows(run_dir)
+            if not rows or max(r["env_steps"] for r in rows) < a.timesteps:  # not finished
                 rc = _run(a, algorithm, reward, run_dir)
                 if rc != 0:
                     print(f"{algorithm:>9} {reward:>8} FAILED (exit {rc}; see {run_dir}.log)")
                     continue
-            rows = [json.loads(x) for x in (run_dir / "metrics.jsonl").read_text().splitlines() if x]
+                rows = _read_rows(run_dir)
             s = summarize(rows, a.threshold)
             steps = ", ".join(f"{x / 1e6:.2f} M" for x in s["steps"]) or "not converged"
             wall = ", ".join(f"{x:.0f}" for x in s["wall"] if x is not None) or "-"
@@ -107,11 +107,6 @@ def main(argv=None) -> None:
     print("steps/s: all seeds together, between the first and the last evaluation "
           "(evaluations included); wall s counts from the start of the run; 1st eval s is "
           "mostly compile (less where the persistent compilation cache was warm).")
-
-
-def _finished(run_dir: pathlib.Path, timesteps: int) -> bool:
-    rows = [json.loads(x) for x in (run_dir / "metrics.jsonl").read_text().splitlines() if x]
-    return bool(rows) and max(r["env_steps"] for r in rows) >= timesteps
 
 
 if __name__ == "__main__":

@@ -23,6 +23,8 @@ import subprocess
 import sys
 import time
 
+from mjxreward._xla import with_host_devices
+
 DEFAULT_BATCHES = (1, 64, 1024, 4096)
 
 
@@ -165,12 +167,8 @@ def _run_group(scene, batch, rewards, args):
         cmd = [sys.executable, "-m", "mjxreward._bench_env", "--worker", scene, str(batch),
                "--rewards", *rewards, "--steps", str(args.steps), "--reps", str(args.reps),
                "--skip", str(done)]
-        env = dict(os.environ)
-        if args.host_devices > 1:
-            flag = f"--xla_force_host_platform_device_count={args.host_devices}"
-            env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " " + flag).strip()
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-                                env=env)
+                                env=with_host_devices(args.host_devices))
         os.set_blocking(proc.stdout.fileno(), False)
         buf, last = "", time.monotonic()
         while True:

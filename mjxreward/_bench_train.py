@@ -156,9 +156,9 @@ def main(argv=None) -> None:
                     line += f"  {sps / first_1seed[1]:.2f}x {first_1seed[0]}"
             elif base:
                 line += f"  {sps / base:.2f}x the 1-seed throughput"
-            if algo not in training.OFF_POLICY:
-                line += f"  [{cfg.num_epochs} epochs x {cfg.num_minibatches} minibatches]"
             if algo in training.OFF_POLICY:
                 line += (f"  [{cfg.grad_updates_per_step} grad steps x batch {cfg.batch_size}"
                          f" per actor step, buffer {cfg.max_replay_size:,}]")
+            else:
+                line += f"  [{cfg.num_epochs} epochs x {cfg.num_minibatches} minibatches]"
             print(line, flush=True)

@@ -17,6 +17,16 @@ CPU_FLAGS = {
 }
 
 
+def with_host_devices(n: int, environ: dict | None = None) -> dict:
+    """A copy of ``environ`` (default ``os.environ``) whose ``XLA_FLAGS`` make a child
+    process see ``n`` XLA CPU devices (one per core); unchanged for ``n <= 1``."""
+    env = dict(os.environ if environ is None else environ)
+    if n > 1:
+        flag = f"--xla_force_host_platform_device_count={n}"
+        env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " " + flag).strip()
+    return env
+
+
 def configure_xla_flags(environ: dict | None = None) -> str:
     """Appends the CPU flags to ``XLA_FLAGS`` unless the user set them.
 

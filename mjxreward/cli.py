@@ -172,8 +172,8 @@ ALIASES = {"--algo": "--algorithm"}
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``mjxreward`` console script."""
     args = list(sys.argv[1:] if argv is None else argv)
-    args = [ALIASES.get(a.split("=", 1)[0], a.split("=", 1)[0]) + a[len(a.split("=", 1)[0]):]
-            for a in args]
+    args = ["".join((ALIASES.get(head, head), sep, value))
+            for head, sep, value in (a.partition("=") for a in args)]
     tyro.extras.subcommand_cli_from_dict(
         COMMANDS, args=args,
         description=__doc__.split("\n\n")[0],

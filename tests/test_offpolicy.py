@@ -15,6 +15,7 @@ import pytest
 
 from mjxreward import checkpoint as ckpt_lib
 from mjxreward import offpolicy, training
+from mjxreward._xla import with_host_devices
 from mjxreward.train_toy import make_toy
 
 pytestmark = pytest.mark.xdist_group("offpolicy")
@@ -247,9 +248,8 @@ def test_two_devices_give_the_per_seed_results_of_one(tmp_path):
     """)
     script = tmp_path / "child.py"
     script.write_text(code)
-    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    env = with_host_devices(2, dict(os.environ, JAX_PLATFORMS="cpu"))
     env.setdefault("JAX_COMPILATION_CACHE_DIR", str(repo / ".jax_cache"))
-    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2").strip()
     env["PYTHONPATH"] = str(repo) + os.pathsep + env.get("PYTHONPATH", "")
     proc = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True,
                           timeout=240, cwd=tmp_path)
