@@ -21,7 +21,14 @@ An experiment spec is a TOML file in ``train/experiments/`` (``table2.toml`` ...
     algorithm = "ppo"
     metric = "convergence"
     value = 200.0
+    [[claims]]                  # an n sweep's best sequence length (Table 3)
+    text = "n = 9 is best in scene A"
+    scene = "A"
+    metric = "best_n"
+    value = 9
 
+Claims with ``metric`` "convergence", "mean" or "std" compare % changes against the
+baseline reward (``sparse``); "best_n" compares the first of :func:`sweep_ranking`.
 Grid keys other than ``scene``/``reward``/``algorithm`` that name a ``RewardParams``
 field (e.g. ``sequence_length``) become reward overrides. ``run_experiment`` trains each
 cell (seeds vmapped in one program) into ``OUT/cells/<cell>/``, skips cells already marked
@@ -61,6 +68,8 @@ SPEC_DIR = _spec_dir()
 SCALES = ("smoke", "default", "paper")
 DONE = "DONE"
 _BASE_KEYS = ("scene", "reward", "algorithm")
+# % changes against the baseline reward, and the best sequence length of an n sweep.
+CLAIM_METRICS = ("convergence", "mean", "std", "best_n")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,8 +77,8 @@ class Claim:
     """One figure the paper states, compared against the matching cells."""
 
     text: str
-    metric: str  # "convergence", "mean" or "std" (% change vs sparse)
-    value: float  # the paper's % change (positive = better)
+    metric: str  # one of CLAIM_METRICS
+    value: float  # the paper's % change (positive = better), or its best n for "best_n"
     reward: str | None = None
     algorithm: str | None = None
     scene: str | None = None
@@ -127,6 +136,13 @@ def load_spec(name_or_path: str | pathlib.Path, spec_dir: pathlib.Path = SPEC_DI
             if k not in grid:
                 raise ValueError(f"{path.name}: [grid] must list {k!r}")
         claims = tuple(Claim(**c) for c in raw.get("claims", []))
+        for cl in claims:
+            if cl.metric not in CLAIM_METRICS:
+                raise ValueError(f"{path.name}: claim {cl.text!r} has unknown metric "
+                                 f"{cl.metric!r}; choose one of {list(CLAIM_METRICS)}")
+            if cl.metric == "best_n" and "sequence_length" not in grid:
+                raise ValueError(f"{path.name}: claim {cl.text!r} is about the best n, but "
+                                 f"[grid] does not vary 'sequence_length'")
         for scale_name, fields in raw.get("scales", {}).items():
             for k, v in fields.items():
                 if isinstance(v, Mapping) and k not in grid["algorithm"]:
@@ -169,6 +185,9 @@ class CellStats:
     return_std: float | None
     return_std_ci: tuple | None
     final_success: float
+    # Mean success over all evaluations (the area under the success curve, per unit of
+    # budget), averaged over seeds: ranks cells of the same budget that never converged.
+    success_auc: float = math.nan
 
 
 def cell_stats(cell: Mapping, rows: Sequence[Mapping], threshold: float = 0.9) -> CellStats:
@@ -182,11 +201,12 @@ def cell_stats(cell: Mapping, rows: Sequence[Mapping], threshold: float = 0.9) -
 
     succ = curves_by_seed(rows, "success_rate")
     ret = curves_by_seed(rows, "return")
-    conv, s_mean, s_std, r_mean, r_std, final = [], [], [], [], [], []
+    conv, s_mean, s_std, r_mean, r_std, final, auc = [], [], [], [], [], [], []
     for seed, (steps, sv) in sorted(succ.items()):
         c = stats.convergence_step(steps, sv, threshold)
         conv.append(c)
         final.append(float(sv[-1]))
+        auc.append(float(sv.mean()))
         if c is None:
             continue
         after = steps >= c
@@ -215,6 +235,7 @@ def cell_stats(cell: Mapping, rows: Sequence[Mapping], threshold: float = 0.9) -
         success_std=float(np.mean(s_std)) if s_std else None, return_mean=rm,
         return_mean_ci=rci, return_std=rs_, return_std_ci=rsci,
         final_success=float(np.mean(final)) if final else float("nan"),
+        success_auc=float(np.mean(auc)) if auc else float("nan"),
     )
 
 
@@ -256,10 +277,64 @@ def _fmt(v, digits=3):
     return f"{v:.{digits}g}"
 
 
-def claim_verdicts(spec: ExperimentSpec, comps: Sequence[dict]) -> list[str]:
-    """A plain sentence per paper claim: reproduced, not reproduced, or not measurable."""
+def _sweep_key(c: CellStats):
+    """Sort key of a sweep, best first: most seeds converged, then fewest steps to
+    convergence, then the highest mean success over all evaluations."""
+    conv = c.convergence_mean if c.convergence_mean is not None else math.inf
+    auc = c.success_auc if not math.isnan(c.success_auc) else -math.inf
+    return (-c.converged / max(c.seeds, 1), conv, -auc)
+
+
+def sweep_ranking(table: Sequence[CellStats], key: str = "sequence_length") -> dict[tuple, list[CellStats]]:
+    """The cells of an n sweep grouped by every other grid key, each group best first.
+
+    Returns:
+      ``{((grid key, value), ...): [CellStats, ...]}`` over the cells that vary ``key``.
+    """
+    groups: dict[tuple, list[CellStats]] = {}
+    for c in table:
+        if key in c.cell:
+            g = tuple((k, v) for k, v in c.cell.items() if k != key)
+            groups.setdefault(g, []).append(c)
+    return {g: sorted(cs, key=_sweep_key) for g, cs in groups.items()}
+
+
+def _best_n_verdict(cl: Claim, ranking: Mapping[tuple, list[CellStats]]) -> str:
+    want = int(cl.value)
+    parts, oks = [], []
+    for g, ranked in ranking.items():
+        d = dict(g)
+        if any(getattr(cl, k) is not None and d.get(k) != getattr(cl, k)
+               for k in ("reward", "algorithm", "scene")):
+            continue
+        ns = [c.cell["sequence_length"] for c in ranked]
+        best = [c.cell["sequence_length"] for c in ranked if _sweep_key(c) == _sweep_key(ranked[0])]
+        where = ", ".join(f"{k}={v}" for k, v in g)
+        how = "" if ranked[0].converged else " (no n converged: ranked by mean success)"
+        rank = (f"the paper's n ranks {ns.index(want) + 1} of {len(ns)}" if want in ns
+                else f"n = {want} was not run")
+        tie = f"n = {', '.join(map(str, best))} tie for best" if len(best) > 1 else f"best n = {best[0]}"
+        parts.append(f"{tie} in {where}{how}; {rank}")
+        oks.append(want in best)
+    if not parts:
+        return f"- {cl.text} — **not measurable here**: no matching cell was run."
+    verdict = "reproduces" if all(oks) else "does **not** reproduce"
+    return f"- {cl.text} (paper: n = {want}) — ours: {'; '.join(parts)}: {verdict}."
+
+
+def claim_verdicts(spec: ExperimentSpec, comps: Sequence[dict],
+                   table: Sequence[CellStats] = ()) -> list[str]:
+    """A plain sentence per paper claim: reproduced, not reproduced, or not measurable.
+
+    ``comps`` are :func:`comparisons` (for the % change claims); ``table`` the cells'
+    statistics (for ``best_n`` claims, judged on :func:`sweep_ranking`).
+    """
     lines = []
+    ranking = sweep_ranking(table)
     for cl in spec.claims:
+        if cl.metric == "best_n":
+            lines.append(_best_n_verdict(cl, ranking))
+            continue
         match = [c for c in comps
                  if (cl.reward is None or c["cell"]["reward"] == cl.reward)
                  and (cl.algorithm is None or c["cell"]["algorithm"] == cl.algorithm)
@@ -513,13 +588,31 @@ def write_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
             lines.append(f"| {cell_name(c['cell'])} | {pc(c['convergence'])} | {pc(c['mean'])} | {pc(c['std'])} |")
     else:
         lines.append("No cell has a baseline to compare with.")
+    if "sequence_length" in spec.grid:
+        lines += _sweep_section(table)
     lines += ["", "## The paper's claims", ""]
-    lines += claim_verdicts(spec, comps) or ["This table states no figure to compare."]
+    lines += claim_verdicts(spec, comps, table) or ["This table states no figure to compare."]
     lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
     lines += ["", "Raw per-seed curves: `curves.csv` (and each cell's `metrics.jsonl`)."]
     report = out / "report.md"
     report.write_text("\n".join(lines) + "\n")
     return report
+
+
+def _sweep_section(table: Sequence[CellStats]) -> list[str]:
+    lines = ["", "## Sequence length n", "",
+             "Each group best first: most seeds converged, then fewest steps to convergence, "
+             "then the highest mean success over all evaluations (the area under the success "
+             "curve divided by the budget).", "",
+             "| group | rank | n | seeds converged | convergence steps | mean success (all evaluations) |",
+             "|---|---|---|---|---|---|"]
+    for g, ranked in sweep_ranking(table).items():
+        name = ", ".join(f"{k}={v}" for k, v in g)
+        for i, c in enumerate(ranked, 1):
+            conv = "not converged" if c.converged == 0 else _fmt(c.convergence_mean)
+            lines.append(f"| {name} | {i} | {c.cell['sequence_length']} | {c.converged}/{c.seeds} "
+                         f"| {conv} | {_fmt(c.success_auc)} |")
+    return lines
 
 
 def _cell_budget(run_dir: pathlib.Path) -> float | None:
@@ -581,25 +674,27 @@ def _figures(spec, cells, all_rows, out, plots) -> list[pathlib.Path]:
         plt.close(fig)
         paths.append(path)
     if "sequence_length" in spec.grid:
-        fig, ax = plt.subplots(figsize=(6, 3.8))
-        scenes = spec.grid["scene"]
-        for j, scene in enumerate(scenes):
-            ns, ys = [], []
-            for cell in cells:
-                if cell["scene"] != scene:
-                    continue
-                rows = all_rows[cell_name(cell)]
-                if not rows:
-                    continue
-                c = cell_stats(cell, rows, spec.threshold)
-                ns.append(cell["sequence_length"])
-                ys.append(c.convergence_mean if c.convergence_mean is not None else np.nan)
-            if ns:
-                ax.plot(ns, ys, "o-", color=f"C{j}", label=f"scene {scene}")
-        ax.set_xlabel("sequence length n")
-        ax.set_ylabel("steps to convergence (NaN: not converged)")
-        ax.grid(alpha=0.3)
-        ax.legend()
+        table = [cell_stats(c, all_rows[cell_name(c)], spec.threshold)
+                 for c in cells if all_rows[cell_name(c)]]
+        fig, (ax_c, ax_s) = plt.subplots(1, 2, figsize=(11, 3.8))
+        for j, (g, ranked) in enumerate(sweep_ranking(table).items()):
+            by_n = sorted(ranked, key=lambda c: c.cell["sequence_length"])
+            ns = [c.cell["sequence_length"] for c in by_n]
+            label = ", ".join(f"{k}={v}" for k, v in g)
+            conv = [c.convergence_mean if c.convergence_mean is not None else np.nan for c in by_n]
+            ax_c.plot(ns, conv, "o-", color=f"C{j % 10}", label=label)
+            for n, c, y in zip(ns, by_n, conv):
+                if c.converged:
+                    ax_c.annotate(f"{c.converged}/{c.seeds}", (n, y), fontsize=6,
+                                  textcoords="offset points", xytext=(0, 4), ha="center")
+            ax_s.plot(ns, [c.success_auc for c in by_n], "o-", color=f"C{j % 10}", label=label)
+        ax_c.set_ylabel("steps to convergence (gap: not converged)")
+        ax_s.set_ylabel("mean success over all evaluations")
+        ax_s.set_ylim(-0.05, 1.05)
+        for ax in (ax_c, ax_s):
+            ax.set_xlabel("sequence length n")
+            ax.grid(alpha=0.3)
+        ax_s.legend(fontsize=7)
         fig.tight_layout()
         path = out / "n_sweep.png"
         fig.savefig(path, dpi=100)

@@ -179,7 +179,8 @@ def test_parallel_workers_train_every_cell_and_report_failures(spec, tmp_path):
 
     assert os.getpid() not in pids  # trained in worker processes, not here
     text = (out / "report.md").read_text()  # written despite the failure
-    assert text.count(" | 1/1 |") == 3 and "not run" in text
+    cells_section = text.split("## Against")[0]
+    assert cells_section.count(" | 1/1 |") == 3 and "not run" in cells_section
     # A rerun retries only the failed cell (which fails again).
     logs.clear()
     with pytest.raises(RuntimeError, match="1 cell"):
@@ -205,3 +206,76 @@ def test_shipped_specs_build_valid_configs(name):
                 assert cfg.reward_overrides["sequence_length"] == cell["sequence_length"]
             if scale == "paper":
                 assert cfg.seeds == 30
+
+
+SWEEP_SPEC = """
+name = "sweep"
+title = "n sweep"
+[grid]
+scene = ["A", "B"]
+reward = ["subtask"]
+algorithm = ["ppo"]
+sequence_length = [3, 5, 7, 9]
+[scales.smoke]
+seeds = 2
+timesteps = 1000
+[[claims]]
+text = "n = 9 best in A"
+scene = "A"
+metric = "best_n"
+value = 9
+[[claims]]
+text = "n = 7 best in B"
+scene = "B"
+metric = "best_n"
+value = 7
+"""
+
+
+def sweep_trainer(cell, scale, run_dir):
+    """Scene A: n = 9 converges on both seeds at 400, n = 5 on both at 300 but n = 7 on one
+    seed only at 200; n = 3 never. Scene B: nothing converges, success rises with n up to 5.
+    """
+    n, rows = cell["sequence_length"], []
+    for seed in range(2):
+        if cell["scene"] == "A":
+            conv = {9: 400, 5: 300, 7: 200 if seed == 0 else None, 3: None}[n]
+            curve = [float(conv is not None and t >= conv) for t in range(0, 1001, 100)]
+        else:
+            curve = [min(n, 5) / 10.0] * 11
+        rows += [{"seed": seed, "env_steps": t, "success_rate": v, "return": v}
+                 for t, v in zip(range(0, 1001, 100), curve)]
+    (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+
+
+def test_sweep_ranking_and_best_n_claims(tmp_path):
+    (tmp_path / "sweep.toml").write_text(SWEEP_SPEC)
+    spec = ex.load_spec("sweep", spec_dir=tmp_path)
+    out = tmp_path / "o"
+    text = ex.run_experiment(spec, "smoke", out, train_cell=sweep_trainer, log=lambda s: None).read_text()
+    table = [ex.cell_stats(c, ex._read_rows(out / "cells" / ex.cell_name(c))) for c in spec.cells()]
+    ranking = ex.sweep_ranking(table)
+    order = {dict(g)["scene"]: [c.cell["sequence_length"] for c in cs] for g, cs in ranking.items()}
+    # A: 2/2 seeds beat 1/2; among 2/2, 300 steps beat 400; n = 3 never converges.
+    assert order["A"] == [5, 9, 7, 3]
+    # B: no n converges; mean success 0.3, 0.5, 0.5, 0.5: ties keep n order (stable sort).
+    assert order["B"] == [5, 7, 9, 3]
+    a5 = next(c for c in table if c.cell == {"scene": "A", "reward": "subtask", "algorithm": "ppo",
+                                             "sequence_length": 5})
+    assert a5.success_auc == pytest.approx(8 / 11)  # successes at 300..1000 of 0..1000
+    assert ("ours: best n = 5 in scene=A, reward=subtask, algorithm=ppo; the paper's n ranks 2 of 4: "
+            "does **not** reproduce") in text
+    # B: the paper's n = 7 ties with 5 and 9 for best, so the claim holds (as a tie).
+    assert ("ours: n = 5, 7, 9 tie for best in scene=B, reward=subtask, algorithm=ppo (no n converged: "
+            "ranked by mean success); the paper's n ranks 2 of 4: reproduces") in text
+    assert "## Sequence length n" in text and "| scene=A, reward=subtask, algorithm=ppo | 1 | 5 | 2/2 | 300 |" in text
+    assert (out / "n_sweep.png").exists()
+
+
+def test_best_n_claim_validation(tmp_path):
+    (tmp_path / "a.toml").write_text(SWEEP_SPEC.replace('metric = "best_n"\nvalue = 9', 'metric = "speed"\nvalue = 9'))
+    with pytest.raises(ValueError, match=r"unknown metric 'speed'; choose one of \['convergence', 'mean', 'std', 'best_n'\]"):
+        ex.load_spec("a", spec_dir=tmp_path)
+    (tmp_path / "b.toml").write_text(SWEEP_SPEC.replace("sequence_length = [3, 5, 7, 9]\n", ""))
+    with pytest.raises(ValueError, match="does not vary 'sequence_length'"):
+        ex.load_spec("b", spec_dir=tmp_path)
