@@ -188,6 +188,10 @@ class CellStats:
     # Mean success over all evaluations (the area under the success curve, per unit of
     # budget), averaged over seeds: ranks cells of the same budget that never converged.
     success_auc: float = math.nan
+    # The last evaluation's collision rate and final distance to the target (m), averaged
+    # over seeds: what a run that never converged did learn (avoid, approach).
+    final_collision: float = math.nan
+    final_distance: float = math.nan
 
 
 def cell_stats(cell: Mapping, rows: Sequence[Mapping], threshold: float = 0.9) -> CellStats:
@@ -236,7 +240,17 @@ def cell_stats(cell: Mapping, rows: Sequence[Mapping], threshold: float = 0.9) -
         return_mean_ci=rci, return_std=rs_, return_std_ci=rsci,
         final_success=float(np.mean(final)) if final else float("nan"),
         success_auc=float(np.mean(auc)) if auc else float("nan"),
+        final_collision=_final_mean(rows, "collision_rate"),
+        final_distance=_final_mean(rows, "final_distance"),
     )
+
+
+def _final_mean(rows: Sequence[Mapping], metric: str) -> float:
+    """Mean over seeds of ``metric`` at each seed's last evaluation (NaN when absent)."""
+    from mjxreward.plots import curves_by_seed
+
+    last = [float(v[-1]) for _, v in curves_by_seed(rows, metric).values()]
+    return float(np.mean(last)) if last else math.nan
 
 
 def comparisons(spec: ExperimentSpec, table: Sequence[CellStats]) -> list[dict]:
@@ -555,12 +569,15 @@ def write_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
              f"Experiment `{spec.name}`, scale `{scale}`, {len(cells)} cells. Convergence: "
              f"environment steps until the evaluation success rate first reaches "
              f"{spec.threshold}. Means and stds are over the evaluations after convergence, "
-             f"averaged over the converged seeds; brackets are bootstrap 95% intervals over seeds.",
+             f"averaged over the converged seeds; brackets are bootstrap 95% intervals over seeds. "
+             f"Final success, collision rate and distance to the target are the last "
+             f"evaluation's, averaged over all seeds.",
              "", "## Cells", ""]
     keys = list(cells[0])
     lines.append("| " + " | ".join(keys) + " | budget (steps/seed) | seeds converged | convergence steps "
-                 "| success after conv. (std) | return after conv. | return std | final success |")
-    lines.append("|" + "---|" * (len(keys) + 7))
+                 "| success after conv. (std) | return after conv. | return std | final success "
+                 "| final collision | final distance (m) |")
+    lines.append("|" + "---|" * (len(keys) + 9))
     by_name = {cell_name(c.cell): c for c in table}
     for cell in cells:
         c = by_name.get(cell_name(cell))
@@ -570,13 +587,14 @@ def write_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
             why = "not run"
             if cell["algorithm"] not in _safe_algorithms():
                 why = f"not run: no {cell['algorithm']!r} in this version"
-            lines.append(head + f"{why} | – | – | – | – | – |")
+            lines.append(head + f"{why} | – | – | – | – | – | – | – |")
             continue
         conv = ("not converged" if c.converged == 0
                 else f"{_fmt(c.convergence_mean)} {_fmt(c.convergence_ci)}")
         lines.append(head + f"{c.converged}/{c.seeds} | {conv} | {_fmt(c.success_mean)} "
                      f"({_fmt(c.success_std)}) | {_fmt(c.return_mean)} {_fmt(c.return_mean_ci)} | "
-                     f"{_fmt(c.return_std)} {_fmt(c.return_std_ci)} | {_fmt(c.final_success)} |")
+                     f"{_fmt(c.return_std)} {_fmt(c.return_std_ci)} | {_fmt(c.final_success)} | "
+                     f"{_fmt(c.final_collision)} | {_fmt(c.final_distance)} |")
     lines += ["", f"## Against `{spec.baseline_reward}`", "",
               "Positive is better: faster convergence, higher mean return, lower std.", ""]
     if comps:

@@ -1,6 +1,7 @@
 """The experiment runner and report, driven by a synthetic trainer with known curves."""
 
 import json
+import math
 
 import pytest
 
@@ -89,6 +90,18 @@ def test_cell_stats_known_answers():
     assert c.convergence_mean == 300.0 and c.success_mean == 1.0 and c.success_std == 0.0
     # returns after convergence: 300, 400 -> mean 350, std 50.
     assert c.return_mean == 350.0 and c.return_std == 50.0
+
+
+def test_cell_stats_final_task_figures():
+    # Seed 0 ends at collision 0, 0.2 m; seed 1 at collision 1, 0.4 m (rows out of order).
+    rows = [{"seed": s, "env_steps": t, "success_rate": 0.0, "return": 0.0,
+             "collision_rate": float(s) if t == 200 else 0.5, "final_distance": 0.2 * (s + 1) if t == 200 else 9.0}
+            for s in (0, 1) for t in (200, 0, 100)]
+    c = ex.cell_stats({"reward": "x"}, rows)
+    assert c.converged == 0 and c.success_auc == 0.0
+    assert c.final_collision == pytest.approx(0.5) and c.final_distance == pytest.approx(0.3)
+    bare = ex.cell_stats({"reward": "x"}, [{"seed": 0, "env_steps": 0, "success_rate": 1.0}])
+    assert math.isnan(bare.final_distance) and math.isnan(bare.final_collision)  # not logged: unknown, not 0
 
 
 def test_run_report_and_resume(spec, tmp_path):
