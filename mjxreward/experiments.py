@@ -313,13 +313,17 @@ def sweep_ranking(table: Sequence[CellStats], key: str = "sequence_length") -> d
     return {g: sorted(cs, key=_sweep_key) for g, cs in groups.items()}
 
 
+def _claim_matches(cl: Claim, cell: Mapping[str, Any]) -> bool:
+    """Whether a cell has the reward, algorithm and scene a claim names (None: any)."""
+    return all(getattr(cl, k) is None or cell.get(k) == getattr(cl, k)
+               for k in ("reward", "algorithm", "scene"))
+
+
 def _best_n_verdict(cl: Claim, ranking: Mapping[tuple, list[CellStats]]) -> str:
     want = int(cl.value)
     parts, oks = [], []
     for g, ranked in ranking.items():
-        d = dict(g)
-        if any(getattr(cl, k) is not None and d.get(k) != getattr(cl, k)
-               for k in ("reward", "algorithm", "scene")):
+        if not _claim_matches(cl, dict(g)):
             continue
         ns = [c.cell["sequence_length"] for c in ranked]
         best = [c.cell["sequence_length"] for c in ranked if _sweep_key(c) == _sweep_key(ranked[0])]
@@ -349,10 +353,7 @@ def claim_verdicts(spec: ExperimentSpec, comps: Sequence[dict],
         if cl.metric == "best_n":
             lines.append(_best_n_verdict(cl, ranking))
             continue
-        match = [c for c in comps
-                 if (cl.reward is None or c["cell"]["reward"] == cl.reward)
-                 and (cl.algorithm is None or c["cell"]["algorithm"] == cl.algorithm)
-                 and (cl.scene is None or c["cell"]["scene"] == cl.scene)]
+        match = [c for c in comps if _claim_matches(cl, c["cell"])]
         vals = [c[cl.metric] for c in match if c[cl.metric] is not None]
         if not vals:
             lines.append(f"- {cl.text} — **not measurable here**: no matching cell has a value "
@@ -563,7 +564,7 @@ def write_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
             for r in all_rows[cell_name(cell)]:
                 w.writerow(list(cell.values()) + [r.get("seed"), r.get("env_steps"),
                                                   r.get("success_rate"), r.get("return")])
-    figures = _figures(spec, cells, all_rows, out, plots)
+    figures = _figures(spec, cells, all_rows, table, out, plots)
     comps = comparisons(spec, table)
     lines = [f"# {spec.title}", "",
              f"Experiment `{spec.name}`, scale `{scale}`, {len(cells)} cells. Convergence: "
@@ -649,7 +650,7 @@ def _safe_algorithms() -> set[str]:
         return set()
 
 
-def _figures(spec, cells, all_rows, out, plots) -> list[pathlib.Path]:
+def _figures(spec, cells, all_rows, table, out, plots) -> list[pathlib.Path]:
     """One learning-curve figure per group of cells differing only in the reward, and
     the sequence-length sweep (the paper's Fig. 12) when the grid varies it."""
     import matplotlib.pyplot as plt
@@ -692,8 +693,6 @@ def _figures(spec, cells, all_rows, out, plots) -> list[pathlib.Path]:
         plt.close(fig)
         paths.append(path)
     if "sequence_length" in spec.grid:
-        table = [cell_stats(c, all_rows[cell_name(c)], spec.threshold)
-                 for c in cells if all_rows[cell_name(c)]]
         fig, (ax_c, ax_s) = plt.subplots(1, 2, figsize=(11, 3.8))
         for j, (g, ranked) in enumerate(sweep_ranking(table).items()):
             by_n = sorted(ranked, key=lambda c: c.cell["sequence_length"])
