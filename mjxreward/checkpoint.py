@@ -10,8 +10,15 @@ checkpoints intact and no half-written step visible):
 * ``policy`` -- just the normaliser and policy parameters (what :func:`load_policy`
   needs, readable without rebuilding the environment);
 * ``meta`` -- JSON: the run's *fingerprint* (scene, reward, algorithm, network, every
-  setting that changes the state's meaning), the iteration, and a SHA-256 digest of every
-  array of ``state``.
+  setting that changes the state's meaning), the iteration, a SHA-256 digest of every
+  array of ``state``, and the *structure id* of ``state`` and ``policy``.
+
+The structure id (:func:`structure_id`) is a hash of each leaf's key path, shape and dtype
+only. It never includes a ``repr`` of a tree definition: static fields of MJX dataclasses
+hold objects whose ``repr`` carries a memory address, which changes from one process to the
+next (format 1 hashed ``str(treedef)``, so its ids never matched across processes). A
+format-1 checkpoint still restores: its arrays are read by leaf order, then their shapes and
+dtypes and the stored SHA-256 digest are checked, which pins the same structure.
 
 On restore the fingerprint must equal the caller's (else :class:`CheckpointMismatchError`
 lists the differing fields) and the digest must match the arrays read back (else
@@ -31,7 +38,10 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
-FORMAT_VERSION = 1
+#: Format 2: structure ids from key paths, shapes and dtypes (format 1 hashed the treedef's
+#: ``repr``, which holds memory addresses). Both restore.
+FORMAT_VERSION = 2
+READABLE_FORMATS = (1, 2)
 
 
 class CheckpointError(ValueError):
@@ -67,9 +77,22 @@ def _flatten(tree: Any) -> tuple[dict, Any]:
     return {f"{i:05d}": x for i, x in enumerate(leaves) if int(np.prod(x.shape)) > 0}, treedef
 
 
-def _structure_id(tree: Any) -> str:
-    leaves, treedef = jax.tree_util.tree_flatten(tree)
-    desc = str(treedef) + "|" + ";".join(f"{tuple(x.shape)}:{np.dtype(x.dtype)}" for x in leaves)
+def structure_id(tree: Any) -> str:
+    """SHA-256 of the meaning of a pytree's structure: every leaf's key path, shape and dtype.
+
+    Nothing here depends on object identity: two processes that build the same state get
+    the same id, whatever else they allocated first.
+
+    >>> import numpy as np
+    >>> a = structure_id({"w": np.zeros((2, 3), np.float32), "b": np.zeros(3, np.float32)})
+    >>> a == structure_id({"b": np.ones(3, np.float32), "w": np.ones((2, 3), np.float32)})
+    True
+    >>> a == structure_id({"w": np.zeros((2, 4), np.float32), "b": np.zeros(3, np.float32)})
+    False
+    """
+    leaves, _ = jax.tree_util.tree_flatten_with_path(tree)
+    desc = ";".join(f"{jax.tree_util.keystr(path)}:{tuple(x.shape)}:{np.dtype(x.dtype)}"
+                    for path, x in leaves)
     return hashlib.sha256(desc.encode()).hexdigest()
 
 
@@ -85,8 +108,38 @@ def _unflatten(flat: dict, abstract: Any) -> Any:
     return jax.tree_util.tree_unflatten(treedef, out)
 
 
-def _jsonable(x: Any) -> Any:
-    return json.loads(json.dumps(x, default=str))
+def stable_json(x: Any) -> Any:
+    """``x`` as plain JSON values, for identities (fingerprints, cache keys).
+
+    Tuples become lists and NumPy scalars and arrays their values; anything else that JSON
+    cannot hold is refused, never stringified: a ``repr`` may carry a memory address, and an
+    identity built from it would differ from one process to the next.
+
+    >>> import numpy as np
+    >>> stable_json({"r": (0.1, np.float32(0.5)), "n": np.arange(2)})
+    {'r': [0.1, 0.5], 'n': [0, 1]}
+    >>> stable_json({"f": object()})
+    Traceback (most recent call last):
+    TypeError: cannot use a value of type object in a fingerprint (at ['f']); use plain numbers, strings, lists or dicts
+    """
+    def conv(v, path):
+        if v is None or isinstance(v, (bool, int, str)):
+            return v
+        if isinstance(v, float):
+            return v
+        if isinstance(v, (np.generic, np.ndarray)):
+            return np.asarray(v).tolist()
+        if isinstance(v, os.PathLike):
+            return os.fspath(v)
+        if isinstance(v, (list, tuple)):
+            return [conv(e, path + [i]) for i, e in enumerate(v)]
+        if isinstance(v, dict):
+            return {str(k): conv(e, path + [k]) for k, e in v.items()}
+        raise TypeError(f"cannot use a value of type {type(v).__name__} in a fingerprint "
+                        f"(at {path}); use plain numbers, strings, lists or dicts")
+
+    return conv(x, [])
+
 
 
 def fingerprint_diff(saved: dict, current: dict) -> list[str]:
@@ -112,7 +165,7 @@ class Checkpointer:
 
     def __init__(self, directory: str | os.PathLike, fingerprint: dict, keep: int = 3):
         self.directory = Path(directory).absolute()
-        self.fingerprint = _jsonable(fingerprint)
+        self.fingerprint = stable_json(fingerprint)
         options = ocp.CheckpointManagerOptions(
             max_to_keep=keep,
             create=True,
@@ -140,9 +193,9 @@ class Checkpointer:
             "step": int(step),
             "fingerprint": self.fingerprint,
             "state_sha256": tree_digest(state),
-            "state_structure": _structure_id(state),
-            "policy_structure": _structure_id(policy),
-            **_jsonable(extra_meta or {}),
+            "state_structure": structure_id(state),
+            "policy_structure": structure_id(policy),
+            **stable_json(extra_meta or {}),
         }
         if step in self.all_steps():
             self._manager.delete(step)
@@ -170,10 +223,17 @@ class Checkpointer:
                 f"checkpoint {self.directory / str(step)} is corrupted or unreadable "
                 f"(its meta item failed to load: {type(e).__name__}: {e})"
             ) from e
-        if not isinstance(meta, dict) or meta.get("format_version") != FORMAT_VERSION:
+        if not isinstance(meta, dict) or "format_version" not in meta:
             raise CheckpointCorruptedError(
                 f"checkpoint {self.directory / str(step)} has no valid meta item "
                 f"(format_version {FORMAT_VERSION} expected)"
+            )
+        if meta["format_version"] not in READABLE_FORMATS:
+            raise CheckpointMismatchError(
+                f"checkpoint {self.directory / str(step)} has format_version "
+                f"{meta['format_version']!r}, which this version of mjxreward cannot read "
+                f"(it reads {list(READABLE_FORMATS)}); continue it with the mjxreward version "
+                "that wrote it, or start a new run directory"
             )
         diff = fingerprint_diff(meta.get("fingerprint", {}), self.fingerprint)
         if diff:
@@ -239,7 +299,11 @@ class Checkpointer:
         return step
 
     def _check_structure(self, meta: dict, key: str, abstract: Any, step: int) -> None:
-        if meta.get(key) != _structure_id(abstract):
+        if meta.get("format_version") == 1:
+            # Format 1's ids hashed memory addresses: not comparable. Its arrays are read by
+            # leaf order instead, and _check_tree and the digest pin the structure.
+            return
+        if meta.get(key) != structure_id(abstract):
             raise CheckpointMismatchError(
                 f"checkpoint {self.directory / str(step)} holds a differently structured "
                 f"{key.split('_')[0]} than this run builds (different network, environment "

@@ -838,8 +838,10 @@ def make_program(config: TrainConfig, env: brax_envs.Env | None = None, devices=
     if env is not None or not cache:
         return cls(config, make_env(config) if env is None else env, devices)
     devs = tuple(jax.devices() if devices is None else devices)
-    key = (json.dumps(config.fingerprint(), sort_keys=True, default=str), config.eval_episodes,
-           id(_SCENES[config.scene]), tuple((d.process_index, d.id) for d in devs))
+    # The factory itself, not its id(): the key holds a reference, so a replaced factory's
+    # id can never be reused by a new one and hit a stale program.
+    key = (json.dumps(ckpt_lib.stable_json(config.fingerprint()), sort_keys=True),
+           config.eval_episodes, _SCENES[config.scene], tuple((d.process_index, d.id) for d in devs))
     if key not in _PROGRAM_CACHE:
         _PROGRAM_CACHE[key] = cls(config, make_env(config), list(devs))
     return _PROGRAM_CACHE[key]

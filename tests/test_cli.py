@@ -51,18 +51,48 @@ def test_bad_option_is_refused_before_training():
     assert p.returncode != 0 and "NAME=VALUE" in (p.stderr + p.stdout)
 
 
+# One tiny scene-A configuration for the end-to-end CLI tests: 10 iterations, a checkpoint
+# every 2, so a run killed after checkpoint 4 is interrupted half-way.
+TINY = ["--scene", "A", "--reward", "sa", "--seeds", "2", "--num-envs", "8",
+        "--num-minibatches", "2", "--unroll-length", "5", "--timesteps", "400",
+        "--policy-hidden", "16", "--value-hidden", "16", "--eval-interval", "2",
+        "--eval-episodes", "2", "--episode-length", "20", "--checkpoint-interval", "2",
+        "--reward-param", "sequence_length=5", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """The uninterrupted reference run of ``TINY`` through the console script."""
+    out = tmp_path_factory.mktemp("cli") / "run"
+    p = run("train", *TINY, "--out", str(out))
+    assert p.returncode == 0, p.stderr[-3000:]
+    return out, p
+
+
+def _checkpoint_meta(run_dir: pathlib.Path, step: int) -> dict:
+    """The meta item of checkpoint ``step``, read as the JSON file orbax wrote."""
+    for f in sorted((run_dir / "checkpoints" / str(step) / "meta").rglob("*")):
+        if f.is_file():
+            try:
+                meta = json.loads(f.read_text())
+            except (ValueError, UnicodeDecodeError):
+                continue
+            if isinstance(meta, dict) and "state_sha256" in meta:
+                return meta
+    raise AssertionError(f"no meta item in checkpoint {step} of {run_dir}")
+
+
+def _rows(run_dir: pathlib.Path) -> list[dict]:
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    return [{k: v for k, v in r.items() if k != "wall_time"} for r in rows]
+
+
 @pytest.mark.slow
 @pytest.mark.xdist_group("cli")
-def test_tiny_train_then_eval(tmp_path):
-    out = tmp_path / "run"
-    p = run("train", "--scene", "A", "--reward", "sa", "--seeds", "2", "--num-envs", "8",
-            "--num-minibatches", "2", "--unroll-length", "5", "--timesteps", "80",
-            "--policy-hidden", "16", "--value-hidden", "16", "--eval-interval", "1",
-            "--eval-episodes", "2", "--episode-length", "20", "--reward-param",
-            "sequence_length=5", "--out", str(out), "--quiet")
-    assert p.returncode == 0, p.stderr[-3000:]
+def test_tiny_train_then_eval(tiny_run, tmp_path):
+    out, p = tiny_run
     summary = json.loads(p.stdout.strip().splitlines()[-1])
-    assert len(summary["final"]) == 2 and summary["env_steps"] >= 80
+    assert len(summary["final"]) == 2 and summary["env_steps"] >= 400
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["config"]["reward_overrides"] == {"sequence_length": 5}
     rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
@@ -76,3 +106,35 @@ def test_tiny_train_then_eval(tmp_path):
             "--height", "48")
     assert p.returncode == 0, p.stderr[-3000:]
     assert (tmp_path / "rollout.gif").read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+
+
+@pytest.mark.slow
+@pytest.mark.xdist_group("cli")
+def test_resume_after_sigkill_on_scene_a_equals_uninterrupted_run(tiny_run, tmp_path):
+    """Scene A (MJX state, whose treedef repr holds memory addresses): a CLI run SIGKILLed
+    right after checkpoint 4, resumed in a fresh process with ``--resume``, ends with the
+    bit-identical state and the same evaluation rows as the uninterrupted run."""
+    ref, _ = tiny_run
+    killed = tmp_path / "killed"
+    child = tmp_path / "kill_after_checkpoint_4.py"
+    child.write_text(
+        "import os, signal, sys\n"
+        "from mjxreward import checkpoint, cli\n"
+        "save = checkpoint.Checkpointer.save\n"
+        "def save_then_die(self, step, *a, **k):\n"
+        "    save(self, step, *a, **k)\n"
+        "    if step == 4:\n"
+        "        os.kill(os.getpid(), signal.SIGKILL)\n"
+        "checkpoint.Checkpointer.save = save_then_die\n"
+        "cli.main(sys.argv[1:])\n"
+        "print('NOT KILLED')\n")
+    p = subprocess.run([sys.executable, str(child), "train", *TINY, "--out", str(killed)],
+                       capture_output=True, text=True, timeout=900)
+    assert p.returncode == -9 and "NOT KILLED" not in p.stdout, p.stderr[-3000:]
+    assert sorted(int(d.name) for d in (killed / "checkpoints").iterdir() if d.name.isdigit()) == [2, 4]
+    p = run("train", "--resume", str(killed), "--quiet")
+    assert p.returncode == 0, p.stderr[-3000:]
+    want, got = _checkpoint_meta(ref, 10), _checkpoint_meta(killed, 10)
+    assert got["state_sha256"] == want["state_sha256"]  # every array of the full state
+    assert got["state_structure"] == want["state_structure"]
+    assert _rows(killed) == _rows(ref)

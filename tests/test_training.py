@@ -251,8 +251,12 @@ def test_corrupted_checkpoint_is_refused(run, tmp_path, how):
             if f.is_file():
                 f.write_text("{not json")
     else:
-        files = sorted((f for f in (step_dir / "state").rglob("*") if f.is_file()),
+        # The array data files (OCDBT's d/ folders), not the JSON metadata: a flipped byte
+        # in a sharding description may not change what is read.
+        files = sorted((f for f in (step_dir / "state").rglob("*")
+                        if f.is_file() and f.parent.name == "d"),
                        key=lambda f: f.stat().st_size)
+        assert files, sorted(str(f) for f in (step_dir / "state").rglob("*"))
         if how == "garbage_arrays":
             for f in files:
                 f.write_bytes(os.urandom(max(f.stat().st_size, 16)))
@@ -365,3 +369,64 @@ def test_two_process_run_with_gloo(tmp_path):
     a, b = np.load(tmp_path / "p0.npy"), np.load(tmp_path / "p1.npy")
     assert np.array_equal(a, b)
     assert ckpt_lib.Checkpointer(tmp_path / "mp" / "checkpoints", {}, 2).all_steps() == [5, 6]
+
+
+# ----------------------------------------------------------------------------- experiments
+
+
+_EXPERIMENT_SPEC = f"""
+name = "resume_check"
+title = "Resume check"
+[grid]
+scene = ["toy"]
+reward = ["sparse", "position"]
+algorithm = ["ppo"]
+[scales.smoke]
+{chr(10).join(f"{k} = {list(v) if isinstance(v, tuple) else v!r}" for k, v in BASE.items()
+              if k not in ("scene", "reward"))}
+timesteps = {256 * 20}
+"""
+
+
+def test_killed_experiment_resumes_to_a_byte_identical_report(tmp_path):
+    """An experiment SIGKILLed in its second cell, after that cell's checkpoint 10 (of 20
+    iterations), then rerun in a fresh process: the first cell is skipped, the second
+    resumes from its checkpoint, and report.md and curves.csv equal an uninterrupted run's
+    byte for byte."""
+    (tmp_path / "resume_check.toml").write_text(_EXPERIMENT_SPEC.replace("'", '"'))
+    code = """
+        from mjxreward import checkpoint, experiments
+        mode = sys.argv[1]
+        if mode == "kill":
+            save = checkpoint.Checkpointer.save
+            def save_then_die(self, step, *a, **k):
+                save(self, step, *a, **k)
+                if step == 10 and "reward-position" in str(self.directory):
+                    os.kill(os.getpid(), signal.SIGKILL)
+            checkpoint.Checkpointer.save = save_then_die
+        spec = experiments.load_spec("resume_check.toml")
+        for out in sys.argv[2:]:
+            experiments.run_experiment(spec, "smoke", out, log=lambda s: print("LOG", s))
+    """
+    _run_child(code, tmp_path, timeout=0)  # writes child.py only
+    script = tmp_path / "child.py"
+
+    def child(*args):
+        return subprocess.run([sys.executable, str(script), *args], env=_child_env(),
+                              capture_output=True, text=True, timeout=600, cwd=tmp_path)
+
+    p = child("kill", "killed")
+    assert p.returncode == -9, p.stdout[-2000:] + p.stderr[-3000:]
+    cells = tmp_path / "killed" / "cells"
+    assert (cells / "scene-toy_reward-sparse_algorithm-ppo" / "DONE").exists()
+    half = cells / "scene-toy_reward-position_algorithm-ppo"
+    assert not (half / "DONE").exists()
+    assert ckpt_lib.Checkpointer(half / "checkpoints", {}, 2).latest_step() == 10
+    p = child("rerun", "killed", "reference")
+    assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-3000:]
+    assert "scene-toy_reward-sparse_algorithm-ppo: done earlier, skipped" in p.stdout
+    assert "from the checkpoint of iteration 10" in p.stdout + p.stderr
+    for name in ("report.md", "curves.csv"):
+        got = (tmp_path / "killed" / name).read_bytes()
+        assert got == (tmp_path / "reference" / name).read_bytes(), name
+    assert ckpt_lib.Checkpointer(half / "checkpoints", {}, 2).latest_step() == 20
