@@ -106,14 +106,17 @@ def experiment(
     scale: Literal["smoke", "default", "paper"] = "smoke",
     out: Optional[pathlib.Path] = None,
     workers: int = 1,
+    publish: Optional[pathlib.Path] = None,
 ) -> None:
     """Run one of the paper's experiments (train/experiments/NAME.toml) and write report.md.
 
     Args:
       name: table2, table3, table4 or table5 (or a path to a spec .toml).
-      scale: smoke (CI, minutes), default (a workstation CPU, about an hour), paper (30 seeds).
+      scale: smoke (CI, minutes), default (a 2-core CPU, see each spec), paper (30 seeds).
       out: output directory (default runs/NAME-SCALE); rerunning resumes unfinished cells.
       workers: cells trained at a time, one process each (2 on a 2-core CPU: ~1.7x faster).
+      publish: also copy report.md, curves.csv, provenance.json and the figures here
+        (e.g. results/table5).
     """
     from mjxreward import experiments
 
@@ -121,6 +124,9 @@ def experiment(
     report = experiments.run_experiment(spec, scale, out or pathlib.Path(f"runs/{spec.name}-{scale}"),
                                         workers=workers)
     print(f"report: {report}")
+    if publish is not None:
+        experiments.publish(report.parent, publish)
+        print(f"published: {publish}")
 
 
 def render(

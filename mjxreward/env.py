@@ -380,6 +380,12 @@ def make(scene="A", reward="sa", **overrides) -> ArmEnv:
                          f"'params', and reward parameters {sorted(_REWARD_FIELDS)}")
     env_kw = {k: overrides.get(k, v) for k, v in ENV_DEFAULTS.items()}
     reward_kw = {k: v for k, v in overrides.items() if k in _REWARD_FIELDS}
+    scene_scaled = isinstance(reward_kw.get("length_scale"), str)
+    if scene_scaled:
+        if reward_kw["length_scale"] != "scene":
+            raise ValueError(f"length_scale must be a number > 0 (m) or 'scene', got "
+                             f"{reward_kw['length_scale']!r}")
+        del reward_kw["length_scale"]  # set from the scene's geometry below
 
     params = overrides.get("params")
     if params is None:
@@ -407,6 +413,8 @@ def make(scene="A", reward="sa", **overrides) -> ArmEnv:
         raise ValueError(f"init_noise must be a finite number >= 0 (rad), got {noise!r}")
 
     arm_scene = load_scene(spec.name, env_kw["xml_path"])
+    if scene_scaled:
+        params = params.replace(length_scale=arm_scene.length_scale)
     layout = arm_scene.check_layout(env_kw["target"], env_kw["obstacles"])
     return ArmEnv(
         arm_scene,

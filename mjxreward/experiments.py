@@ -50,6 +50,7 @@ import itertools
 import json
 import math
 import pathlib
+import time
 import tomllib
 from typing import Any, Callable, Mapping, Sequence
 
@@ -96,11 +97,15 @@ class ExperimentSpec:
     claims: tuple[Claim, ...] = ()
     baseline_reward: str = "sparse"
     threshold: float = 0.9
+    exclude: tuple[Mapping[str, Any], ...] = ()
 
     def cells(self) -> list[dict]:
-        """Every cell of the grid, as a dict of grid key -> value, in a stable order."""
+        """Every cell of the grid, as a dict of grid key -> value, in a stable order, less
+        those matching an ``[[exclude]]`` entry (all of its keys equal)."""
         keys = list(self.grid)
-        return [dict(zip(keys, vals)) for vals in itertools.product(*(self.grid[k] for k in keys))]
+        cells = [dict(zip(keys, vals)) for vals in itertools.product(*(self.grid[k] for k in keys))]
+        return [c for c in cells
+                if not any(all(c.get(k) == v for k, v in ex.items()) for ex in self.exclude)]
 
     def scale(self, name: str, algorithm: str | None = None) -> dict:
         """The ``TrainConfig`` fields of scale ``name``; with ``algorithm``, its sub-table
@@ -157,128 +162,29 @@ def load_spec(name_or_path: str | pathlib.Path, spec_dir: pathlib.Path = SPEC_DI
             claims=claims,
             baseline_reward=raw.get("baseline_reward", "sparse"),
             threshold=float(raw.get("threshold", 0.9)),
+            exclude=tuple(_check_exclude(path.name, grid, raw.get("exclude", []))),
         )
     except (KeyError, TypeError) as e:
         raise ValueError(f"malformed experiment spec {path}: {e}") from e
+
+
+def _check_exclude(where: str, grid: Mapping, entries) -> list[dict]:
+    for e in entries:
+        bad = {k: v for k, v in e.items() if k not in grid or v not in grid[k]}
+        if bad:
+            raise ValueError(f"{where}: [[exclude]] entry {dict(e)} names {bad}, which the "
+                             f"grid does not have; grid: {dict(grid)}")
+    return [dict(e) for e in entries]
 
 
 def cell_name(cell: Mapping[str, Any]) -> str:
     return "_".join(f"{k}-{v}" for k, v in cell.items())
 
 
-# ----------------------------------------------------------------- statistics per cell
-
-
-@dataclasses.dataclass
-class CellStats:
-    cell: dict
-    seeds: int
-    converged: int
-    convergence_steps: list  # per seed, None = not converged
-    convergence_mean: float | None
-    convergence_ci: tuple | None
-    success_mean: float | None
-    success_mean_ci: tuple | None
-    success_std: float | None
-    return_mean: float | None
-    return_mean_ci: tuple | None
-    return_std: float | None
-    return_std_ci: tuple | None
-    final_success: float
-    # Mean success over all evaluations (the area under the success curve, per unit of
-    # budget), averaged over seeds: ranks cells of the same budget that never converged.
-    success_auc: float = math.nan
-    # The last evaluation's collision rate and final distance to the target (m), averaged
-    # over seeds: what a run that never converged did learn (avoid, approach).
-    final_collision: float = math.nan
-    final_distance: float = math.nan
-
-
-def cell_stats(cell: Mapping, rows: Sequence[Mapping], threshold: float = 0.9) -> CellStats:
-    """Convergence and after-convergence statistics of one cell's evaluation rows.
-
-    Per seed: the convergence step (first evaluation with success rate >= threshold), and
-    the mean and std of success rate and return over the evaluations from then on.
-    Across seeds: means of those, with percentile-bootstrap 95% intervals over seeds.
-    """
-    from mjxreward.plots import curves_by_seed
-
-    succ = curves_by_seed(rows, "success_rate")
-    ret = curves_by_seed(rows, "return")
-    conv, s_mean, s_std, r_mean, r_std, final, auc = [], [], [], [], [], [], []
-    for seed, (steps, sv) in sorted(succ.items()):
-        c = stats.convergence_step(steps, sv, threshold)
-        conv.append(c)
-        final.append(float(sv[-1]))
-        auc.append(float(sv.mean()))
-        if c is None:
-            continue
-        after = steps >= c
-        s_mean.append(float(sv[after].mean()))
-        s_std.append(float(sv[after].std()))
-        if seed in ret:
-            rs, rv = ret[seed]
-            tail = rv[rs >= c]
-            if tail.size:
-                r_mean.append(float(tail.mean()))
-                r_std.append(float(tail.std()))
-
-    def mean_ci(xs):
-        if not xs:
-            return None, None
-        return float(np.mean(xs)), stats.bootstrap_ci(xs)
-
-    done = [c for c in conv if c is not None]
-    cm, cci = mean_ci(done)
-    sm, sci = mean_ci(s_mean)
-    rm, rci = mean_ci(r_mean)
-    rs_, rsci = mean_ci(r_std)
-    return CellStats(
-        cell=dict(cell), seeds=len(conv), converged=len(done), convergence_steps=conv,
-        convergence_mean=cm, convergence_ci=cci, success_mean=sm, success_mean_ci=sci,
-        success_std=float(np.mean(s_std)) if s_std else None, return_mean=rm,
-        return_mean_ci=rci, return_std=rs_, return_std_ci=rsci,
-        final_success=float(np.mean(final)) if final else float("nan"),
-        success_auc=float(np.mean(auc)) if auc else float("nan"),
-        final_collision=_final_mean(rows, "collision_rate"),
-        final_distance=_final_mean(rows, "final_distance"),
-    )
-
-
-def _final_mean(rows: Sequence[Mapping], metric: str) -> float:
-    """Mean over seeds of ``metric`` at each seed's last evaluation (NaN when absent)."""
-    from mjxreward.plots import curves_by_seed
-
-    last = [float(v[-1]) for _, v in curves_by_seed(rows, metric).values()]
-    return float(np.mean(last)) if last else math.nan
-
-
-def comparisons(spec: ExperimentSpec, table: Sequence[CellStats]) -> list[dict]:
-    """% change of each cell against the baseline-reward cell with the same other keys.
-
-    Convergence: ``base_steps / steps - 1`` (the paper's convergence *rate*); mean:
-    ``mean / base_mean - 1``; std: ``base_std / std - 1`` (lower std is better), all in %.
-    """
-    def key(c):
-        return tuple((k, v) for k, v in c.cell.items() if k != "reward")
-
-    base = {key(c): c for c in table if c.cell["reward"] == spec.baseline_reward}
-    out = []
-    for c in table:
-        b = base.get(key(c))
-        if b is None or c is b:
-            continue
-        out.append({
-            "cell": c.cell,
-            # A baseline that never converged, beaten by a cell that did: infinitely faster.
-            "convergence": (math.inf if b.converged == 0 and c.converged > 0 else
-                            stats.percent_change(c.convergence_mean, b.convergence_mean, True)),
-            "mean": stats.percent_change(c.return_mean, b.return_mean),
-            "std": stats.percent_change(c.return_std, b.return_std, True),
-            "baseline_converged": b.converged,
-            "converged": c.converged,
-        })
-    return out
+# The statistics live in mjxreward.analysis; these names stay importable from here.
+from mjxreward.analysis import (  # noqa: E402,F401
+    CellStats, ClaimResult, Comparison, VERDICT_RULE, cell_stats, claim_matches, compare, comparisons,
+    fmt_steps, judge_claims, sweep_ranking)
 
 
 def _fmt(v, digits=3):
@@ -289,83 +195,6 @@ def _fmt(v, digits=3):
     if abs(v) >= 1000:
         return f"{v:,.0f}"
     return f"{v:.{digits}g}"
-
-
-def _sweep_key(c: CellStats):
-    """Sort key of a sweep, best first: most seeds converged, then fewest steps to
-    convergence, then the highest mean success over all evaluations."""
-    conv = c.convergence_mean if c.convergence_mean is not None else math.inf
-    auc = c.success_auc if not math.isnan(c.success_auc) else -math.inf
-    return (-c.converged / max(c.seeds, 1), conv, -auc)
-
-
-def sweep_ranking(table: Sequence[CellStats], key: str = "sequence_length") -> dict[tuple, list[CellStats]]:
-    """The cells of an n sweep grouped by every other grid key, each group best first.
-
-    Returns:
-      ``{((grid key, value), ...): [CellStats, ...]}`` over the cells that vary ``key``.
-    """
-    groups: dict[tuple, list[CellStats]] = {}
-    for c in table:
-        if key in c.cell:
-            g = tuple((k, v) for k, v in c.cell.items() if k != key)
-            groups.setdefault(g, []).append(c)
-    return {g: sorted(cs, key=_sweep_key) for g, cs in groups.items()}
-
-
-def _claim_matches(cl: Claim, cell: Mapping[str, Any]) -> bool:
-    """Whether a cell has the reward, algorithm and scene a claim names (None: any)."""
-    return all(getattr(cl, k) is None or cell.get(k) == getattr(cl, k)
-               for k in ("reward", "algorithm", "scene"))
-
-
-def _best_n_verdict(cl: Claim, ranking: Mapping[tuple, list[CellStats]]) -> str:
-    want = int(cl.value)
-    parts, oks = [], []
-    for g, ranked in ranking.items():
-        if not _claim_matches(cl, dict(g)):
-            continue
-        ns = [c.cell["sequence_length"] for c in ranked]
-        best = [c.cell["sequence_length"] for c in ranked if _sweep_key(c) == _sweep_key(ranked[0])]
-        where = ", ".join(f"{k}={v}" for k, v in g)
-        how = "" if ranked[0].converged else " (no n converged: ranked by mean success)"
-        rank = (f"the paper's n ranks {ns.index(want) + 1} of {len(ns)}" if want in ns
-                else f"n = {want} was not run")
-        tie = f"n = {', '.join(map(str, best))} tie for best" if len(best) > 1 else f"best n = {best[0]}"
-        parts.append(f"{tie} in {where}{how}; {rank}")
-        oks.append(want in best)
-    if not parts:
-        return f"- {cl.text} — **not measurable here**: no matching cell was run."
-    verdict = "reproduces" if all(oks) else "does **not** reproduce"
-    return f"- {cl.text} (paper: n = {want}) — ours: {'; '.join(parts)}: {verdict}."
-
-
-def claim_verdicts(spec: ExperimentSpec, comps: Sequence[dict],
-                   table: Sequence[CellStats] = ()) -> list[str]:
-    """A plain sentence per paper claim: reproduced, not reproduced, or not measurable.
-
-    ``comps`` are :func:`comparisons` (for the % change claims); ``table`` the cells'
-    statistics (for ``best_n`` claims, judged on :func:`sweep_ranking`).
-    """
-    lines = []
-    ranking = sweep_ranking(table)
-    for cl in spec.claims:
-        if cl.metric == "best_n":
-            lines.append(_best_n_verdict(cl, ranking))
-            continue
-        match = [c for c in comps if _claim_matches(cl, c["cell"])]
-        vals = [c[cl.metric] for c in match if c[cl.metric] is not None]
-        if not vals:
-            lines.append(f"- {cl.text} — **not measurable here**: no matching cell has a value "
-                         f"(the baseline or the cell did not converge, or the cell was not run).")
-            continue
-        ours = ", ".join("+∞ (baseline never converged)" if v == math.inf else f"{v:+.1f}%"
-                         for v in vals)
-        ok = all(v >= cl.value for v in vals) if cl.at_least else all(
-            abs(v - cl.value) <= 0.5 * abs(cl.value) for v in vals)
-        verdict = "reproduces" if ok else "does **not** reproduce"
-        lines.append(f"- {cl.text} (paper: {cl.value:+.1f}%) — ours: {ours}: {verdict}.")
-    return lines
 
 
 # ------------------------------------------------------------------------- running
@@ -416,6 +245,7 @@ def run_experiment(
     train_cell: Callable[[Mapping, Mapping, pathlib.Path], None] = default_train_cell,
     log: Callable[[str], None] = print,
     workers: int = 1,
+    command: str | None = None,
 ) -> pathlib.Path:
     """Runs every cell of ``spec`` at ``scale`` into ``out`` and writes the report.
 
@@ -432,6 +262,8 @@ def run_experiment(
       workers: cells trained at a time, each in a fresh process (``spawn``: JAX does not
         survive ``fork``). On a CPU two processes use the two cores better than one
         process does; with as many workers as cores each is pinned to its own core.
+      command: the command line recorded in ``provenance.json`` (default: this
+        process's own).
 
     Returns:
       The path of ``report.md``.
@@ -466,6 +298,7 @@ def run_experiment(
         run_dir.mkdir(parents=True, exist_ok=True)
         todo.append((tag, cell, settings, run_dir))
     failed = []
+    started = time.time()
     if workers == 1:
         for tag, cell, settings, run_dir in todo:
             log(f"{tag}: training")
@@ -473,11 +306,97 @@ def run_experiment(
             (run_dir / DONE).write_text("ok\n")
     else:
         failed = _run_parallel(todo, train_cell, log, workers)
+    write_provenance(out, spec, scale, cells, [ex[1] for ex in todo], started, time.time(),
+                     workers, command)
     report = write_report(spec, scale, out, cells)
     if failed:
         raise RuntimeError(f"{len(failed)} cell(s) failed (see their train.log; rerun to retry "
                            f"them): " + "; ".join(failed))
     return report
+
+
+PUBLISHED = ("report.md", "curves.csv", "provenance.json")
+
+
+def publish(out: str | pathlib.Path, dest: str | pathlib.Path) -> list[pathlib.Path]:
+    """Copies what a reader needs of an experiment (``report.md``, ``curves.csv``,
+    ``provenance.json`` and the figures, not the cells' checkpoints) from ``out`` to
+    ``dest`` (e.g. ``results/table5``), replacing what was there.
+
+    Raises:
+      FileNotFoundError: ``out`` holds no report yet.
+    """
+    import shutil
+
+    out, dest = pathlib.Path(out), pathlib.Path(dest)
+    if not (out / "report.md").exists():
+        raise FileNotFoundError(f"{out} holds no report.md to publish; run the experiment first")
+    dest.mkdir(parents=True, exist_ok=True)
+    for old in dest.glob("*.png"):
+        old.unlink()
+    files = [out / n for n in PUBLISHED if (out / n).exists()] + sorted(out.glob("*.png"))
+    return [pathlib.Path(shutil.copy2(f, dest / f.name)) for f in files]
+
+
+def _machine() -> dict:
+    import os
+    import platform
+
+    model = None
+    try:
+        for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return {"cores": cores, "cpu": model or platform.processor() or None,
+            "platform": platform.platform(), "python": platform.python_version()}
+
+
+def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
+                     cells: Sequence[Mapping], trained: Sequence[Mapping], started: float,
+                     finished: float, workers: int, command: str | None = None) -> pathlib.Path:
+    """Adds this invocation as a part to ``out/provenance.json``: command, dates, wall time,
+    git revision, package versions, machine, and every cell's seeds and budget. A table
+    run in parts (killed and resumed, or several sittings) lists each part."""
+    import datetime
+    import shlex
+    import sys
+
+    from mjxreward.training import _git_revision, _versions
+
+    path = out / "provenance.json"
+    try:
+        prev = json.loads(path.read_text())
+    except (OSError, ValueError):
+        prev = {}
+    iso = lambda t: datetime.datetime.fromtimestamp(t, datetime.timezone.utc).isoformat(  # noqa: E731
+        timespec="seconds")
+    part = {"command": command or shlex.join(["mjxreward" if sys.argv[0].endswith("mjxreward")
+                                              else sys.argv[0], *sys.argv[1:]]),
+            "started": iso(started), "finished": iso(finished),
+            "wall_seconds": round(finished - started, 1), "workers": workers,
+            "cells_trained": [cell_name(c) for c in trained], "git": _git_revision(),
+            "versions": _versions(), "machine": _machine()}
+    parts = prev.get("parts", []) + [part]
+    budgets = {}
+    for c in cells:
+        d = out / "cells" / cell_name(c)
+        try:
+            conf = json.loads((d / "config.json").read_text())
+            budgets[cell_name(c)] = {
+                "seeds": conf["config"]["seeds"], "num_envs": conf["config"]["num_envs"],
+                "env_steps_per_seed": conf["iterations"] * conf["steps_per_iteration"],
+                "done": (d / DONE).exists()}
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+    doc = {"experiment": spec.name, "scale": scale, "parts": parts,
+           "wall_seconds_total": round(sum(p["wall_seconds"] for p in parts), 1),
+           "in_parts": len(parts) > 1, "cells": budgets}
+    path.write_text(json.dumps(doc, indent=2) + "\n")
+    return path
 
 
 def _worker_init(counter, n_workers: int) -> None:
@@ -545,72 +464,132 @@ def _run_parallel(todo, train_cell, log, workers: int) -> list[str]:
     return failed
 
 
+CURVE_COLUMNS = ("seed", "env_steps", "success_rate", "return", "collision_rate",
+                 "final_distance")
+
+
 def write_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
                  cells: Sequence[Mapping] | None = None) -> pathlib.Path:
-    """Computes the statistics from the cells' ``metrics.jsonl`` and writes the report."""
+    """Collects the cells' ``metrics.jsonl`` into ``curves.csv``, then writes the report
+    from that file alone (so :func:`rebuild_report` gives the same report)."""
+    cells = spec.cells() if cells is None else cells
+    with open(out / "curves.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(list(cells[0]) + ["budget", *CURVE_COLUMNS])
+        for cell in cells:
+            run_dir = out / "cells" / cell_name(cell)
+            rows = _read_rows(run_dir)
+            budget = _cell_budget(run_dir)
+            if budget is None and rows:
+                budget = max(float(r["env_steps"]) for r in rows)
+            for r in rows:
+                w.writerow(list(cell.values()) + [_csv(budget)] + [_csv(r.get(k)) for k in CURVE_COLUMNS])
+    return rebuild_report(spec, scale, out, cells)
+
+
+def _csv(v):
+    return "" if v is None else repr(v) if isinstance(v, float) else v
+
+
+def read_curves(path: pathlib.Path, cells: Sequence[Mapping]):
+    """``curves.csv`` back into ``({cell name: rows}, {cell name: budget})``."""
+    rows: dict[str, list] = {cell_name(c): [] for c in cells}
+    budgets: dict[str, float | None] = {}
+    by_values = {tuple(str(v) for v in c.values()): cell_name(c) for c in cells}
+    with open(path, newline="") as f:
+        r = csv.reader(f)
+        header = next(r)
+        nkeys = len(header) - 1 - len(CURVE_COLUMNS)
+        for line in r:
+            name = by_values.get(tuple(line[:nkeys]))
+            if name is None:
+                continue
+            budgets[name] = float(line[nkeys]) if line[nkeys] else None
+            row = {}
+            for k, v in zip(CURVE_COLUMNS, line[nkeys + 1:]):
+                if v != "":
+                    row[k] = int(v) if k == "seed" else float(v)
+            rows[name].append(row)
+    return rows, budgets
+
+
+def rebuild_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
+                   cells: Sequence[Mapping] | None = None) -> pathlib.Path:
+    """Writes ``report.md`` and the figures from ``out/curves.csv`` alone."""
     from mjxreward import plots
 
     cells = spec.cells() if cells is None else cells
-    all_rows, table = {}, []
-    for cell in cells:
-        rows = _read_rows(out / "cells" / cell_name(cell))
-        all_rows[cell_name(cell)] = rows
-        if rows:
-            table.append(cell_stats(cell, rows, spec.threshold))
-    with open(out / "curves.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(list(cells[0]) + ["seed", "env_steps", "success_rate", "return"])
-        for cell in cells:
-            for r in all_rows[cell_name(cell)]:
-                w.writerow(list(cell.values()) + [r.get("seed"), r.get("env_steps"),
-                                                  r.get("success_rate"), r.get("return")])
+    all_rows, budgets = read_curves(out / "curves.csv", cells)
+    table = [cell_stats(c, all_rows[cell_name(c)], spec.threshold) for c in cells
+             if all_rows[cell_name(c)]]
     figures = _figures(spec, cells, all_rows, table, out, plots)
-    comps = comparisons(spec, table)
+    comps = comparisons(table, spec.baseline_reward)
     lines = [f"# {spec.title}", "",
-             f"Experiment `{spec.name}`, scale `{scale}`, {len(cells)} cells. Convergence: "
-             f"environment steps until the evaluation success rate first reaches "
-             f"{spec.threshold}. Means and stds are over the evaluations after convergence, "
-             f"averaged over the converged seeds; brackets are bootstrap 95% intervals over seeds. "
-             f"Final success, collision rate and distance to the target are the last "
+             f"Experiment `{spec.name}`, scale `{scale}`, {len(cells)} cells. A seed converges "
+             f"at the first evaluation whose success rate reaches {spec.threshold}; a seed "
+             f"that never does is censored at its budget. Steps to convergence are "
+             f"Kaplan-Meier medians (lifelines) with 95% intervals (∞: the median lies beyond "
+             f"the budget). IQM: the interquartile mean over seeds of each seed's mean success "
+             f"over all evaluations (the success AUC), with rliable's stratified bootstrap 95% "
+             f"interval. Success after convergence: mean (std) over the evaluations from "
+             f"convergence on, averaged over converged seeds. Final figures: the last "
              f"evaluation's, averaged over all seeds.",
+             "", "## How the claims are judged", "", VERDICT_RULE,
              "", "## Cells", ""]
     keys = list(cells[0])
-    lines.append("| " + " | ".join(keys) + " | budget (steps/seed) | seeds converged | convergence steps "
-                 "| success after conv. (std) | return after conv. | return std | final success "
-                 "| final collision | final distance (m) |")
+    lines.append("| " + " | ".join(keys) + " | budget (steps/seed) | seeds converged | median steps "
+                 "to convergence | IQM success AUC | success after conv. (std) | return after "
+                 "conv. | final success | final collision | final distance (m) |")
     lines.append("|" + "---|" * (len(keys) + 9))
     by_name = {cell_name(c.cell): c for c in table}
     for cell in cells:
         c = by_name.get(cell_name(cell))
         head = ("| " + " | ".join(str(v) for v in cell.values()) + " | "
-                + _fmt(_cell_budget(out / "cells" / cell_name(cell))) + " | ")
+                + _fmt(budgets.get(cell_name(cell))) + " | ")
         if c is None:
             why = "not run"
             if cell["algorithm"] not in _safe_algorithms():
                 why = f"not run: no {cell['algorithm']!r} in this version"
             lines.append(head + f"{why} | – | – | – | – | – | – | – |")
             continue
-        conv = ("not converged" if c.converged == 0
-                else f"{_fmt(c.convergence_mean)} {_fmt(c.convergence_ci)}")
-        lines.append(head + f"{c.converged}/{c.seeds} | {conv} | {_fmt(c.success_mean)} "
+        km = c.survival
+        med = (f"{fmt_steps(km.median)} [{fmt_steps(km.median_ci[0])}, {fmt_steps(km.median_ci[1])}]"
+               if c.converged else "not converged")
+        lines.append(head + f"{c.converged}/{c.seeds} | {med} | {_fmt(c.auc_iqm[0])} "
+                     f"{_fmt(tuple(c.auc_iqm[1:]))} | {_fmt(c.success_mean)} "
                      f"({_fmt(c.success_std)}) | {_fmt(c.return_mean)} {_fmt(c.return_mean_ci)} | "
-                     f"{_fmt(c.return_std)} {_fmt(c.return_std_ci)} | {_fmt(c.final_success)} | "
-                     f"{_fmt(c.final_collision)} | {_fmt(c.final_distance)} |")
-    lines += ["", f"## Against `{spec.baseline_reward}`", "",
-              "Positive is better: faster convergence, higher mean return, lower std.", ""]
+                     f"{_fmt(c.final_success)} | {_fmt(c.final_collision)} | "
+                     f"{_fmt(c.final_distance)} |")
+    lines += ["", f"## Against `{spec.baseline_reward}`", ""]
     if comps:
-        lines.append("| cell | convergence | mean | std |")
-        lines.append("|---|---|---|---|")
+        lines += ["Speed-up: the baseline's median steps to convergence over the cell's, with "
+                  "a 95% interval, or a bound (≥: the baseline's median lies beyond its budget). "
+                  "P(improvement): the probability that a seed of the cell has a higher success "
+                  "AUC than a seed of the baseline (rliable). Mean and std: the % change of the "
+                  "mean and the % reduction of the std of the success rate after convergence.", "",
+                  "| cell | speed-up | log-rank p | hazard ratio | P(improvement) | mean success "
+                  "after conv. | std reduction |", "|---|---|---|---|---|---|---|"]
         for c in comps:
-            pc = lambda v: "–" if v is None else (  # noqa: E731
-                f"+∞ ({spec.baseline_reward} never converged)" if v == math.inf else f"{v:+.1f}%")
-            lines.append(f"| {cell_name(c['cell'])} | {pc(c['convergence'])} | {pc(c['mean'])} | {pc(c['std'])} |")
+            lines.append(f"| {cell_name(c.cell)} | {_speedup_text(c.speedup)} | "
+                         f"{c.logrank_p:.2g} | {_hr_text(c.hazard_ratio)} | "
+                         f"{c.poi[0]:.2f} [{c.poi[1]:.2f}, {c.poi[2]:.2f}] | "
+                         f"{_pct_text(c.mean)} | {_pct_text(c.std)} |")
     else:
         lines.append("No cell has a baseline to compare with.")
     if "sequence_length" in spec.grid:
         lines += _sweep_section(table)
+    if len(spec.grid.get("length_scale", ())) > 1:
+        lines += _length_scale_section(table, spec.grid["length_scale"])
     lines += ["", "## The paper's claims", ""]
-    lines += claim_verdicts(spec, comps, table) or ["This table states no figure to compare."]
+    results = judge_claims(spec.claims, table, comps, spec.baseline_reward)
+    if results:
+        lines += ["| claim | paper | ours | verdict |", "|---|---|---|---|"]
+        for r in results:
+            ours = "<br>".join(r.ours).replace("|", "\\|")
+            variant = "".join(f" ({k} = {v})" for k, v in r.variant.items())
+            lines.append(f"| {r.claim.text}{variant} | {r.paper} | {ours} | **{r.verdict}** |")
+    else:
+        lines.append("This table states no figure to compare.")
     lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
     lines += ["", "Raw per-seed curves: `curves.csv` (and each cell's `metrics.jsonl`)."]
     report = out / "report.md"
@@ -618,19 +597,63 @@ def write_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
     return report
 
 
+def _speedup_text(s) -> str:
+    r = lambda x: "∞" if math.isinf(x) else f"{x:.3g}×"  # noqa: E731
+    if s.kind == "interval":
+        return f"{r(s.ratio)} [{r(s.low)}, {r(s.high)}]"
+    if s.kind == "lower bound":
+        return f"≥ {r(s.low)}"
+    if s.kind == "upper bound":
+        return f"≤ {r(s.high)}"
+    return "– (neither converged)"
+
+
+def _hr_text(hr) -> str:
+    return "–" if hr is None else f"{hr[0]:.3g} [{hr[1]:.3g}, {hr[2]:.3g}]"
+
+
+def _pct_text(v) -> str:
+    if v is None or any(map(math.isnan, v)):
+        return "–"
+    return f"{v[0]:+.1f}% [{v[1]:+.1f}, {v[2]:+.1f}]"
+
+
+def _length_scale_section(table: Sequence[CellStats], values: Sequence) -> list[str]:
+    """Each reward that uses eqs. 1-2 side by side at every length scale of the grid."""
+    groups: dict[tuple, dict] = {}
+    for c in table:
+        if "length_scale" in c.cell:
+            key = tuple((k, v) for k, v in c.cell.items() if k != "length_scale")
+            groups.setdefault(key, {})[c.cell["length_scale"]] = c
+    head = " | ".join(f"l = {v}: converged, IQM success AUC, final distance (m)" for v in values)
+    lines = ["", "## As printed against scene-scaled", "",
+             "Eqs. 1-2 evaluated on distances divided by the length scale l: 1 m is the "
+             "printed equations, `scene` the scene's start-target distance (docs/rewards.md).", "",
+             f"| cell | {head} |", "|---|" + "---|" * len(values)]
+    for key, by_l in groups.items():
+        if len(by_l) < 2:
+            continue
+        parts = []
+        for v in values:
+            c = by_l.get(v)
+            parts.append("–" if c is None else f"{c.converged}/{c.seeds}, {_fmt(c.auc_iqm[0])}, "
+                                                 f"{_fmt(c.final_distance)}")
+        lines.append("| " + ", ".join(f"{k}={v}" for k, v in key) + " | " + " | ".join(parts) + " |")
+    return lines
+
+
 def _sweep_section(table: Sequence[CellStats]) -> list[str]:
     lines = ["", "## Sequence length n", "",
-             "Each group best first: most seeds converged, then fewest steps to convergence, "
-             "then the highest mean success over all evaluations (the area under the success "
-             "curve divided by the budget).", "",
-             "| group | rank | n | seeds converged | convergence steps | mean success (all evaluations) |",
+             "Each group best first: the highest IQM of per-seed success AUC (mean success over "
+             "all evaluations), then the fewest median steps to convergence.", "",
+             "| group | rank | n | seeds converged | median steps to convergence | IQM success AUC |",
              "|---|---|---|---|---|---|"]
     for g, ranked in sweep_ranking(table).items():
         name = ", ".join(f"{k}={v}" for k, v in g)
         for i, c in enumerate(ranked, 1):
-            conv = "not converged" if c.converged == 0 else _fmt(c.convergence_mean)
+            conv = "not converged" if c.converged == 0 else fmt_steps(c.survival.median)
             lines.append(f"| {name} | {i} | {c.cell['sequence_length']} | {c.converged}/{c.seeds} "
-                         f"| {conv} | {_fmt(c.success_auc)} |")
+                         f"| {conv} | {_fmt(c.auc_iqm[0])} {_fmt(tuple(c.auc_iqm[1:]))} |")
     return lines
 
 
@@ -692,21 +715,26 @@ def _figures(spec, cells, all_rows, table, out, plots) -> list[pathlib.Path]:
         fig.savefig(path, dpi=100)
         plt.close(fig)
         paths.append(path)
+    km = _km_figure(spec, groups, table, out, plots)
+    if km is not None:
+        paths.append(km)
     if "sequence_length" in spec.grid:
         fig, (ax_c, ax_s) = plt.subplots(1, 2, figsize=(11, 3.8))
         for j, (g, ranked) in enumerate(sweep_ranking(table).items()):
             by_n = sorted(ranked, key=lambda c: c.cell["sequence_length"])
             ns = [c.cell["sequence_length"] for c in by_n]
             label = ", ".join(f"{k}={v}" for k, v in g)
-            conv = [c.convergence_mean if c.convergence_mean is not None else np.nan for c in by_n]
+            conv = [c.survival.median if c.converged else np.nan for c in by_n]
             ax_c.plot(ns, conv, "o-", color=f"C{j % 10}", label=label)
             for n, c, y in zip(ns, by_n, conv):
                 if c.converged:
                     ax_c.annotate(f"{c.converged}/{c.seeds}", (n, y), fontsize=6,
                                   textcoords="offset points", xytext=(0, 4), ha="center")
-            ax_s.plot(ns, [c.success_auc for c in by_n], "o-", color=f"C{j % 10}", label=label)
-        ax_c.set_ylabel("steps to convergence (gap: not converged)")
-        ax_s.set_ylabel("mean success over all evaluations")
+            iq = np.array([c.auc_iqm for c in by_n])
+            ax_s.errorbar(ns, iq[:, 0], yerr=[iq[:, 0] - iq[:, 1], iq[:, 2] - iq[:, 0]], fmt="o-",
+                          color=f"C{j % 10}", label=label, capsize=2)
+        ax_c.set_ylabel("median steps to convergence (gap: beyond budget)")
+        ax_s.set_ylabel("IQM success AUC (95% CI)")
         ax_s.set_ylim(-0.05, 1.05)
         for ax in (ax_c, ax_s):
             ax.set_xlabel("sequence length n")
@@ -718,3 +746,36 @@ def _figures(spec, cells, all_rows, table, out, plots) -> list[pathlib.Path]:
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def _km_figure(spec, groups, table, out, plots) -> pathlib.Path | None:
+    """Kaplan-Meier curves of "not yet converged", one panel per group of cells that differ
+    only in the reward (or n), all rewards in each panel."""
+    import matplotlib.pyplot as plt
+
+    by_name = {cell_name(c.cell): c for c in table}
+    panels = [(key, [by_name[cell_name(m)] for m in members if cell_name(m) in by_name])
+              for key, members in groups.items()]
+    panels = [(k, cs) for k, cs in panels if cs]
+    if not panels:
+        return None
+    cols = min(len(panels), 3)
+    rows_ = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows_, cols, figsize=(4.6 * cols, 3.4 * rows_), squeeze=False)
+    for ax, (key, cs) in zip(axes.flat, panels):
+        for i, c in enumerate(cs):
+            label = c.cell["reward"] + (f" n={c.cell['sequence_length']}" if "sequence_length" in c.cell else "")
+            plots.km_curve(ax, c.survival, label=f"{label} ({c.converged}/{c.seeds})", color=f"C{i % 10}")
+        ax.set_title(", ".join(f"{k}={v}" for k, v in key), fontsize=9)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("fraction not yet converged")
+        ax.set_ylim(-0.03, 1.03)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6)
+    for ax in list(axes.flat)[len(panels):]:
+        ax.set_visible(False)
+    fig.tight_layout()
+    path = out / "km.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

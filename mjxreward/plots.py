@@ -64,6 +64,19 @@ def mean_band(curves: Mapping, num: int = 100):
     return grid, vals.mean(axis=0), vals.std(axis=0)
 
 
+def km_curve(ax, survival, label: str, color: str) -> None:
+    """Draws a Kaplan-Meier step curve of "not yet converged" (a
+    :class:`mjxreward.stats.Survival`) on ``ax``, extended flat to the budget, with
+    censored seeds marked ``+``."""
+    t = np.r_[survival.timeline, survival.follow_up]
+    s = np.r_[survival.not_converged, survival.not_converged[-1]]
+    ax.step(t, s, where="post", color=color, label=label)
+    cens = survival.durations[~survival.observed]
+    if cens.size:
+        at = np.interp(cens, survival.timeline, survival.not_converged)
+        ax.plot(cens, at, "+", color=color, markersize=8)
+
+
 def learning_curve_png(
     rows: Sequence[Mapping],
     path: str | os.PathLike,

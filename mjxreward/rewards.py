@@ -52,6 +52,12 @@ class RewardParams:
     Attributes:
       triplet_margin: alpha of eq. 2, m^2 (paper: 0.095).
       obstacle_sigma: sigma of the Gaussian of eq. 1, m (paper: 1).
+      length_scale: l, m: eqs. 1-2 are evaluated on the distances divided by l, so sigma
+        and alpha act in units of l. 1 m (the default) gives the printed equations
+        exactly. The paper says alpha must be adjusted to the working environment; a
+        scene's own l (``ArmScene.length_scale``: the distance from the end effector's
+        start to the target in its default layout) is selected with
+        ``length_scale="scene"`` in :func:`mjxreward.make` (see docs/rewards.md).
       charge_ee: Q_E of eqs. 4-5 (paper: 1).
       charge_obstacle: Q_O of eq. 5 (paper: 1).
       charge_target: Q_T of eq. 4 (paper: twice Q_O, 2).
@@ -80,6 +86,7 @@ class RewardParams:
 
     triplet_margin: Any = 0.095
     obstacle_sigma: Any = 1.0
+    length_scale: Any = 1.0
     charge_ee: Any = 1.0
     charge_obstacle: Any = 1.0
     charge_target: Any = 2.0
@@ -115,7 +122,7 @@ class RewardParams:
         return dataclasses.replace(self, **updates)
 
 
-_POSITIVE = ("obstacle_sigma", "eps_distance", "eps", "goal_tolerance")
+_POSITIVE = ("obstacle_sigma", "length_scale", "eps_distance", "eps", "goal_tolerance")
 _NON_NEGATIVE = (
     "triplet_margin",
     "charge_ee",
@@ -185,7 +192,8 @@ def position_reward(obstacle_distances: Array, target_distance: Array, params: R
     """Position reward R_location, eqs. 1-3.
 
     ``f_obstacle = -(1/sqrt(2 pi)) exp(-D_EO^2 / (2 sigma^2))`` summed over obstacles,
-    plus the triplet term ``max(0, D_EO^2 - D_ET^2 - alpha)`` on the nearest obstacle.
+    plus the triplet term ``max(0, D_EO^2 - D_ET^2 - alpha)`` on the nearest obstacle,
+    with both distances in units of ``params.length_scale`` (1 m: the printed equations).
 
     Args:
       obstacle_distances: (..., K) surface distances D_EO, m (negative values are
@@ -199,9 +207,13 @@ def position_reward(obstacle_distances: Array, target_distance: Array, params: R
     >>> import jax.numpy as jnp
     >>> float(position_reward(jnp.array([0.0]), jnp.array(0.0), RewardParams()))
     -0.398942...
+    >>> # D_EO = 0.6 m, D_ET = 0.2 m at l = 0.4 m: -exp(-1.125)/sqrt(2 pi) + (2.25 - 0.25 - 0.095)
+    >>> round(float(position_reward(jnp.array([0.6]), jnp.array(0.2), RewardParams(length_scale=0.4))), 5)
+    1.77548
     """
-    d = jnp.maximum(jnp.asarray(obstacle_distances), 0.0)
-    d_et = jnp.asarray(target_distance)
+    ell = params.length_scale
+    d = jnp.maximum(jnp.asarray(obstacle_distances), 0.0) / ell
+    d_et = jnp.asarray(target_distance) / ell
     sigma = params.obstacle_sigma
     f_obstacle = -jnp.sum(jnp.exp(-(d * d) / (2.0 * sigma * sigma)), axis=-1) / math.sqrt(
         2.0 * math.pi

@@ -222,6 +222,13 @@ class ArmScene:
             radii.append(radius)
         self.start_segments = (np.array(ends0, np.float32), np.array(ends1, np.float32), np.array(radii, np.float32))
 
+    @property
+    def length_scale(self) -> float:
+        """The scene's length scale l for eqs. 1-2, m: the distance from the end effector's
+        start (the home pose) to the target of the default layout. Fixed by this rule from
+        the geometry alone, never from training results (docs/rewards.md)."""
+        return float(np.linalg.norm(self.default_layout.target - self.home_ee))
+
     @staticmethod
     def _on_arm(m, g, arm_bodies):
         b = int(m.geom_bodyid[g])

@@ -378,8 +378,15 @@ class TrainConfig:
             f"unknown reward_overrides {unknown}; RewardParams fields are {sorted(fields)}",
         )
         if self.reward_overrides:
+            checked = dict(self.reward_overrides)
+            need(checked.get("length_scale", 1.0) == "scene"
+                 or not isinstance(checked.get("length_scale", 1.0), str),
+                 f"length_scale must be a number > 0 (m) or 'scene', got "
+                 f"{checked.get('length_scale')!r}")
+            if checked.get("length_scale") == "scene":  # the scene's own l, set by make()
+                checked.pop("length_scale")
             try:
-                RewardParams(**self.reward_overrides)
+                RewardParams(**checked)
             except (TypeError, ValueError) as e:
                 raise ValueError(f"invalid reward_overrides {self.reward_overrides!r}: {e}") from e
 
@@ -872,7 +879,7 @@ def _to_host(tree):
 def _versions() -> dict:
     out = {"python": sys.version.split()[0]}
     for mod in ("jax", "jaxlib", "brax", "mujoco", "mujoco_mjx", "flax", "optax",
-                "orbax.checkpoint", "numpy", "mjxreward"):
+                "orbax.checkpoint", "numpy", "lifelines", "rliable", "mjxreward"):
         try:
             from importlib import metadata
 

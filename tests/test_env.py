@@ -257,6 +257,7 @@ def test_randomized_layouts_change_per_episode_under_autoreset():
         (("A", "sa"), {"colour": "red"}, r"unknown override\(s\) \['colour'\]; allowed: env \[.*'control_dt'"),
         (("A", "sa"), {"sequence_length": 0}, r"sequence_length must be an integer >= 1"),
         (("A", "sa"), {"randomize": "yes"}, r"randomize must be True or False"),
+        (("A", "azimuth"), {"length_scale": "auto"}, r"length_scale must be a number > 0 \(m\) or 'scene', got 'auto'"),
     ],
 )
 def test_bad_input_raises_value_error(args, kwargs, match):
@@ -282,3 +283,13 @@ def test_overrides_apply():
     assert env.params.sequence_length == 5 and env.params.goal_tolerance == 0.03
     assert env.mj_model.opt.timestep == pytest.approx(0.01)
     assert set(ENV_DEFAULTS) >= {"control_dt", "physics_dt", "randomize", "episode_length", "xml_path"}
+
+
+def test_scene_length_scale_is_the_start_target_distance():
+    """The rule of docs/rewards.md: l = |target - end effector at home| of the default layout."""
+    for scene in ("A", "B"):
+        env = make(scene, "azimuth", length_scale="scene")
+        s = env.scene
+        want = float(np.linalg.norm(s.default_layout.target - s.home_ee))
+        assert env.params.length_scale == pytest.approx(want) and 0.2 < want < 0.6
+        assert make(scene, "azimuth").params.length_scale == 1.0  # as printed by default

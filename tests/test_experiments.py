@@ -112,17 +112,27 @@ def test_run_report_and_resume(spec, tmp_path):
     text = report.read_text()
     for cell in spec.cells():
         assert "| " + " | ".join(str(v) for v in cell.values()) + " | 1,000 | 2/2 |" in text
-    # sparse converges at 800 steps, sa at 400: convergence +100% for both n.
-    assert text.count("+100.0%") >= 2
-    assert "SA converges at least 50% faster (paper: +50.0%) — ours: +100.0%, +100.0%: reproduces" in text
-    assert "(paper: +500.0%) — ours: +100.0%, +100.0%: does **not** reproduce" in text
+    # sparse converges at 800 steps, sa at 400 on every seed: exactly 2x, for both n.
+    assert text.count("| 2× [2×, 2×] |") == 2
+    lines = {line.split(" | ")[0]: line for line in text.splitlines() if line.startswith("| SA converges")}
+    assert lines["| SA converges at least 50% faster"].endswith("| **reproduced** |")
+    assert "2× [2×, 2×] (+100%); 2/2 seeds by 1 k; sparse 2/2 by 1 k" in lines["| SA converges at least 50% faster"]
+    assert lines["| SA converges at least 500% faster"].endswith("| **contradicted** |")
+    assert ex.VERDICT_RULE in text
     assert (out / "n_sweep.png").exists() and (out / "curves.csv").exists()
     assert len((out / "curves.csv").read_text().splitlines()) == 1 + 4 * 2 * 11
+    prov = json.loads((out / "provenance.json").read_text())
+    assert prov["experiment"] == "synthetic" and prov["scale"] == "smoke"
+    (part,) = prov["parts"]
+    assert len(part["cells_trained"]) == 4 and part["machine"]["cores"] >= 1
+    assert {"started", "finished", "wall_seconds", "git", "versions", "command"} <= set(part)
     # A rerun skips every finished cell; a cell without DONE is trained again.
     (out / "cells" / ex.cell_name(spec.cells()[1]) / ex.DONE).unlink()
     calls.clear()
     ex.run_experiment(spec, "smoke", out, train_cell=fake_trainer(calls), log=lambda s: None)
     assert calls == [spec.cells()[1]]
+    prov = json.loads((out / "provenance.json").read_text())
+    assert prov["in_parts"] and [len(p["cells_trained"]) for p in prov["parts"]] == [4, 1]
 
 
 def test_not_converged_baseline_is_reported(spec, tmp_path):
@@ -131,7 +141,9 @@ def test_not_converged_baseline_is_reported(spec, tmp_path):
         (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
 
     text = ex.run_experiment(spec, "smoke", tmp_path / "o", train_cell=never, log=lambda s: None).read_text()
-    assert "not converged" in text and "not measurable here" in text
+    assert "not converged" in text
+    assert "no median reached on either side: no interval or bound" in text
+    assert text.count("| **inconclusive** |") == 2
 
 
 def test_never_converged_baseline_beaten_is_infinitely_faster(spec, tmp_path):
@@ -142,8 +154,12 @@ def test_never_converged_baseline_beaten_is_infinitely_faster(spec, tmp_path):
         (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
 
     text = ex.run_experiment(spec, "smoke", tmp_path / "o", train_cell=only_sa, log=lambda s: None).read_text()
-    assert "+∞ (sparse never converged)" in text
-    assert "ours: +∞ (baseline never converged), +∞ (baseline never converged): reproduces" in text
+    # sa: 1/1 seed at step 10; sparse never by 20: its median lies beyond 20, so the
+    # speed-up is at least 20 / 10 = 2x, above the claimed 1.5x, below the claimed 6x.
+    assert "| ≥ 2× |" in text
+    assert "≥ 2× (reaches the claimed 1.5×); 1/1 seeds by 20; sparse 0/1 by 20" in text
+    assert "≥ 2× (is below the claimed 6×)" in text
+    assert text.count("| **bound only** |") == 2
 
 
 def test_per_algorithm_scale_overrides(tmp_path):
@@ -269,19 +285,28 @@ def test_sweep_ranking_and_best_n_claims(tmp_path):
     table = [ex.cell_stats(c, ex._read_rows(out / "cells" / ex.cell_name(c))) for c in spec.cells()]
     ranking = ex.sweep_ranking(table)
     order = {dict(g)["scene"]: [c.cell["sequence_length"] for c in cs] for g, cs in ranking.items()}
-    # A: 2/2 seeds beat 1/2; among 2/2, 300 steps beat 400; n = 3 never converges.
+    # A: per-seed success AUC (11 evaluations) n=5: 8/11 twice, n=9: 7/11 twice, n=7: 9/11
+    # and 0 (IQM of two values: their mean), n=3: 0.
     assert order["A"] == [5, 9, 7, 3]
-    # B: no n converges; mean success 0.3, 0.5, 0.5, 0.5: ties keep n order (stable sort).
+    # B: no n converges; AUC 0.3, 0.5, 0.5, 0.5: ties keep n order (stable sort).
     assert order["B"] == [5, 7, 9, 3]
     a5 = next(c for c in table if c.cell == {"scene": "A", "reward": "subtask", "algorithm": "ppo",
                                              "sequence_length": 5})
     assert a5.success_auc == pytest.approx(8 / 11)  # successes at 300..1000 of 0..1000
-    assert ("ours: best n = 5 in scene=A, reward=subtask, algorithm=ppo; the paper's n ranks 2 of 4: "
-            "does **not** reproduce") in text
-    # B: the paper's n = 7 ties with 5 and 9 for best, so the claim holds (as a tie).
-    assert ("ours: n = 5, 7, 9 tie for best in scene=B, reward=subtask, algorithm=ppo (no n converged: "
-            "ranked by mean success); the paper's n ranks 2 of 4: reproduces") in text
-    assert "## Sequence length n" in text and "| scene=A, reward=subtask, algorithm=ppo | 1 | 5 | 2/2 | 300 |" in text
+    assert a5.auc_iqm[0] == pytest.approx(8 / 11)
+    a7 = next(c for c in ranking[(("scene", "A"), ("reward", "subtask"), ("algorithm", "ppo"))]
+              if c.cell["sequence_length"] == 7)
+    assert a7.auc_iqm[0] == pytest.approx(9 / 22)
+    claims = {line.split(" | ")[0]: line for line in text.splitlines() if line.startswith("| n = ")}
+    # A: n = 5 beats n = 9 on every pair of seeds: P = 1 [1, 1] > 0.5, contradicted.
+    assert ("best n = 5 (IQM success AUC 0.727); n = 9 ranks 2 of 4 (0.636); P(best beats it) = "
+            "1.00 [1.00, 1.00]") in claims["| n = 9 best in A"]
+    assert claims["| n = 9 best in A"].endswith("| **contradicted** |")
+    # B: n = 5 and 7 tie (P = 0.5): the paper's n is not shown worse, nor best: inconclusive.
+    assert "P(best beats it) = 0.50 [0.50, 0.50]" in claims["| n = 7 best in B"]
+    assert claims["| n = 7 best in B"].endswith("| **inconclusive** |")
+    assert "## Sequence length n" in text
+    assert "| scene=A, reward=subtask, algorithm=ppo | 1 | 5 | 2/2 | 300 | 0.727" in text
     assert (out / "n_sweep.png").exists()
 
 
@@ -292,3 +317,90 @@ def test_best_n_claim_validation(tmp_path):
     (tmp_path / "b.toml").write_text(SWEEP_SPEC.replace("sequence_length = [3, 5, 7, 9]\n", ""))
     with pytest.raises(ValueError, match="does not vary 'sequence_length'"):
         ex.load_spec("b", spec_dir=tmp_path)
+
+
+def _rows(curves):
+    """Evaluation rows from one success curve per seed (evaluations every 100 steps)."""
+    return [{"seed": s, "env_steps": 100 * t, "success_rate": v, "return": v}
+            for s, curve in enumerate(curves) for t, v in enumerate(curve)]
+
+
+def _stats(reward, curves, **cell):
+    return ex.cell_stats({"scene": "A", "reward": reward, "algorithm": "ppo", **cell}, _rows(curves))
+
+
+def test_mean_and_std_claims_on_success_after_convergence():
+    # sparse: 6 seeds converge at 100 then alternate 0.9 / 1.0 (mean 0.95, std 0.05);
+    # sa: converge at 100 and stay at 1.0 (mean 1.0, std 0).
+    base = _stats("sparse", [[0.0, 0.9, 1.0, 0.9, 1.0]] * 6)
+    cell = _stats("sa", [[0.0, 1.0, 1.0, 1.0, 1.0]] * 6)
+    comp = ex.compare(cell, base)
+    assert comp.mean[0] == pytest.approx(100 * (1.0 / 0.95 - 1))  # +5.26%
+    assert comp.std[0] == pytest.approx(100.0)  # std 0 against 0.05: a 100% reduction
+    mk = lambda metric, value: ex.Claim(text=f"{metric} {value}", metric=metric, value=value, reward="sa")  # noqa: E731
+    got = {r.claim.text: r.verdict for r in ex.judge_claims(
+        [mk("mean", 3.0), mk("mean", 13.0), mk("std", 29.2)], [base, cell], [comp])}
+    assert got == {"mean 3.0": "reproduced", "mean 13.0": "contradicted", "std 29.2": "reproduced"}
+    # A baseline that never converged has no after-convergence window: no interval.
+    never = _stats("sparse", [[0.0, 0.1, 0.2, 0.1, 0.0]] * 6)
+    comp = ex.compare(cell, never)
+    assert comp.mean is None and comp.std is None
+    (r,) = ex.judge_claims([mk("std", 29.2)], [never, cell], [comp])
+    assert r.verdict == "inconclusive" and "sparse never converged" in r.ours[0]
+
+
+def test_best_n_claim_reproduced_when_the_paper_n_beats_the_runner_up():
+    table = [_stats("subtask", [[0.0, 1.0, 1.0, 1.0]] * 4, sequence_length=9),
+             _stats("subtask", [[0.0, 0.0, 1.0, 1.0]] * 4, sequence_length=5),
+             _stats("subtask", [[0.0, 0.0, 0.0, 0.0]] * 4, sequence_length=3)]
+    claim = ex.Claim(text="n = 9 best", metric="best_n", value=9, scene="A")
+    (r,) = ex.judge_claims([claim], table, [])
+    assert r.verdict == "reproduced"
+    assert "n = 9 ranks 1 of 3" in r.ours[0] and "runner-up n = 5) = 1.00 [1.00, 1.00]" in r.ours[0]
+
+
+LSCALE_SPEC = """
+name = "lscale"
+title = "Length scale"
+[grid]
+scene = ["A"]
+reward = ["sparse", "position"]
+algorithm = ["ppo"]
+length_scale = [1.0, "scene"]
+[[exclude]]
+reward = "sparse"
+length_scale = "scene"
+[scales.smoke]
+seeds = 2
+timesteps = 1000
+[[claims]]
+text = "position converges faster"
+reward = "position"
+metric = "convergence"
+value = 16.6
+"""
+
+
+def test_excluded_cells_compare_with_the_single_baseline_and_report_rebuilds(tmp_path):
+    (tmp_path / "lscale.toml").write_text(LSCALE_SPEC)
+    spec = ex.load_spec("lscale", spec_dir=tmp_path)
+    assert [c["length_scale"] for c in spec.cells()] == [1.0, 1.0, "scene"]
+    out = tmp_path / "o"
+    report = ex.run_experiment(spec, "smoke", out, train_cell=fake_trainer([]), log=lambda s: None)
+    text = report.read_text()
+    # Both length scales of "position" compare with the one sparse cell (l = 1).
+    assert text.count("| 2× [2×, 2×] |") == 2
+    assert "| position converges faster (length_scale = 1.0) |" in text
+    assert "| position converges faster (length_scale = scene) |" in text
+    assert "## As printed against scene-scaled" in text
+    assert "| scene=A, reward=position, algorithm=ppo | 2/2, 0.745, – | 2/2, 0.745, – |" in text
+    # The report is a function of curves.csv alone.
+    import shutil
+
+    shutil.rmtree(out / "cells")
+    report.unlink()
+    assert ex.rebuild_report(spec, "smoke", out).read_text() == text
+    (tmp_path / "bad.toml").write_text(LSCALE_SPEC.replace('length_scale = "scene"\n[scales',
+                                                           'length_scale = 2.0\n[scales'))
+    with pytest.raises(ValueError, match=r"\[\[exclude\]\] entry .* names \{'length_scale': 2.0\}"):
+        ex.load_spec("bad", spec_dir=tmp_path)

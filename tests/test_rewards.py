@@ -240,6 +240,34 @@ def test_position_sigma_and_margin():
     assert e_position([0.5], 0.1, p) == pytest.approx(-0.2419707245 + 0.04, abs=1e-6)
 
 
+def test_position_length_scale_by_hand():
+    # l = 0.4 m, D_EO = 0.6 m, D_ET = 0.2 m: in units of l, D_EO = 1.5 and D_ET = 0.5.
+    # f_obstacle = -0.398942 exp(-2.25 / 2) = -0.398942 * 0.324652 = -0.129518
+    # f_triplet = max(0, 2.25 - 0.25 - 0.095) = 1.905;  R = 1.775482
+    p = P(length_scale=0.4)
+    assert e_position([0.6], 0.2, p) == pytest.approx(-SQ * math.exp(-1.125) + 1.905, abs=1e-5)
+    assert e_position([0.6], 0.2, p) == pytest.approx(1.775482, abs=1e-5)
+    # Scaling every length by the same factor as l changes nothing (eqs. 1-2 in units of l).
+    assert e_position([0.3, 0.8], 0.1, P(length_scale=0.5)) == pytest.approx(
+        e_position([0.6, 1.6], 0.2, P(length_scale=1.0)), abs=1e-6)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-0.125, 2.0, width=32), min_size=1, max_size=3),
+       st.floats(0.0, 2.0, width=32))
+def test_length_scale_one_is_the_printed_equations_exactly(d, t):
+    # l = 1 m divides by 1.0: bit-identical to the printed eqs. 1-2 (the default).
+    a = e_position(d, t, P())
+    b = e_position(d, t, P(length_scale=1.0))
+    assert a == b
+    assert R.RewardParams().length_scale == 1.0
+
+
+def test_length_scale_is_validated():
+    with pytest.raises(ValueError, match="length_scale must be > 0, got 0.0"):
+        R.RewardParams(length_scale=0.0)
+
+
 # ============================================================ eqs. 4-7 by hand
 E0 = [0.0, 0.0, 0.0]
 
