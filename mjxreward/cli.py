@@ -14,32 +14,79 @@ Examples::
 
 from __future__ import annotations
 
+import ast
+import dataclasses
 import json
+import os
 import pathlib
 import sys
 from typing import Annotated, Literal, Optional
 
 import tyro
 
-from mjxreward.training import TrainConfig
+from mjxreward.rewards import REWARDS
+from mjxreward.training import ALGORITHMS, TrainConfig, scenes
+
+
+class UsageError(ValueError):
+    """A bad command line (printed as one line, exit status 2)."""
+
+
+def _literal(names) -> object:
+    return Literal[tuple(names)]  # type: ignore[valid-type]
+
+
+# --scene/--reward/--algorithm as typed choices that --help lists. The scenes are read
+# from the registry when this module is imported; scenes registered later still work
+# from the Python API (TrainConfig validates against the registry at that time).
+@dataclasses.dataclass(frozen=True)
+class CliTrainConfig(TrainConfig):
+    """The training configuration of the command line (a TrainConfig).
+
+    Attributes:
+      scene: the scene: A (one obstacle) or B (two interfering obstacles).
+      reward: the reward: sparse (the paper's baseline), position (eqs. 1-3),
+        orientation (eqs. 4-7), azimuth (eqs. 8-9), subtask (eqs. 10-11) or sa
+        (azimuth + subtask); see docs/rewards.md.
+      algorithm: ppo (the paper's DPPO row), a2c (its A3C row), ddpg (its DDPG row) or
+        sac (Brax's SAC).
+    """
+
+    scene: _literal(scenes()) = "A"  # type: ignore[valid-type]
+    reward: _literal(sorted(REWARDS)) = "sa"  # type: ignore[valid-type]
+    algorithm: _literal(sorted(ALGORITHMS)) = "ppo"  # type: ignore[valid-type]
+
+
+def parse_value(text: str):
+    """An override value: a Python literal (``True``, ``0.2``, ``[0.4, 0.3, 0.1]``,
+    ``'scene'``), else JSON (``true``, ``null``), else the text itself.
+
+    >>> parse_value("True"), parse_value("true"), parse_value("[0.4, 0.3, 0.1]"), parse_value("scene")
+    (True, True, [0.4, 0.3, 0.1], 'scene')
+    """
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        pass
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
 
 
 def _parse_overrides(items: tuple[str, ...], what: str) -> dict:
-    """``("sequence_length=7", "danger_radius=0.04")`` -> dict, values read as JSON."""
+    """``("sequence_length=7", "danger_radius=0.04")`` -> dict, values by :func:`parse_value`."""
     out = {}
     for item in items:
         if "=" not in item:
-            raise SystemExit(f"bad {what} {item!r}: write NAME=VALUE, e.g. sequence_length=7")
+            raise UsageError(f"bad {what} {item!r}: write NAME=VALUE, e.g. sequence_length=7")
         key, value = item.split("=", 1)
-        try:
-            out[key.strip()] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key.strip()] = value
+        out[key.strip()] = parse_value(value.strip())
     return out
 
 
 def train(
-    config: Annotated[TrainConfig, tyro.conf.OmitArgPrefixes],
+    config: Annotated[CliTrainConfig, tyro.conf.OmitArgPrefixes],
     out: pathlib.Path = pathlib.Path("runs/latest"),
     resume: Optional[pathlib.Path] = None,
     reward_param: tuple[str, ...] = (),
@@ -61,6 +108,9 @@ def train(
     from mjxreward import training
 
     if resume is not None:
+        if not (resume / "config.json").exists():
+            raise UsageError(f"--resume {str(resume)!r} is not a run directory (it has no "
+                             "config.json); give the --out of an earlier mjxreward train")
         cfg, _ = training._read_run_config(resume)
         result = training.train(cfg, run_dir=resume, resume=True, verbose=not quiet)
         run_dir = resume
@@ -81,6 +131,12 @@ def train(
     print(json.dumps(summary, default=float))
 
 
+def _need_run_dir(run_dir: pathlib.Path) -> None:
+    if not (run_dir / "config.json").exists():
+        raise UsageError(f"{str(run_dir)!r} is not a run directory (it has no config.json); "
+                         "give the --out of an earlier mjxreward train")
+
+
 def eval(  # noqa: A001 - the subcommand's name
     run_dir: tyro.conf.Positional[pathlib.Path],
     episodes: int = 100,
@@ -97,6 +153,7 @@ def eval(  # noqa: A001 - the subcommand's name
     """
     from mjxreward import training
 
+    _need_run_dir(run_dir)
     metrics = training.evaluate(run_dir, episodes=episodes, seed=seed, seed_index=seed_index)
     print(json.dumps({k: float(v) for k, v in metrics.items() if k != "per_episode"}, indent=2))
 
@@ -149,6 +206,8 @@ def render(
     """
     from mjxreward import rendering as render_lib
 
+    _need_run_dir(run_dir)
+
     path = render_lib.render_run(run_dir, out or run_dir / "rollout.mp4", episodes=episodes,
                                  seed_index=seed_index, width=width, height=height)
     print(f"video: {path}")
@@ -175,15 +234,52 @@ COMMANDS = {"train": train, "eval": eval, "experiment": experiment, "render": re
 ALIASES = {"--algo": "--algorithm"}
 
 
+#: Errors that come from what the user typed or pointed at: one line, exit status 2.
+#: (The package raises ValueError, with a message naming the bad value, for bad input;
+#: checkpoint refusals are ValueErrors too.)
+USER_ERRORS = (ValueError, FileNotFoundError, NotADirectoryError)
+
+
+def _check_choices(args: list[str]) -> None:
+    """``--scene/--reward/--algorithm`` of ``train`` checked before tyro parses, so a bad
+    value gets the one-line error that names the allowed ones."""
+    if not args or args[0] != "train":
+        return
+    choices = {"--scene": ("scene", scenes()), "--reward": ("reward", sorted(REWARDS)),
+               "--algorithm": ("algorithm", sorted(ALGORITHMS))}
+    for i, a in enumerate(args):
+        flag, eq, value = a.partition("=")
+        if flag in choices and (eq or i + 1 < len(args)):
+            value = value if eq else args[i + 1]
+            what, allowed = choices[flag]
+            if value not in allowed:
+                raise UsageError(f"unknown {what} {value!r}; choose one of {list(allowed)}")
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Entry point of the ``mjxreward`` console script."""
+    """Entry point of the ``mjxreward`` console script.
+
+    Errors caused by the input print ``mjxreward: error: <message>`` on one line and exit
+    with status 2; ``--debug`` (or ``MJXREWARD_DEBUG=1``) shows their traceback instead.
+    Internal errors keep their traceback.
+    """
     args = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in args or os.environ.get("MJXREWARD_DEBUG", "") not in ("", "0")
+    args = [a for a in args if a != "--debug"]
     args = ["".join((ALIASES.get(head, head), sep, value))
             for head, sep, value in (a.partition("=") for a in args)]
-    tyro.extras.subcommand_cli_from_dict(
-        COMMANDS, args=args,
-        description=__doc__.split("\n\n")[0],
-    )
+    try:
+        _check_choices(args)
+        tyro.extras.subcommand_cli_from_dict(
+            COMMANDS, args=args,
+            description=__doc__.split("\n\n")[0] + " (--debug: tracebacks for input errors)",
+        )
+    except USER_ERRORS as e:
+        if debug:
+            raise
+        message = " ".join(str(e).split())  # one line, whatever the message's layout
+        print(f"mjxreward: error: {message}", file=sys.stderr)
+        raise SystemExit(2) from None
 
 
 if __name__ == "__main__":

@@ -182,24 +182,24 @@ def scenes() -> tuple[str, ...]:
 class TrainConfig:
     """Everything that defines a training run (frozen; validated on construction).
 
-    Fields left ``None`` take the value of the algorithm's preset (:data:`ALGORITHMS`);
-    the resolved value is what ``config.json`` records. Counts of steps are per seed.
+    Fields left None take the value of the algorithm's preset (ALGORITHMS);
+    the resolved value is what config.json records. Counts of steps are per seed.
 
     Attributes:
-      scene: ``"A"`` or ``"B"`` (the paper's scenes), or a name given to
-        :func:`register_scene`.
-      reward: a reward variant of :data:`mjxreward.rewards.REWARDS` (``"sparse"``,
-        ``"position"``, ``"orientation"``, ``"azimuth"``, ``"subtask"``, ``"sa"``).
-      algorithm: ``"ppo"`` (paper's DPPO row), ``"a2c"`` (paper's A3C row), ``"ddpg"``
-        (paper's DDPG row) or ``"sac"`` (Brax's SAC); the last two are off-policy
-        (:mod:`mjxreward.offpolicy`).
+      scene: "A" or "B" (the paper's scenes), or a name given to
+        register_scene.
+      reward: a reward variant of mjxreward.REWARDS ("sparse",
+        "position", "orientation", "azimuth", "subtask", "sa").
+      algorithm: "ppo" (paper's DPPO row), "a2c" (paper's A3C row), "ddpg"
+        (paper's DDPG row) or "sac" (Brax's SAC); the last two are off-policy
+        (mjxreward.offpolicy).
       seeds: number of independent initialisations, trained together (paper: 30).
-      seed: the first seed; seed ``i`` of the run uses ``PRNGKey(seed + i)``.
+      seed: the first seed; seed i of the run uses PRNGKey(seed + i).
       timesteps: environment steps per seed (rounded up to whole iterations).
       num_envs: parallel environments per seed (keep <= 2048 on CPU).
-      unroll_length: steps per env per iteration; a batch is ``num_envs * unroll_length``
+      unroll_length: steps per env per iteration; a batch is num_envs * unroll_length
         (off-policy: actor steps per iteration, each followed by gradient steps).
-      num_minibatches: minibatches per epoch; must divide ``num_envs`` (on-policy only).
+      num_minibatches: minibatches per epoch; must divide num_envs (on-policy only).
       num_epochs: passes over each batch (on-policy only).
       policy_hidden: hidden layer sizes of the policy MLP.
       value_hidden: hidden layer sizes of the value MLP (off-policy: the Q MLP).
@@ -209,27 +209,27 @@ class TrainConfig:
       gae_lambda: GAE lambda (1 gives n-step returns; on-policy only).
       clipping_epsilon: PPO ratio clip (1e9: no clipping; on-policy only).
       normalize_advantage: standardise advantages per minibatch (on-policy only).
-      max_grad_norm: global gradient-norm clip (``None``: no clipping).
+      max_grad_norm: global gradient-norm clip (None: no clipping).
       reward_scaling: multiplier of rewards inside the loss.
       normalize_observations: Brax's running mean/std observation normaliser.
-      episode_length: step limit of an episode (Brax ``EpisodeWrapper``; truncation is
-        bootstrapped by GAE); ``None``: the env's own ``episode_length`` (150 control steps
+      episode_length: step limit of an episode (Brax EpisodeWrapper; truncation is
+        bootstrapped by GAE); None: the env's own episode_length (150 control steps
         in the paper scenes), else 200.
       eval_interval: iterations between deterministic evaluations (also at 0 and at end).
       eval_episodes: evaluation episodes per seed.
       checkpoint_interval: iterations between checkpoints (also at the end).
       checkpoint_keep: how many checkpoints to keep.
-      reward_overrides: ``RewardParams`` fields to change, e.g. ``{"sequence_length": 7}``.
+      reward_overrides: RewardParams fields to change, e.g. {"sequence_length": 7}.
       env_overrides: keyword arguments for the scene's env constructor.
       critic_learning_rate: off-policy: the critic's Adam step size.
-      batch_size: off-policy: transitions per gradient step (<= ``max_replay_size``).
+      batch_size: off-policy: transitions per gradient step (<= max_replay_size).
       max_replay_size: off-policy: replay buffer capacity per seed (transitions; kept in
         the checkpoints).
       min_replay_size: off-policy: transitions stored (collected with uniform random
         actions) before the first gradient step.
       tau: off-policy: Polyak rate of the target networks, in (0, 1].
       exploration_noise: DDPG: std of the Gaussian added to the action (then clipped).
-      grad_updates_per_step: off-policy: gradient steps per actor step of ``num_envs``.
+      grad_updates_per_step: off-policy: gradient steps per actor step of num_envs.
     """
 
     scene: str = "A"

@@ -28,7 +28,8 @@ def test_help_lists_subcommands_and_defaults():
     for opt in ("--scene", "--reward", "--algorithm", "--seeds", "--timesteps", "--num-envs",
                 "--resume", "--out", "--reward-param"):
         assert opt in p.stdout, opt
-    assert "(default: sa)" in p.stdout and "(default: ppo)" in p.stdout
+    flat = " ".join(p.stdout.replace("│", " ").split())  # the help box wraps lines
+    assert "(default: sa)" in flat and "(default: ppo)" in flat
     p = run("experiment", "--help")
     assert p.returncode == 0, p.stderr
     for opt in ("--scale", "--out", "--workers"):
@@ -38,7 +39,7 @@ def test_help_lists_subcommands_and_defaults():
 def test_algo_alias():
     # --algo reaches TrainConfig.algorithm (else tyro would reject the unknown flag)
     p = run("train", "--algo", "nope", "--out", "/tmp/never-written")
-    assert p.returncode != 0 and "unknown algorithm 'nope'" in (p.stderr + p.stdout)
+    assert p.returncode == 2 and "unknown algorithm 'nope'" in p.stderr
     p = run("train", "--algo=nope", "--out", "/tmp/never-written")
     assert "unknown algorithm 'nope'" in (p.stderr + p.stdout)
 
@@ -138,3 +139,52 @@ def test_resume_after_sigkill_on_scene_a_equals_uninterrupted_run(tiny_run, tmp_
     assert got["state_sha256"] == want["state_sha256"]  # every array of the full state
     assert got["state_structure"] == want["state_structure"]
     assert _rows(killed) == _rows(ref)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["train", "--scene", "C"], "unknown scene 'C'; choose one of ['A', 'B']"),
+    (["train", "--reward=dense"], "unknown reward 'dense'; choose one of ['azimuth',"),
+    (["train", "--reward-param", "danger_radius=0.2"], "danger_radius (0.2) must be smaller than warning_radius (0.08)"),
+    (["train", "--reward-param", "sequence_length=0"], "sequence_length must be an integer >= 1, got 0"),
+    (["train", "--reward-param", "length_scale=auto"], "length_scale must be a number > 0 (m) or 'scene', got 'auto'"),
+    (["train", "--env-param", "target=[0.432,0.277,0.108]"], "is inside or within 0.05 m of an obstacle"),
+    (["train", "--env-param", "control_dt=0.015"], "control_dt (0.015) must be a whole multiple"),
+    (["train", "--env-param", "randomize=maybe"], "randomize must be True or False, got 'maybe'"),
+    (["train", "--resume", "/"], "--resume '/' is not a run directory (it has no config.json)"),
+    (["eval", "/"], "'/' is not a run directory (it has no config.json)"),
+    (["render", "/"], "'/' is not a run directory"),
+    (["experiment", "table9"], "unknown experiment 'table9'; choose one of ['table2', 'table3', 'table4', 'table5']"),
+])
+def test_input_errors_are_one_line_with_exit_status_2(args, message, tmp_path):
+    p = run(*args, "--out", str(tmp_path / "never")) if args[0] == "train" and "--resume" not in args else run(*args)
+    assert p.returncode == 2, p.stderr[-2000:]
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mjxreward: error: "), p.stderr[-2000:]
+    assert message in lines[0]
+    assert "Traceback" not in p.stderr and not (tmp_path / "never").exists()
+
+
+def test_debug_shows_the_traceback_of_an_input_error():
+    p = run("train", "--reward-param", "sequence_length=0", "--out", "/tmp/never-written", "--debug")
+    assert p.returncode != 0 and "Traceback" in p.stderr and "sequence_length must be" in p.stderr
+    env = dict(os.environ, MJXREWARD_DEBUG="1")
+    p = subprocess.run([EXE, "eval", "/"], capture_output=True, text=True, timeout=300, env=env)
+    assert "Traceback" in p.stderr
+
+
+def test_override_values_are_python_literals_or_json():
+    from mjxreward import cli
+
+    got = cli._parse_overrides(("randomize=True", "a=true", "t=[0.4, 0.3, 0.1]", "x=0.2",
+                                "length_scale=scene", "n=null"), "--env-param")
+    assert got == {"randomize": True, "a": True, "t": [0.4, 0.3, 0.1], "x": 0.2,
+                   "length_scale": "scene", "n": None}
+
+
+def test_help_is_plain_prose_with_choices():
+    p = run("train", "--help")
+    assert p.returncode == 0
+    for raw in ("``", ":func:", ":data:", ":mod:", "__tyro"):
+        assert raw not in p.stdout, raw
+    assert "--scene {A,B}" in p.stdout and "{a2c,ddpg,ppo,sac}" in p.stdout
+    assert "{azimuth,orientation,position,sa,sparse,subtask}" in p.stdout

@@ -114,10 +114,14 @@ def test_run_report_and_resume(spec, tmp_path):
         assert "| " + " | ".join(str(v) for v in cell.values()) + " | 1,000 | 2/2 |" in text
     # sparse converges at 800 steps, sa at 400 on every seed: exactly 2x, for both n.
     assert text.count("| 2× [2×, 2×] |") == 2
+    # One verdict per n (a grid key beyond scene, reward and algorithm).
     lines = {line.split(" | ")[0]: line for line in text.splitlines() if line.startswith("| SA converges")}
-    assert lines["| SA converges at least 50% faster"].endswith("| **reproduced** |")
-    assert "2× [2×, 2×] (+100%); 2/2 seeds by 1 k; sparse 2/2 by 1 k" in lines["| SA converges at least 50% faster"]
-    assert lines["| SA converges at least 500% faster"].endswith("| **contradicted** |")
+    for n in (3, 9):
+        at50 = lines[f"| SA converges at least 50% faster (sequence_length = {n})"]
+        assert at50.endswith("| **reproduced** |")
+        assert "2× [2×, 2×] (+100%); 2/2 seeds by 1 k; sparse 2/2 by 1 k" in at50
+        assert lines[f"| SA converges at least 500% faster (sequence_length = {n})"].endswith(
+            "| **contradicted** |")
     assert ex.VERDICT_RULE in text
     assert (out / "n_sweep.png").exists() and (out / "curves.csv").exists()
     assert len((out / "curves.csv").read_text().splitlines()) == 1 + 4 * 2 * 11
@@ -143,7 +147,7 @@ def test_not_converged_baseline_is_reported(spec, tmp_path):
     text = ex.run_experiment(spec, "smoke", tmp_path / "o", train_cell=never, log=lambda s: None).read_text()
     assert "not converged" in text
     assert "no median reached on either side: no interval or bound" in text
-    assert text.count("| **inconclusive** |") == 2
+    assert text.count("| **inconclusive** |") == 4  # 2 claims x 2 values of n
 
 
 def test_never_converged_baseline_beaten_is_infinitely_faster(spec, tmp_path):
@@ -159,7 +163,7 @@ def test_never_converged_baseline_beaten_is_infinitely_faster(spec, tmp_path):
     assert "| ≥ 2× |" in text
     assert "≥ 2× (reaches the claimed 1.5×); 1/1 seeds by 20; sparse 0/1 by 20" in text
     assert "≥ 2× (is below the claimed 6×)" in text
-    assert text.count("| **bound only** |") == 2
+    assert text.count("| **bound only** |") == 4
 
 
 def test_per_algorithm_scale_overrides(tmp_path):
