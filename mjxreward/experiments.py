@@ -299,6 +299,9 @@ def run_experiment(
         todo.append((tag, cell, settings, run_dir))
     failed = []
     started = time.time()
+    from mjxreward.training import _git_revision
+
+    revision = _git_revision()  # the code this part starts with
     if workers == 1:
         for tag, cell, settings, run_dir in todo:
             log(f"{tag}: training")
@@ -307,7 +310,7 @@ def run_experiment(
     else:
         failed = _run_parallel(todo, train_cell, log, workers)
     write_provenance(out, spec, scale, cells, [ex[1] for ex in todo], started, time.time(),
-                     workers, command)
+                     workers, command, revision)
     report = write_report(spec, scale, out, cells)
     if failed:
         raise RuntimeError(f"{len(failed)} cell(s) failed (see their train.log; rerun to retry "
@@ -357,10 +360,12 @@ def _machine() -> dict:
 
 def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
                      cells: Sequence[Mapping], trained: Sequence[Mapping], started: float,
-                     finished: float, workers: int, command: str | None = None) -> pathlib.Path:
+                     finished: float, workers: int, command: str | None = None,
+                     git: dict | None = None) -> pathlib.Path:
     """Adds this invocation as a part to ``out/provenance.json``: command, dates, wall time,
-    git revision, package versions, machine, and every cell's seeds and budget. A table
-    run in parts (killed and resumed, or several sittings) lists each part."""
+    git revision (at the part's start), package versions, machine, and every cell's seeds,
+    budget and the git revision it was started with (its config.json). A table run in
+    parts (killed and resumed, or several sittings) lists each part."""
     import datetime
     import shlex
     import sys
@@ -378,7 +383,7 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
                                               else sys.argv[0], *sys.argv[1:]]),
             "started": iso(started), "finished": iso(finished),
             "wall_seconds": round(finished - started, 1), "workers": workers,
-            "cells_trained": [cell_name(c) for c in trained], "git": _git_revision(),
+            "cells_trained": [cell_name(c) for c in trained], "git": git or _git_revision(),
             "versions": _versions(), "machine": _machine()}
     parts = prev.get("parts", []) + [part]
     budgets = {}
@@ -389,7 +394,7 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
             budgets[cell_name(c)] = {
                 "seeds": conf["config"]["seeds"], "num_envs": conf["config"]["num_envs"],
                 "env_steps_per_seed": conf["iterations"] * conf["steps_per_iteration"],
-                "done": (d / DONE).exists()}
+                "done": (d / DONE).exists(), "git": conf.get("git")}
         except (OSError, ValueError, KeyError, TypeError):
             continue
     doc = {"experiment": spec.name, "scale": scale, "parts": parts,

@@ -1,8 +1,8 @@
 """The rewards of Xie et al. (2019) as pure, jit-compatible ``jnp`` functions.
 
-Every equation follows ``shared/reward-spec.md`` (the contract); equation numbers refer to
-the paper. No MuJoCo/MJX import here: the functions take plain arrays, broadcast over any
-leading batch dimensions, and are safe under ``jit``, ``vmap``, ``grad`` and ``lax.scan``.
+Every equation is documented in ``docs/rewards.md``, with each choice the paper leaves
+open; equation numbers refer to the paper. No MuJoCo/MJX import here: the functions take
+plain arrays, broadcast over any leading batch dimensions, and are safe under ``jit``, ``vmap``, ``grad`` and ``lax.scan``.
 
 Units: lengths in metres, angles in radians. Shapes: ``(...)`` is any batch shape,
 ``K`` the number of obstacles, ``n`` the discipline-sequence length.

@@ -126,7 +126,7 @@ class Survival:
       durations: (N,) steps to convergence, or to the last evaluation when censored.
       observed: (N,) bool, True where the seed converged.
       median: Kaplan-Meier median steps to convergence (``inf`` when the curve of "not
-        yet converged" never falls below 0.5 within the budget).
+        yet converged" stays above 0.5 within the budget).
       median_ci: ``(low, high)`` interval of the median at ``level`` (``inf`` where
         unbounded).
       converged_by_budget: 1 - KM(budget): the fraction converged by the last evaluation.
@@ -178,7 +178,7 @@ def kaplan_meier(durations: Sequence[float], observed: Sequence[bool],
     """Kaplan-Meier fit (lifelines) of steps to convergence.
 
     The median is lifelines' ``median_survival_time_``: the first step at which the
-    estimate of "not yet converged" falls below 0.5; its interval comes from the
+    estimate of "not yet converged" is at most 0.5; its interval comes from the
     pointwise (exponential Greenwood) band of the curve.
 
     Args:

@@ -1,4 +1,4 @@
-"""Independent float64 reference of ``shared/reward-spec.md`` in plain NumPy and Python loops.
+"""Independent float64 reference of ``docs/rewards.md`` in plain NumPy and Python loops.
 
 Written from the spec alone (no import of ``mjxreward``, no shared code): the tests compare
 the JAX library against it. Every function works on ONE sample (no batch dimensions);

@@ -23,5 +23,11 @@ def test_converge_summary_known_answers():
     assert s["final_success"] == pytest.approx((1.0 + 0.89) / 2)
     assert s["steps_per_s"] == pytest.approx(2 * 300 / 15.0)  # both seeds, 300 steps in 15 s
     assert s["compile_s"] == 50.0
+    # Censored profile: seed 0 at 200, seed 1 censored at 300: KM drops to 1/2 at 200,
+    # which is the median (the first step where "not yet converged" is at most 0.5).
+    assert s["km_median"] == 200.0 and s["converged_by_budget"] == pytest.approx(0.5)
+    assert _bench_converge._km_text(s).startswith("200 [")
+    never = [dict(r, success_rate=0.0) for r in rows]
+    assert _bench_converge._km_text(_bench_converge.summarize(never, 0.9)) == "> 300"
     # The threshold is inclusive, as in the experiment reports.
     assert _bench_converge.summarize(rows, 0.89)["converged"] == 2

@@ -1,4 +1,4 @@
-"""Tests of ``mjxreward.rewards`` against the spec (``shared/reward-spec.md``).
+"""Tests of ``mjxreward.rewards`` against the spec (``docs/rewards.md``).
 
 Three layers:
 * hand-computed cases for every equation (the arithmetic is in the comments);

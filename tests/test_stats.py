@@ -44,7 +44,7 @@ def test_mean_interval_coverage_of_normal_mean():
 
 def test_kaplan_meier_by_hand():
     # 3 of 5 seeds converge at 100, 200, 300; two are censored at the budget 1000.
-    # Product limit: S(100) = 4/5, S(200) = 4/5 * 3/4 = 3/5, S(300) = 3/5 * 2/3 = 2/5 < 0.5.
+    # Product limit: S(100) = 4/5, S(200) = 4/5 * 3/4 = 3/5, S(300) = 3/5 * 2/3 = 2/5 <= 0.5.
     d, e = stats.censor([100.0, 200.0, 300.0, None, None], [1000.0] * 5)
     s = stats.kaplan_meier(d, e)
     assert s.median == 300.0 and s.events == 3 and s.follow_up == 1000.0

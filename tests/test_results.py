@@ -1,0 +1,37 @@
+"""The published results: each committed report is rebuilt from its committed curves.csv.
+
+``results/<table>/`` holds what ``mjxreward experiment NAME --scale S --publish
+results/<table>`` wrote: report.md, curves.csv, provenance.json and figures. Nothing there
+is edited by hand, so the report must follow from the curves by today's code.
+"""
+
+import json
+import pathlib
+import shutil
+
+import pytest
+
+from mjxreward import experiments as ex
+
+RESULTS = pathlib.Path(__file__).resolve().parent.parent / "results"
+PUBLISHED = sorted(p for p in RESULTS.glob("*") if (p / "report.md").exists())
+
+
+def test_published_tables_are_found():
+    # An empty results/ would make the test below vacuous: say so instead.
+    assert PUBLISHED, f"no published table under {RESULTS}"
+
+
+@pytest.mark.parametrize("table", PUBLISHED, ids=lambda p: p.name)
+def test_report_rebuilds_from_its_curves(table, tmp_path):
+    prov = json.loads((table / "provenance.json").read_text())
+    assert prov["parts"] and all(p["git"]["revision"] for p in prov["parts"])
+    for p in prov["parts"]:
+        assert p["command"].startswith("mjxreward experiment") and p["wall_seconds"] > 0
+        assert p["machine"]["cores"] and p["versions"]["jax"]
+    spec = ex.load_spec(prov["experiment"])
+    assert set(prov["cells"]) == {ex.cell_name(c) for c in spec.cells()}
+    assert all(c["done"] for c in prov["cells"].values())
+    shutil.copy(table / "curves.csv", tmp_path / "curves.csv")
+    rebuilt = ex.rebuild_report(spec, prov["scale"], tmp_path).read_text()
+    assert rebuilt == (table / "report.md").read_text()
