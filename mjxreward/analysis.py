@@ -86,6 +86,12 @@ class CellStats:
     success_auc: float = math.nan
     final_collision: float = math.nan
     final_distance: float = math.nan
+    curves: list = dataclasses.field(default_factory=list, repr=False)  # per seed (steps, success)
+
+    def auc_until(self, budget: float) -> list[float]:
+        """Per-seed success AUC over the evaluations at or before ``budget`` steps (so
+        that cells with different budgets are compared over the same horizon)."""
+        return [float(v[s <= budget].mean()) for s, v in self.curves]
 
 
 def _final_mean(rows: Sequence[Mapping], metric: str) -> float:
@@ -152,6 +158,7 @@ def cell_stats(cell: Mapping, rows: Sequence[Mapping], threshold: float = 0.9) -
         seed_success_std=s_std, success_mean=sm, success_mean_ci=sci,
         success_std=float(np.mean(s_std)) if s_std else None, return_mean=rm,
         return_mean_ci=rci, return_std=rs_, return_std_ci=rsci, seed_auc=auc,
+        curves=[succ[s] for s in sorted(succ)],
         auc_iqm=stats.iqm(auc), final_success=float(np.mean(final)),
         success_auc=float(np.mean(auc)),
         final_collision=_final_mean(rows, "collision_rate"),
@@ -170,7 +177,8 @@ class Comparison:
       speedup: ratio of median steps to convergence, interval or bound.
       logrank_p: log-rank p-value of equal convergence rates.
       hazard_ratio: Cox ``(hr, low, high)``, ``None`` when a side never converged.
-      poi: ``(p, low, high)``: P(a seed of this cell has the higher success AUC).
+      poi: ``(p, low, high)``: P(a seed of this cell has the higher success AUC), both
+        AUCs taken over the shorter of the two budgets.
       mean: ``(% change, low, high)`` of the after-convergence mean success, or ``None``.
       std: ``(% reduction, low, high)`` of the after-convergence success std, or ``None``.
     """
@@ -202,11 +210,12 @@ def _std_reduction(a: np.ndarray, b: np.ndarray) -> float:
 def compare(this: CellStats, base: CellStats) -> Comparison:
     """The statistics of ``this`` against ``base`` (see :class:`Comparison`)."""
     both = this.seed_success_mean and base.seed_success_mean
+    horizon = min(max(this.budgets), max(base.budgets))  # AUCs over the same steps
     return Comparison(
         this=this, base=base, speedup=stats.speedup(this.survival, base.survival),
         logrank_p=stats.logrank_p(this.survival, base.survival),
         hazard_ratio=stats.hazard_ratio(this.survival, base.survival),
-        poi=stats.probability_of_improvement(this.seed_auc, base.seed_auc),
+        poi=stats.probability_of_improvement(this.auc_until(horizon), base.auc_until(horizon)),
         mean=(stats.two_sample_interval(this.seed_success_mean, base.seed_success_mean,
                                         _mean_change) if both else None),
         std=(stats.two_sample_interval(this.seed_success_std, base.seed_success_std,

@@ -119,8 +119,12 @@ class ExperimentSpec:
         return out
 
     def cell_settings(self, name: str, cell: Mapping[str, Any]) -> dict:
-        """The scale's fields for one cell (its algorithm's overrides applied)."""
-        return self.scale(name, cell["algorithm"])
+        """The scale's fields for one cell: its algorithm's sub-table, then its reward's
+        (``[scales.NAME.sparse]``, e.g. a longer budget for the baseline, which sharpens
+        the bound on a speed-up when the baseline never converges) applied over them."""
+        out = self.scale(name, cell["algorithm"])
+        out.update(self.scales[name].get(cell["reward"], {}))
+        return out
 
 
 def list_specs(spec_dir: pathlib.Path = SPEC_DIR) -> list[str]:
@@ -150,10 +154,11 @@ def load_spec(name_or_path: str | pathlib.Path, spec_dir: pathlib.Path = SPEC_DI
                                  f"[grid] does not vary 'sequence_length'")
         for scale_name, fields in raw.get("scales", {}).items():
             for k, v in fields.items():
-                if isinstance(v, Mapping) and k not in grid["algorithm"]:
+                if isinstance(v, Mapping) and k not in grid["algorithm"] + grid["reward"]:
                     raise ValueError(
-                        f"{path.name}: [scales.{scale_name}.{k}] overrides an algorithm the "
-                        f"grid does not have; choose one of {sorted(grid['algorithm'])}")
+                        f"{path.name}: [scales.{scale_name}.{k}] overrides an algorithm or "
+                        f"reward the grid does not have; choose one of "
+                        f"{sorted(grid['algorithm'] + grid['reward'])}")
         return ExperimentSpec(
             name=raw.get("name", path.stem),
             title=raw.get("title", path.stem),

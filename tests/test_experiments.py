@@ -187,8 +187,14 @@ def test_per_algorithm_scale_overrides(tmp_path):
         assert settings["timesteps"] == want, name
     bad = spec_text.replace("[scales.smoke.ddpg]", "[scales.smoke.sac]")
     (tmp_path / "bad.toml").write_text(bad)
-    with pytest.raises(ValueError, match=r"\[scales.smoke.sac\] overrides an algorithm the grid does not have"):
+    with pytest.raises(ValueError, match=r"\[scales.smoke.sac\] overrides an algorithm or reward the grid does not have"):
         ex.load_spec("bad", spec_dir=tmp_path)
+    # A reward's sub-table applies over the algorithm's: the baseline's longer budget.
+    (tmp_path / "long.toml").write_text(spec_text + "[scales.smoke.sparse]\ntimesteps = 5000\n")
+    long = ex.load_spec("long", spec_dir=tmp_path)
+    cell = {"scene": "A", "reward": "sparse", "algorithm": "ddpg", "sequence_length": 3}
+    assert long.cell_settings("smoke", cell) == {"seeds": 1, "timesteps": 5000}
+    assert long.cell_settings("smoke", dict(cell, reward="sa"))["timesteps"] == 300
 
 
 def test_parallel_workers_train_every_cell_and_report_failures(spec, tmp_path):
@@ -408,3 +414,13 @@ def test_excluded_cells_compare_with_the_single_baseline_and_report_rebuilds(tmp
                                                            'length_scale = 2.0\n[scales'))
     with pytest.raises(ValueError, match=r"\[\[exclude\]\] entry .* names \{'length_scale': 2.0\}"):
         ex.load_spec("bad", spec_dir=tmp_path)
+
+
+def test_probability_of_improvement_uses_the_common_horizon():
+    # The baseline ran twice as long and converged late (at 600 of 700 steps); over its
+    # own budget its AUC (2/8) beats the cell's (0/4 until 300), but over the common
+    # horizon of 300 steps it has 0 like the cell: no improvement either way.
+    cell = _stats("sa", [[0.0, 0.0, 0.0, 0.0]] * 3)
+    base = _stats("sparse", [[0.0] * 6 + [1.0, 1.0]] * 3)
+    assert base.seed_auc[0] == 0.25 and base.auc_until(300) == [0.0] * 3
+    assert ex.compare(cell, base).poi[0] == 0.5
