@@ -404,7 +404,9 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
             continue
     doc = {"experiment": spec.name, "scale": scale, "parts": parts,
            "wall_seconds_total": round(sum(p["wall_seconds"] for p in parts), 1),
-           "in_parts": len(parts) > 1, "cells": budgets}
+           # Trained in parts: more than one invocation trained cells (a rerun that only
+           # rebuilds the report adds a part that trained none).
+           "in_parts": sum(1 for p in parts if p["cells_trained"]) > 1, "cells": budgets}
     path.write_text(json.dumps(doc, indent=2) + "\n")
     return path
 
@@ -615,7 +617,7 @@ def _speedup_text(s) -> str:
         return f"≥ {r(s.low)}"
     if s.kind == "upper bound":
         return f"≤ {r(s.high)}"
-    return "– (neither converged)"
+    return "– (no median on either side)"
 
 
 def _hr_text(hr) -> str:
