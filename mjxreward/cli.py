@@ -1,4 +1,4 @@
-"""The ``mjxreward`` command line (tyro): train, eval, experiment, render, bench.
+"""The mjxreward command line (tyro): train, eval, experiment, render, bench.
 
 Examples::
 

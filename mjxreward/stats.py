@@ -21,6 +21,7 @@ Everything here is host-side NumPy; nothing traces.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import warnings
@@ -316,6 +317,21 @@ def _rs(seed: int):
     return np.random.RandomState(seed)
 
 
+@contextlib.contextmanager
+def _seeded(seed: int):
+    """rliable's stratified bootstraps draw their indices from NumPy's *global* RNG
+    (``np.random.choice``) and ignore ``random_state``; seed it for the call, then put
+    the caller's state back, so every interval in a report is reproducible."""
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # arch's notice that RandomState is old
+            yield
+    finally:
+        np.random.set_state(state)
+
+
 def iqm(scores: Sequence[float], level: float = LEVEL, seed: int = 0):
     """Interquartile mean of per-seed scores with rliable's stratified bootstrap
     interval: ``(iqm, low, high)``.
@@ -330,8 +346,7 @@ def iqm(scores: Sequence[float], level: float = LEVEL, seed: int = 0):
     x = np.asarray(scores, float).reshape(-1, 1)
     if not x.size:
         raise ValueError("iqm needs at least one score")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+    with _seeded(seed):
         point, ci = rly.get_interval_estimates(
             {"x": x}, lambda s: np.array([metrics.aggregate_iqm(s)]), reps=REPS,
             confidence_interval_size=level, random_state=_rs(seed))
@@ -351,8 +366,7 @@ def probability_of_improvement(x: Sequence[float], y: Sequence[float], level: fl
 
     a = np.asarray(x, float).reshape(-1, 1)
     b = np.asarray(y, float).reshape(-1, 1)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+    with _seeded(seed):
         point, ci = rly.get_interval_estimates(
             {"p": [a, b]}, lambda s, t: np.array([metrics.probability_of_improvement(s, t)]),
             reps=REPS, confidence_interval_size=level, random_state=_rs(seed))
@@ -375,8 +389,7 @@ def two_sample_interval(x: Sequence[float], y: Sequence[float],
     a = np.asarray(x, float).reshape(-1, 1)
     b = np.asarray(y, float).reshape(-1, 1)
     value = float(func(a[:, 0], b[:, 0]))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # arch's notice that RandomState is old
+    with _seeded(seed):
         boot = rly.StratifiedIndependentBootstrap(a, b, random_state=_rs(seed))
         reps = np.array([func(s[:, 0], t[:, 0]) for (s, t), _ in boot.bootstrap(REPS)], float)
     reps = reps[~np.isnan(reps)]
@@ -401,8 +414,7 @@ def mean_interval(samples: Sequence[float], level: float = LEVEL, seed: int = 0)
     if x.size == 1:
         v = float(x[0, 0])
         return v, v, v
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+    with _seeded(seed):
         point, ci = rly.get_interval_estimates(
             {"x": x}, lambda s: np.array([np.mean(s)]), reps=REPS,
             confidence_interval_size=level, random_state=_rs(seed))

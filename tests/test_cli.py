@@ -182,9 +182,38 @@ def test_override_values_are_python_literals_or_json():
 
 
 def test_help_is_plain_prose_with_choices():
+    for sub in ([], ["eval"], ["experiment"], ["render"], ["bench"]):
+        text = run(*sub, "--help").stdout
+        for raw in ("``", ":func:", ":data:", ":mod:", "__tyro"):
+            assert raw not in text, (sub, raw)
     p = run("train", "--help")
     assert p.returncode == 0
     for raw in ("``", ":func:", ":data:", ":mod:", "__tyro"):
         assert raw not in p.stdout, raw
     assert "--scene {A,B}" in p.stdout and "{a2c,ddpg,ppo,sac}" in p.stdout
     assert "{azimuth,orientation,position,sa,sparse,subtask}" in p.stdout
+
+
+@pytest.mark.slow
+@pytest.mark.xdist_group("cli")
+def test_refused_checkpoints_are_one_line_errors(tiny_run, tmp_path):
+    """A corrupted and a foreign checkpoint, through --resume: one line, exit status 2."""
+    ref, _ = tiny_run
+    broken = tmp_path / "broken"
+    shutil.copytree(ref, broken)
+    for f in (broken / "checkpoints" / "10" / "meta").rglob("*"):
+        if f.is_file():
+            f.write_text("{not json")
+    p = run("train", "--resume", str(broken), "--quiet")
+    lines = p.stderr.strip().splitlines()
+    assert p.returncode == 2 and len(lines) == 1, p.stderr[-2000:]
+    assert lines[0].startswith("mjxreward: error: checkpoint ") and "corrupted" in lines[0]
+    foreign = tmp_path / "foreign"
+    shutil.copytree(ref, foreign)
+    conf = json.loads((foreign / "config.json").read_text())
+    conf["config"]["reward"] = "sparse"  # the checkpoints were written by reward sa
+    (foreign / "config.json").write_text(json.dumps(conf))
+    p = run("train", "--resume", str(foreign), "--quiet")
+    lines = p.stderr.strip().splitlines()
+    assert p.returncode == 2 and len(lines) == 1, p.stderr[-2000:]
+    assert "reward: checkpoint has 'sa', this run has 'sparse'" in lines[0]

@@ -27,7 +27,8 @@ def test_report_rebuilds_from_its_curves(table, tmp_path):
     prov = json.loads((table / "provenance.json").read_text())
     assert prov["parts"] and all(p["git"]["revision"] for p in prov["parts"])
     for p in prov["parts"]:
-        assert p["command"].startswith("mjxreward experiment") and p["wall_seconds"] > 0
+        assert p["command"].startswith("mjxreward experiment") and p["wall_seconds"] >= 0
+        assert p["wall_seconds"] > 0 or not p["cells_trained"]  # a rebuild-only part: ~0 s
         assert p["machine"]["cores"] and p["versions"]["jax"]
     spec = ex.load_spec(prov["experiment"])
     assert set(prov["cells"]) == {ex.cell_name(c) for c in spec.cells()}

@@ -144,3 +144,16 @@ def test_percent_change():
     assert stats.percent_change(0.9, 1.0) == pytest.approx(-10.0)
     assert stats.percent_change(None, 1.0) is None
     assert stats.percent_change(1.0, 0.0) is None
+
+
+def test_intervals_are_reproducible_and_leave_the_global_rng_alone():
+    # rliable draws from NumPy's global RNG; the wrappers seed it per call and restore it.
+    x = np.random.default_rng(0).normal(size=9)
+    np.random.seed(123)
+    before = np.random.get_state()[1].copy()
+    assert stats.mean_interval(x) == stats.mean_interval(x)
+    assert stats.iqm(x) == stats.iqm(x)
+    assert stats.probability_of_improvement(x, x + 0.5) == stats.probability_of_improvement(x, x + 0.5)
+    f = lambda a, b: a.mean() - b.mean()  # noqa: E731
+    assert stats.two_sample_interval(x, x + 1, f) == stats.two_sample_interval(x, x + 1, f)
+    assert np.array_equal(np.random.get_state()[1], before)
