@@ -330,7 +330,8 @@ def fmt_steps(x: float) -> str:
     return f"{x:.0f}"
 
 
-def _ratio(x: float) -> str:
+def fmt_ratio(x: float) -> str:
+    """``3.2×``; ``∞`` for inf."""
     return "∞" if math.isinf(x) else f"{x:.3g}×"
 
 
@@ -351,15 +352,15 @@ def _judge_convergence(claim, comp: Comparison, baseline: str) -> tuple[str, str
         extra += f", hazard ratio {hr:.3g} [{lo:.3g}, {hi:.3g}]"
     if s.kind == "interval":
         v = stats.verdict(s.low, s.high, target, null=1.0, at_least=claim.at_least)
-        text = (f"{_ratio(s.ratio)} [{_ratio(s.low)}, {_ratio(s.high)}] "
+        text = (f"{fmt_ratio(s.ratio)} [{fmt_ratio(s.low)}, {fmt_ratio(s.high)}] "
                 f"({100 * (s.ratio - 1):+.0f}%)")
     elif s.kind == "lower bound":
         v = stats.bound_verdict(s.kind, s.low, target)
         reach = "reaches" if s.low >= target else "is below"
-        text = f"≥ {_ratio(s.low)} ({reach} the claimed {_ratio(target)})"
+        text = f"≥ {fmt_ratio(s.low)} ({reach} the claimed {fmt_ratio(target)})"
     elif s.kind == "upper bound":
         v = stats.bound_verdict(s.kind, s.high, target)
-        text = f"≤ {_ratio(s.high)} (the cell's median lies beyond its budget)"
+        text = f"≤ {fmt_ratio(s.high)} (the cell's median lies beyond its budget)"
     else:
         v, text = "inconclusive", "no median reached on either side: no interval or bound"
     return v, f"{text}; {counts}; {extra}"
@@ -418,7 +419,7 @@ def judge_claims(claims: Sequence, table: Sequence[CellStats], comps: Sequence[C
                     ours.append(", ".join(f"{k}={x}" for k, x in g) + ": " + text)
                     cells.append(dict(g))
         else:
-            paper = (f"{cl.value:+.1f}% ({_ratio(1 + cl.value / 100)} the convergence rate)"
+            paper = (f"{cl.value:+.1f}% ({fmt_ratio(1 + cl.value / 100)} the convergence rate)"
                      if cl.metric == "convergence" else
                      f"{'-' if cl.metric == 'std' else '+'}{abs(cl.value):.1f}% ({cl.metric})")
             judge = _judge_convergence if cl.metric == "convergence" else _judge_after_convergence

@@ -108,9 +108,7 @@ def train(
     from mjxreward import training
 
     if resume is not None:
-        if not (resume / "config.json").exists():
-            raise UsageError(f"--resume {str(resume)!r} is not a run directory (it has no "
-                             "config.json); give the --out of an earlier mjxreward train")
+        _need_run_dir(resume, "--resume ")
         cfg, _ = training._read_run_config(resume)
         result = training.train(cfg, run_dir=resume, resume=True, verbose=not quiet)
         run_dir = resume
@@ -131,10 +129,10 @@ def train(
     print(json.dumps(summary, default=float))
 
 
-def _need_run_dir(run_dir: pathlib.Path) -> None:
+def _need_run_dir(run_dir: pathlib.Path, flag: str = "") -> None:
     if not (run_dir / "config.json").exists():
-        raise UsageError(f"{str(run_dir)!r} is not a run directory (it has no config.json); "
-                         "give the --out of an earlier mjxreward train")
+        raise UsageError(f"{flag}{str(run_dir)!r} is not a run directory (it has no "
+                         "config.json); give the --out of an earlier mjxreward train")
 
 
 def eval(  # noqa: A001 - the subcommand's name

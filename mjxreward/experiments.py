@@ -189,7 +189,7 @@ def cell_name(cell: Mapping[str, Any]) -> str:
 # The statistics live in mjxreward.analysis; these names stay importable from here.
 from mjxreward.analysis import (  # noqa: E402,F401
     CellStats, ClaimResult, Comparison, VERDICT_RULE, cell_stats, claim_matches, compare, comparisons,
-    fmt_steps, judge_claims, sweep_ranking)
+    fmt_ratio, fmt_steps, judge_claims, sweep_ranking)
 
 
 def _fmt(v, digits=3):
@@ -610,7 +610,7 @@ def rebuild_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
 
 
 def _speedup_text(s) -> str:
-    r = lambda x: "∞" if math.isinf(x) else f"{x:.3g}×"  # noqa: E731
+    r = fmt_ratio
     if s.kind == "interval":
         return f"{r(s.ratio)} [{r(s.low)}, {r(s.high)}]"
     if s.kind == "lower bound":
