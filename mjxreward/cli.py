@@ -74,15 +74,21 @@ def parse_value(text: str):
         return text
 
 
-def _parse_overrides(items: tuple[str, ...], what: str) -> dict:
-    """``("sequence_length=7", "danger_radius=0.04")`` -> dict, values by :func:`parse_value`."""
-    out = {}
+def _parse_pairs(items: tuple[str, ...], what: str, example: str) -> list[tuple[str, object]]:
+    """``("sequence_length=7", "danger_radius=0.04")`` -> ``[(name, value), ...]`` in
+    order, values by :func:`parse_value`."""
+    out = []
     for item in items:
         if "=" not in item:
-            raise UsageError(f"bad {what} {item!r}: write NAME=VALUE, e.g. sequence_length=7")
+            raise UsageError(f"bad {what} {item!r}: write NAME=VALUE, e.g. {example}")
         key, value = item.split("=", 1)
-        out[key.strip()] = parse_value(value.strip())
+        out.append((key.strip(), parse_value(value.strip())))
     return out
+
+
+def _parse_overrides(items: tuple[str, ...], what: str) -> dict:
+    """NAME=VALUE overrides as a dict (a repeated name: the last value wins)."""
+    return dict(_parse_pairs(items, what, "sequence_length=7"))
 
 
 def train(
@@ -162,6 +168,7 @@ def experiment(
     out: Optional[pathlib.Path] = None,
     workers: int = 1,
     publish: Optional[pathlib.Path] = None,
+    only: tuple[str, ...] = (),
 ) -> None:
     """Run one of the paper's experiments (train/experiments/NAME.toml) and write report.md.
 
@@ -172,10 +179,17 @@ def experiment(
       workers: cells trained at a time, one process each (2 on a 2-core CPU: ~1.7x faster).
       publish: also copy report.md, curves.csv, provenance.json and the figures here
         (e.g. results/table5).
+      only: run a slice of the grid, KEY=VALUE, repeatable (--only scene=A --only
+        reward=sa --only reward=sparse); the report covers that slice.
     """
     from mjxreward import experiments
 
     spec = experiments.load_spec(name)
+    if only:
+        keep: dict[str, list] = {}
+        for key, value in _parse_pairs(only, "--only", "scene=A"):
+            keep.setdefault(key, []).append(value)
+        spec = spec.restrict(**keep)
     report = experiments.run_experiment(spec, scale, out or pathlib.Path(f"runs/{spec.name}-{scale}"),
                                         workers=workers)
     print(f"report: {report}")

@@ -107,6 +107,31 @@ class ExperimentSpec:
         return [c for c in cells
                 if not any(all(c.get(k) == v for k, v in ex.items()) for ex in self.exclude)]
 
+    def restrict(self, **keep: Any) -> "ExperimentSpec":
+        """The same spec over a slice of its grid: each named key keeps only the given
+        value(s), in the grid's own order. Cells already trained in an experiment
+        directory are reused by a later, fuller run.
+
+        Raises:
+          ValueError: a key the grid does not vary, or a value it does not list.
+
+        >>> spec = load_spec("table5").restrict(scene="A", reward=["sa", "sparse"])
+        >>> [(c["scene"], c["reward"]) for c in spec.cells()]
+        [('A', 'sparse'), ('A', 'sa')]
+        """
+        grid = dict(self.grid)
+        for key, values in keep.items():
+            if key not in grid:
+                raise ValueError(f"cannot restrict {self.name} by {key!r}: its grid varies "
+                                 f"{list(grid)}")
+            wanted = list(values) if isinstance(values, (list, tuple)) else [values]
+            for v in wanted:
+                if v not in grid[key]:
+                    raise ValueError(f"{self.name} has no {key}={v!r}; its grid lists "
+                                     f"{key} = {list(grid[key])}")
+            grid[key] = [v for v in grid[key] if v in wanted]
+        return dataclasses.replace(self, grid=grid)
+
     def scale(self, name: str, algorithm: str | None = None) -> dict:
         """The ``TrainConfig`` fields of scale ``name``; with ``algorithm``, its sub-table
         (``[scales.NAME.ALGORITHM]``) merged over the shared fields."""

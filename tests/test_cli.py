@@ -154,6 +154,8 @@ def test_resume_after_sigkill_on_scene_a_equals_uninterrupted_run(tiny_run, tmp_
     (["eval", "/"], "'/' is not a run directory (it has no config.json)"),
     (["render", "/"], "'/' is not a run directory"),
     (["experiment", "table9"], "unknown experiment 'table9'; choose one of ['table2', 'table3', 'table4', 'table5']"),
+    (["experiment", "table5", "--only", "scene=C"], "table5 has no scene='C'; its grid lists scene = ['A', 'B']"),
+    (["experiment", "table5", "--only", "scene"], "bad --only 'scene': write NAME=VALUE, e.g. scene=A"),
 ])
 def test_input_errors_are_one_line_with_exit_status_2(args, message, tmp_path):
     p = run(*args, "--out", str(tmp_path / "never")) if args[0] == "train" and "--resume" not in args else run(*args)

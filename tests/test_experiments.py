@@ -82,6 +82,24 @@ def test_spec_cells_and_errors(spec, tmp_path):
         ex.load_spec("bad", spec_dir=tmp_path)
 
 
+def test_restricted_spec_trains_its_slice_and_a_full_run_reuses_it(spec, tmp_path):
+    part = spec.restrict(sequence_length=9)
+    assert part.cells() == [c for c in spec.cells() if c["sequence_length"] == 9]
+    assert spec.restrict(reward=["sa", "sparse"]).cells() == spec.cells()  # grid order kept
+    with pytest.raises(ValueError, match=r"synthetic has no reward='dense'; its grid lists "
+                                         r"reward = \['sparse', 'sa'\]"):
+        spec.restrict(reward="dense")
+    with pytest.raises(ValueError, match=r"cannot restrict synthetic by 'seeds'"):
+        spec.restrict(seeds=3)
+    calls, out = [], tmp_path / "out"
+    text = ex.run_experiment(part, "smoke", out, train_cell=fake_trainer(calls),
+                             log=lambda s: None).read_text()
+    assert calls == part.cells() and "| A | sa | ppo | 9 |" in text and "| 3 |" not in text
+    calls.clear()
+    ex.run_experiment(spec, "smoke", out, train_cell=fake_trainer(calls), log=lambda s: None)
+    assert calls == [c for c in spec.cells() if c["sequence_length"] == 3]
+
+
 def test_cell_stats_known_answers():
     rows = [{"seed": s, "env_steps": t, "success_rate": float(t >= 300), "return": float(t)}
             for s in (0, 1) for t in (0, 100, 200, 300, 400)]

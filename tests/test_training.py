@@ -39,6 +39,7 @@ BASE = dict(
 ITERS = 40
 CFG = training.TrainConfig(**BASE, timesteps=256 * ITERS)
 REPO = Path(__file__).resolve().parent.parent
+ZSTD_MAGIC = bytes.fromhex("28b52ffd")  # RFC 8878, section 3.1.1
 
 
 def _child_env(extra_xla: str = "") -> dict:
@@ -241,11 +242,21 @@ def test_mismatched_checkpoint_is_refused(run, tmp_path):
         training.train(CFG.replace(seeds=3), run_dir=d, resume=True, verbose=False)
 
 
-@pytest.mark.parametrize("how", ["garbage_arrays", "flipped_byte", "broken_meta"])
+@pytest.mark.parametrize("how", ["garbage_arrays", "flipped_byte", "broken_meta", "wrong_digest"])
 def test_corrupted_checkpoint_is_refused(run, tmp_path, how):
     d = tmp_path / how
     shutil.copytree(run.run_dir, d)
     step_dir = d / "checkpoints" / "40"
+    if how == "wrong_digest":
+        # Arrays that decode cleanly but differ from what was saved: the digest check
+        # alone must catch it, whatever orbax's file layout.
+        meta_file = step_dir / "meta" / "metadata"
+        meta = json.loads(meta_file.read_text())
+        meta["state_sha256"] = "0" * 64
+        meta_file.write_text(json.dumps(meta))
+        with pytest.raises(ckpt_lib.CheckpointCorruptedError, match=r"SHA-256 digest"):
+            training.train(CFG, run_dir=d, resume=True, verbose=False)
+        return
     if how == "broken_meta":
         for f in (step_dir / "meta").rglob("*"):
             if f.is_file():
@@ -253,18 +264,24 @@ def test_corrupted_checkpoint_is_refused(run, tmp_path, how):
     else:
         # The array data files (OCDBT's d/ folders), not the JSON metadata: a flipped byte
         # in a sharding description may not change what is read.
-        files = sorted((f for f in (step_dir / "state").rglob("*")
-                        if f.is_file() and f.parent.name == "d"),
-                       key=lambda f: f.stat().st_size)
+        files = sorted(f for f in (step_dir / "state").rglob("*")
+                       if f.is_file() and f.parent.name == "d")
         assert files, sorted(str(f) for f in (step_dir / "state").rglob("*"))
         if how == "garbage_arrays":
             for f in files:
                 f.write_bytes(os.urandom(max(f.stat().st_size, 16)))
         else:
-            f = files[-1]
-            b = bytearray(f.read_bytes())
-            b[len(b) // 2] ^= 0xFF
-            f.write_bytes(bytes(b))
+            # Not just any byte of the largest file: a d/ file can end in B-tree nodes of
+            # the per-process tree, which a reader of the merged tree never opens (a sweep
+            # over one file found its last 2% unread), and which file is largest varies.
+            # The first block of every file that opens with a zstd frame holds array data.
+            # Files that open with a zstd frame start with array data; a quarter of the
+            # way in is past the frame header, so the flip reaches the decoded arrays.
+            data = [f for f in files if f.read_bytes()[:4] == ZSTD_MAGIC] or files
+            for f in data:
+                b = bytearray(f.read_bytes())
+                b[len(b) // 4] ^= 0xFF
+                f.write_bytes(bytes(b))
     with pytest.raises(ckpt_lib.CheckpointError, match=r"corrupted"):
         training.train(CFG, run_dir=d, resume=True, verbose=False)
 
