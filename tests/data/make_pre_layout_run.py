@@ -1,0 +1,25 @@
+"""Writes tests/data/pre_layout_run: a toy-scene run directory whose checkpoint was written
+by mjxreward before the package layout moved to subpackages (commit addf44d, through the
+then-current ``mjxreward.training``). tests/test_layout.py resumes it with the current code.
+
+Run from the repository root: ``python tests/data/make_pre_layout_run.py``.
+"""
+
+import shutil
+from pathlib import Path
+
+from mjxreward import training
+from mjxreward.train_toy import make_toy
+
+OUT = Path(__file__).resolve().parent / "pre_layout_run"
+CONFIG = dict(scene="toy", reward="position", seeds=2, num_envs=16, unroll_length=4,
+              num_minibatches=2, num_epochs=1, policy_hidden=(8,), value_hidden=(8,),
+              episode_length=20, eval_interval=1, eval_episodes=4, checkpoint_interval=2,
+              checkpoint_keep=1, timesteps=16 * 4 * 2)
+
+if __name__ == "__main__":
+    training.register_scene("toy", make_toy)
+    shutil.rmtree(OUT, ignore_errors=True)
+    training.train(training.TrainConfig(**CONFIG), run_dir=OUT, verbose=False)
+    shutil.rmtree(OUT / "tb")  # TensorBoard events: not needed to resume
+    (OUT / "learning_curve.png").unlink()
