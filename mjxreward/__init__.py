@@ -1,4 +1,12 @@
-"""mjxreward: MJX arm environments and the optimised rewards of Xie et al. (2019)."""
+"""mjxreward: MJX arm environments and the optimised rewards of Xie et al. (2019).
+
+The package follows the pipeline, each layer importing only those before it:
+``rewards`` (the paper's equations, pure ``jnp``) -> ``envs`` (scenes on MJX, the scene
+registry) -> ``runner`` (config, the compiled program base, the training loop, run
+directories, checkpoints) <- ``agents`` (PPO/A2C, DDPG/SAC: programs registered with the
+runner) -> ``experiments`` (the paper's tables: specs, runs, statistics, reports), with
+``viz`` (plots, videos), ``bench`` and ``cli`` on top.
+"""
 
 from mjxreward._xla import configure_xla_flags as _configure_xla_flags
 
@@ -39,18 +47,13 @@ from mjxreward.rewards import (  # noqa: E402
     target_approaching_reward,
 )
 
-from mjxreward.env import ENV_DEFAULTS, SCENES, ArmEnv, make  # noqa: E402
-from mjxreward.scene import ArmScene, Layout, load_scene  # noqa: E402
-from mjxreward.training import (  # noqa: E402
-    TrainConfig,
-    TrainResult,
-    evaluate,
-    load_policy,
-    train,
-)
-from mjxreward.rendering import render_run as render  # noqa: E402
+from mjxreward.envs import ENV_DEFAULTS, SCENES, ArmEnv, ArmScene, Layout, load_scene, make  # noqa: E402
+from mjxreward.envs import register_scene  # noqa: E402
+from mjxreward import agents  # noqa: E402,F401  (registers ppo, a2c, ddpg, sac with the runner)
+from mjxreward.runner import TrainConfig, TrainResult, evaluate, load_policy, train  # noqa: E402
+from mjxreward.viz.rendering import render_run as render  # noqa: E402
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
     "ENV_DEFAULTS",
@@ -64,6 +67,7 @@ __all__ = [
     "load_policy",
     "load_scene",
     "make",
+    "register_scene",
     "render",
     "train",
     "REWARDS",

@@ -25,7 +25,8 @@ from typing import Annotated, Literal, Optional
 import tyro
 
 from mjxreward.rewards import REWARDS
-from mjxreward.training import ALGORITHMS, TrainConfig, scenes
+from mjxreward.envs.registry import scenes
+from mjxreward.runner.config import ALGORITHMS, TrainConfig
 
 
 class UsageError(ValueError):
@@ -111,12 +112,12 @@ def train(
       env_param: environment overrides, NAME=VALUE (e.g. control_dt=0.04).
       quiet: no progress output.
     """
-    from mjxreward import training
+    from mjxreward import runner
 
     if resume is not None:
         _need_run_dir(resume, "--resume ")
-        cfg, _ = training._read_run_config(resume)
-        result = training.train(cfg, run_dir=resume, resume=True, verbose=not quiet)
+        cfg, _ = runner.rundir.read_run_config(resume)
+        result = runner.train(cfg, run_dir=resume, resume=True, verbose=not quiet)
         run_dir = resume
     else:
         cfg = config
@@ -126,7 +127,7 @@ def train(
                                   **_parse_overrides(reward_param, "--reward-param")},
                 env_overrides={**cfg.env_overrides, **_parse_overrides(env_param, "--env-param")},
             )
-        result = training.train(cfg, run_dir=out, verbose=not quiet)
+        result = runner.train(cfg, run_dir=out, verbose=not quiet)
         run_dir = out
     summary = {"run_dir": str(run_dir), "env_steps": result.env_steps,
                "interrupted": result.interrupted,
@@ -155,10 +156,10 @@ def eval(  # noqa: A001 - the subcommand's name
       seed_index: which of the run's seeds to evaluate.
       seed: RNG seed of the evaluation episodes.
     """
-    from mjxreward import training
+    from mjxreward import runner
 
     _need_run_dir(run_dir)
-    metrics = training.evaluate(run_dir, episodes=episodes, seed=seed, seed_index=seed_index)
+    metrics = runner.evaluate(run_dir, episodes=episodes, seed=seed, seed_index=seed_index)
     print(json.dumps({k: float(v) for k, v in metrics.items() if k != "per_episode"}, indent=2))
 
 
@@ -216,7 +217,7 @@ def render(
       width: frame width in pixels.
       height: frame height in pixels.
     """
-    from mjxreward import rendering as render_lib
+    from mjxreward.viz import rendering as render_lib
 
     _need_run_dir(run_dir)
 
@@ -227,7 +228,7 @@ def render(
 
 def bench(suite: tyro.conf.Positional[Literal["rewards", "env", "train", "all"]] = "all",
           args: tuple[str, ...] = ()) -> None:
-    """Print benchmark figures (see mjxreward/bench.py).
+    """Print benchmark figures (see mjxreward/bench/).
 
     Args:
       suite: which benchmark.

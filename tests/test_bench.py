@@ -2,7 +2,8 @@
 
 import pytest
 
-from mjxreward import _bench_converge, bench
+from mjxreward import bench
+from mjxreward.bench import converge as _bench_converge
 
 
 def test_unknown_benchmark_names_the_choices():

@@ -5,7 +5,7 @@ import functools
 import numpy as np
 import pytest
 
-from mjxreward.env import make
+from mjxreward.envs.arm import make
 
 
 @pytest.mark.xdist_group("brax")

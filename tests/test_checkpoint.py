@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from flax import struct
 
-from mjxreward import checkpoint as C
+from mjxreward.runner import checkpoint as C
 
 pytestmark = pytest.mark.xdist_group("train")
 
@@ -115,13 +115,14 @@ def test_unknown_format_is_refused_with_a_way_forward(tmp_path):
 
 _IDS_CHILD = """
 import json, sys
-from mjxreward import checkpoint, training
+from mjxreward import runner
+from mjxreward.runner import checkpoint
 if sys.argv[1] == "other-first":  # a different allocation history before the same build
-    training.make_program(training.TrainConfig(scene="B", reward="sparse", seeds=1, num_envs=4),
+    runner.make_program(runner.TrainConfig(scene="B", reward="sparse", seeds=1, num_envs=4),
                           cache=False)
-base = training.TrainConfig(scene="A", reward="sa", seeds=2, num_envs=4, num_minibatches=2,
+base = runner.TrainConfig(scene="A", reward="sa", seeds=2, num_envs=4, num_minibatches=2,
                             policy_hidden=(8,), value_hidden=(8,))
-ids = {name: checkpoint.structure_id(training.make_program(cfg, cache=False).abstract_state)
+ids = {name: checkpoint.structure_id(runner.make_program(cfg, cache=False).abstract_state)
        for name, cfg in [("base", base), ("again", base),
                          ("hidden", base.replace(policy_hidden=(16,))),
                          ("seeds", base.replace(seeds=3))]}

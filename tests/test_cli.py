@@ -120,7 +120,8 @@ def test_resume_after_sigkill_on_scene_a_equals_uninterrupted_run(tiny_run, tmp_
     child = tmp_path / "kill_after_checkpoint_4.py"
     child.write_text(
         "import os, signal, sys\n"
-        "from mjxreward import checkpoint, cli\n"
+        "from mjxreward import cli\n"
+        "from mjxreward.runner import checkpoint\n"
         "save = checkpoint.Checkpointer.save\n"
         "def save_then_die(self, step, *a, **k):\n"
         "    save(self, step, *a, **k)\n"

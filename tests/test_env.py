@@ -8,7 +8,7 @@ import pytest
 from scipy.optimize import least_squares
 
 from mjxreward import rewards as R
-from mjxreward.env import ENV_DEFAULTS, make
+from mjxreward.envs.arm import ENV_DEFAULTS, make
 
 BATCH = 4
 

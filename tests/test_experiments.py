@@ -310,7 +310,7 @@ def test_sweep_ranking_and_best_n_claims(tmp_path):
     spec = ex.load_spec("sweep", spec_dir=tmp_path)
     out = tmp_path / "o"
     text = ex.run_experiment(spec, "smoke", out, train_cell=sweep_trainer, log=lambda s: None).read_text()
-    table = [ex.cell_stats(c, ex._read_rows(out / "cells" / ex.cell_name(c))) for c in spec.cells()]
+    table = [ex.cell_stats(c, ex.read_rows(out / "cells" / ex.cell_name(c))) for c in spec.cells()]
     ranking = ex.sweep_ranking(table)
     order = {dict(g)["scene"]: [c.cell["sequence_length"] for c in cs] for g, cs in ranking.items()}
     # A: per-seed success AUC (11 evaluations) n=5: 8/11 twice, n=9: 7/11 twice, n=7: 9/11

@@ -1,6 +1,6 @@
 """Off-policy training (DDPG, SAC): learning on the toy task, run dir, resume, configs, CLI.
 
-Everything runs on the pure-JAX reaching task of :mod:`mjxreward.train_toy`; programs are
+Everything runs on the pure-JAX reaching task of :mod:`mjxreward.envs.toy`; programs are
 cached per process by config fingerprint, so the runs of one config below compile once.
 """
 
@@ -13,14 +13,16 @@ import jax
 import numpy as np
 import pytest
 
-from mjxreward import checkpoint as ckpt_lib
-from mjxreward import offpolicy, training
+from mjxreward.runner import checkpoint as ckpt_lib
+from mjxreward import runner
+from mjxreward.agents import offpolicy
+from mjxreward.envs import register_scene
 from mjxreward._xla import with_host_devices
-from mjxreward.train_toy import make_toy
+from mjxreward.envs.toy import make_toy
 
 pytestmark = pytest.mark.xdist_group("offpolicy")
 
-training.register_scene("toy", make_toy)
+register_scene("toy", make_toy)
 
 ITERS = 40
 BASE = dict(
@@ -30,9 +32,9 @@ BASE = dict(
     max_replay_size=4096, min_replay_size=256, grad_updates_per_step=4,
     learning_rate=1e-3, critic_learning_rate=1e-3, timesteps=128 * ITERS,
 )
-DDPG = training.TrainConfig(**BASE, algorithm="ddpg")
+DDPG = runner.TrainConfig(**BASE, algorithm="ddpg")
 # SAC starts with temperature 1; scaling the toy's small rewards lets 40 iterations show it.
-SAC = training.TrainConfig(**BASE, algorithm="sac", reward_scaling=10.0)
+SAC = runner.TrainConfig(**BASE, algorithm="sac", reward_scaling=10.0)
 
 
 def _leaves_equal(a, b) -> bool:
@@ -51,7 +53,7 @@ def _improved(history, iters=ITERS):
 
 @pytest.fixture(scope="module")
 def ddpg_run(tmp_path_factory):
-    return training.train(DDPG, run_dir=tmp_path_factory.mktemp("ddpg") / "run", verbose=False)
+    return runner.train(DDPG, run_dir=tmp_path_factory.mktemp("ddpg") / "run", verbose=False)
 
 
 # ----------------------------------------------------------------------------- configs
@@ -74,27 +76,27 @@ def ddpg_run(tmp_path_factory):
 )
 def test_bad_config_raises_before_compiling(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        training.TrainConfig(**{**BASE, "algorithm": "ddpg", **kwargs})
+        runner.TrainConfig(**{**BASE, "algorithm": "ddpg", **kwargs})
 
 
 def test_presets_and_on_policy_fingerprints_unchanged():
-    ddpg = training.TrainConfig(scene="toy", algorithm="ddpg")
-    sac = training.TrainConfig(scene="toy", algorithm="sac")
+    ddpg = runner.TrainConfig(scene="toy", algorithm="ddpg")
+    sac = runner.TrainConfig(scene="toy", algorithm="sac")
     for c in (ddpg, sac):
-        for k in training.OFF_POLICY_FIELDS:
+        for k in runner.OFF_POLICY_FIELDS:
             if not (c.algorithm == "sac" and k == "exploration_noise"):
                 assert getattr(c, k) is not None, (c.algorithm, k)
         assert c.num_minibatches is None  # on-policy-only fields stay unset
     assert (ddpg.tau, ddpg.exploration_noise, ddpg.batch_size) == (0.005, 0.1, 256)
-    assert training.TrainConfig(scene="toy", algorithm="ddpg", tau=0.1).tau == 0.1
+    assert runner.TrainConfig(scene="toy", algorithm="ddpg", tau=0.1).tau == 0.1
     # PPO/A2C: the off-policy fields are unset and absent from the fingerprint, so
     # checkpoints written before they existed still match.
     for algo in ("ppo", "a2c"):
-        fp = training.TrainConfig(scene="toy", algorithm=algo).fingerprint()
-        assert not set(training.OFF_POLICY_FIELDS) & set(fp)
-    assert set(training.OFF_POLICY) == set(offpolicy.OFF_POLICY) <= set(training.ALGORITHMS)
+        fp = runner.TrainConfig(scene="toy", algorithm=algo).fingerprint()
+        assert not set(runner.OFF_POLICY_FIELDS) & set(fp)
+    assert set(runner.OFF_POLICY) == set(offpolicy.OFF_POLICY) <= set(runner.ALGORITHMS)
     with pytest.warns(UserWarning, match="never learns"):
-        training.TrainConfig(**{**BASE, "algorithm": "ddpg", "timesteps": 100})
+        runner.TrainConfig(**{**BASE, "algorithm": "ddpg", "timesteps": 100})
 
 
 # ----------------------------------------------------------------------------- ddpg
@@ -127,11 +129,11 @@ def test_ddpg_improves_and_writes_run_dir(ddpg_run):
 
 def test_ddpg_policy_load_and_evaluate(ddpg_run):
     obs = np.zeros((3, 4), np.float32)
-    loaded = training.load_policy(ddpg_run.run_dir, seed_index=1)
+    loaded = runner.load_policy(ddpg_run.run_dir, seed_index=1)
     a = np.asarray(loaded(obs))
     assert a.shape == (3, 2) and np.all(np.abs(a) <= 1.0)
     assert np.array_equal(a, np.asarray(ddpg_run.policy_for(1)(obs)))
-    m = training.evaluate(ddpg_run.run_dir, episodes=16, seed_index=1)
+    m = runner.evaluate(ddpg_run.run_dir, episodes=16, seed_index=1)
     assert 0.0 <= m["success_rate"] <= 1.0 and "final_distance" in m and "return" in m
 
 
@@ -145,9 +147,9 @@ def test_ddpg_resume_after_interruption_equals_uninterrupted(ddpg_run, tmp_path)
             raise RuntimeError("simulated crash")
 
     with pytest.raises(RuntimeError, match="simulated crash"):
-        training.train(DDPG, run_dir=d, verbose=False, callback=crash)
+        runner.train(DDPG, run_dir=d, verbose=False, callback=crash)
     assert ckpt_lib.Checkpointer(d / "checkpoints", {}, 2).latest_step() == 10
-    resumed = training.train(DDPG, run_dir=d, resume=True, verbose=False)
+    resumed = runner.train(DDPG, run_dir=d, resume=True, verbose=False)
     assert resumed.iterations == ITERS
     assert _leaves_equal(resumed.params, ddpg_run.params)
     assert _leaves_equal(resumed.normalizer, ddpg_run.normalizer)
@@ -155,7 +157,7 @@ def test_ddpg_resume_after_interruption_equals_uninterrupted(ddpg_run, tmp_path)
     rows = [json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()]
     assert [strip(r) for r in rows] == [strip(r) for r in ddpg_run.history]
     # the checkpoints hold the whole state, replay buffers and target networks included
-    program = training.make_program(DDPG)
+    program = runner.make_program(DDPG)
     states = []
     for run_dir in (d, Path(ddpg_run.run_dir)):
         fp = {**DDPG.fingerprint(), "obs_size": 4, "action_size": 2, "episode_length": 30}
@@ -172,8 +174,8 @@ def test_ddpg_resume_after_interruption_equals_uninterrupted(ddpg_run, tmp_path)
 def test_ddpg_non_finite_env_stops_with_message(tmp_path):
     cfg = DDPG.replace(env_overrides={"nan_after": 5}, min_replay_size=0, seeds=1,
                        timesteps=128 * 3)
-    with pytest.raises(training.NonFiniteError, match=r"non-finite loss at iteration 1 "):
-        training.train(cfg, run_dir=tmp_path / "nan", verbose=False)
+    with pytest.raises(runner.NonFiniteError, match=r"non-finite loss at iteration 1 "):
+        runner.train(cfg, run_dir=tmp_path / "nan", verbose=False)
 
 
 def test_cli_train_ddpg(tmp_path, capsys):
@@ -190,7 +192,7 @@ def test_cli_train_ddpg(tmp_path, capsys):
             "--out", str(out), "--quiet"]
     cli.main(args)
     conf = json.loads((out / "config.json").read_text())["config"]
-    assert training.TrainConfig.from_dict(conf) == DDPG.replace(timesteps=128 * 5)
+    assert runner.TrainConfig.from_dict(conf) == DDPG.replace(timesteps=128 * 5)
     assert ckpt_lib.Checkpointer(out / "checkpoints", {}, 2).all_steps() == [5]
     cli.main(["train", "--resume", str(out), "--quiet"])  # finished: a no-op resume
 
@@ -199,7 +201,7 @@ def test_cli_train_ddpg(tmp_path, capsys):
 
 
 def test_sac_improves_and_evaluates(tmp_path):
-    run = training.train(SAC, run_dir=tmp_path / "sac", verbose=False)
+    run = runner.train(SAC, run_dir=tmp_path / "sac", verbose=False)
     got = _improved(run.history)
     assert got["return"][1] > got["return"][0] + 10, got
     assert got["final_distance"][1] < 0.5 * got["final_distance"][0], got
@@ -209,7 +211,7 @@ def test_sac_improves_and_evaluates(tmp_path):
             "final_distance", "path_length", "return"} <= set(rows[-1])
     assert (tmp_path / "sac" / "learning_curve.png").exists()
     assert float(np.min(run.params.log_alpha)) < 0.0  # the temperature was tuned down
-    m = training.evaluate(tmp_path / "sac", episodes=16)
+    m = runner.evaluate(tmp_path / "sac", episodes=16)
     assert 0.0 <= m["success_rate"] <= 1.0
 
 
@@ -220,7 +222,7 @@ def test_two_devices_give_the_per_seed_results_of_one(tmp_path):
     """One seed, its env batch sharded over 2 CPU devices (mesh seed 1 x env 2): the
     env-sharded transitions go into the seed's (replicated) replay buffer, and the result
     equals one device's up to float rounding. (The seed-sharded layout keeps each seed's
-    buffer on its own device; training.py's device test covers that mesh.)"""
+    buffer on its own device; test_training.py's device test covers that mesh.)"""
     import os
     import subprocess
     import sys
@@ -231,19 +233,20 @@ def test_two_devices_give_the_per_seed_results_of_one(tmp_path):
         import json, os
         import mjxreward, jax, numpy as np
         jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
-        from mjxreward import training
-        from mjxreward.train_toy import make_toy
-        training.register_scene("toy", make_toy)
+        from mjxreward import runner
+        from mjxreward.envs import register_scene
+        from mjxreward.envs.toy import make_toy
+        register_scene("toy", make_toy)
         assert len(jax.devices()) == 2, jax.devices()
         out = []
         for seeds in (1,):
-            cfg = training.TrainConfig(**{{**{BASE!r}, "algorithm": "ddpg", "seeds": seeds,
+            cfg = runner.TrainConfig(**{{**{BASE!r}, "algorithm": "ddpg", "seeds": seeds,
                                           "timesteps": 128 * 3}})
-            one = training.train(cfg, verbose=False, devices=jax.devices()[:1])
-            two = training.train(cfg, verbose=False)
+            one = runner.train(cfg, verbose=False, devices=jax.devices()[:1])
+            two = runner.train(cfg, verbose=False)
             diff = max(float(np.max(np.abs(a - b)))
                        for a, b in zip(jax.tree.leaves(one.params), jax.tree.leaves(two.params)))
-            out.append([dict(training.make_mesh(seeds, cfg.num_envs).shape), diff])
+            out.append([dict(runner.make_mesh(seeds, cfg.num_envs).shape), diff])
         print("RESULT", json.dumps(out), flush=True)
     """)
     script = tmp_path / "child.py"

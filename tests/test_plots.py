@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mjxreward import plots
+from mjxreward.viz import plots
 from mjxreward.rewards import RewardParams
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -5,7 +5,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjxreward import scene as S
+from mjxreward.envs import scene as S
 from mjxreward.rewards import RewardParams
 
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from mjxreward import stats
+from mjxreward.experiments import stats
 
 
 def test_convergence_step_first_crossing():

@@ -1,6 +1,6 @@
 """Training loop: end to end, resume after SIGKILL, SIGTERM, devices, NaNs, bad checkpoints.
 
-Runs on the tiny pure-JAX reaching task of :mod:`mjxreward.train_toy` (compiles in
+Runs on the tiny pure-JAX reaching task of :mod:`mjxreward.envs.toy` (compiles in
 seconds); the MJX scenes are exercised by ``make train`` and the benchmark. Programs are
 cached per process by config, so the tests share compiles through module-scope fixtures
 and the persistent compilation cache (children inherit it).
@@ -22,13 +22,14 @@ import pytest
 
 import jax
 
-from mjxreward import checkpoint as ckpt_lib
-from mjxreward import training
-from mjxreward.train_toy import make_toy
+from mjxreward.runner import checkpoint as ckpt_lib
+from mjxreward import runner
+from mjxreward.envs import register_scene
+from mjxreward.envs.toy import make_toy
 
 pytestmark = pytest.mark.xdist_group("train")
 
-training.register_scene("toy", make_toy)
+register_scene("toy", make_toy)
 
 BASE = dict(
     scene="toy", reward="position", seeds=2, num_envs=32, unroll_length=8, num_minibatches=2,
@@ -37,7 +38,7 @@ BASE = dict(
     checkpoint_keep=2,
 )
 ITERS = 40
-CFG = training.TrainConfig(**BASE, timesteps=256 * ITERS)
+CFG = runner.TrainConfig(**BASE, timesteps=256 * ITERS)
 REPO = Path(__file__).resolve().parent.parent
 ZSTD_MAGIC = bytes.fromhex("28b52ffd")  # RFC 8878, section 3.1.1
 
@@ -61,9 +62,10 @@ def _run_child(code: str, tmp: Path, extra_xla: str = "", timeout: int = 240):
         import mjxreward
         import jax
         jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
-        from mjxreward import training
-        from mjxreward.train_toy import make_toy
-        training.register_scene("toy", make_toy)
+        from mjxreward import runner
+        from mjxreward.envs import register_scene
+        from mjxreward.envs.toy import make_toy
+        register_scene("toy", make_toy)
         """
     )
     script.write_text(prelude + textwrap.dedent(code))
@@ -85,7 +87,7 @@ def _params_equal(a, b) -> bool:
 def run(tmp_path_factory):
     """The uninterrupted reference run (2 seeds, 40 iterations) with a run dir."""
     d = tmp_path_factory.mktemp("train") / "run"
-    return training.train(CFG, run_dir=d, verbose=False)
+    return runner.train(CFG, run_dir=d, verbose=False)
 
 
 @pytest.fixture(scope="module")
@@ -94,13 +96,13 @@ def child_runs(tmp_path_factory):
     the checkpoint of iteration 10 (at iteration 12)."""
     tmp = tmp_path_factory.mktemp("child")
     code = f"""
-        cfg = training.TrainConfig(**{BASE!r}, timesteps=256 * {ITERS})
+        cfg = runner.TrainConfig(**{BASE!r}, timesteps=256 * {ITERS})
 
         def term_at_3(it, m):
             if it == 3:
                 os.kill(os.getpid(), signal.SIGTERM)
 
-        r = training.train(cfg, run_dir="term", verbose=False, callback=term_at_3)
+        r = runner.train(cfg, run_dir="term", verbose=False, callback=term_at_3)
         print("TERM_RESULT", json.dumps({{"interrupted": r.interrupted, "iterations": r.iterations}}),
               flush=True)
 
@@ -108,7 +110,7 @@ def child_runs(tmp_path_factory):
             if it == 12:
                 os.kill(os.getpid(), signal.SIGKILL)
 
-        training.train(cfg, run_dir="kill", verbose=False, callback=kill_at_12)
+        runner.train(cfg, run_dir="kill", verbose=False, callback=kill_at_12)
         print("NOT KILLED", flush=True)
     """
     proc = _run_child(code, tmp)
@@ -136,22 +138,22 @@ def child_runs(tmp_path_factory):
 )
 def test_bad_config_raises_before_compiling(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        training.TrainConfig(**{**BASE, **kwargs})
+        runner.TrainConfig(**{**BASE, **kwargs})
 
 
 def test_presets_fill_unset_fields():
-    ppo = training.TrainConfig(scene="toy")
-    a2c = training.TrainConfig(scene="toy", algorithm="a2c")
+    ppo = runner.TrainConfig(scene="toy")
+    a2c = runner.TrainConfig(scene="toy", algorithm="a2c")
     assert (ppo.num_epochs, ppo.num_minibatches, ppo.clipping_epsilon) == (4, 4, 0.2)
     assert (a2c.num_epochs, a2c.num_minibatches, a2c.gae_lambda) == (1, 1, 1.0)
     assert a2c.clipping_epsilon >= 1e9
-    assert training.TrainConfig(scene="toy", algorithm="a2c", learning_rate=0.1).learning_rate == 0.1
+    assert runner.TrainConfig(scene="toy", algorithm="a2c", learning_rate=0.1).learning_rate == 0.1
 
 
 def test_bad_env_overrides_raise_value_error():
-    cfg = training.TrainConfig(**BASE, timesteps=256, env_overrides={"no_such_option": 1})
+    cfg = runner.TrainConfig(**BASE, timesteps=256, env_overrides={"no_such_option": 1})
     with pytest.raises(ValueError, match="no_such_option"):
-        training.train(cfg, verbose=False)
+        runner.train(cfg, verbose=False)
 
 
 # ----------------------------------------------------------------------------- end to end
@@ -184,12 +186,12 @@ def test_tiny_run_improves_and_writes_run_dir(run):
 
 def test_policy_load_and_evaluate(run):
     obs = np.zeros((3, 4), np.float32)
-    p_loaded = training.load_policy(run.run_dir, seed_index=1)
+    p_loaded = runner.load_policy(run.run_dir, seed_index=1)
     assert np.array_equal(np.asarray(p_loaded(obs)), np.asarray(run.policy_for(1)(obs)))
     assert np.asarray(p_loaded(obs)).shape == (3, 2)
-    m = training.evaluate(run.run_dir, episodes=16)
+    m = runner.evaluate(run.run_dir, episodes=16)
     assert 0.0 <= m["success_rate"] <= 1.0 and "final_distance" in m and "return" in m
-    m2 = training.evaluate(run.policy, config=CFG, episodes=16)
+    m2 = runner.evaluate(run.policy, config=CFG, episodes=16)
     assert set(m2) == set(m)
 
 
@@ -212,8 +214,8 @@ def test_resume_after_sigkill_equals_uninterrupted_run(child_runs, run):
     kill_dir = tmp / "kill"
     assert ckpt_lib.Checkpointer(kill_dir / "checkpoints", {}, 2).latest_step() == 10
     with pytest.raises(ValueError, match="resume=True"):
-        training.train(CFG, run_dir=kill_dir, verbose=False)
-    resumed = training.train(CFG, run_dir=kill_dir, resume=True, verbose=False)
+        runner.train(CFG, run_dir=kill_dir, verbose=False)
+    resumed = runner.train(CFG, run_dir=kill_dir, resume=True, verbose=False)
     assert resumed.iterations == ITERS
     assert _params_equal(resumed.params, run.params)
     assert _params_equal(resumed.normalizer, run.normalizer)
@@ -226,7 +228,7 @@ def test_resume_after_sigkill_equals_uninterrupted_run(child_runs, run):
 def test_resume_of_finished_run_is_a_no_op(run, tmp_path):
     d = tmp_path / "done"
     shutil.copytree(run.run_dir, d)
-    again = training.train(CFG, run_dir=d, resume=True, verbose=False)
+    again = runner.train(CFG, run_dir=d, resume=True, verbose=False)
     assert again.iterations == ITERS and _params_equal(again.params, run.params)
     assert len(again.metrics) == 2
 
@@ -235,11 +237,11 @@ def test_mismatched_checkpoint_is_refused(run, tmp_path):
     d = tmp_path / "mismatch"
     shutil.copytree(run.run_dir, d)
     with pytest.raises(ckpt_lib.CheckpointMismatchError, match=r"reward: checkpoint has 'position', this run has 'sparse'"):
-        training.train(CFG.replace(reward="sparse"), run_dir=d, resume=True, verbose=False)
+        runner.train(CFG.replace(reward="sparse"), run_dir=d, resume=True, verbose=False)
     with pytest.raises(ckpt_lib.CheckpointMismatchError, match=r"policy_hidden"):
-        training.train(CFG.replace(policy_hidden=(16,)), run_dir=d, resume=True, verbose=False)
+        runner.train(CFG.replace(policy_hidden=(16,)), run_dir=d, resume=True, verbose=False)
     with pytest.raises(ckpt_lib.CheckpointMismatchError, match=r"seeds"):
-        training.train(CFG.replace(seeds=3), run_dir=d, resume=True, verbose=False)
+        runner.train(CFG.replace(seeds=3), run_dir=d, resume=True, verbose=False)
 
 
 @pytest.mark.parametrize("how", ["garbage_arrays", "flipped_byte", "broken_meta", "wrong_digest"])
@@ -255,7 +257,7 @@ def test_corrupted_checkpoint_is_refused(run, tmp_path, how):
         meta["state_sha256"] = "0" * 64
         meta_file.write_text(json.dumps(meta))
         with pytest.raises(ckpt_lib.CheckpointCorruptedError, match=r"SHA-256 digest"):
-            training.train(CFG, run_dir=d, resume=True, verbose=False)
+            runner.train(CFG, run_dir=d, resume=True, verbose=False)
         return
     if how == "broken_meta":
         for f in (step_dir / "meta").rglob("*"):
@@ -283,23 +285,23 @@ def test_corrupted_checkpoint_is_refused(run, tmp_path, how):
                 b[len(b) // 4] ^= 0xFF
                 f.write_bytes(bytes(b))
     with pytest.raises(ckpt_lib.CheckpointError, match=r"corrupted"):
-        training.train(CFG, run_dir=d, resume=True, verbose=False)
+        runner.train(CFG, run_dir=d, resume=True, verbose=False)
 
 
 def test_non_finite_env_stops_with_message(tmp_path):
-    cfg = training.TrainConfig(**{**BASE, "env_overrides": {"nan_after": 5},
+    cfg = runner.TrainConfig(**{**BASE, "env_overrides": {"nan_after": 5},
                                   "checkpoint_interval": 1}, timesteps=256 * 3)
-    with pytest.raises(training.NonFiniteError, match=r"non-finite loss at iteration 1 "
+    with pytest.raises(runner.NonFiniteError, match=r"non-finite loss at iteration 1 "
                        r"\(env step 256\) for seed\(s\) \[0, 1\]; no checkpoint was written"):
-        training.train(cfg, run_dir=tmp_path / "nan", verbose=False)
+        runner.train(cfg, run_dir=tmp_path / "nan", verbose=False)
     assert ckpt_lib.Checkpointer(tmp_path / "nan" / "checkpoints", {}, 2).all_steps() == []
 
 
 def test_huge_learning_rate_stops_and_keeps_last_good_checkpoint(tmp_path):
-    cfg = training.TrainConfig(**{**BASE, "learning_rate": 1e30, "checkpoint_interval": 1},
+    cfg = runner.TrainConfig(**{**BASE, "learning_rate": 1e30, "checkpoint_interval": 1},
                                timesteps=256 * 6)
-    with pytest.raises(training.NonFiniteError, match=r"non-finite .* at iteration (\d+)") as e:
-        training.train(cfg, run_dir=tmp_path / "lr", verbose=False)
+    with pytest.raises(runner.NonFiniteError, match=r"non-finite .* at iteration (\d+)") as e:
+        runner.train(cfg, run_dir=tmp_path / "lr", verbose=False)
     import re
 
     failed = int(re.search(r"iteration (\d+)", str(e.value)).group(1))
@@ -316,17 +318,17 @@ def test_two_devices_give_the_per_seed_results_of_one(tmp_path):
     code = f"""
         import numpy as np
         assert len(jax.devices()) == 2, jax.devices()
-        cfg = training.TrainConfig(**{BASE!r}, timesteps=256 * 6)
-        one = training.train(cfg, verbose=False, devices=jax.devices()[:1])
-        two = training.train(cfg, verbose=False)
+        cfg = runner.TrainConfig(**{BASE!r}, timesteps=256 * 6)
+        one = runner.train(cfg, verbose=False, devices=jax.devices()[:1])
+        two = runner.train(cfg, verbose=False)
         cfg1 = cfg.replace(seeds=1)
-        one1 = training.train(cfg1, verbose=False, devices=jax.devices()[:1])
-        two1 = training.train(cfg1, verbose=False)
+        one1 = runner.train(cfg1, verbose=False, devices=jax.devices()[:1])
+        two1 = runner.train(cfg1, verbose=False)
         la, lb = jax.tree.leaves(one.params), jax.tree.leaves(two.params)
         lc, ld = jax.tree.leaves(one1.params), jax.tree.leaves(two1.params)
         out = dict(
-            mesh=[dict(training.make_mesh(cfg.seeds, cfg.num_envs).shape),
-                  dict(training.make_mesh(1, cfg.num_envs).shape)],
+            mesh=[dict(runner.make_mesh(cfg.seeds, cfg.num_envs).shape),
+                  dict(runner.make_mesh(1, cfg.num_envs).shape)],
             bitwise=all(np.array_equal(a, b) for a, b in zip(la, lb)),
             seed_sharded_maxdiff=max(float(np.max(np.abs(a - b))) for a, b in zip(la, lb)),
             env_sharded_maxdiff=max(float(np.max(np.abs(a - b))) for a, b in zip(lc, ld)),
@@ -349,11 +351,11 @@ def test_two_devices_give_the_per_seed_results_of_one(tmp_path):
 
 
 def test_mesh_layout():
-    assert training.mesh_shape(seeds=30, num_envs=512, num_devices=4) == (2, 2)
-    assert training.mesh_shape(seeds=1, num_envs=512, num_devices=4) == (1, 4)
-    assert training.mesh_shape(seeds=4, num_envs=6, num_devices=4) == (4, 1)
-    assert training.mesh_shape(seeds=3, num_envs=5, num_devices=2) == (1, 1)
-    assert dict(training.make_mesh(2, 32).shape) == {"seed": math.gcd(2, jax.device_count()),
+    assert runner.mesh_shape(seeds=30, num_envs=512, num_devices=4) == (2, 2)
+    assert runner.mesh_shape(seeds=1, num_envs=512, num_devices=4) == (1, 4)
+    assert runner.mesh_shape(seeds=4, num_envs=6, num_devices=4) == (4, 1)
+    assert runner.mesh_shape(seeds=3, num_envs=5, num_devices=2) == (1, 1)
+    assert dict(runner.make_mesh(2, 32).shape) == {"seed": math.gcd(2, jax.device_count()),
                                                     "env": 1}
 
 
@@ -369,10 +371,10 @@ def test_two_process_run_with_gloo(tmp_path):
     code = f"""
         import numpy as np
         i = int(sys.argv[1])
-        training.initialize_distributed("127.0.0.1:{port}", 2, i)
+        runner.initialize_distributed("127.0.0.1:{port}", 2, i)
         assert jax.process_count() == 2 and len(jax.devices()) == 2
-        cfg = training.TrainConfig(**{BASE!r}, timesteps=256 * 6)
-        r = training.train(cfg, run_dir="mp", verbose=False)
+        cfg = runner.TrainConfig(**{BASE!r}, timesteps=256 * 6)
+        r = runner.train(cfg, run_dir="mp", verbose=False)
         np.save(f"p{{i}}.npy", np.concatenate([np.ravel(x) for x in jax.tree.leaves(r.params)]))
         print("DONE", i, flush=True)
     """
@@ -412,7 +414,8 @@ def test_killed_experiment_resumes_to_a_byte_identical_report(tmp_path):
     byte for byte."""
     (tmp_path / "resume_check.toml").write_text(_EXPERIMENT_SPEC.replace("'", '"'))
     code = """
-        from mjxreward import checkpoint, experiments
+        from mjxreward import experiments
+        from mjxreward.runner import checkpoint
         mode = sys.argv[1]
         if mode == "kill":
             save = checkpoint.Checkpointer.save

@@ -70,7 +70,7 @@ def _worker(scene: str, batch: int, rewards, steps: int, reps: int, skip: int):
     import jax
     from mujoco import mjx
 
-    from mjxreward.env import make
+    from mjxreward.envs.arm import make
 
     jobs = ["bare"] + list(rewards)
     for job in jobs[skip:]:
@@ -116,7 +116,7 @@ def _native(scene: str, threads: int, seconds: float = 1.0):
     import numpy as np
     from mujoco import rollout
 
-    from mjxreward.env import make
+    from mjxreward.envs.arm import make
 
     env = make(scene, "sa")
     m, k = env.mj_model, env.n_substeps
@@ -164,7 +164,7 @@ def _run_group(scene, batch, rewards, args):
     jobs = ["bare"] + list(rewards)
     done = 0
     while done < len(jobs):
-        cmd = [sys.executable, "-m", "mjxreward._bench_env", "--worker", scene, str(batch),
+        cmd = [sys.executable, "-m", "mjxreward.bench.env", "--worker", scene, str(batch),
                "--rewards", *rewards, "--steps", str(args.steps), "--reps", str(args.reps),
                "--skip", str(done)]
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
@@ -240,7 +240,7 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def make_substeps() -> int:
-    from mjxreward.env import ENV_DEFAULTS
+    from mjxreward.envs.arm import ENV_DEFAULTS
 
     return int(round(ENV_DEFAULTS["control_dt"] / ENV_DEFAULTS["physics_dt"]))
 

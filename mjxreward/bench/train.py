@@ -35,7 +35,9 @@ import jax.numpy as jnp
 from brax.envs.wrappers import training as brax_wrappers
 from brax.training import acting
 
-from mjxreward import training
+from mjxreward.envs.registry import make_env, register_scene
+from mjxreward.runner.config import OFF_POLICY, TrainConfig
+from mjxreward.runner.program import make_program, resolve_episode_length
 
 
 def _parse(argv):
@@ -66,7 +68,7 @@ def _parse(argv):
 def _config(a, seeds, algorithm=None):
     algorithm = algorithm or a.algorithm
     extra = {}
-    if algorithm in training.OFF_POLICY:
+    if algorithm in OFF_POLICY:
         extra = {k: v for k, v in (("grad_updates_per_step", a.grad_updates_per_step),
                                    ("batch_size", a.batch_size),
                                    ("max_replay_size", a.max_replay_size)) if v is not None}
@@ -75,15 +77,15 @@ def _config(a, seeds, algorithm=None):
     else:
         extra = {k: v for k, v in (("num_epochs", a.num_epochs),
                                    ("num_minibatches", a.num_minibatches)) if v is not None}
-    return training.TrainConfig(scene=a.scene, reward=a.reward, algorithm=algorithm,
+    return TrainConfig(scene=a.scene, reward=a.reward, algorithm=algorithm,
                                 seeds=seeds, num_envs=a.num_envs, unroll_length=a.unroll_length,
                                 timesteps=a.num_envs * a.unroll_length * (a.iterations + 1),
                                 **extra)
 
 
 def _time_raw_env(cfg, iterations):
-    env = training.make_env(cfg)
-    n = training.resolve_episode_length(cfg, env)
+    env = make_env(cfg)
+    n = resolve_episode_length(cfg, env)
     wrapped = brax_wrappers.wrap(env, episode_length=n, action_repeat=1)
     act = jnp.zeros((cfg.num_envs, env.action_size))
 
@@ -107,7 +109,7 @@ def _time_raw_env(cfg, iterations):
 
 
 def _time_training(cfg, iterations):
-    program = training.make_program(cfg, cache=False)
+    program = make_program(cfg, cache=False)
     t0 = time.perf_counter()
     program.compile()
     state = program.init()
@@ -129,9 +131,9 @@ def _time_training(cfg, iterations):
 def main(argv=None) -> None:
     a = _parse(argv or [])
     if a.scene == "toy":
-        from mjxreward.train_toy import make_toy
+        from mjxreward.envs.toy import make_toy
 
-        training.register_scene("toy", make_toy)
+        register_scene("toy", make_toy)
     print(f"devices: {jax.devices()}  scene {a.scene}/{a.reward}  {a.num_envs} envs x "
           f"unroll {a.unroll_length}  ({a.iterations} timed iterations)")
     raw, raw_compile = _time_raw_env(_config(a, 1), a.iterations)
@@ -156,7 +158,7 @@ def main(argv=None) -> None:
                     line += f"  {sps / first_1seed[1]:.2f}x {first_1seed[0]}"
             elif base:
                 line += f"  {sps / base:.2f}x the 1-seed throughput"
-            if algo in training.OFF_POLICY:
+            if algo in OFF_POLICY:
                 line += (f"  [{cfg.grad_updates_per_step} grad steps x batch {cfg.batch_size}"
                          f" per actor step, buffer {cfg.max_replay_size:,}]")
             else:

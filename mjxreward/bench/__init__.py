@@ -1,7 +1,7 @@
 """Benchmarks: ``python -m mjxreward.bench {rewards,env,train,converge,all} [options]``.
 
 Prints figures (never asserts them): speed targets live here, not in timed unit tests.
-Each suite is a module ``mjxreward._bench_<name>`` exposing ``main(argv) -> None``.
+Each suite is a module ``mjxreward.bench.<name>`` exposing ``main(argv) -> None``.
 ``all`` runs rewards, env and train; ``converge`` (time to 90% success of whole training
 runs, ~30 min) only runs when named.
 """
@@ -25,10 +25,7 @@ def main(argv: list[str] | None = None) -> None:
     if name != "all" and name not in SUITES + LONG:
         raise SystemExit(f"unknown benchmark {name!r}; choose one of {sorted(SUITES + LONG + ('all',))}")
     for suite in SUITES if name == "all" else (name,):
-        module = importlib.import_module(f"mjxreward._bench_{suite}")
+        module = importlib.import_module(f"mjxreward.bench.{suite}")
         print(f"== {suite}")
         module.main(rest)
 
-
-if __name__ == "__main__":
-    main()

@@ -20,9 +20,9 @@ import pathlib
 import subprocess
 import sys
 
-from mjxreward import stats
+from mjxreward.experiments import stats
 from mjxreward._xla import with_host_devices
-from mjxreward.experiments import _read_rows
+from mjxreward.experiments.spec import read_rows
 
 
 def _parse(argv):
@@ -76,7 +76,7 @@ def summarize(rows: list[dict], threshold: float) -> dict:
 
 
 def _km_text(s: dict) -> str:
-    from mjxreward.analysis import fmt_steps
+    from mjxreward.experiments.analysis import fmt_steps
 
     if s["km_median"] == float("inf"):
         return f"> {fmt_steps(s['budget'])}"
@@ -108,13 +108,13 @@ def main(argv=None) -> None:
     for algorithm in a.algorithms:
         for reward in a.rewards:
             run_dir = out / f"{algorithm}-{reward}"
-            rows = _read_rows(run_dir)
+            rows = read_rows(run_dir)
             if not rows or max(r["env_steps"] for r in rows) < a.timesteps:  # not finished
                 rc = _run(a, algorithm, reward, run_dir)
                 if rc != 0:
                     print(f"{algorithm:>9} {reward:>8} FAILED (exit {rc}; see {run_dir}.log)")
                     continue
-                rows = _read_rows(run_dir)
+                rows = read_rows(run_dir)
             s = summarize(rows, a.threshold)
             steps = ", ".join(f"{x / 1e6:.2f} M" for x in s["steps"]) or "not converged"
             wall = ", ".join(f"{x:.0f}" for x in s["wall"] if x is not None) or "-"

@@ -1,0 +1,439 @@
+"""Off-policy actor-critic training (DDPG, SAC) in the same run loop as PPO/A2C.
+
+The paper's third row is **DDPG**. ``TrainConfig(algorithm="ddpg")`` and
+``TrainConfig(algorithm="sac")`` are trained by :func:`mjxreward.train` exactly
+like the on-policy rows -- same run directory (``config.json``, ``metrics.jsonl``,
+TensorBoard, ``checkpoints/``, ``learning_curve.png``), same deterministic evaluation,
+same resume / SIGTERM / non-finite handling, same CLI (``mjxreward train --algorithm
+ddpg``) -- because :class:`OffPolicyProgram` offers the interface of
+:class:`mjxreward.agents.ppo.PPOProgram` (``init``/``step``/``evaluate``, ``abstract_state``,
+``mesh``...) and the agent registry (``mjxreward.runner.program``) hands these algorithms to it.
+
+Both algorithms are assembled from Brax's training parts in one pure per-seed
+``train_iteration(state) -> (state, metrics)``, ``jax.vmap``-ed over the seeds and compiled
+once (as the on-policy program):
+
+* acting: ``brax.training.acting.actor_step`` on the Brax-wrapped env batch
+  (``num_envs`` envs, auto-reset, ``EpisodeWrapper`` time limit);
+* replay: one ``brax.training.replay_buffers.UniformSamplingQueue`` **per seed** -- its
+  state is a pytree, so it simply carries the seed axis and is vmapped with the rest;
+* observation normaliser: ``brax.training.acme.running_statistics`` (updated from every
+  actor step, applied inside the networks, as Brax's SAC does);
+* networks: Brax MLPs -- ``networks.make_policy_network`` / ``networks.make_q_network``
+  (``policy_hidden`` for the actor, ``value_hidden`` for the critic);
+* ``"ddpg"``: deterministic actor ``tanh(MLP(obs))``, one Q critic, target actor and target
+  critic updated by Polyak averaging (``tau``), Gaussian exploration noise
+  (``exploration_noise`` std) on the action, clipped to [-1, 1]; critic loss
+  ``0.5 (Q(s,a) - r - gamma d Q'(s', mu'(s')))^2``, actor loss ``-Q(s, mu(s))``
+  (both written here, with optax Adam);
+* ``"sac"``: Brax's SAC -- ``sac.networks.SACNetworks`` (tanh-normal policy, twin Q),
+  ``sac.losses.make_losses`` (alpha, critic, actor losses with its automatic entropy
+  temperature) and the Polyak target critic -- driven by the same loop instead of Brax's
+  ``sac.train`` (which owns its loop, pmaps over devices instead of vmapping seeds, and can
+  only restore policy parameters), so multiple seeds, the full-state checkpoint and
+  bit-identical resume work as for the other algorithms. The temperature's Adam step is
+  3e-4, as in Brax's ``sac.train``.
+
+One **iteration** is ``unroll_length`` training steps; one training step is one actor step
+of the ``num_envs`` envs (``num_envs`` transitions inserted into the seed's buffer)
+followed by ``grad_updates_per_step`` gradient steps on minibatches of ``batch_size``
+transitions sampled uniformly (with replacement) from the buffer. So
+``TrainConfig.steps_per_iteration`` / ``iterations`` mean what they mean on-policy, and the
+update-to-data ratio is ``grad_updates_per_step * batch_size / num_envs``. Until the buffer
+holds ``min_replay_size`` transitions the actions are uniform random in [-1, 1] and no
+gradient step is applied (Brax prefills similarly, with its initial policy).
+
+Truncated transitions (time limit, ``info["truncation"]``) are masked out of the critic
+loss, as in Brax (their auto-reset ``next_observation`` is not the true successor);
+terminal ones (``done`` from the env, e.g. success) bootstrap with discount 0.
+
+**Checkpoints keep the replay buffer**: the full state -- parameters, target networks,
+optimiser states, normaliser, env batch, RNG keys and each seed's buffer (its storage,
+positions and sampling key) -- is saved, so ``resume=True`` continues bit-identically (the
+tests check this). The price is size: a buffer holds ``max_replay_size x
+(2 obs + action + 3)`` float32 per seed (scene A, 2**18 transitions: ~70 MB per seed).
+
+Costs to know: Brax's ``UniformSamplingQueue`` shifts its whole storage (``jnp.roll``) on
+each insert once it is full (and, vmapped, the shift is computed before that too), i.e. an
+``O(max_replay_size)`` copy per actor step -- cheap on a GPU, noticeable on a CPU with large
+buffers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import optax
+from brax import envs as brax_envs
+from brax.training import acting, distribution, gradients, networks, replay_buffers, types
+from brax.training.acme import running_statistics, specs
+from brax.training.agents.sac import losses as sac_losses
+from brax.training.agents.sac import networks as sac_networks
+from flax import struct
+
+from mjxreward.runner.program import Agent, CompiledProgram, register_agent
+from mjxreward.runner.rollout import eval_rollout, summarize_eval
+
+__all__ = [
+    "OFF_POLICY",
+    "ALPHA_LEARNING_RATE",
+    "DDPGNetworks",
+    "OffPolicyParams",
+    "OffPolicyProgram",
+    "OffPolicyState",
+    "make_inference_fn",
+    "make_networks",
+]
+
+#: The algorithms this module trains.
+OFF_POLICY = ("ddpg", "sac")
+
+#: Adam step of SAC's entropy temperature (Brax's ``sac.train`` value).
+ALPHA_LEARNING_RATE = 3e-4
+
+
+# ----------------------------------------------------------------------------- networks
+
+
+@dataclasses.dataclass(frozen=True)
+class DDPGNetworks:
+    """Deterministic actor (``apply`` gives pre-tanh actions) and a single Q critic."""
+
+    policy_network: networks.FeedForwardNetwork
+    q_network: networks.FeedForwardNetwork
+
+
+def make_networks(config, obs_size: int, action_size: int):
+    """The networks of ``config`` (``DDPGNetworks`` or Brax's ``SACNetworks``)."""
+    normalize = (
+        running_statistics.normalize if config.normalize_observations else (lambda x, y: x)
+    )
+    if config.algorithm == "ddpg":
+        # Brax's policy MLP with ``param_size = action_size``: with the (default)
+        # tanh_normal type it is a plain MLP; the tanh is applied by the callers.
+        policy = networks.make_policy_network(
+            action_size, obs_size, preprocess_observations_fn=normalize,
+            hidden_layer_sizes=config.policy_hidden,
+        )
+        q = networks.make_q_network(
+            obs_size, action_size, preprocess_observations_fn=normalize,
+            hidden_layer_sizes=config.value_hidden, n_critics=1,
+        )
+        return DDPGNetworks(policy_network=policy, q_network=q)
+    if config.algorithm == "sac":
+        dist = distribution.NormalTanhDistribution(event_size=action_size)
+        policy = networks.make_policy_network(
+            dist.param_size, obs_size, preprocess_observations_fn=normalize,
+            hidden_layer_sizes=config.policy_hidden,
+        )
+        q = networks.make_q_network(
+            obs_size, action_size, preprocess_observations_fn=normalize,
+            hidden_layer_sizes=config.value_hidden, n_critics=2,
+        )
+        return sac_networks.SACNetworks(policy_network=policy, q_network=q,
+                                        parametric_action_distribution=dist)
+    raise ValueError(f"not an off-policy algorithm: {config.algorithm!r}")
+
+
+def make_inference_fn(nets):
+    """``make_policy((normalizer, policy_params), deterministic=False, noise=0.0)``:
+    a Brax-style ``policy(obs, key) -> (action, {})``.
+
+    DDPG: ``tanh(actor(obs))``, plus ``N(0, noise^2)`` clipped to [-1, 1] unless
+    deterministic. SAC: Brax's ``sac.networks.make_inference_fn`` (mode when deterministic).
+    """
+    if isinstance(nets, sac_networks.SACNetworks):
+        make_sac = sac_networks.make_inference_fn(nets)
+
+        def make_policy(params, deterministic: bool = False, noise: float = 0.0):
+            del noise
+            return make_sac(params, deterministic=deterministic)
+
+        return make_policy
+
+    def make_policy(params, deterministic: bool = False, noise: float = 0.0):
+        def policy(obs, key):
+            action = jnp.tanh(nets.policy_network.apply(*params, obs))
+            if not deterministic:
+                action = jnp.clip(
+                    action + noise * jax.random.normal(key, action.shape, action.dtype),
+                    -1.0, 1.0,
+                )
+            return action, {}
+
+        return policy
+
+    return make_policy
+
+
+# ----------------------------------------------------------------------------- state
+
+
+@struct.dataclass
+class OffPolicyParams:
+    """Parameters of one seed. ``target_policy`` is DDPG's only, ``log_alpha`` SAC's only
+    (``None`` otherwise)."""
+
+    policy: Any
+    q: Any
+    target_q: Any
+    target_policy: Any = None
+    log_alpha: Any = None
+
+
+@struct.dataclass
+class OffPolicyOptState:
+    policy: Any
+    q: Any
+    alpha: Any = None
+
+
+@struct.dataclass
+class OffPolicyState:
+    """The complete training state of one seed (leading seed axis when vmapped)."""
+
+    params: OffPolicyParams
+    opt_state: OffPolicyOptState
+    normalizer: running_statistics.RunningStatisticsState
+    env_state: brax_envs.State
+    buffer: replay_buffers.ReplayBufferState
+    key: jax.Array
+    eval_key: jax.Array
+    iteration: jax.Array  # completed iterations (int32)
+
+
+# ----------------------------------------------------------------------------- program
+
+
+def _optimizer(lr: float, max_grad_norm: float | None):
+    tx = [optax.adam(lr)]
+    if max_grad_norm is not None:
+        tx.insert(0, optax.clip_by_global_norm(max_grad_norm))
+    return optax.chain(*tx)
+
+
+def _all_finite(tree) -> jax.Array:
+    leaves = [x for x in jax.tree.leaves(tree) if jnp.issubdtype(x.dtype, jnp.floating)]
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
+
+
+class OffPolicyProgram(CompiledProgram):
+    """The compiled pieces of an off-policy run (interface of ``PPOProgram``).
+
+    Attributes:
+      init, step, evaluate: compiled ``() -> state``, ``state -> (state, metrics)``,
+        ``state -> eval metrics`` of every seed (leading seed axis).
+      train_iteration, eval_one, init_one: the per-seed pure functions.
+      replay_buffer: the Brax ``UniformSamplingQueue`` (one state per seed).
+      mesh, state_sharding, abstract_state, compile_seconds: as ``PPOProgram``.
+    """
+
+    def __init__(self, config, env: brax_envs.Env, devices=None):
+        c = self._set_env(config, env)
+        self.network = make_networks(c, self.obs_size, self.action_size)
+        self.make_policy = make_inference_fn(self.network)
+        self.policy_optimizer = _optimizer(c.learning_rate, c.max_grad_norm)
+        self.q_optimizer = _optimizer(c.critic_learning_rate, c.max_grad_norm)
+        self.alpha_optimizer = optax.adam(ALPHA_LEARNING_RATE)
+        dummy_obs = jnp.zeros((self.obs_size,))
+        dummy = types.Transition(
+            observation=dummy_obs,
+            action=jnp.zeros((self.action_size,)),
+            reward=jnp.zeros(()),
+            discount=jnp.zeros(()),
+            next_observation=dummy_obs,
+            extras={"state_extras": {"truncation": jnp.zeros(())}, "policy_extras": {}},
+        )
+        self.replay_buffer = replay_buffers.UniformSamplingQueue(
+            max_replay_size=c.max_replay_size,
+            dummy_data_sample=dummy,
+            sample_batch_size=c.batch_size * c.grad_updates_per_step,
+        )
+        if c.algorithm == "sac":
+            self._sac_losses = sac_losses.make_losses(
+                sac_network=self.network, reward_scaling=c.reward_scaling,
+                discounting=c.discounting, action_size=self.action_size,
+            )
+        self._set_layout(devices)
+
+    # -- per-seed pure functions
+    def init_one(self, key: jax.Array) -> OffPolicyState:
+        c = self.config
+        k_pol, k_q, k_env, k_eval, k_train, k_buf = jax.random.split(key, 6)
+        policy = self.network.policy_network.init(k_pol)
+        q = self.network.q_network.init(k_q)
+        if c.algorithm == "ddpg":
+            params = OffPolicyParams(policy=policy, q=q, target_q=q, target_policy=policy)
+            opt = OffPolicyOptState(policy=self.policy_optimizer.init(policy),
+                                    q=self.q_optimizer.init(q))
+        else:
+            log_alpha = jnp.zeros((), jnp.float32)
+            params = OffPolicyParams(policy=policy, q=q, target_q=q, log_alpha=log_alpha)
+            opt = OffPolicyOptState(policy=self.policy_optimizer.init(policy),
+                                    q=self.q_optimizer.init(q),
+                                    alpha=self.alpha_optimizer.init(log_alpha))
+        return OffPolicyState(
+            params=params,
+            opt_state=opt,
+            normalizer=running_statistics.init_state(
+                specs.Array((self.obs_size,), jnp.dtype("float32"))),
+            env_state=self.env.reset(jax.random.split(k_env, c.num_envs)),
+            buffer=self.replay_buffer.init(k_buf),
+            key=k_train,
+            eval_key=k_eval,
+            iteration=jnp.zeros((), jnp.int32),
+        )
+
+    # gradient steps ---------------------------------------------------------------
+    def _ddpg_update(self, params, opt, normalizer, tr, key):
+        del key
+        c, pi, qn = self.config, self.network.policy_network, self.network.q_network
+        truncation = tr.extras["state_extras"]["truncation"]
+
+        def critic_loss(q_params, target_policy, target_q):
+            q = qn.apply(normalizer, q_params, tr.observation, tr.action)[..., 0]
+            next_a = jnp.tanh(pi.apply(normalizer, target_policy, tr.next_observation))
+            next_q = qn.apply(normalizer, target_q, tr.next_observation, next_a)[..., 0]
+            target = jax.lax.stop_gradient(
+                tr.reward * c.reward_scaling + tr.discount * c.discounting * next_q)
+            err = (q - target) * (1.0 - truncation)
+            return 0.5 * jnp.mean(jnp.square(err))
+
+        def actor_loss(policy_params, q_params):
+            a = jnp.tanh(pi.apply(normalizer, policy_params, tr.observation))
+            return -jnp.mean(qn.apply(normalizer, q_params, tr.observation, a)[..., 0])
+
+        q_loss, q_params, q_opt = gradients.gradient_update_fn(
+            critic_loss, self.q_optimizer, pmap_axis_name=None
+        )(params.q, params.target_policy, params.target_q, optimizer_state=opt.q)
+        pi_loss, pol_params, pi_opt = gradients.gradient_update_fn(
+            actor_loss, self.policy_optimizer, pmap_axis_name=None
+        )(params.policy, q_params, optimizer_state=opt.policy)
+        polyak = lambda t, x: t * (1.0 - c.tau) + x * c.tau  # noqa: E731
+        new = params.replace(
+            policy=pol_params, q=q_params,
+            target_q=jax.tree.map(polyak, params.target_q, q_params),
+            target_policy=jax.tree.map(polyak, params.target_policy, pol_params),
+        )
+        return new, opt.replace(policy=pi_opt, q=q_opt), {
+            "critic_loss": q_loss, "actor_loss": pi_loss}
+
+    def _sac_update(self, params, opt, normalizer, tr, key):
+        c = self.config
+        alpha_loss_fn, critic_loss_fn, actor_loss_fn = self._sac_losses
+        k_alpha, k_critic, k_actor = jax.random.split(key, 3)
+        a_loss, log_alpha, a_opt = gradients.gradient_update_fn(
+            alpha_loss_fn, self.alpha_optimizer, pmap_axis_name=None
+        )(params.log_alpha, params.policy, normalizer, tr, k_alpha, optimizer_state=opt.alpha)
+        alpha = jnp.exp(params.log_alpha)
+        q_loss, q_params, q_opt = gradients.gradient_update_fn(
+            critic_loss_fn, self.q_optimizer, pmap_axis_name=None
+        )(params.q, params.policy, normalizer, params.target_q, alpha, tr, k_critic,
+          optimizer_state=opt.q)
+        pi_loss, pol_params, pi_opt = gradients.gradient_update_fn(
+            actor_loss_fn, self.policy_optimizer, pmap_axis_name=None
+        )(params.policy, normalizer, q_params, alpha, tr, k_actor, optimizer_state=opt.policy)
+        new = params.replace(
+            policy=pol_params, q=q_params, log_alpha=log_alpha,
+            target_q=jax.tree.map(lambda t, x: t * (1.0 - c.tau) + x * c.tau,
+                                  params.target_q, q_params),
+        )
+        return new, opt.replace(policy=pi_opt, q=q_opt, alpha=a_opt), {
+            "critic_loss": q_loss, "actor_loss": pi_loss, "alpha_loss": a_loss,
+            "alpha": jnp.exp(log_alpha)}
+
+    def _training_step(self, carry, _):
+        c = self.config
+        params, opt, normalizer, env_state, buffer, key = carry
+        key, k_act, k_rand, k_sgd = jax.random.split(key, 4)
+        warm = self.replay_buffer.size(buffer) < c.min_replay_size
+        learned = self.make_policy((normalizer, params.policy), noise=c.exploration_noise or 0.0)
+
+        def policy(obs, k):
+            a, extras = learned(obs, k)
+            rand = jax.random.uniform(k_rand, a.shape, a.dtype, -1.0, 1.0)
+            return jnp.where(warm, rand, a), extras
+
+        env_state, tr = acting.actor_step(
+            self.env, env_state, policy, k_act,
+            extra_fields=("truncation", "episode_metrics", "episode_done"),
+        )
+        ep_done = tr.extras["state_extras"].pop("episode_done")
+        ep_metrics = tr.extras["state_extras"].pop("episode_metrics")
+        if c.normalize_observations:
+            normalizer = running_statistics.update(normalizer, tr.observation)
+        buffer = self.replay_buffer.insert(buffer, tr)
+        ready = self.replay_buffer.size(buffer) >= c.min_replay_size
+        buffer, batch = self.replay_buffer.sample(buffer)
+        batch = jax.tree.map(
+            lambda x: jnp.reshape(x, (c.grad_updates_per_step, -1) + x.shape[1:]), batch)
+        update = self._ddpg_update if c.algorithm == "ddpg" else self._sac_update
+
+        def sgd(carry, tr):
+            params, opt, key = carry
+            key, k = jax.random.split(key)
+            params, opt, m = update(params, opt, normalizer, tr, k)
+            return (params, opt, key), m
+
+        (new_params, new_opt, _), m = jax.lax.scan(sgd, (params, opt, k_sgd), batch)
+        # Before ``min_replay_size`` transitions are stored nothing is learned.
+        pick = lambda new, old: jax.tree.map(lambda a, b: jnp.where(ready, a, b), new, old)  # noqa: E731
+        params, opt = pick(new_params, params), pick(new_opt, opt)
+        m = {k: jnp.mean(v) for k, v in m.items()}
+        stats = {
+            "ready": ready.astype(jnp.float32),
+            "episodes": jnp.sum(ep_done),
+            "return_sum": jnp.sum(ep_metrics["sum_reward"] * ep_done),
+            "success_sum": (jnp.sum(jnp.minimum(ep_metrics["success"], 1.0) * ep_done)
+                            if "success" in ep_metrics else jnp.zeros(())),
+        }
+        return (params, opt, normalizer, env_state, buffer, key), (m, stats)
+
+    def train_iteration(self, state: OffPolicyState):
+        """``unroll_length`` training steps of one seed (see the module docstring)."""
+        c = self.config
+        key, k_steps = jax.random.split(state.key)
+        carry = (state.params, state.opt_state, state.normalizer, state.env_state,
+                 state.buffer, k_steps)
+        (params, opt, normalizer, env_state, buffer, _), (m, st) = jax.lax.scan(
+            self._training_step, carry, None, length=c.unroll_length)
+        ready = st["ready"]
+        n_ready = jnp.maximum(jnp.sum(ready), 1.0)
+        n_done = jnp.sum(st["episodes"])
+        denom = jnp.maximum(n_done, 1.0)
+        metrics = {
+            "train/episodes": n_done,
+            "train/episode_return": jnp.sum(st["return_sum"]) / denom,
+            "train/success_rate": jnp.sum(st["success_sum"]) / denom,
+            "train/buffer_size": self.replay_buffer.size(buffer).astype(jnp.float32),
+            "train/learning": ready[-1],
+        }
+        losses = {k: jnp.sum(v * ready) / n_ready for k, v in m.items()}
+        metrics.update({f"loss/{k}": v for k, v in losses.items()})
+        loss_ok = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v) | (ready == 0))
+                                     for v in m.values()]))
+        metrics["finite/loss"] = loss_ok
+        metrics["finite/params"] = _all_finite(params)
+        new_state = OffPolicyState(
+            params=params, opt_state=opt, normalizer=normalizer, env_state=env_state,
+            buffer=buffer, key=key, eval_key=state.eval_key, iteration=state.iteration + 1,
+        )
+        return new_state, metrics
+
+    def eval_one(self, state: OffPolicyState) -> dict:
+        """Deterministic evaluation of one seed (fresh episodes per iteration)."""
+        key = jax.random.fold_in(state.eval_key, state.iteration)
+        policy = self.make_policy((state.normalizer, state.params.policy), deterministic=True)
+        per_ep = eval_rollout(self.eval_env, lambda o: policy(o, key)[0], key,
+                                self.config.eval_episodes, self.episode_length)
+        return summarize_eval(per_ep)
+
+    # compile / init / step / evaluate: inherited from CompiledProgram
+
+
+for _name in OFF_POLICY:
+    register_agent(_name, Agent(program=OffPolicyProgram, make_networks=make_networks,
+                                make_inference_fn=make_inference_fn))

@@ -1,0 +1,201 @@
+"""PPO (the paper's DPPO row) and its A2C preset (the paper's A3C row) as one program.
+
+Brax's own parts (``ppo_networks.make_ppo_networks``/``make_inference_fn``,
+``ppo_losses.compute_ppo_loss`` with its GAE, ``acting.generate_unroll``,
+``running_statistics`` and optax) are composed into a pure per-seed
+``train_iteration(state) -> (state, metrics)``; :class:`CompiledProgram` vmaps, shards
+and compiles it. The two algorithms differ only in their presets
+(:data:`mjxreward.runner.config.ALGORITHMS`).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import optax
+from brax import envs as brax_envs
+from brax.training import acting
+from brax.training.acme import running_statistics, specs
+from brax.training.agents.ppo import losses as ppo_losses
+from brax.training.agents.ppo import networks as ppo_networks
+from flax import struct
+
+from mjxreward.runner.config import TrainConfig
+from mjxreward.runner.program import Agent, CompiledProgram, register_agent
+from mjxreward.runner.rollout import eval_rollout, summarize_eval
+
+@struct.dataclass
+class TrainState:
+    """The complete training state of one seed (leading seed axis when vmapped)."""
+
+    params: ppo_losses.PPONetworkParams
+    opt_state: Any
+    normalizer: running_statistics.RunningStatisticsState
+    env_state: brax_envs.State
+    key: jax.Array
+    eval_key: jax.Array
+    iteration: jax.Array  # completed iterations (int32)
+
+
+def make_networks(config: TrainConfig, obs_size: int, action_size: int):
+    """Brax's ``PPONetworks`` for ``config`` (observation normaliser inside)."""
+    normalize = (
+        running_statistics.normalize if config.normalize_observations else (lambda x, y: x)
+    )
+    return ppo_networks.make_ppo_networks(
+        obs_size,
+        action_size,
+        preprocess_observations_fn=normalize,
+        policy_hidden_layer_sizes=config.policy_hidden,
+        value_hidden_layer_sizes=config.value_hidden,
+    )
+
+
+class PPOProgram(CompiledProgram):
+    """The compiled pieces of a run: per-seed functions, then vmapped, sharded and jitted.
+
+    Attributes:
+      init: ``() -> TrainState`` with a leading seed axis (compiled).
+      step: ``TrainState -> (TrainState, metrics)``, one iteration of every seed.
+      evaluate: ``TrainState -> metrics``, deterministic evaluation of every seed.
+      train_iteration, eval_one, init_one: the per-seed pure functions.
+      mesh, state_sharding: the device layout.
+      compile_seconds: time spent compiling ``step`` (and ``evaluate``).
+    """
+
+    def __init__(self, config: TrainConfig, env: brax_envs.Env, devices=None):
+        c = self._set_env(config, env)
+        self.network = make_networks(c, self.obs_size, self.action_size)
+        self.make_policy = ppo_networks.make_inference_fn(self.network)
+        tx = [optax.adam(c.learning_rate)]
+        if c.max_grad_norm is not None:
+            tx.insert(0, optax.clip_by_global_norm(c.max_grad_norm))
+        self.optimizer = optax.chain(*tx)
+        self.loss_fn = functools.partial(
+            ppo_losses.compute_ppo_loss,
+            ppo_network=self.network,
+            entropy_cost=c.entropy_cost,
+            discounting=c.discounting,
+            reward_scaling=c.reward_scaling,
+            gae_lambda=c.gae_lambda,
+            clipping_epsilon=c.clipping_epsilon,
+            normalize_advantage=c.normalize_advantage,
+        )
+        self._set_layout(devices)
+
+    # -- per-seed pure functions
+    def init_one(self, key: jax.Array) -> TrainState:
+        c = self.config
+        k_pol, k_val, k_env, k_eval, k_train = jax.random.split(key, 5)
+        params = ppo_losses.PPONetworkParams(
+            policy=self.network.policy_network.init(k_pol),
+            value=self.network.value_network.init(k_val),
+        )
+        normalizer = running_statistics.init_state(
+            specs.Array((self.obs_size,), jnp.dtype("float32"))
+        )
+        env_state = self.env.reset(jax.random.split(k_env, c.num_envs))
+        return TrainState(
+            params=params,
+            opt_state=self.optimizer.init(params),
+            normalizer=normalizer,
+            env_state=env_state,
+            key=k_train,
+            eval_key=k_eval,
+            iteration=jnp.zeros((), jnp.int32),
+        )
+
+    def train_iteration(self, state: TrainState) -> tuple[TrainState, dict]:
+        """One PPO/A2C iteration of one seed: unroll, update normaliser, epochs of SGD."""
+        c = self.config
+        key, k_unroll, k_sgd = jax.random.split(state.key, 3)
+        policy = self.make_policy((state.normalizer, state.params.policy))
+        env_state, data = acting.generate_unroll(
+            self.env,
+            state.env_state,
+            policy,
+            k_unroll,
+            c.unroll_length,
+            extra_fields=("truncation", "episode_metrics", "episode_done"),
+        )
+        # [T, E, ...] -> [E, T, ...] as compute_ppo_loss expects.
+        data = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), data)
+        ep_done = data.extras["state_extras"].pop("episode_done")
+        ep_metrics = data.extras["state_extras"].pop("episode_metrics")
+        n_done = jnp.sum(ep_done)
+        denom = jnp.maximum(n_done, 1.0)
+        metrics = {
+            "train/episodes": n_done,
+            "train/episode_return": jnp.sum(ep_metrics["sum_reward"] * ep_done) / denom,
+        }
+        if "success" in ep_metrics:
+            metrics["train/success_rate"] = (
+                jnp.sum(jnp.minimum(ep_metrics["success"], 1.0) * ep_done) / denom
+            )
+        normalizer = state.normalizer
+        if c.normalize_observations:
+            normalizer = running_statistics.update(normalizer, data.observation)
+
+        def minibatch_step(carry, mb):
+            opt_state, params, key = carry
+            key, k_loss = jax.random.split(key)
+            (_, m), grads = jax.value_and_grad(self.loss_fn, has_aux=True)(
+                params, normalizer, mb, k_loss
+            )
+            updates, opt_state = self.optimizer.update(grads, opt_state, params)
+            params = optax.apply_updates(params, updates)
+            m["grad_norm"] = optax.tree.norm(grads)
+            return (opt_state, params, key), m
+
+        def epoch(carry, _):
+            opt_state, params, key = carry
+            key, k_perm, k_grad = jax.random.split(key, 3)
+            shuffled = jax.tree.map(
+                lambda x: jnp.reshape(
+                    jax.random.permutation(k_perm, x), (c.num_minibatches, -1) + x.shape[1:]
+                ),
+                data,
+            )
+            (opt_state, params, _), m = jax.lax.scan(
+                minibatch_step, (opt_state, params, k_grad), shuffled
+            )
+            return (opt_state, params, key), m
+
+        (opt_state, params, _), m = jax.lax.scan(
+            epoch, (state.opt_state, state.params, k_sgd), None, length=c.num_epochs
+        )
+        loss_finite = jnp.all(jnp.isfinite(m["total_loss"]))
+        params_finite = jnp.all(
+            jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(params)])
+        )
+        metrics.update({f"loss/{k}": jnp.mean(v) for k, v in m.items()})
+        metrics["finite/loss"] = loss_finite
+        metrics["finite/params"] = params_finite
+        new_state = TrainState(
+            params=params,
+            opt_state=opt_state,
+            normalizer=normalizer,
+            env_state=env_state,
+            key=key,
+            eval_key=state.eval_key,
+            iteration=state.iteration + 1,
+        )
+        return new_state, metrics
+
+    def eval_one(self, state: TrainState) -> dict:
+        """Deterministic evaluation of one seed (fresh episodes per iteration)."""
+        c = self.config
+        key = jax.random.fold_in(state.eval_key, state.iteration)
+        policy = self.make_policy((state.normalizer, state.params.policy), deterministic=True)
+        per_ep = eval_rollout(
+            self.eval_env, lambda o: policy(o, key)[0], key, c.eval_episodes, self.episode_length
+        )
+        return summarize_eval(per_ep)
+
+
+for _name in ("ppo", "a2c"):
+    register_agent(_name, Agent(program=PPOProgram, make_networks=make_networks,
+                                make_inference_fn=ppo_networks.make_inference_fn))

@@ -1,0 +1,5 @@
+"""``python -m mjxreward.bench``: see :mod:`mjxreward.bench`."""
+
+from mjxreward.bench import main
+
+main()

@@ -1,0 +1,432 @@
+"""The arm-reaching environments of Xie et al. (2019) on MJX, with Brax's ``Env`` interface.
+
+``make(scene, reward, **overrides)`` returns an :class:`ArmEnv`, a ``brax.envs.base.Env``
+(``reset(rng)``, ``step(state, action)``, ``observation_size``, ``action_size``,
+``backend``) that runs under ``brax.training.agents.ppo.train.train`` and
+``brax.envs.training.wrap``. Everything below is per environment; ``jax.vmap`` adds batch
+dims in front.
+
+Observation (float32, size ``21 + 4 K``; K = 1 in scene A (25), 2 in scene B (29)):
+
+====================  ======  =====================================================
+slice                 size    content
+====================  ======  =====================================================
+``[0:6]``             6       joint positions q, rad (shoulder_pan ... wrist_3)
+``[6:12]``            6       joint velocities, rad/s
+``[12:15]``           3       end-effector position E (site ``ee``), m, world frame
+``[15:18]``           3       E->T vector T - E, m
+``[18]``              1       D_ET = |T - E|, m
+``[19 + 4k : 22+4k]`` 3       E->O_k vector O_k - E (obstacle centre), m, k < K
+``[22 + 4k]``         1       D_EO_k surface distance |O_k - E| - radius_k, clipped >= 0
+``[19+4K : 21+4K]``   2       the active subtask L one-hot (approach, avoid)
+====================  ======  =====================================================
+
+Action: ``action_size`` = 6 joint torques, clipped to [-1, 1] and scaled by the motors'
+torque limits (150, 150, 150, 28, 28, 28 N m). Gravity is compensated on top by MuJoCo
+(``gravcomp`` bodies with ``actuatorgravcomp`` joints, see ``scenes/arm.xml``); the sum is
+clamped at the motor limits.
+
+Timesteps: one control step (``control_dt``, default 0.04 s) runs
+``k = control_dt / physics_dt`` MJX substeps (``physics_dt``, default 0.01 s, implicit-fast
+integrator) in ``lax.scan``; ``control_dt`` must be a whole multiple of ``physics_dt``.
+``episode_length`` (default 150 control steps = 6 s) is metadata: time limits come from
+Brax's ``EpisodeWrapper`` (pass ``env.episode_length`` to ``ppo.train`` / ``wrap``).
+
+Termination (``done`` = 1): success, D_ET < ``goal_tolerance`` (RewardParams, 0.05 m),
+or collision: any arm capsule touching an obstacle or the floor, either in an MJX contact
+(dist < 0) at one of the substeps or in the exact capsule/sphere/plane distances of the
+state the step ends in.
+
+Reward: ``mjxreward.rewards.get_reward(reward)(RewardInput, RewardParams)`` on the state
+after the step (``motion`` = ee displacement over the step). The :class:`RewardCarry`
+lives in ``state.info['reward_carry']``. Brax's ``AutoResetWrapper`` restores only
+``pipeline_state`` and ``obs`` at a reset, so the env recognises the first step of an
+episode by ``pipeline_state.time == 0`` and re-initialises the carry (and the path
+length) there from the restored state. The layout (target and obstacle centres) lives in
+``pipeline_state.mocap_pos``, so it is restored with the physics. With
+``randomize=True`` each episode draws a new layout (``mjxreward.envs.scene``): at ``reset``,
+and under the ``AutoResetWrapper`` by replacing ``info['first_pipeline_state']`` /
+``info['first_obs']`` (the state the wrapper restores) with a new draw at the first step
+of every episode.
+
+Metrics (same keys at reset and step, per step; Brax's eval sums them over an episode):
+``success`` (reached, no collision), ``collision``, ``distance`` (D_ET), ``obstacle_distance``
+(nearest D_EO), ``path_length`` (ee path so far this episode, m), ``subtask`` (active L),
+and ``reward_<term>`` for every term of ``mjxreward.rewards.reward_terms(reward)``.
+
+Defaults: scene-specific ``sequence_length`` (paper: 9 in scene A, 7 in scene B), every
+other reward parameter from :class:`~mjxreward.rewards.RewardParams`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from brax.envs.base import Env, State
+from mujoco import mjx
+
+from mjxreward.rewards import (
+    REWARDS,
+    RewardInput,
+    RewardParams,
+    get_reward,
+    reward_carry_init,
+    reward_terms,
+)
+from mjxreward.envs.scene import SCENES, ArmScene, Layout, load_scene, resolve_scene
+
+#: Env overrides accepted by :func:`make`, with their defaults.
+ENV_DEFAULTS: dict[str, Any] = {
+    "control_dt": 0.04,
+    "physics_dt": 0.01,
+    "episode_length": 150,
+    "randomize": False,
+    "init_noise": 0.0,
+    "target": None,
+    "obstacles": None,
+    "xml_path": None,
+}
+
+#: The paper's best discipline-sequence length per scene (spec section 5).
+SCENE_SEQUENCE_LENGTH = {"A": 9, "B": 7}
+
+_REWARD_FIELDS = tuple(f.name for f in dataclasses.fields(RewardParams))
+
+
+def _norm(v, axis=-1):
+    return jnp.sqrt(jnp.sum(v * v, axis=axis))
+
+
+def _segment_distance(p, a, b):
+    ab = b - a
+    t = jnp.clip(jnp.sum((p - a) * ab, -1) / jnp.maximum(jnp.sum(ab * ab, -1), 1e-12), 0.0, 1.0)
+    return _norm(p - (a + t[..., None] * ab))
+
+
+class ArmEnv(Env):
+    """The reaching task on one scene with one reward variant (see the module doc).
+
+    Build it with :func:`make`. The MJX model is a compile-time constant of ``reset`` and
+    ``step`` (closed over, not a jit argument: faster on CPU).
+    """
+
+    def __init__(
+        self,
+        scene: ArmScene,
+        reward: str,
+        params: RewardParams,
+        *,
+        control_dt: float,
+        physics_dt: float,
+        episode_length: int,
+        randomize: bool,
+        init_noise: float,
+        layout: Layout,
+    ):
+        self.scene = scene
+        self.reward_name = str(reward).lower()
+        self.reward_fn = get_reward(reward)
+        self.reward_terms = reward_terms(reward)
+        self.params = params
+        self.control_dt = float(control_dt)
+        self.physics_dt = float(physics_dt)
+        self.n_substeps = int(round(control_dt / physics_dt))
+        self.episode_length = int(episode_length)
+        self.randomize = bool(randomize)
+        self.init_noise = float(init_noise)
+        self.layout = Layout(np.asarray(layout.target, np.float32), np.asarray(layout.obstacles, np.float32))
+
+        model = scene.model
+        model.opt.timestep = self.physics_dt
+        self.mj_model = model
+        self.mjx_model = mjx.put_model(model)
+        data = mujoco.MjData(model)
+        data.qpos[:] = scene.home_qpos
+        self._data0 = mjx.put_data(model, data)
+
+        self.num_obstacles = scene.num_obstacles
+        self._ee = int(scene.ee_site)
+        self._target_mocap = int(scene.target_mocap)
+        self._obstacle_mocap = np.asarray(scene.obstacle_mocap)
+        self._obstacle_radii = np.asarray(scene.obstacle_radii, np.float32)
+        self._ctrl_limit = np.asarray(scene.ctrl_limit, np.float32)
+        self._home_qpos = np.asarray(scene.home_qpos, np.float32)
+        m = model
+        arm = np.asarray(scene.arm_geoms)
+        self._arm_geoms = arm
+        is_capsule = np.isin(m.geom_type[arm], [mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER])
+        self._arm_half = np.where(is_capsule, m.geom_size[arm, 1], 0.0).astype(np.float32)
+        self._arm_radius = np.where(is_capsule, m.geom_size[arm, 0], m.geom_rbound[arm]).astype(np.float32)
+        floor = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE and m.geom_conaffinity[g]]
+        self._has_floor = bool(floor)
+        self._floor_z = float(m.geom_pos[floor[0], 2]) if floor else 0.0
+        self._obs_size = 21 + 4 * self.num_obstacles
+
+    # ------------------------------------------------------------ Brax interface
+
+    @property
+    def observation_size(self) -> int:
+        return self._obs_size
+
+    @property
+    def action_size(self) -> int:
+        return int(self.mj_model.nu)
+
+    @property
+    def backend(self) -> str:
+        return "mjx"
+
+    @property
+    def dt(self) -> float:
+        """The control timestep, s."""
+        return self.control_dt
+
+    @property
+    def sys(self):
+        """The MJX model (as Brax pipeline envs expose it)."""
+        return self.mjx_model
+
+    # ------------------------------------------------------------ geometry
+
+    def _geometry(self, d):
+        ee = d.site_xpos[self._ee]
+        target = d.mocap_pos[self._target_mocap]
+        obstacles = d.mocap_pos[self._obstacle_mocap]
+        to_target = target - ee
+        d_et = _norm(to_target)
+        to_obstacles = obstacles - ee
+        d_eo = jnp.maximum(_norm(to_obstacles) - self._obstacle_radii, 0.0)
+        return ee, target, obstacles, to_target, d_et, to_obstacles, d_eo
+
+    def _penetration(self, d):
+        """True when an arm capsule overlaps an obstacle or the floor (exact geometry)."""
+        centre = d.geom_xpos[self._arm_geoms]
+        axis = d.geom_xmat[self._arm_geoms][:, :, 2]
+        a = centre - self._arm_half[:, None] * axis
+        b = centre + self._arm_half[:, None] * axis
+        obstacles = d.mocap_pos[self._obstacle_mocap]
+        dist = _segment_distance(obstacles[:, None, :], a[None], b[None])  # (K, n)
+        hit = jnp.any(dist < self._arm_radius[None] + self._obstacle_radii[:, None])
+        if self._has_floor:
+            low = jnp.minimum(a[:, 2], b[:, 2]) - self._arm_radius
+            hit = hit | jnp.any(low < self._floor_z)
+        return hit
+
+    def _obs(self, d, active):
+        _, _, _, to_target, d_et, to_obstacles, d_eo = self._geometry(d)
+        per_obstacle = jnp.concatenate([to_obstacles, d_eo[:, None]], axis=-1).reshape(-1)
+        return jnp.concatenate(
+            [
+                d.qpos,
+                d.qvel,
+                d.site_xpos[self._ee],
+                to_target,
+                d_et[None],
+                per_obstacle,
+                jax.nn.one_hot(active, 2, dtype=jnp.float32),
+            ]
+        ).astype(jnp.float32)
+
+    def _carry_init(self, d):
+        _, _, _, _, d_et, _, d_eo = self._geometry(d)
+        return reward_carry_init(d_et, jnp.min(d_eo), self.params)
+
+    # ------------------------------------------------------------ reset / step
+
+    def _fresh_data(self, rng):
+        k_layout, k_q = jax.random.split(rng)
+        if self.randomize:
+            layout = self.scene.sample_layout(k_layout, self.layout)
+        else:
+            layout = Layout(jnp.asarray(self.layout.target), jnp.asarray(self.layout.obstacles))
+        qpos = jnp.asarray(self._home_qpos)
+        if self.init_noise > 0:
+            qpos = qpos + self.init_noise * jax.random.uniform(k_q, qpos.shape, minval=-1.0, maxval=1.0)
+        mocap = self._data0.mocap_pos.at[self._target_mocap].set(layout.target)
+        mocap = mocap.at[self._obstacle_mocap].set(layout.obstacles)
+        d = self._data0.replace(qpos=qpos, mocap_pos=mocap)
+        return mjx.kinematics(self.mjx_model, d)
+
+    def reset(self, rng: jax.Array) -> State:
+        """A new episode: home pose (+ optional noise), default or sampled layout."""
+        rng, key = jax.random.split(rng)
+        d = self._fresh_data(key)
+        carry = self._carry_init(d)
+        obs = self._obs(d, carry.active)
+        _, _, _, _, d_et, _, d_eo = self._geometry(d)
+        zero = jnp.zeros((), jnp.float32)
+        metrics = {
+            "success": zero,
+            "collision": zero,
+            "distance": d_et,
+            "obstacle_distance": jnp.min(d_eo),
+            "path_length": zero,
+            "subtask": carry.active.astype(jnp.float32),
+        }
+        metrics.update({f"reward_{t}": zero for t in self.reward_terms})
+        info = {"reward_carry": carry, "path_length": zero, "rng": rng}
+        return State(d, obs, zero, zero, metrics, info)
+
+    def _substeps(self, d):
+        """k MJX steps in ``lax.scan``; also: did any substep see a penetrating contact?"""
+
+        def body(carry, _):
+            d, hit = carry
+            d = mjx.step(self.mjx_model, d)
+            return (d, hit | jnp.any(d._impl.contact.dist < 0)), None
+
+        (d, hit), _ = jax.lax.scan(body, (d, jnp.zeros((), bool)), None, length=self.n_substeps)
+        return d, hit
+
+    def step(self, state: State, action: jax.Array) -> State:
+        """One control step: torques, k substeps, observation, reward, termination."""
+        d0 = state.pipeline_state
+        fresh = d0.time == 0  # first step of an episode (also after an auto-reset)
+        carry0 = jax.tree.map(
+            lambda a, b: jnp.where(fresh, a, b), self._carry_init(d0), state.info["reward_carry"]
+        )
+        path0 = jnp.where(fresh, 0.0, state.info["path_length"])
+        ee0 = d0.site_xpos[self._ee]
+
+        ctrl = jnp.clip(action, -1.0, 1.0) * self._ctrl_limit
+        d, contact_hit = self._substeps(d0.replace(ctrl=ctrl))
+        d = mjx.kinematics(self.mjx_model, d)  # positions of the state the step ends in
+
+        ee, target, obstacles, _, d_et, _, d_eo = self._geometry(d)
+        collided = contact_hit | self._penetration(d)
+        reached = d_et < self.params.goal_tolerance
+        motion = ee - ee0
+        inputs = RewardInput(ee, target, obstacles, d_eo, motion, reached, collided, carry0)
+        reward, carry, terms = self.reward_fn(inputs, self.params)
+        path = path0 + _norm(motion)
+        done = (reached | collided).astype(jnp.float32)
+        obs = self._obs(d, carry.active)
+
+        metrics = dict(state.metrics)  # keeps keys wrappers add (EpisodeWrapper: 'reward')
+        metrics.update({
+            "success": (reached & ~collided).astype(jnp.float32),
+            "collision": collided.astype(jnp.float32),
+            "distance": d_et,
+            "obstacle_distance": jnp.min(d_eo),
+            "path_length": path,
+            "subtask": carry.active.astype(jnp.float32),
+        })
+        metrics.update({f"reward_{t}": jnp.asarray(terms[t], jnp.float32) for t in self.reward_terms})
+        info = dict(state.info)
+        info.update(reward_carry=carry, path_length=path)
+        if self.randomize and "first_pipeline_state" in info:
+            # Under Brax's AutoResetWrapper: the next episode starts from a new layout.
+            rng, key = jax.random.split(info["rng"])
+            new = self._fresh_data(key)
+            new_obs = self._obs(new, self._carry_init(new).active)
+            # Refreshed at the first step of each episode (``fresh``): Brax's EpisodeWrapper
+            # sets ``done`` for time limits only after this step returns.
+            pick = lambda a, b: jnp.where(fresh, a, b)  # noqa: E731
+            info["first_pipeline_state"] = jax.tree.map(pick, new, info["first_pipeline_state"])
+            info["first_obs"] = pick(new_obs, info["first_obs"])
+            info["rng"] = rng
+        return state.replace(
+            pipeline_state=d,
+            obs=obs,
+            reward=jnp.asarray(reward, jnp.float32),
+            done=done,
+            metrics=metrics,
+            info=info,
+        )
+
+
+# ------------------------------------------------------------------ construction
+
+
+def _positive_number(name, value):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be a positive finite number of seconds, got {value!r}")
+    return float(value)
+
+
+def make(scene="A", reward="sa", **overrides) -> ArmEnv:
+    """Builds the environment for ``scene`` ('A'/'B') and ``reward`` (a name of REWARDS).
+
+    Args:
+      scene: 'A' (one obstacle) or 'B' (two), case-insensitive.
+      reward: a key of :data:`mjxreward.rewards.REWARDS`, case-insensitive.
+      **overrides: env settings (``control_dt``, ``physics_dt``, ``episode_length``,
+        ``randomize``, ``init_noise`` (uniform start-pose noise, rad), ``target`` (3,),
+        ``obstacles`` (K, 3), ``xml_path`` (a user MJCF replacing the scene's file)), a
+        ``params`` RewardParams, and/or fields of RewardParams (e.g.
+        ``sequence_length=7``).
+
+    Returns:
+      An :class:`ArmEnv`.
+
+    Raises:
+      ValueError: for an unknown scene, reward or override, or a bad value (before any
+        tracing).
+    """
+    spec = resolve_scene(scene)
+    if not isinstance(reward, str) or reward.lower() not in REWARDS:
+        raise ValueError(f"unknown reward {reward!r}; choose one of {sorted(REWARDS)}")
+    allowed = sorted(set(ENV_DEFAULTS) | set(_REWARD_FIELDS) | {"params"})
+    unknown = sorted(set(overrides) - set(allowed))
+    if unknown:
+        raise ValueError(f"unknown override(s) {unknown}; allowed: env {sorted(ENV_DEFAULTS)}, "
+                         f"'params', and reward parameters {sorted(_REWARD_FIELDS)}")
+    env_kw = {k: overrides.get(k, v) for k, v in ENV_DEFAULTS.items()}
+    reward_kw = {k: v for k, v in overrides.items() if k in _REWARD_FIELDS}
+    scene_scaled = isinstance(reward_kw.get("length_scale"), str)
+    if scene_scaled:
+        if reward_kw["length_scale"] != "scene":
+            raise ValueError(f"length_scale must be a number > 0 (m) or 'scene', got "
+                             f"{reward_kw['length_scale']!r}")
+        del reward_kw["length_scale"]  # set from the scene's geometry below
+
+    params = overrides.get("params")
+    if params is None:
+        params = RewardParams(sequence_length=SCENE_SEQUENCE_LENGTH.get(spec.name, 9))
+    elif not isinstance(params, RewardParams):
+        raise ValueError(f"params must be a mjxreward.RewardParams, got {type(params).__name__}")
+    if reward_kw:
+        params = params.replace(**reward_kw)  # validates; ValueError names the field
+
+    control_dt = _positive_number("control_dt", env_kw["control_dt"])
+    physics_dt = _positive_number("physics_dt", env_kw["physics_dt"])
+    ratio = control_dt / physics_dt
+    if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6 * max(ratio, 1.0):
+        raise ValueError(
+            f"control_dt ({control_dt!r}) must be a whole multiple (1, 2, 3, ...) of "
+            f"physics_dt ({physics_dt!r}); got a ratio of {ratio:.6g}"
+        )
+    n = env_kw["episode_length"]
+    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
+        raise ValueError(f"episode_length must be an integer >= 1 (control steps), got {n!r}")
+    if not isinstance(env_kw["randomize"], (bool, np.bool_)):
+        raise ValueError(f"randomize must be True or False, got {env_kw['randomize']!r}")
+    noise = env_kw["init_noise"]
+    if isinstance(noise, bool) or not isinstance(noise, numbers.Real) or not (0 <= noise < math.inf):
+        raise ValueError(f"init_noise must be a finite number >= 0 (rad), got {noise!r}")
+
+    arm_scene = load_scene(spec.name, env_kw["xml_path"])
+    if scene_scaled:
+        params = params.replace(length_scale=arm_scene.length_scale)
+    layout = arm_scene.check_layout(env_kw["target"], env_kw["obstacles"])
+    return ArmEnv(
+        arm_scene,
+        reward.lower(),
+        params,
+        control_dt=control_dt,
+        physics_dt=physics_dt,
+        episode_length=int(n),
+        randomize=bool(env_kw["randomize"]),
+        init_noise=float(noise),
+        layout=layout,
+    )
+
+
+__all__ = ["ArmEnv", "ENV_DEFAULTS", "SCENES", "SCENE_SEQUENCE_LENGTH", "make"]

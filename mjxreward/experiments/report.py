@@ -1,0 +1,345 @@
+"""The report of an experiment: ``curves.csv`` (every evaluation of every cell), and
+``report.md`` and the figures rebuilt from that file alone, so a published report can be
+checked by rebuilding it.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import pathlib
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from mjxreward.experiments.analysis import (VERDICT_RULE, CellStats, cell_stats, comparisons,
+                                            fmt_ratio, fmt_steps, judge_claims, sweep_ranking)
+from mjxreward.experiments.spec import ExperimentSpec, available_algorithms, cell_name, read_rows
+
+
+def _fmt(v, digits=3):
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "–"
+    if isinstance(v, tuple):
+        return f"[{_fmt(v[0], digits)}, {_fmt(v[1], digits)}]"
+    if abs(v) >= 1000:
+        return f"{v:,.0f}"
+    return f"{v:.{digits}g}"
+
+
+CURVE_COLUMNS = ("seed", "env_steps", "success_rate", "return", "collision_rate",
+                 "final_distance")
+
+
+def write_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
+                 cells: Sequence[Mapping] | None = None) -> pathlib.Path:
+    """Collects the cells' ``metrics.jsonl`` into ``curves.csv``, then writes the report
+    from that file alone (so :func:`rebuild_report` gives the same report)."""
+    cells = spec.cells() if cells is None else cells
+    with open(out / "curves.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(list(cells[0]) + ["budget", *CURVE_COLUMNS])
+        for cell in cells:
+            run_dir = out / "cells" / cell_name(cell)
+            rows = read_rows(run_dir)
+            budget = _cell_budget(run_dir)
+            if budget is None and rows:
+                budget = max(float(r["env_steps"]) for r in rows)
+            for r in rows:
+                w.writerow(list(cell.values()) + [_csv(budget)] + [_csv(r.get(k)) for k in CURVE_COLUMNS])
+    return rebuild_report(spec, scale, out, cells)
+
+
+def _csv(v):
+    return "" if v is None else repr(v) if isinstance(v, float) else v
+
+
+def read_curves(path: pathlib.Path, cells: Sequence[Mapping]):
+    """``curves.csv`` back into ``({cell name: rows}, {cell name: budget})``."""
+    rows: dict[str, list] = {cell_name(c): [] for c in cells}
+    budgets: dict[str, float | None] = {}
+    by_values = {tuple(str(v) for v in c.values()): cell_name(c) for c in cells}
+    with open(path, newline="") as f:
+        r = csv.reader(f)
+        header = next(r)
+        nkeys = len(header) - 1 - len(CURVE_COLUMNS)
+        for line in r:
+            name = by_values.get(tuple(line[:nkeys]))
+            if name is None:
+                continue
+            budgets[name] = float(line[nkeys]) if line[nkeys] else None
+            row = {}
+            for k, v in zip(CURVE_COLUMNS, line[nkeys + 1:]):
+                if v != "":
+                    row[k] = int(v) if k == "seed" else float(v)
+            rows[name].append(row)
+    return rows, budgets
+
+
+def rebuild_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
+                   cells: Sequence[Mapping] | None = None) -> pathlib.Path:
+    """Writes ``report.md`` and the figures from ``out/curves.csv`` alone."""
+    from mjxreward.viz import plots
+
+    cells = spec.cells() if cells is None else cells
+    all_rows, budgets = read_curves(out / "curves.csv", cells)
+    table = [cell_stats(c, all_rows[cell_name(c)], spec.threshold) for c in cells
+             if all_rows[cell_name(c)]]
+    figures = _figures(spec, cells, all_rows, table, out, plots)
+    comps = comparisons(table, spec.baseline_reward)
+    lines = [f"# {spec.title}", "",
+             f"Experiment `{spec.name}`, scale `{scale}`, {len(cells)} cells. A seed converges "
+             f"at the first evaluation whose success rate reaches {spec.threshold}; a seed "
+             f"that never does is censored at its budget. Steps to convergence are "
+             f"Kaplan-Meier medians (lifelines) with 95% intervals (∞: the median lies beyond "
+             f"the budget). IQM: the interquartile mean over seeds of each seed's mean success "
+             f"over all evaluations (the success AUC), with rliable's stratified bootstrap 95% "
+             f"interval. Success after convergence: mean (std) over the evaluations from "
+             f"convergence on, averaged over converged seeds. Final figures: the last "
+             f"evaluation's, averaged over all seeds.",
+             "", "## How the claims are judged", "", VERDICT_RULE,
+             "", "## Cells", ""]
+    keys = list(cells[0])
+    lines.append("| " + " | ".join(keys) + " | budget (steps/seed) | seeds converged | median steps "
+                 "to convergence | IQM success AUC | success after conv. (std) | return after "
+                 "conv. | final success | final collision | final distance (m) |")
+    lines.append("|" + "---|" * (len(keys) + 9))
+    by_name = {cell_name(c.cell): c for c in table}
+    for cell in cells:
+        c = by_name.get(cell_name(cell))
+        head = ("| " + " | ".join(str(v) for v in cell.values()) + " | "
+                + _fmt(budgets.get(cell_name(cell))) + " | ")
+        if c is None:
+            why = "not run"
+            if cell["algorithm"] not in _safe_algorithms():
+                why = f"not run: no {cell['algorithm']!r} in this version"
+            lines.append(head + f"{why} | – | – | – | – | – | – | – |")
+            continue
+        km = c.survival
+        med = (f"{fmt_steps(km.median)} [{fmt_steps(km.median_ci[0])}, {fmt_steps(km.median_ci[1])}]"
+               if c.converged else "not converged")
+        lines.append(head + f"{c.converged}/{c.seeds} | {med} | {_fmt(c.auc_iqm[0])} "
+                     f"{_fmt(tuple(c.auc_iqm[1:]))} | {_fmt(c.success_mean)} "
+                     f"({_fmt(c.success_std)}) | {_fmt(c.return_mean)} {_fmt(c.return_mean_ci)} | "
+                     f"{_fmt(c.final_success)} | {_fmt(c.final_collision)} | "
+                     f"{_fmt(c.final_distance)} |")
+    lines += ["", f"## Against `{spec.baseline_reward}`", ""]
+    if comps:
+        lines += ["Speed-up: the baseline's median steps to convergence over the cell's, with "
+                  "a 95% interval, or a bound (≥: the baseline's median lies beyond its budget). "
+                  "P(improvement): the probability that a seed of the cell has a higher success "
+                  "AUC than a seed of the baseline (rliable). Mean and std: the % change of the "
+                  "mean and the % reduction of the std of the success rate after convergence.", "",
+                  "| cell | speed-up | log-rank p | hazard ratio | P(improvement) | mean success "
+                  "after conv. | std reduction |", "|---|---|---|---|---|---|---|"]
+        for c in comps:
+            lines.append(f"| {cell_name(c.cell)} | {_speedup_text(c.speedup)} | "
+                         f"{c.logrank_p:.2g} | {_hr_text(c.hazard_ratio)} | "
+                         f"{c.poi[0]:.2f} [{c.poi[1]:.2f}, {c.poi[2]:.2f}] | "
+                         f"{_pct_text(c.mean)} | {_pct_text(c.std)} |")
+    else:
+        lines.append("No cell has a baseline to compare with.")
+    if "sequence_length" in spec.grid:
+        lines += _sweep_section(table)
+    if len(spec.grid.get("length_scale", ())) > 1:
+        lines += _length_scale_section(table, spec.grid["length_scale"])
+    lines += ["", "## The paper's claims", ""]
+    results = judge_claims(spec.claims, table, comps, spec.baseline_reward)
+    if results:
+        lines += ["| claim | paper | ours | verdict |", "|---|---|---|---|"]
+        for r in results:
+            ours = "<br>".join(r.ours).replace("|", "\\|")
+            variant = "".join(f" ({k} = {v})" for k, v in r.variant.items())
+            lines.append(f"| {r.claim.text}{variant} | {r.paper} | {ours} | **{r.verdict}** |")
+    else:
+        lines.append("This table states no figure to compare.")
+    lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
+    lines += ["", "Raw per-seed curves: `curves.csv` (and each cell's `metrics.jsonl`)."]
+    report = out / "report.md"
+    report.write_text("\n".join(lines) + "\n")
+    return report
+
+
+def _speedup_text(s) -> str:
+    r = fmt_ratio
+    if s.kind == "interval":
+        return f"{r(s.ratio)} [{r(s.low)}, {r(s.high)}]"
+    if s.kind == "lower bound":
+        return f"≥ {r(s.low)}"
+    if s.kind == "upper bound":
+        return f"≤ {r(s.high)}"
+    return "– (no median on either side)"
+
+
+def _hr_text(hr) -> str:
+    return "–" if hr is None else f"{hr[0]:.3g} [{hr[1]:.3g}, {hr[2]:.3g}]"
+
+
+def _pct_text(v) -> str:
+    if v is None or any(map(math.isnan, v)):
+        return "–"
+    return f"{v[0]:+.1f}% [{v[1]:+.1f}, {v[2]:+.1f}]"
+
+
+def _length_scale_section(table: Sequence[CellStats], values: Sequence) -> list[str]:
+    """Each reward that uses eqs. 1-2 side by side at every length scale of the grid."""
+    groups: dict[tuple, dict] = {}
+    for c in table:
+        if "length_scale" in c.cell:
+            key = tuple((k, v) for k, v in c.cell.items() if k != "length_scale")
+            groups.setdefault(key, {})[c.cell["length_scale"]] = c
+    head = " | ".join(f"l = {v}: converged, IQM success AUC, final distance (m)" for v in values)
+    lines = ["", "## As printed against scene-scaled", "",
+             "Eqs. 1-2 evaluated on distances divided by the length scale l: 1 m is the "
+             "printed equations, `scene` the scene's start-target distance (docs/rewards.md).", "",
+             f"| cell | {head} |", "|---|" + "---|" * len(values)]
+    for key, by_l in groups.items():
+        if len(by_l) < 2:
+            continue
+        parts = []
+        for v in values:
+            c = by_l.get(v)
+            parts.append("–" if c is None else f"{c.converged}/{c.seeds}, {_fmt(c.auc_iqm[0])}, "
+                                                 f"{_fmt(c.final_distance)}")
+        lines.append("| " + ", ".join(f"{k}={v}" for k, v in key) + " | " + " | ".join(parts) + " |")
+    return lines
+
+
+def _sweep_section(table: Sequence[CellStats]) -> list[str]:
+    lines = ["", "## Sequence length n", "",
+             "Each group best first: the highest IQM of per-seed success AUC (mean success over "
+             "all evaluations), then the fewest median steps to convergence.", "",
+             "| group | rank | n | seeds converged | median steps to convergence | IQM success AUC |",
+             "|---|---|---|---|---|---|"]
+    for g, ranked in sweep_ranking(table).items():
+        name = ", ".join(f"{k}={v}" for k, v in g)
+        for i, c in enumerate(ranked, 1):
+            conv = "not converged" if c.converged == 0 else fmt_steps(c.survival.median)
+            lines.append(f"| {name} | {i} | {c.cell['sequence_length']} | {c.converged}/{c.seeds} "
+                         f"| {conv} | {_fmt(c.auc_iqm[0])} {_fmt(tuple(c.auc_iqm[1:]))} |")
+    return lines
+
+
+def _cell_budget(run_dir: pathlib.Path) -> float | None:
+    """Environment steps per seed the cell was configured for (its ``config.json``)."""
+    try:
+        d = json.loads((run_dir / "config.json").read_text())
+        return float(d["iterations"] * d["steps_per_iteration"])
+    except (OSError, KeyError, TypeError, ValueError):
+        return None
+
+
+def _safe_algorithms() -> set[str]:
+    try:
+        return available_algorithms()
+    except ImportError:  # reports can be rebuilt without the training stack
+        return set()
+
+
+def _figures(spec, cells, all_rows, table, out, plots) -> list[pathlib.Path]:
+    """One learning-curve figure per group of cells differing only in the reward, and
+    the sequence-length sweep (the paper's Fig. 12) when the grid varies it."""
+    import matplotlib.pyplot as plt
+
+    paths = []
+    groups: dict = {}
+    for cell in cells:
+        key = tuple((k, v) for k, v in cell.items() if k not in ("reward", "sequence_length"))
+        groups.setdefault(key, []).append(cell)
+    for key, members in groups.items():
+        fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+        drew = False
+        for i, cell in enumerate(members):
+            rows = all_rows[cell_name(cell)]
+            label = cell["reward"] + (f" n={cell['sequence_length']}" if "sequence_length" in cell else "")
+            for ax, metric in zip(axes, ("success_rate", "return")):
+                curves = plots.curves_by_seed(rows, metric)
+                if not curves:
+                    continue
+                grid, mean, std = plots.mean_band(curves)
+                ax.plot(grid, mean, color=f"C{i % 10}", label=label)
+                lo, hi = mean - std, mean + std
+                if metric == "success_rate":  # a rate's band stays in [0, 1]
+                    lo, hi = np.clip(lo, 0, 1), np.clip(hi, 0, 1)
+                ax.fill_between(grid, lo, hi, color=f"C{i % 10}", alpha=0.2)
+                drew = True
+        if not drew:
+            plt.close(fig)
+            continue
+        for ax, metric in zip(axes, ("success rate", "return")):
+            ax.set_xlabel("environment steps")
+            ax.set_ylabel(metric)
+            ax.grid(alpha=0.3)
+        axes[0].legend(fontsize=7)
+        title = ", ".join(f"{k}={v}" for k, v in key)
+        fig.suptitle(title)
+        fig.tight_layout()
+        path = out / f"curves_{'_'.join(str(v) for _, v in key)}.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+    km = _km_figure(spec, groups, table, out, plots)
+    if km is not None:
+        paths.append(km)
+    if "sequence_length" in spec.grid:
+        fig, (ax_c, ax_s) = plt.subplots(1, 2, figsize=(11, 3.8))
+        for j, (g, ranked) in enumerate(sweep_ranking(table).items()):
+            by_n = sorted(ranked, key=lambda c: c.cell["sequence_length"])
+            ns = [c.cell["sequence_length"] for c in by_n]
+            label = ", ".join(f"{k}={v}" for k, v in g)
+            conv = [c.survival.median if c.converged else np.nan for c in by_n]
+            ax_c.plot(ns, conv, "o-", color=f"C{j % 10}", label=label)
+            for n, c, y in zip(ns, by_n, conv):
+                if c.converged:
+                    ax_c.annotate(f"{c.converged}/{c.seeds}", (n, y), fontsize=6,
+                                  textcoords="offset points", xytext=(0, 4), ha="center")
+            iq = np.array([c.auc_iqm for c in by_n])
+            ax_s.errorbar(ns, iq[:, 0], yerr=[iq[:, 0] - iq[:, 1], iq[:, 2] - iq[:, 0]], fmt="o-",
+                          color=f"C{j % 10}", label=label, capsize=2)
+        ax_c.set_ylabel("median steps to convergence (gap: beyond budget)")
+        ax_s.set_ylabel("IQM success AUC (95% CI)")
+        ax_s.set_ylim(-0.05, 1.05)
+        for ax in (ax_c, ax_s):
+            ax.set_xlabel("sequence length n")
+            ax.grid(alpha=0.3)
+        ax_s.legend(fontsize=7)
+        fig.tight_layout()
+        path = out / "n_sweep.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def _km_figure(spec, groups, table, out, plots) -> pathlib.Path | None:
+    """Kaplan-Meier curves of "not yet converged", one panel per group of cells that differ
+    only in the reward (or n), all rewards in each panel."""
+    import matplotlib.pyplot as plt
+
+    by_name = {cell_name(c.cell): c for c in table}
+    panels = [(key, [by_name[cell_name(m)] for m in members if cell_name(m) in by_name])
+              for key, members in groups.items()]
+    panels = [(k, cs) for k, cs in panels if cs]
+    if not panels:
+        return None
+    cols = min(len(panels), 3)
+    rows_ = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows_, cols, figsize=(4.6 * cols, 3.4 * rows_), squeeze=False)
+    for ax, (key, cs) in zip(axes.flat, panels):
+        for i, c in enumerate(cs):
+            label = c.cell["reward"] + (f" n={c.cell['sequence_length']}" if "sequence_length" in c.cell else "")
+            plots.km_curve(ax, c.survival, label=f"{label} ({c.converged}/{c.seeds})", color=f"C{i % 10}")
+        ax.set_title(", ".join(f"{k}={v}" for k, v in key), fontsize=9)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("fraction not yet converged")
+        ax.set_ylim(-0.03, 1.03)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6)
+    for ax in list(axes.flat)[len(panels):]:
+        ax.set_visible(False)
+    fig.tight_layout()
+    path = out / "km.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

@@ -1,0 +1,259 @@
+"""Running an experiment: every cell of a spec's grid trained (in worker processes when
+``workers > 1``), resumable, with provenance; then the report.
+
+Cells whose folder holds a ``DONE`` marker are not trained again; a cell interrupted
+mid-way resumes from its last checkpoint. ``provenance.json`` records, per part of a run
+that was resumed, the command, the machine, the versions and the git revision.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import time
+from typing import Callable, Mapping, Sequence
+
+from mjxreward.experiments.report import write_report
+from mjxreward.experiments.spec import (DONE, ExperimentSpec, available_algorithms, cell_config,
+                                        cell_name, load_spec)
+from mjxreward.runner.loop import train
+from mjxreward.runner.rundir import git_revision, versions
+
+
+def default_train_cell(cell: Mapping, scale: Mapping, run_dir: pathlib.Path) -> None:
+    """Trains one cell with :func:`mjxreward.train` (resuming if interrupted)."""
+
+    config = cell_config(cell, scale)
+    resume = (run_dir / "config.json").exists()
+    train(config, run_dir=str(run_dir), resume=resume)
+
+
+def run_experiment(
+    spec: ExperimentSpec | str,
+    scale: str = "smoke",
+    out: str | pathlib.Path = "runs/experiment",
+    train_cell: Callable[[Mapping, Mapping, pathlib.Path], None] = default_train_cell,
+    log: Callable[[str], None] = print,
+    workers: int = 1,
+    command: str | None = None,
+) -> pathlib.Path:
+    """Runs every cell of ``spec`` at ``scale`` into ``out`` and writes the report.
+
+    Cells whose folder holds a ``DONE`` marker are not trained again; a cell interrupted
+    mid-way resumes from its last checkpoint.
+
+    Args:
+      spec: an :class:`ExperimentSpec` or the name of one in ``train/experiments``.
+      scale: ``smoke``, ``default`` or ``paper`` (or any scale the spec defines).
+      out: the experiment directory.
+      train_cell: ``(cell, settings, run_dir) -> None``; a module-level function when
+        ``workers > 1`` (it is sent to the worker processes).
+      log: where progress lines go.
+      workers: cells trained at a time, each in a fresh process (``spawn``: JAX does not
+        survive ``fork``). On a CPU two processes use the two cores better than one
+        process does; with as many workers as cores each is pinned to its own core.
+      command: the command line recorded in ``provenance.json`` (default: this
+        process's own).
+
+    Returns:
+      The path of ``report.md``.
+
+    Raises:
+      ValueError: ``workers < 1`` or an unknown scale.
+      RuntimeError: a cell failed; the others still ran and were marked done, and the
+        message names the failed cells (rerun to retry just those).
+    """
+    spec = load_spec(spec) if isinstance(spec, str) else spec
+    if not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    spec.scale(scale)  # unknown scale: fail before anything runs
+    out = pathlib.Path(out)
+    (out / "cells").mkdir(parents=True, exist_ok=True)
+    cells = spec.cells()
+    algos = available_algorithms() if train_cell is default_train_cell else None
+    todo = []
+    for i, cell in enumerate(cells):
+        run_dir = out / "cells" / cell_name(cell)
+        tag = f"[{i + 1}/{len(cells)}] {cell_name(cell)}"
+        if algos is not None and cell["algorithm"] not in algos:
+            log(f"{tag}: not run, algorithm {cell['algorithm']!r} is not available "
+                f"(have {sorted(algos)})")
+            continue
+        if (run_dir / DONE).exists():
+            log(f"{tag}: done earlier, skipped")
+            continue
+        settings = spec.cell_settings(scale, cell)
+        if train_cell is default_train_cell:
+            cell_config(cell, settings)  # a bad cell fails now, not hours in
+        run_dir.mkdir(parents=True, exist_ok=True)
+        todo.append((tag, cell, settings, run_dir))
+    failed = []
+    started = time.time()
+
+    revision = git_revision()  # the code this part starts with
+    if workers == 1:
+        for tag, cell, settings, run_dir in todo:
+            log(f"{tag}: training")
+            train_cell(cell, settings, run_dir)
+            (run_dir / DONE).write_text("ok\n")
+    else:
+        failed = _run_parallel(todo, train_cell, log, workers)
+    write_provenance(out, spec, scale, cells, [ex[1] for ex in todo], started, time.time(),
+                     workers, command, revision)
+    report = write_report(spec, scale, out, cells)
+    if failed:
+        raise RuntimeError(f"{len(failed)} cell(s) failed (see their train.log; rerun to retry "
+                           f"them): " + "; ".join(failed))
+    return report
+
+
+PUBLISHED = ("report.md", "curves.csv", "provenance.json")
+
+
+def publish(out: str | pathlib.Path, dest: str | pathlib.Path) -> list[pathlib.Path]:
+    """Copies what a reader needs of an experiment (``report.md``, ``curves.csv``,
+    ``provenance.json`` and the figures, not the cells' checkpoints) from ``out`` to
+    ``dest`` (e.g. ``results/table5``), replacing what was there.
+
+    Raises:
+      FileNotFoundError: ``out`` holds no report yet.
+    """
+    import shutil
+
+    out, dest = pathlib.Path(out), pathlib.Path(dest)
+    if not (out / "report.md").exists():
+        raise FileNotFoundError(f"{out} holds no report.md to publish; run the experiment first")
+    dest.mkdir(parents=True, exist_ok=True)
+    for old in dest.glob("*.png"):
+        old.unlink()
+    files = [out / n for n in PUBLISHED if (out / n).exists()] + sorted(out.glob("*.png"))
+    return [pathlib.Path(shutil.copy2(f, dest / f.name)) for f in files]
+
+
+def _machine() -> dict:
+    import os
+    import platform
+
+    model = None
+    try:
+        for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return {"cores": cores, "cpu": model or platform.processor() or None,
+            "platform": platform.platform(), "python": platform.python_version()}
+
+
+def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
+                     cells: Sequence[Mapping], trained: Sequence[Mapping], started: float,
+                     finished: float, workers: int, command: str | None = None,
+                     git: dict | None = None) -> pathlib.Path:
+    """Adds this invocation as a part to ``out/provenance.json``: command, dates, wall time,
+    git revision (at the part's start), package versions, machine, and every cell's seeds,
+    budget and the git revision it was started with (its config.json). A table run in
+    parts (killed and resumed, or several sittings) lists each part."""
+    import datetime
+    import shlex
+    import sys
+
+
+    path = out / "provenance.json"
+    try:
+        prev = json.loads(path.read_text())
+    except (OSError, ValueError):
+        prev = {}
+    iso = lambda t: datetime.datetime.fromtimestamp(t, datetime.timezone.utc).isoformat(  # noqa: E731
+        timespec="seconds")
+    part = {"command": command or shlex.join(["mjxreward" if sys.argv[0].endswith("mjxreward")
+                                              else sys.argv[0], *sys.argv[1:]]),
+            "started": iso(started), "finished": iso(finished),
+            "wall_seconds": round(finished - started, 1), "workers": workers,
+            "cells_trained": [cell_name(c) for c in trained], "git": git or git_revision(),
+            "versions": versions(), "machine": _machine()}
+    parts = prev.get("parts", []) + [part]
+    budgets = {}
+    for c in cells:
+        d = out / "cells" / cell_name(c)
+        try:
+            conf = json.loads((d / "config.json").read_text())
+            budgets[cell_name(c)] = {
+                "seeds": conf["config"]["seeds"], "num_envs": conf["config"]["num_envs"],
+                "env_steps_per_seed": conf["iterations"] * conf["steps_per_iteration"],
+                "done": (d / DONE).exists(), "git": conf.get("git")}
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+    doc = {"experiment": spec.name, "scale": scale, "parts": parts,
+           "wall_seconds_total": round(sum(p["wall_seconds"] for p in parts), 1),
+           # Trained in parts: more than one invocation trained cells (a rerun that only
+           # rebuilds the report adds a part that trained none).
+           "in_parts": sum(1 for p in parts if p["cells_trained"]) > 1, "cells": budgets}
+    path.write_text(json.dumps(doc, indent=2) + "\n")
+    return path
+
+
+def _worker_init(counter, n_workers: int) -> None:
+    """Pins each worker process to its own core when there is one core per worker."""
+    import os
+
+    with counter.get_lock():
+        index = counter.value
+        counter.value += 1
+    cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    if cores and len(cores) >= n_workers:
+        share = len(cores) // n_workers
+        os.sched_setaffinity(0, cores[index * share:(index + 1) * share])
+
+
+def _train_logged(train_cell, cell, settings, run_dir: pathlib.Path) -> None:
+    """Runs in a worker process: one cell, its output appended to ``run_dir/train.log``.
+
+    File descriptors 1 and 2 are redirected, not just ``sys.stdout``: XLA's C++ logging
+    writes to them directly.
+    """
+    import os
+    import sys
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    with open(run_dir / "train.log", "a") as f:
+        os.dup2(f.fileno(), 1)
+        os.dup2(f.fileno(), 2)
+        try:
+            train_cell(cell, settings, run_dir)
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+
+
+def _run_parallel(todo, train_cell, log, workers: int) -> list[str]:
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    counter = ctx.Value("i", 0)
+    failed = []
+    with cf.ProcessPoolExecutor(max_workers=min(workers, max(len(todo), 1)), mp_context=ctx,
+                                initializer=_worker_init, initargs=(counter, workers)) as pool:
+        futures = {}
+        for tag, cell, settings, run_dir in todo:
+            log(f"{tag}: queued (log: {run_dir / 'train.log'})")
+            futures[pool.submit(_train_logged, train_cell, cell, settings, run_dir)] = (tag, run_dir)
+        for fut in cf.as_completed(futures):
+            tag, run_dir = futures[fut]
+            try:
+                fut.result()
+            except Exception as e:  # noqa: BLE001  (reported, the other cells go on)
+                failed.append(f"{tag}: {type(e).__name__}: {e}")
+                log(f"{tag}: FAILED ({type(e).__name__}: {e})")
+                continue
+            (run_dir / DONE).write_text("ok\n")
+            log(f"{tag}: done")
+    return failed

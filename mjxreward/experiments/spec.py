@@ -1,0 +1,238 @@
+"""Declarative reproductions of the paper's tables: grids of training runs and a report.
+
+An experiment spec is a TOML file in ``train/experiments/`` (``table2.toml`` ...)::
+
+    name = "table5"
+    title = "SA reward vs sparse, subtask and azimuth"
+    [grid]                      # the cells: the Cartesian product of these lists
+    scene = ["A", "B"]
+    reward = ["sparse", "subtask", "azimuth", "sa"]
+    algorithm = ["ppo"]
+    [scales.smoke]              # TrainConfig fields for each scale
+    seeds = 2
+    timesteps = 20000
+    [scales.smoke.ddpg]         # optional: overrides for the cells of one algorithm
+    timesteps = 10000
+    [scales.paper]
+    seeds = 30
+    [[claims]]                  # the paper's figures, printed beside ours
+    text = "SA: convergence over +200% faster than sparse (DPPO)"
+    reward = "sa"
+    algorithm = "ppo"
+    metric = "convergence"
+    value = 200.0
+    [[claims]]                  # an n sweep's best sequence length (Table 3)
+    text = "n = 9 is best in scene A"
+    scene = "A"
+    metric = "best_n"
+    value = 9
+
+Claims with ``metric`` "convergence", "mean" or "std" compare % changes against the
+baseline reward (``sparse``); "best_n" compares the first of :func:`sweep_ranking`.
+Grid keys other than ``scene``/``reward``/``algorithm`` that name a ``RewardParams``
+field (e.g. ``sequence_length``) become reward overrides. ``run_experiment`` trains each
+cell (seeds vmapped in one program) into ``OUT/cells/<cell>/``, skips cells already marked
+done (so a killed experiment resumes without redoing them, and a half-done cell resumes
+from its checkpoint), then writes ``OUT/report.md``, ``OUT/curves.csv`` and figures. ``workers=N`` trains N cells
+at a time, each in its own process (its output in the cell's ``train.log``).
+
+A sub-table of a scale named after an algorithm (``[scales.default.ddpg]``) overrides that
+scale's fields for that algorithm's cells only: off-policy training costs many more CPU
+seconds per environment step, so its cells get their own budget (the report states each
+cell's budget).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import pathlib
+import tomllib
+from typing import Any, Mapping, Sequence
+
+from mjxreward.rewards import RewardParams
+from mjxreward.runner.config import ALGORITHMS, TrainConfig
+
+
+def _spec_dir() -> pathlib.Path:
+    """``train/experiments`` of the repository, installed as ``mjxreward.experiment_specs``."""
+    import importlib.resources
+
+    return pathlib.Path(str(importlib.resources.files("mjxreward.experiment_specs")))
+
+
+SPEC_DIR = _spec_dir()
+SCALES = ("smoke", "default", "paper")
+DONE = "DONE"
+_BASE_KEYS = ("scene", "reward", "algorithm")
+# % changes against the baseline reward, and the best sequence length of an n sweep.
+CLAIM_METRICS = ("convergence", "mean", "std", "best_n")
+
+
+@dataclasses.dataclass(frozen=True)
+class Claim:
+    """One figure the paper states, compared against the matching cells."""
+
+    text: str
+    metric: str  # one of CLAIM_METRICS
+    value: float  # the paper's % change (positive = better), or its best n for "best_n"
+    reward: str | None = None
+    algorithm: str | None = None
+    scene: str | None = None
+    at_least: bool = True
+
+
+@dataclasses.dataclass(frozen=True)
+class ExperimentSpec:
+    """A parsed experiment spec (see the module docstring)."""
+
+    name: str
+    title: str
+    grid: Mapping[str, Sequence[Any]]
+    scales: Mapping[str, Mapping[str, Any]]
+    claims: tuple[Claim, ...] = ()
+    baseline_reward: str = "sparse"
+    threshold: float = 0.9
+    exclude: tuple[Mapping[str, Any], ...] = ()
+
+    def cells(self) -> list[dict]:
+        """Every cell of the grid, as a dict of grid key -> value, in a stable order, less
+        those matching an ``[[exclude]]`` entry (all of its keys equal)."""
+        keys = list(self.grid)
+        cells = [dict(zip(keys, vals)) for vals in itertools.product(*(self.grid[k] for k in keys))]
+        return [c for c in cells
+                if not any(all(c.get(k) == v for k, v in ex.items()) for ex in self.exclude)]
+
+    def restrict(self, **keep: Any) -> "ExperimentSpec":
+        """The same spec over a slice of its grid: each named key keeps only the given
+        value(s), in the grid's own order. Cells already trained in an experiment
+        directory are reused by a later, fuller run.
+
+        Raises:
+          ValueError: a key the grid does not vary, or a value it does not list.
+
+        >>> spec = load_spec("table5").restrict(scene="A", reward=["sa", "sparse"])
+        >>> [(c["scene"], c["reward"]) for c in spec.cells()]
+        [('A', 'sparse'), ('A', 'sa')]
+        """
+        grid = dict(self.grid)
+        for key, values in keep.items():
+            if key not in grid:
+                raise ValueError(f"cannot restrict {self.name} by {key!r}: its grid varies "
+                                 f"{list(grid)}")
+            wanted = list(values) if isinstance(values, (list, tuple)) else [values]
+            for v in wanted:
+                if v not in grid[key]:
+                    raise ValueError(f"{self.name} has no {key}={v!r}; its grid lists "
+                                     f"{key} = {list(grid[key])}")
+            grid[key] = [v for v in grid[key] if v in wanted]
+        return dataclasses.replace(self, grid=grid)
+
+    def scale(self, name: str, algorithm: str | None = None) -> dict:
+        """The ``TrainConfig`` fields of scale ``name``; with ``algorithm``, its sub-table
+        (``[scales.NAME.ALGORITHM]``) merged over the shared fields."""
+        if name not in self.scales:
+            raise ValueError(f"unknown scale {name!r} for {self.name}; choose one of {sorted(self.scales)}")
+        raw = self.scales[name]
+        out = {k: v for k, v in raw.items() if not isinstance(v, Mapping)}
+        if algorithm is not None:
+            out.update(raw.get(algorithm, {}))
+        return out
+
+    def cell_settings(self, name: str, cell: Mapping[str, Any]) -> dict:
+        """The scale's fields for one cell: its algorithm's sub-table, then its reward's
+        (``[scales.NAME.sparse]``, e.g. a longer budget for the baseline, which sharpens
+        the bound on a speed-up when the baseline never converges) applied over them."""
+        out = self.scale(name, cell["algorithm"])
+        out.update(self.scales[name].get(cell["reward"], {}))
+        return out
+
+
+def list_specs(spec_dir: pathlib.Path = SPEC_DIR) -> list[str]:
+    return sorted(p.stem for p in pathlib.Path(spec_dir).glob("*.toml"))
+
+
+def load_spec(name_or_path: str | pathlib.Path, spec_dir: pathlib.Path = SPEC_DIR) -> ExperimentSpec:
+    """Reads ``train/<name>.toml`` (or a path) into an :class:`ExperimentSpec`."""
+    path = pathlib.Path(name_or_path)
+    if path.suffix != ".toml":
+        path = pathlib.Path(spec_dir) / f"{name_or_path}.toml"
+    if not path.exists():
+        raise ValueError(f"unknown experiment {str(name_or_path)!r}; choose one of {list_specs(spec_dir)}")
+    raw = tomllib.loads(path.read_text())
+    try:
+        grid = {k: list(v) if isinstance(v, list) else [v] for k, v in raw["grid"].items()}
+        for k in _BASE_KEYS:
+            if k not in grid:
+                raise ValueError(f"{path.name}: [grid] must list {k!r}")
+        claims = tuple(Claim(**c) for c in raw.get("claims", []))
+        for cl in claims:
+            if cl.metric not in CLAIM_METRICS:
+                raise ValueError(f"{path.name}: claim {cl.text!r} has unknown metric "
+                                 f"{cl.metric!r}; choose one of {list(CLAIM_METRICS)}")
+            if cl.metric == "best_n" and "sequence_length" not in grid:
+                raise ValueError(f"{path.name}: claim {cl.text!r} is about the best n, but "
+                                 f"[grid] does not vary 'sequence_length'")
+        for scale_name, fields in raw.get("scales", {}).items():
+            for k, v in fields.items():
+                if isinstance(v, Mapping) and k not in grid["algorithm"] + grid["reward"]:
+                    raise ValueError(
+                        f"{path.name}: [scales.{scale_name}.{k}] overrides an algorithm or "
+                        f"reward the grid does not have; choose one of "
+                        f"{sorted(grid['algorithm'] + grid['reward'])}")
+        return ExperimentSpec(
+            name=raw.get("name", path.stem),
+            title=raw.get("title", path.stem),
+            grid=grid,
+            scales=raw.get("scales", {}),
+            claims=claims,
+            baseline_reward=raw.get("baseline_reward", "sparse"),
+            threshold=float(raw.get("threshold", 0.9)),
+            exclude=tuple(_check_exclude(path.name, grid, raw.get("exclude", []))),
+        )
+    except (KeyError, TypeError) as e:
+        raise ValueError(f"malformed experiment spec {path}: {e}") from e
+
+
+def _check_exclude(where: str, grid: Mapping, entries) -> list[dict]:
+    for e in entries:
+        bad = {k: v for k, v in e.items() if k not in grid or v not in grid[k]}
+        if bad:
+            raise ValueError(f"{where}: [[exclude]] entry {dict(e)} names {bad}, which the "
+                             f"grid does not have; grid: {dict(grid)}")
+    return [dict(e) for e in entries]
+
+
+def cell_name(cell: Mapping[str, Any]) -> str:
+    """The folder name of a cell under ``OUT/cells/``.
+
+    >>> cell_name({"scene": "A", "reward": "sa", "algorithm": "ppo"})
+    'scene-A_reward-sa_algorithm-ppo'
+    """
+    return "_".join(f"{k}-{v}" for k, v in cell.items())
+
+
+def read_rows(run_dir: pathlib.Path) -> list[dict]:
+    """The ``metrics.jsonl`` rows of a cell's run directory (``[]`` before it has any)."""
+    path = run_dir / "metrics.jsonl"
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def cell_config(cell: Mapping, settings: Mapping):
+    """The :class:`mjxreward.TrainConfig` of one cell: the grid values (reward
+    parameters among them become ``reward_overrides``) over the scale's settings. Built, and
+    so validated, before anything trains."""
+    reward_fields = {f.name for f in dataclasses.fields(RewardParams)}
+    overrides = {k: v for k, v in cell.items() if k in reward_fields}
+    other = {k: v for k, v in cell.items() if k not in reward_fields}
+    settings = {k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()}
+    reward_overrides = dict(settings.pop("reward_overrides", {}), **overrides)
+    return TrainConfig(**other, **settings, reward_overrides=reward_overrides)
+
+
+def available_algorithms() -> set[str]:
+    """The algorithms this installation can train (cells of others are reported as not run)."""
+    return set(ALGORITHMS)

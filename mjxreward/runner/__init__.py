@@ -1,0 +1,31 @@
+"""The runner: everything between an agent's program and a finished run directory.
+
+Modules: ``config`` (:class:`TrainConfig` and the per-algorithm presets), ``program``
+(the compiled, vmapped, sharded program base, the mesh, the agent registry),
+``rollout`` (deterministic evaluation episodes), ``loop`` (:func:`train`: resume,
+signals, the non-finite stop), ``rundir`` (``config.json``, ``metrics.jsonl``,
+TensorBoard, the learning curve), ``progress`` (terminal output), ``signals`` (SIGINT /
+SIGTERM guard), ``checkpoint`` (orbax checkpoints, refused when corrupted or
+mismatched), ``policy`` (:func:`load_policy`, :func:`evaluate`), ``distributed``
+(multi-process runs).
+"""
+
+from mjxreward.runner.checkpoint import (CheckpointCorruptedError, CheckpointError,
+                                         CheckpointMismatchError, Checkpointer)
+from mjxreward.runner.config import ALGORITHMS, OFF_POLICY, OFF_POLICY_FIELDS, TrainConfig
+from mjxreward.runner.distributed import initialize_distributed, to_host
+from mjxreward.runner.loop import NonFiniteError, TrainResult, train
+from mjxreward.runner.policy import evaluate, load_policy
+from mjxreward.runner.program import (Agent, CompiledProgram, get_agent, make_mesh, make_network,
+                                      make_program, mesh_shape, register_agent, seed_keys,
+                                      state_shardings)
+from mjxreward.runner.rollout import eval_rollout, summarize_eval
+
+__all__ = [
+    "ALGORITHMS", "OFF_POLICY", "OFF_POLICY_FIELDS", "Agent", "CheckpointCorruptedError",
+    "CheckpointError", "CheckpointMismatchError", "Checkpointer", "CompiledProgram",
+    "NonFiniteError", "TrainConfig", "TrainResult", "eval_rollout", "evaluate", "get_agent",
+    "initialize_distributed", "load_policy", "make_mesh", "make_network", "make_program",
+    "mesh_shape", "register_agent", "seed_keys", "state_shardings", "summarize_eval",
+    "to_host", "train",
+]

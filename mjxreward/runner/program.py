@@ -1,0 +1,256 @@
+"""The compiled, vmapped, sharded program every algorithm builds, and the agent registry.
+
+All seeds of a configuration train in **one** XLA program: an agent supplies pure per-seed
+``init_one(key)``, ``train_iteration(state) -> (state, metrics)`` and ``eval_one(state)``;
+:class:`CompiledProgram` ``jax.vmap``-s them over a leading seed axis and compiles them
+once, ahead of time (so the compile is timed and never repeated). The seed axis -- and,
+when the seeds do not fill the devices, the env axis -- is sharded over a
+``jax.sharding.Mesh`` of all devices (``('seed', 'env')``); jit's SPMD partitioner spreads
+the work.
+
+The runner never names an algorithm: each agent module registers itself
+(:func:`register_agent`) and :func:`make_program` looks the config's algorithm up.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from brax import envs as brax_envs
+from brax.envs.wrappers import training as brax_wrappers
+from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+
+from mjxreward.envs.registry import make_env, scene_factory
+from mjxreward.runner.checkpoint import stable_json
+from mjxreward.runner.config import TrainConfig
+
+# ----------------------------------------------------------------------------- devices
+
+
+def seed_keys(config: TrainConfig) -> jax.Array:
+    """``(seeds, 2)`` PRNG keys; seed ``i`` of the run uses ``PRNGKey(config.seed + i)``."""
+    return jnp.stack([jax.random.PRNGKey(config.seed + i) for i in range(config.seeds)])
+
+
+def mesh_shape(seeds: int, num_envs: int, num_devices: int) -> tuple[int, int]:
+    """``(seed, env)`` mesh extents: ``gcd(seeds, n)`` devices over seeds, then as many of
+    the remaining factor as divide ``num_envs`` over envs (devices beyond stay idle).
+
+    >>> mesh_shape(seeds=2, num_envs=512, num_devices=8)
+    (2, 4)
+    >>> mesh_shape(seeds=3, num_envs=512, num_devices=2)
+    (1, 2)
+    """
+    d_seed = math.gcd(seeds, num_devices)
+    return d_seed, math.gcd(num_envs, num_devices // d_seed)
+
+
+def make_mesh(seeds: int, num_envs: int, devices=None) -> Mesh:
+    """A ``('seed', 'env')`` mesh over ``devices`` (default all), shaped by :func:`mesh_shape`."""
+    devices = list(jax.devices() if devices is None else devices)
+    d_seed, d_env = mesh_shape(seeds, num_envs, len(devices))
+    used = devices[: d_seed * d_env]
+    return Mesh(np.array(used, dtype=object).reshape(d_seed, d_env), ("seed", "env"))
+
+
+def state_shardings(mesh: Mesh, abstract: Any, num_envs: int):
+    """Shardings of a stacked training state (a ``flax.struct`` dataclass with an
+    ``env_state`` field): every leaf over ``'seed'``; env-batch leaves of ``env_state``
+    (second axis ``num_envs``) additionally over ``'env'``."""
+    seed = NamedSharding(mesh, P("seed"))
+    env_spec = NamedSharding(mesh, P("seed", "env"))
+
+    def env_leaf(x):
+        return env_spec if (x.ndim >= 2 and x.shape[1] == num_envs) else seed
+
+    everything = jax.tree.map(lambda _: seed, abstract)
+    return everything.replace(env_state=jax.tree.map(env_leaf, abstract.env_state))
+
+
+def resolve_episode_length(config: TrainConfig, env) -> int:
+    """``config.episode_length``, else the env's own ``episode_length``, else 200."""
+    if config.episode_length is not None:
+        return int(config.episode_length)
+    return int(getattr(env, "episode_length", 200))
+
+
+# ----------------------------------------------------------------------------- program base
+
+
+class CompiledProgram:
+    """Compiles an agent's per-seed ``init_one``/``train_iteration``/``eval_one``: vmapped
+    over seeds, sharded, jitted ahead of time, once.
+
+    An agent's ``__init__`` calls :meth:`_set_env` first (wrapped envs, sizes), builds its
+    networks and optimisers, then :meth:`_set_layout` (mesh, shardings, abstract state).
+
+    Attributes:
+      config, raw_env, env, eval_env, episode_length, obs_size, action_size: the run.
+      mesh, state_sharding, seed_sharding, abstract_state: the device layout.
+      compile_seconds: time spent compiling ``step`` and ``evaluate``.
+    """
+
+    _step = None
+
+    def _set_env(self, config: TrainConfig, env: brax_envs.Env) -> TrainConfig:
+        """Wraps ``env`` for training (Brax's episode/auto-reset wrappers) and for evaluation,
+        and records its sizes; returns ``config``."""
+        self.config = config
+        self.raw_env = env
+        self.episode_length = resolve_episode_length(config, env)
+        self.env = brax_wrappers.wrap(env, episode_length=self.episode_length, action_repeat=1)
+        self.eval_env = brax_wrappers.EpisodeWrapper(
+            brax_wrappers.VmapWrapper(env), self.episode_length, 1
+        )
+        obs_size = env.observation_size
+        if not isinstance(obs_size, int):
+            raise ValueError(f"only flat array observations are supported, got {obs_size!r}")
+        self.obs_size, self.action_size = int(obs_size), int(env.action_size)
+        return config
+
+    def _set_layout(self, devices=None) -> None:
+        """The mesh over ``devices`` and the shardings of the stacked state."""
+        c = self.config
+        self.mesh = make_mesh(c.seeds, c.num_envs, devices)
+        abstract = jax.eval_shape(jax.vmap(self.init_one), seed_keys(c))
+        self.state_sharding = state_shardings(self.mesh, abstract, c.num_envs)
+        self.seed_sharding = NamedSharding(self.mesh, P("seed"))
+        self.abstract_state = jax.tree.map(
+            lambda a, s: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=s),
+            abstract, self.state_sharding,
+        )
+        self.compile_seconds = 0.0
+        self._step = self._eval = self._init = None
+
+    def compile(self) -> "CompiledProgram":
+        if self._step is not None:
+            return self
+        t0 = time.perf_counter()
+        keys = seed_keys(self.config)
+        self._init = jax.jit(
+            lambda: jax.vmap(self.init_one)(keys), out_shardings=self.state_sharding
+        )
+        self._step = (
+            jax.jit(
+                jax.vmap(self.train_iteration),
+                in_shardings=(self.state_sharding,),
+                out_shardings=(self.state_sharding, self.seed_sharding),
+                donate_argnums=0,
+            )
+            .lower(self.abstract_state)
+            .compile()
+        )
+        self._eval = (
+            jax.jit(
+                jax.vmap(self.eval_one),
+                in_shardings=(self.state_sharding,),
+                out_shardings=self.seed_sharding,
+            )
+            .lower(self.abstract_state)
+            .compile()
+        )
+        self.compile_seconds = time.perf_counter() - t0
+        return self
+
+    def init(self) -> Any:
+        """The stacked initial state of every seed (compiled)."""
+        self.compile()
+        return self._init()
+
+    def step(self, state):
+        """One iteration of every seed: ``state -> (state, metrics)``."""
+        self.compile()
+        return self._step(state)
+
+    def evaluate(self, state):
+        """Deterministic evaluation of every seed: ``state -> metrics``."""
+        self.compile()
+        return self._eval(state)
+
+
+# ----------------------------------------------------------------------------- registry
+
+
+@dataclasses.dataclass(frozen=True)
+class Agent:
+    """How one algorithm is built.
+
+    Attributes:
+      program: ``program(config, env, devices)`` -> a :class:`CompiledProgram`.
+      make_networks: ``(config, obs_size, action_size)`` -> networks with a
+        ``policy_network``.
+      make_inference_fn: ``networks -> make_policy``, where
+        ``make_policy((normalizer, policy_params), deterministic)`` is Brax's policy
+        factory (``policy(obs, key) -> (action, extras)``).
+    """
+
+    program: Callable[..., CompiledProgram]
+    make_networks: Callable[[TrainConfig, int, int], Any]
+    make_inference_fn: Callable[[Any], Callable]
+
+
+_AGENTS: dict[str, Agent] = {}
+
+
+def register_agent(name: str, agent: Agent) -> None:
+    """Makes ``TrainConfig(algorithm=name)`` train with ``agent`` (the agents register
+    themselves when :mod:`mjxreward.agents` is imported, which ``import mjxreward`` does)."""
+    _AGENTS[name] = agent
+
+
+def get_agent(name: str) -> Agent:
+    """The agent registered for algorithm ``name``.
+
+    >>> get_agent("ppo").program.__name__
+    'PPOProgram'
+    """
+    if name not in _AGENTS:
+        raise ValueError(f"no agent registered for algorithm {name!r}; registered: "
+                         f"{sorted(_AGENTS)}")
+    return _AGENTS[name]
+
+
+def make_network(config: TrainConfig, obs_size: int, action_size: int):
+    """The networks of ``config``'s algorithm (each has a ``policy_network``)."""
+    return get_agent(config.algorithm).make_networks(config, obs_size, action_size)
+
+
+def policy_fn(config: TrainConfig, network, normalizer, policy_params) -> Callable:
+    """Jitted deterministic ``obs -> action`` of one seed's policy (normaliser applied)."""
+    make = get_agent(config.algorithm).make_inference_fn(network)
+    pol = make((normalizer, policy_params), deterministic=True)
+    key = jax.random.PRNGKey(0)
+    return jax.jit(lambda obs: pol(obs, key)[0])
+
+
+_PROGRAM_CACHE: dict[Any, CompiledProgram] = {}
+
+
+def make_program(config: TrainConfig, env: brax_envs.Env | None = None, devices=None,
+                 cache: bool = True) -> CompiledProgram:
+    """Builds (does not yet compile) the program of ``config``.
+
+    Programs are cached per process by everything that shapes them (the config's
+    fingerprint, ``eval_episodes``, the scene factory and the devices), so repeated runs
+    of one configuration in a process (a resumed run, an experiment grid) compile once.
+    An explicit ``env`` bypasses the cache.
+    """
+    cls = get_agent(config.algorithm).program
+    if env is not None or not cache:
+        return cls(config, make_env(config) if env is None else env, devices)
+    devs = tuple(jax.devices() if devices is None else devices)
+    # The factory itself, not its id(): the key holds a reference, so a replaced factory's
+    # id can never be reused by a new one and hit a stale program.
+    key = (json.dumps(stable_json(config.fingerprint()), sort_keys=True),
+           config.eval_episodes, scene_factory(config.scene),
+           tuple((d.process_index, d.id) for d in devs))
+    if key not in _PROGRAM_CACHE:
+        _PROGRAM_CACHE[key] = cls(config, make_env(config), list(devs))
+    return _PROGRAM_CACHE[key]

@@ -1,0 +1,91 @@
+"""Deterministic evaluation episodes: one rollout per episode, metrics aggregated per episode.
+
+Used by every program's periodic evaluation and by :func:`mjxreward.evaluate`.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import jax
+import jax.numpy as jnp
+
+#: Env metrics evaluated as "did it ever happen in the episode" (rate over episodes).
+FLAG_METRICS = ("success", "collision")
+
+
+def _is_final_metric(name: str) -> bool:
+    """Metrics whose value at the end of the episode is reported (not the sum)."""
+    return "distance" in name or "path_length" in name or name.startswith("d_")
+
+
+def _aggregate_names(metric_names: Sequence[str]) -> dict[str, str]:
+    return {
+        n: ("flag" if n in FLAG_METRICS else "final" if _is_final_metric(n) else "sum")
+        for n in metric_names
+    }
+
+
+def _target_distance_key(metric_names: Sequence[str]) -> str | None:
+    for cand in ("distance_to_target", "target_distance", "distance", "d_et", "dist_target"):
+        if cand in metric_names:
+            return cand
+    cands = [n for n in metric_names if "distance" in n and "target" in n]
+    return cands[0] if cands else None
+
+
+def eval_rollout(eval_env, policy_fn, key, episodes: int, episode_length: int):
+    """Runs ``episodes`` deterministic episodes; returns per-episode arrays (traceable).
+
+    ``eval_env`` is the raw env wrapped with Brax's ``VmapWrapper`` and ``EpisodeWrapper``
+    (no auto-reset: each env plays exactly one episode; steps after ``done`` are masked).
+    Keys of the result: ``return``, ``episode_length`` and every env metric, aggregated
+    as: flags (``success``, ``collision``) -- 1 if it occurred; distances and path
+    lengths -- the value on the episode's last step; everything else (reward terms) --
+    the sum over the episode.
+    """
+    state = eval_env.reset(jax.random.split(key, episodes))
+    kinds = _aggregate_names(sorted(state.metrics))
+    acc = {
+        "return": jnp.zeros(episodes),
+        "episode_length": jnp.zeros(episodes),
+        **{n: (state.metrics[n] if k == "final" else jnp.zeros(episodes)) for n, k in kinds.items()},
+    }
+    active = jnp.ones(episodes)
+
+    def body(carry, _):
+        s, active, acc = carry
+        action = policy_fn(s.obs)
+        ns = eval_env.step(s, action)
+        on = active > 0
+        new = dict(acc)
+        new["return"] = acc["return"] + jnp.where(on, ns.reward, 0.0)
+        new["episode_length"] = acc["episode_length"] + on
+        for n, k in kinds.items():
+            v = ns.metrics[n].astype(jnp.float32)
+            if k == "flag":
+                new[n] = jnp.where(on, jnp.maximum(acc[n], (v > 0).astype(jnp.float32)), acc[n])
+            elif k == "final":
+                new[n] = jnp.where(on, v, acc[n])
+            else:
+                new[n] = acc[n] + jnp.where(on, v, 0.0)
+        active = active * (1.0 - ns.done)
+        return (ns, active, new), None
+
+    (_, _, acc), _ = jax.lax.scan(body, (state, active, acc), None, length=episode_length)
+    return acc
+
+
+def summarize_eval(per_episode: Mapping[str, Any], axis: int = -1) -> dict[str, Any]:
+    """Means over episodes with the canonical names ``success_rate``, ``collision_rate``,
+    ``final_distance``, ``path_length``, ``return`` (others keep their env names)."""
+    out = {k: jnp.mean(v, axis=axis) for k, v in per_episode.items()}
+    names = list(per_episode)
+    if "success" in out:
+        out["success_rate"] = out.pop("success")
+    if "collision" in out:
+        out["collision_rate"] = out.pop("collision")
+    dk = _target_distance_key(names)
+    if dk is not None:
+        out["final_distance"] = out[dk]
+    return out

@@ -1,0 +1,218 @@
+"""The run directory: ``config.json``, ``metrics.jsonl``, TensorBoard events, the curve.
+
+Layout of a run directory (checkpoints are :mod:`mjxreward.runner.checkpoint`'s):
+
+* ``config.json`` -- the resolved config, sizes, mesh, package versions, git revision;
+* ``metrics.jsonl`` -- one line per evaluation per seed (:func:`eval_rows`);
+* ``tb/`` -- TensorBoard scalars (``eval_mean/*`` and ``eval_seedN/*``);
+* ``checkpoints/`` -- orbax checkpoints;
+* ``learning_curve.png`` -- success rate against env steps, per seed.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+import numpy as np
+
+from mjxreward.runner.config import TrainConfig
+
+_VERSIONED = ("jax", "jaxlib", "brax", "mujoco", "mujoco_mjx", "flax", "optax",
+              "orbax.checkpoint", "numpy", "lifelines", "rliable", "mjxreward")
+
+
+def versions() -> dict:
+    """Python's and the installed versions of the packages a result depends on."""
+    from importlib import metadata
+
+    out = {"python": sys.version.split()[0]}
+    for mod in _VERSIONED:
+        name = {"orbax.checkpoint": "orbax-checkpoint", "mujoco_mjx": "mujoco-mjx"}.get(mod, mod)
+        try:
+            out[mod] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[mod] = None
+    return out
+
+
+def git_revision() -> dict:
+    """``{"revision": HEAD or None, "dirty": tracked files changed, or None}`` of the
+    checkout this package runs from."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                             text=True, timeout=10).stdout.strip() or None
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10).stdout.strip() != ""
+    except Exception:  # noqa: BLE001 -- no git, or not a checkout: unknown, not an error
+        return {"revision": None, "dirty": None}
+    return {"revision": rev, "dirty": dirty if rev else None}
+
+
+def read_jsonl(path: Path) -> list[dict]:
+    """The rows of a JSON-lines file (``[]`` if absent); a line cut by a kill is skipped.
+
+    >>> import tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "m.jsonl"
+    >>> _ = p.write_text('{"a": 1}\\n{"a": 2}\\n{"a": ')
+    >>> read_jsonl(p)
+    [{'a': 1}, {'a': 2}]
+    """
+    if not path.exists():
+        return []
+    rows = []
+    for line in path.read_text().splitlines():
+        line = line.strip()
+        if line:
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                pass  # a line cut by a kill
+    return rows
+
+
+def read_run_config(run_dir: Path) -> tuple[TrainConfig, dict]:
+    """The :class:`TrainConfig` and the raw ``config.json`` of a run directory.
+
+    Raises:
+      FileNotFoundError: ``run_dir`` has no ``config.json``.
+    """
+    path = Path(run_dir) / "config.json"
+    if not path.exists():
+        raise FileNotFoundError(f"{path} not found: is {run_dir} a training run directory?")
+    raw = json.loads(path.read_text())
+    return TrainConfig.from_dict(raw["config"]), raw
+
+
+#: The columns of an evaluation row that come first, in this order, when present.
+LEADING_METRICS = ("success_rate", "collision_rate", "final_distance", "path_length", "return",
+                   "episode_length")
+
+
+def eval_rows(cfg: TrainConfig, ev: dict, iteration: int, wall: float) -> list[dict]:
+    """One ``metrics.jsonl`` row per seed of one evaluation.
+
+    Args:
+      cfg: the run's config.
+      ev: metric name -> ``(seeds,)`` values.
+      iteration: completed iterations.
+      wall: seconds since the run started (summed over resumed parts).
+
+    >>> cfg = TrainConfig(seeds=2, num_envs=4, unroll_length=5, num_minibatches=2)
+    >>> rows = eval_rows(cfg, {"success_rate": np.array([0.5, 1.0])}, 3, 1.23456)
+    >>> rows[1]
+    {'seed': 1, 'seed_index': 1, 'iteration': 3, 'env_steps': 60, 'success_rate': 1.0, 'wall_time': 1.235}
+    """
+    rows = []
+    for i in range(cfg.seeds):
+        row = {
+            "seed": cfg.seed + i,
+            "seed_index": i,
+            "iteration": int(iteration),
+            "env_steps": int(iteration) * cfg.steps_per_iteration,
+        }
+        for k in LEADING_METRICS:
+            if k in ev:
+                row[k] = float(ev[k][i])
+        for k in sorted(ev):
+            if k not in row:
+                row[k] = float(ev[k][i])
+        row["wall_time"] = round(wall, 3)
+        rows.append(row)
+    return rows
+
+
+class RunDir:
+    """Writes a run's files; every method is a no-op without a directory or off process 0.
+
+    Args:
+      path: the run directory (``None``: write nothing).
+      enabled: this process writes (process 0 of a multi-process run).
+
+    >>> import tempfile, pathlib
+    >>> d = RunDir(pathlib.Path(tempfile.mkdtemp()))
+    >>> d.open_metrics(iteration=0, steps_per_iteration=10, resumed=False)
+    []
+    >>> d.append([{"seed": 0, "iteration": 0, "env_steps": 0, "success_rate": 0.5}])
+    >>> d.close()
+    >>> read_jsonl(d.path / "metrics.jsonl")
+    [{'seed': 0, 'iteration': 0, 'env_steps': 0, 'success_rate': 0.5}]
+    """
+
+    def __init__(self, path: Path | None, enabled: bool = True):
+        self.path = Path(path) if path is not None else None
+        self.enabled = enabled and self.path is not None
+        self.writer = None
+        self.metrics_path = self.path / "metrics.jsonl" if self.enabled else None
+
+    def write_config(self, cfg: TrainConfig, program: Any) -> None:
+        """``config.json``: the resolved config, the program's sizes and mesh, versions."""
+        if not self.enabled:
+            return
+        (self.path / "config.json").write_text(json.dumps({
+            "config": cfg.to_dict(),
+            "obs_size": program.obs_size,
+            "action_size": program.action_size,
+            "episode_length": program.episode_length,
+            "iterations": cfg.iterations,
+            "steps_per_iteration": cfg.steps_per_iteration,
+            "devices": [str(d) for d in program.mesh.devices.flat],
+            "mesh": dict(program.mesh.shape),
+            "process_count": jax.process_count(),
+            "versions": versions(),
+            "git": git_revision(),
+        }, indent=2, default=str))
+
+    def open_metrics(self, iteration: int, steps_per_iteration: int, resumed: bool) -> list[dict]:
+        """Cuts ``metrics.jsonl`` back to the rows up to ``iteration`` (a resumed run drops
+        what it will redo), opens TensorBoard (purging later events), returns the rows kept."""
+        if not self.enabled:
+            return []
+        history = [r for r in read_jsonl(self.metrics_path) if r.get("iteration", 0) <= iteration]
+        self.metrics_path.write_text("".join(json.dumps(r) + "\n" for r in history))
+        try:
+            from tensorboardX import SummaryWriter
+
+            self.writer = SummaryWriter(str(self.path / "tb"),
+                                        purge_step=iteration * steps_per_iteration if resumed else None)
+        except Exception as e:  # noqa: BLE001 -- TensorBoard is optional output
+            print(f"TensorBoard disabled: {e}", file=sys.stderr)
+        return history
+
+    def append(self, rows: list[dict]) -> None:
+        """One evaluation's rows: to ``metrics.jsonl`` and TensorBoard."""
+        if not self.enabled:
+            return
+        with self.metrics_path.open("a") as f:
+            for r in rows:
+                f.write(json.dumps(r) + "\n")
+        if self.writer is not None:
+            step = rows[0]["env_steps"]
+            numeric = [k for k, v in rows[0].items() if isinstance(v, float) and k != "wall_time"]
+            for k in numeric:
+                self.writer.add_scalar(f"eval_mean/{k}", float(np.mean([r[k] for r in rows])), step)
+                for r in rows:
+                    self.writer.add_scalar(f"eval_seed{r['seed']}/{k}", r[k], step)
+            self.writer.flush()
+
+    def write_curve(self, history: list[dict], title: str, log: Callable[[str], None]) -> None:
+        """``learning_curve.png``; a failure is logged, never raised (a plot never fails a run)."""
+        if not self.enabled:
+            return
+        try:
+            from mjxreward.viz.plots import learning_curve_png
+
+            learning_curve_png(history, self.path / "learning_curve.png", title=title)
+        except Exception as e:  # noqa: BLE001
+            log(f"learning curve not written: {type(e).__name__}: {e}")
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+            self.writer = None
+

@@ -1,0 +1,255 @@
+"""Host-side rendering of episodes to MP4/GIF (MuJoCo's renderer, headless).
+
+The GL backend is chosen before MuJoCo's renderer loads: ``MUJOCO_GL`` if the user set it,
+else EGL, else OSMesa. When neither works, :class:`RenderingUnavailable` names the system
+package to install. Videos are written with mediapy through the ffmpeg binary that the
+``imageio-ffmpeg`` wheel ships (nothing to install system-wide); GIFs through imageio.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+from typing import Sequence
+
+import numpy as np
+
+_BACKENDS = ("egl", "osmesa")
+_SELECTED: str | None = None
+_PACKAGES = {"egl": "libegl1 and libgl1-mesa-dri (Debian)", "osmesa": "libosmesa6 (Debian)"}
+
+
+class RenderingUnavailable(RuntimeError):
+    """No headless OpenGL backend could be started."""
+
+
+def _try_backend(name: str) -> str | None:
+    """Starts a 1x1 offscreen context with ``name``; returns an error text or None."""
+    import subprocess
+    import sys
+
+    code = (
+        "import mujoco\n"
+        "m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\".1\"/></worldbody></mujoco>')\n"
+        "r = mujoco.Renderer(m, 8, 8); r.update_scene(mujoco.MjData(m)); r.render(); r.close()\n"
+    )
+    env = dict(os.environ, MUJOCO_GL=name, PYOPENGL_PLATFORM=name)
+    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       timeout=120)
+    if p.returncode == 0:
+        return None
+    return (p.stderr.strip().splitlines() or ["unknown error"])[-1]
+
+
+def select_gl_backend() -> str:
+    """Sets ``MUJOCO_GL`` to a working headless backend and returns its name.
+
+    A user's own ``MUJOCO_GL`` is respected as is. Otherwise EGL, then OSMesa, are
+    probed in a subprocess (a failed GL start can crash the process that tries it).
+
+    Raises:
+      RenderingUnavailable: naming each backend's error and the package it needs.
+    """
+    global _SELECTED
+    if _SELECTED:
+        return _SELECTED
+    if os.environ.get("MUJOCO_GL"):
+        _SELECTED = os.environ["MUJOCO_GL"]
+        return _SELECTED
+    errors = []
+    for name in _BACKENDS:
+        err = _try_backend(name)
+        if err is None:
+            os.environ["MUJOCO_GL"] = name
+            os.environ.setdefault("PYOPENGL_PLATFORM", name)
+            _install_context(name)
+            _SELECTED = name
+            return name
+        errors.append(f"{name}: {err} (needs {_PACKAGES[name]})")
+    raise RenderingUnavailable(
+        "no headless OpenGL backend works here; install one of the system packages named: "
+        + "; ".join(errors)
+    )
+
+
+def _install_context(name: str) -> None:
+    """Points MuJoCo's renderer at ``name``'s context class.
+
+    MuJoCo picks its GL context class from ``MUJOCO_GL`` when it is first imported, which
+    may have happened before this module chose a backend.
+    """
+    import importlib
+
+    from mujoco.rendering.classic import gl_context
+
+    module = importlib.import_module(f"mujoco.{name}")
+    gl_context.GLContext = module.GLContext
+
+
+def _add_sphere(scene, pos, radius, rgba):
+    import mujoco
+
+    if scene.ngeom >= scene.maxgeom:
+        return
+    g = scene.geoms[scene.ngeom]
+    mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_SPHERE, np.array([radius, 0, 0]),
+                        np.asarray(pos, np.float64), np.eye(3).flatten(),
+                        np.asarray(rgba, np.float32))
+    scene.ngeom += 1
+
+
+def render_frames(
+    model,
+    qpos: np.ndarray,
+    ee_path: np.ndarray | None = None,
+    mocap_pos: np.ndarray | None = None,
+    target: Sequence[float] | None = None,
+    width: int = 480,
+    height: int = 360,
+    camera: str | int | None = None,
+    trail_every: int = 1,
+) -> np.ndarray:
+    """Renders one frame per row of ``qpos``, with the end-effector trail and target.
+
+    Args:
+      model: a ``mujoco.MjModel`` of the scene.
+      qpos: (T, nq) joint positions, one per frame.
+      ee_path: (T, 3) end-effector positions for the trail (optional).
+      mocap_pos: (T, nmocap, 3) mocap body positions per frame (the scenes' target and
+        obstacles; optional).
+      target: (3,) target drawn as a red sphere (optional; scenes also have a marker).
+      width, height: frame size in pixels.
+      camera: a camera name or id of the model; default: a free camera looking at the arm.
+      trail_every: draw every k-th trail point.
+
+    Returns:
+      (T, height, width, 3) uint8 frames.
+    """
+    select_gl_backend()
+    import mujoco
+
+    qpos = np.asarray(qpos, np.float64)
+    if qpos.ndim != 2 or qpos.shape[1] != model.nq:
+        raise ValueError(f"qpos must have shape (T, {model.nq}), got {qpos.shape}")
+    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+    model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+    data = mujoco.MjData(model)
+    renderer = mujoco.Renderer(model, height, width)
+    cam = mujoco.MjvCamera()
+    if camera is None:
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.lookat[:] = (0.3, 0.0, 0.35)
+        cam.distance, cam.azimuth, cam.elevation = 1.8, 135.0, -25.0
+    frames = []
+    try:
+        for t in range(qpos.shape[0]):
+            data.qpos[:] = qpos[t]
+            if mocap_pos is not None:
+                data.mocap_pos[:] = mocap_pos[t]
+            mujoco.mj_forward(model, data)
+            renderer.update_scene(data, camera=cam if camera is None else camera)
+            if ee_path is not None:
+                for p in np.asarray(ee_path)[: t + 1 : trail_every]:
+                    _add_sphere(renderer.scene, p, 0.006, (0.1, 0.6, 1.0, 0.9))
+            if target is not None:
+                _add_sphere(renderer.scene, target, 0.02, (1.0, 0.1, 0.1, 0.8))
+            frames.append(renderer.render().copy())
+    finally:
+        renderer.close()
+    return np.stack(frames)
+
+
+def write_video(frames: np.ndarray, path: str | os.PathLike, fps: float = 25.0) -> str:
+    """Writes frames to ``path``: ``.mp4`` with mediapy + imageio-ffmpeg, ``.gif`` with imageio.
+
+    Returns:
+      The path written.
+    """
+    path = pathlib.Path(path)
+    frames = np.asarray(frames)
+    if frames.ndim != 4 or frames.shape[-1] != 3:
+        raise ValueError(f"frames must have shape (T, H, W, 3), got {frames.shape}")
+    if path.suffix == ".gif":
+        import imageio.v3 as iio
+
+        iio.imwrite(path, frames, duration=1000.0 / fps, loop=0)
+    elif path.suffix == ".mp4":
+        import imageio_ffmpeg
+        import mediapy
+
+        mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+        mediapy.write_video(path, frames, fps=fps)
+    else:
+        raise ValueError(f"unknown video format {path.suffix!r}; choose one of ['.gif', '.mp4']")
+    return str(path)
+
+
+def rollout(env, policy, key, steps: int):
+    """Runs ``policy`` in the raw arm env for ``steps`` control steps (one episode, stops
+    moving once done) and returns host arrays for rendering.
+
+    Returns:
+      dict with ``qpos`` (T+1, nq), ``mocap_pos`` (T+1, nmocap, 3), ``ee`` (T+1, 3),
+      ``done`` (T+1,) and ``metrics`` {name: (T+1,)}.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    def body(state, _):
+        nxt = env.step(state, policy(state.obs))
+        # Hold the final frame once the episode has ended (success or collision).
+        nxt = jax.tree.map(lambda a, b: jnp.where(state.done > 0, a, b), state, nxt)
+        return nxt, nxt
+
+    @jax.jit
+    def run(key):
+        s0 = env.reset(key)
+        _, traj = jax.lax.scan(body, s0, None, length=steps)
+        return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), s0, traj)
+
+    traj = jax.device_get(run(key))
+    ps = traj.pipeline_state
+    return {
+        "qpos": np.asarray(ps.qpos),
+        "mocap_pos": np.asarray(ps.mocap_pos),
+        "ee": np.asarray(ps.site_xpos[:, env.scene.ee_site]),
+        "done": np.asarray(traj.done),
+        "metrics": {k: np.asarray(v) for k, v in traj.metrics.items()},
+    }
+
+
+def render_run(run_dir, out, episodes: int = 1, seed_index: int = 0, width: int = 480,
+               height: int = 360, fps: float | None = None, seed: int = 0) -> str:
+    """Renders ``episodes`` deterministic evaluation episodes of a trained run to a video.
+
+    Args:
+      run_dir: a training run directory (its config and latest checkpoint).
+      out: ``.mp4`` or ``.gif`` path.
+      episodes: episodes rendered one after the other.
+      seed_index: which of the run's seeds.
+      width, height: frame size in pixels.
+      fps: frames per second (default: real time, 1 / control_dt).
+      seed: RNG seed of the episodes' starts.
+
+    Returns:
+      The path written.
+    """
+    import jax
+
+    from mjxreward.envs.registry import make_env
+    from mjxreward.runner.policy import load_policy
+    from mjxreward.runner.rundir import read_run_config
+
+    cfg, _ = read_run_config(pathlib.Path(run_dir))
+    env = make_env(cfg)
+    if not hasattr(env, "mj_model"):
+        raise ValueError(f"scene {cfg.scene!r} has no MuJoCo model to render")
+    policy = load_policy(run_dir, seed_index=seed_index)
+    frames = []
+    for k in jax.random.split(jax.random.PRNGKey(seed), episodes):
+        r = rollout(env, policy, k, env.episode_length)
+        last = int(np.argmax(r["done"] > 0)) if np.any(r["done"] > 0) else len(r["done"]) - 1
+        sl = slice(0, last + 1)
+        frames.append(render_frames(env.mj_model, r["qpos"][sl], ee_path=r["ee"][sl],
+                                    mocap_pos=r["mocap_pos"][sl], width=width, height=height))
+    return write_video(np.concatenate(frames), out, fps=fps or 1.0 / env.dt)

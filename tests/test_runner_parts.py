@@ -1,0 +1,90 @@
+"""The training loop's collaborators, each on its own: run directory, signal guard, progress."""
+
+import json
+import os
+import signal
+import threading
+
+import numpy as np
+
+from mjxreward.runner.config import TrainConfig
+from mjxreward.runner.progress import Progress
+from mjxreward.runner.rundir import RunDir, eval_rows, read_jsonl
+from mjxreward.runner.signals import SignalGuard
+
+
+def test_signal_guard_notes_the_signal_and_restores_the_old_handler():
+    seen = []
+    old = signal.signal(signal.SIGTERM, lambda s, f: seen.append(s))
+    try:
+        with SignalGuard() as guard:
+            assert guard.received is None and guard.name is None
+            os.kill(os.getpid(), signal.SIGINT)
+        assert guard.received == signal.SIGINT and guard.name == "SIGINT" and seen == []
+        os.kill(os.getpid(), signal.SIGTERM)  # the previous handler is back
+        assert seen == [signal.SIGTERM]
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def test_disabled_or_off_main_thread_guard_installs_nothing():
+    before = signal.getsignal(signal.SIGINT)
+    with SignalGuard(enabled=False):
+        assert signal.getsignal(signal.SIGINT) is before
+    got = []
+
+    def worker():
+        with SignalGuard() as g:
+            got.append((signal.getsignal(signal.SIGINT) is before, g.received))
+
+    t = threading.Thread(target=worker)
+    t.start()
+    t.join()
+    assert got == [(True, None)]
+
+
+def test_run_dir_cuts_rows_past_the_resumed_iteration(tmp_path):
+    rows = [{"seed": 0, "iteration": i, "env_steps": 10 * i, "success_rate": 0.1 * i} for i in range(5)]
+    (tmp_path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows) + '{"cut')
+    d = RunDir(tmp_path)
+    kept = d.open_metrics(iteration=2, steps_per_iteration=10, resumed=True)
+    assert kept == rows[:3]
+    d.append([{"seed": 0, "iteration": 3, "env_steps": 30, "success_rate": 0.7}])
+    d.close()
+    assert [r["iteration"] for r in read_jsonl(tmp_path / "metrics.jsonl")] == [0, 1, 2, 3]
+    assert any((tmp_path / "tb").iterdir())  # TensorBoard events
+
+
+def test_run_dir_off_process_zero_writes_nothing(tmp_path):
+    d = RunDir(tmp_path, enabled=False)
+    assert d.open_metrics(0, 10, resumed=False) == []
+    d.append([{"seed": 0, "iteration": 0, "env_steps": 0}])
+    d.write_curve([], "t", print)
+    assert list(tmp_path.iterdir()) == []
+    assert RunDir(None).metrics_path is None
+
+
+def test_a_failing_learning_curve_is_logged_not_raised(tmp_path):
+    logged = []
+    RunDir(tmp_path).write_curve([{"no": "columns"}], "t", logged.append)
+    assert len(logged) == 1 and logged[0].startswith("learning curve not written: ")
+
+
+def test_eval_rows_put_the_task_metrics_first_then_the_rest_sorted():
+    cfg = TrainConfig(seeds=2, seed=7, num_envs=4, unroll_length=5, num_minibatches=2)
+    ev = {"reward_sparse": np.array([1.0, 2.0]), "return": np.array([3.0, 4.0]),
+          "success_rate": np.array([0.0, 1.0]), "a_term": np.array([5.0, 6.0])}
+    rows = eval_rows(cfg, ev, iteration=2, wall=9.87654)
+    assert list(rows[0]) == ["seed", "seed_index", "iteration", "env_steps", "success_rate",
+                             "return", "a_term", "reward_sparse", "wall_time"]
+    assert rows[1]["seed"] == 8 and rows[1]["env_steps"] == 40 and rows[1]["a_term"] == 6.0
+    assert rows[0]["wall_time"] == 9.877
+
+
+def test_progress_prints_lines_with_rate_and_eta_off_a_terminal(capsys):
+    p = Progress(total_steps=1000, start_steps=0)
+    p.update(500, 0.5, "iter 1")
+    p.update(600)  # no line: nothing printed off a terminal
+    Progress(1000, 0, enabled=False).update(10, 0.1, "hidden")
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == 1 and out[0].startswith("iter 1  ") and "steps/s  ETA " in out[0]
