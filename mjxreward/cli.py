@@ -22,6 +22,7 @@ import pathlib
 import sys
 from typing import Annotated, Literal, Optional
 
+import numpy as np
 import tyro
 
 from mjxreward.rewards import REWARDS
@@ -147,20 +148,59 @@ def eval(  # noqa: A001 - the subcommand's name
     episodes: int = 100,
     seed_index: int = 0,
     seed: int = 12345,
+    layouts: Literal["run", "heldout"] = "run",
+    heldout_n: int = 1000,
+    figure: Optional[pathlib.Path] = None,
 ) -> None:
     """Evaluate a trained run's policy deterministically and print the metrics as JSON.
 
     Args:
       run_dir: the training run directory.
-      episodes: number of evaluation episodes (fresh random starts).
+      episodes: number of evaluation episodes (fresh random starts; layouts=run).
       seed_index: which of the run's seeds to evaluate.
       seed: RNG seed of the evaluation episodes.
+      layouts: run (the run's own layouts) or heldout (one episode on each of the
+        scene's seeded held-out layouts, docs/environments.md).
+      heldout_n: how many held-out layouts (layouts=heldout).
+      figure: layouts=heldout: write a top view of the failures here (default
+        RUN_DIR/heldout.png).
     """
+    if layouts == "heldout":
+        _need_run_dir(run_dir, "")
+        return _eval_heldout(run_dir, heldout_n, seed_index, seed, figure or run_dir / "heldout.png")
     from mjxreward import runner
 
     _need_run_dir(run_dir)
     metrics = runner.evaluate(run_dir, episodes=episodes, seed=seed, seed_index=seed_index)
     print(json.dumps({k: float(v) for k, v in metrics.items() if k != "per_episode"}, indent=2))
+
+
+def _eval_heldout(run_dir: pathlib.Path, n: int, seed_index: int, seed: int,
+                  figure: pathlib.Path) -> None:
+    from mjxreward.envs.heldout import heldout_layouts
+    from mjxreward.runner.policy import evaluate_layouts
+    from mjxreward.runner.rundir import read_run_config
+    from mjxreward.viz.plots import heldout_failures_png
+
+    if n < 1:
+        raise UsageError(f"--heldout-n must be >= 1, got {n}")
+    cfg, _ = read_run_config(run_dir)
+    if cfg.scene not in ("A", "B"):
+        raise UsageError(f"held-out layouts exist for scenes A and B, not {cfg.scene!r}")
+    lay = heldout_layouts(cfg.scene, n)
+    r = evaluate_layouts(run_dir, lay, seed_index=seed_index, seed=seed)
+    ok = r["success"] > 0
+    summary = {
+        "layouts": n, "obstacles": int(lay.obstacles.shape[1]),
+        "success_rate": float(np.mean(r["success"])),
+        "collision_rate": float(np.mean(r["collision"])),
+        "path_length_median": float(np.median(r["path_length"][ok])) if ok.any() else None,
+        "time_to_target_median": float(np.nanmedian(r["time_to_target"])) if ok.any() else None,
+        "rollout_seconds": r["seconds"],
+        "figure": heldout_failures_png(lay.target, lay.obstacles, r["success"], r["collision"],
+                                       figure, f"{run_dir.name}: {n} held-out layouts of scene {cfg.scene}"),
+    }
+    print(json.dumps(summary, indent=2))
 
 
 def experiment(
@@ -226,7 +266,7 @@ def render(
     print(f"video: {path}")
 
 
-def bench(suite: tyro.conf.Positional[Literal["rewards", "env", "train", "all"]] = "all",
+def bench(suite: tyro.conf.Positional[Literal["rewards", "env", "train", "converge", "planner", "all"]] = "all",
           args: tuple[str, ...] = ()) -> None:
     """Print benchmark figures (see mjxreward/bench/).
 

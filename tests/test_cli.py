@@ -107,6 +107,13 @@ def test_tiny_train_then_eval(tiny_run, tmp_path):
             "--height", "48")
     assert p.returncode == 0, p.stderr[-3000:]
     assert (tmp_path / "rollout.gif").read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+    p = run("eval", str(out), "--layouts", "heldout", "--heldout-n", "5", "--figure",
+            str(tmp_path / "heldout.png"))
+    assert p.returncode == 0, p.stderr[-3000:]
+    held = json.loads(p.stdout[p.stdout.index("{"):])
+    assert held["layouts"] == 5 and held["obstacles"] == 1
+    assert 0.0 <= held["success_rate"] <= 1.0 and 0.0 <= held["collision_rate"] <= 1.0
+    assert (tmp_path / "heldout.png").read_bytes()[:4] == b"\x89PNG"
 
 
 @pytest.mark.slow
@@ -157,6 +164,7 @@ def test_resume_after_sigkill_on_scene_a_equals_uninterrupted_run(tiny_run, tmp_
     (["experiment", "table9"], "unknown experiment 'table9'; choose one of ['table2', 'table3', 'table4', 'table5']"),
     (["experiment", "table5", "--only", "scene=C"], "table5 has no scene='C'; its grid lists scene = ['A', 'B']"),
     (["experiment", "table5", "--only", "scene"], "bad --only 'scene': write NAME=VALUE, e.g. scene=A"),
+    (["eval", "/", "--layouts", "heldout"], "'/' is not a run directory (it has no config.json)"),
 ])
 def test_input_errors_are_one_line_with_exit_status_2(args, message, tmp_path):
     p = run(*args, "--out", str(tmp_path / "never")) if args[0] == "train" and "--resume" not in args else run(*args)

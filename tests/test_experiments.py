@@ -100,6 +100,22 @@ def test_restricted_spec_trains_its_slice_and_a_full_run_reuses_it(spec, tmp_pat
     assert calls == [c for c in spec.cells() if c["sequence_length"] == 3]
 
 
+def test_a_signalled_cell_is_not_marked_done(spec, tmp_path, monkeypatch):
+    """SIGINT/SIGTERM make train() checkpoint and return interrupted: that cell must stay
+    undone (a rerun resumes it), and the serial runner stops there."""
+    from mjxreward.experiments import run as run_mod
+
+    class Interrupted:
+        interrupted, env_steps = True, 300
+
+    monkeypatch.setattr(run_mod, "train", lambda *a, **k: Interrupted())
+    monkeypatch.setattr(run_mod, "cell_config", lambda cell, settings: None)
+    out = tmp_path / "out"
+    with pytest.raises(ex.CellInterrupted, match=r"stopped by a signal at 300 env steps"):
+        ex.run_experiment(spec, "smoke", out, log=lambda s: None)
+    assert not list(out.glob("cells/*/DONE"))
+
+
 def test_cell_stats_known_answers():
     rows = [{"seed": s, "env_steps": t, "success_rate": float(t >= 300), "return": float(t)}
             for s in (0, 1) for t in (0, 100, 200, 300, 400)]

@@ -3,7 +3,8 @@
 Prints figures (never asserts them): speed targets live here, not in timed unit tests.
 Each suite is a module ``mjxreward.bench.<name>`` exposing ``main(argv) -> None``.
 ``all`` runs rewards, env and train; ``converge`` (time to 90% success of whole training
-runs, ~30 min) only runs when named.
+runs, ~30 min) and ``planner`` (a trained policy against OMPL's RRT-Connect on held-out
+layouts) only run when named.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import importlib
 import sys
 
 SUITES = ("rewards", "env", "train")
-LONG = ("converge",)
+LONG = ("converge", "planner")
 
 
 def main(argv: list[str] | None = None) -> None:

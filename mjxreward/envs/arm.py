@@ -240,9 +240,12 @@ class ArmEnv(Env):
 
     # ------------------------------------------------------------ reset / step
 
-    def _fresh_data(self, rng):
+    def _fresh_data(self, rng, layout: Layout | None = None):
         k_layout, k_q = jax.random.split(rng)
-        if self.randomize:
+        if layout is not None:
+            layout = Layout(jnp.asarray(layout.target, jnp.float32),
+                            jnp.asarray(layout.obstacles, jnp.float32))
+        elif self.randomize:
             layout = self.scene.sample_layout(k_layout, self.layout)
         else:
             layout = Layout(jnp.asarray(self.layout.target), jnp.asarray(self.layout.obstacles))
@@ -256,8 +259,18 @@ class ArmEnv(Env):
 
     def reset(self, rng: jax.Array) -> State:
         """A new episode: home pose (+ optional noise), default or sampled layout."""
+        return self.reset_to(rng, None)
+
+    def reset_to(self, rng: jax.Array, layout: Layout | None) -> State:
+        """A new episode on a given layout (``None``: as :meth:`reset`), e.g. one of
+        :func:`mjxreward.envs.heldout.heldout_layouts`; jit- and vmap-safe.
+
+        Args:
+          rng: a PRNG key (the start-pose noise, when ``init_noise > 0``).
+          layout: target (3,) and obstacle centres (K, 3), m.
+        """
         rng, key = jax.random.split(rng)
-        d = self._fresh_data(key)
+        d = self._fresh_data(key, layout)
         carry = self._carry_init(d)
         obs = self._obs(d, carry.active)
         _, _, _, _, d_et, _, d_eo = self._geometry(d)

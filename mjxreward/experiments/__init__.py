@@ -14,7 +14,7 @@ from mjxreward.experiments.analysis import (VERDICT_RULE, CellStats, ClaimResult
                                             sweep_ranking)
 from mjxreward.experiments.report import (CURVE_COLUMNS, read_curves, rebuild_report,
                                           write_report)
-from mjxreward.experiments.run import (PUBLISHED, default_train_cell, publish, run_experiment,
+from mjxreward.experiments.run import (PUBLISHED, CellInterrupted, default_train_cell, publish, run_experiment,
                                        write_provenance)
 from mjxreward.experiments.spec import (CLAIM_METRICS, DONE, SCALES, SPEC_DIR, Claim,
                                         ExperimentSpec, available_algorithms, cell_config,
@@ -22,7 +22,7 @@ from mjxreward.experiments.spec import (CLAIM_METRICS, DONE, SCALES, SPEC_DIR, C
 
 __all__ = [
     "CLAIM_METRICS", "CURVE_COLUMNS", "DONE", "PUBLISHED", "SCALES", "SPEC_DIR", "VERDICT_RULE",
-    "CellStats", "Claim", "ClaimResult", "Comparison", "ExperimentSpec", "available_algorithms",
+    "CellInterrupted", "CellStats", "Claim", "ClaimResult", "Comparison", "ExperimentSpec", "available_algorithms",
     "baseline_for", "cell_config", "cell_name", "cell_stats", "claim_matches", "compare",
     "comparisons", "default_train_cell", "fmt_ratio", "fmt_steps", "judge_claims", "list_specs",
     "load_spec", "publish", "read_curves", "read_rows", "rebuild_report", "run_experiment",

@@ -20,12 +20,23 @@ from mjxreward.runner.loop import train
 from mjxreward.runner.rundir import git_revision, versions
 
 
-def default_train_cell(cell: Mapping, scale: Mapping, run_dir: pathlib.Path) -> None:
-    """Trains one cell with :func:`mjxreward.train` (resuming if interrupted)."""
+class CellInterrupted(RuntimeError):
+    """A cell's training stopped on SIGINT/SIGTERM (checkpointed, not done)."""
 
+
+def default_train_cell(cell: Mapping, scale: Mapping, run_dir: pathlib.Path) -> None:
+    """Trains one cell with :func:`mjxreward.train` (resuming if interrupted).
+
+    Raises:
+      CellInterrupted: a signal stopped the training; the cell is checkpointed but not
+        done, so it must not be marked done (a rerun resumes it).
+    """
     config = cell_config(cell, scale)
     resume = (run_dir / "config.json").exists()
-    train(config, run_dir=str(run_dir), resume=resume)
+    result = train(config, run_dir=str(run_dir), resume=resume)
+    if result.interrupted:
+        raise CellInterrupted(f"{run_dir.name} stopped by a signal at {result.env_steps:,} env "
+                              "steps per seed (checkpointed); rerun the experiment to resume it")
 
 
 def run_experiment(

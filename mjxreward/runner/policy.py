@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 from typing import Callable
 
@@ -55,6 +56,17 @@ def load_policy(run_dir: str | os.PathLike, seed_index: int = 0, step: int | Non
                      jax.tree.map(pick, pol["policy"]))
 
 
+def _policy_and_config(run_dir_or_policy, config: TrainConfig | None, seed_index: int,
+                       caller: str) -> tuple[Callable, TrainConfig]:
+    """The policy and env config of a run directory, or a given policy with its config."""
+    if callable(run_dir_or_policy):
+        if config is None:
+            raise ValueError(f"{caller}(policy) needs config= to know the env")
+        return run_dir_or_policy, config
+    run_cfg, _ = read_run_config(Path(run_dir_or_policy))
+    return load_policy(run_dir_or_policy, seed_index=seed_index), (run_cfg if config is None else config)
+
+
 def evaluate(
     run_dir_or_policy: str | os.PathLike | Callable,
     config: TrainConfig | None = None,
@@ -75,14 +87,7 @@ def evaluate(
       seed_index: which seed's policy, for a run directory.
       per_episode: also return the per-episode arrays under ``"per_episode"``.
     """
-    if callable(run_dir_or_policy):
-        policy = run_dir_or_policy
-        if config is None:
-            raise ValueError("evaluate(policy) needs config= to know the env")
-    else:
-        run_cfg, _ = read_run_config(Path(run_dir_or_policy))
-        config = run_cfg if config is None else config
-        policy = load_policy(run_dir_or_policy, seed_index=seed_index)
+    policy, config = _policy_and_config(run_dir_or_policy, config, seed_index, "evaluate")
     env = make_env(config)
     n = resolve_episode_length(config, env)
     eval_env = brax_wrappers.EpisodeWrapper(brax_wrappers.VmapWrapper(env), n, 1)
@@ -97,3 +102,64 @@ def evaluate(
     if per_episode:
         out["per_episode"] = {k: np.asarray(v) for k, v in per_ep.items()}
     return out
+
+
+def evaluate_layouts(
+    run_dir_or_policy: str | os.PathLike | Callable,
+    layouts,
+    config: TrainConfig | None = None,
+    *,
+    seed_index: int = 0,
+    seed: int = 12345,
+) -> dict:
+    """One deterministic episode of a policy on each of ``layouts``, all in one batch.
+
+    Args:
+      run_dir_or_policy: a run directory or a callable ``obs -> action``.
+      layouts: a ``Layout`` with target (N, 3) and obstacles (N, K, 3), m (e.g.
+        :func:`mjxreward.envs.heldout.heldout_layouts`).
+      config: the env (default: the run's); its scene must be an arm scene.
+      seed_index: which seed's policy, for a run directory.
+      seed: the PRNG seed of the episodes (start-pose noise, when the env has any).
+
+    Returns:
+      Per-layout NumPy arrays ``success``, ``collision`` (0/1), ``path_length`` (m, the
+      end effector's, to the end of the episode), ``time_to_target`` (s; NaN when not
+      reached), and ``seconds``: wall time of the batched rollout after compiling.
+    """
+    policy, config = _policy_and_config(run_dir_or_policy, config, seed_index, "evaluate_layouts")
+    env = make_env(config)
+    if not hasattr(env, "reset_to"):
+        raise ValueError(f"scene {config.scene!r} takes no layouts (it is not an arm scene)")
+    target = jnp.asarray(layouts.target, jnp.float32)
+    n, steps = target.shape[0], resolve_episode_length(config, env)
+    batch = type(layouts)(target, jnp.asarray(layouts.obstacles, jnp.float32))
+
+    def one(key, layout):
+        s0 = env.reset_to(key, layout)
+        zero = jnp.zeros(())
+
+        def body(carry, t):
+            s, done, succ, coll, path, t_hit = carry
+            nxt = env.step(s, policy(s.obs))
+            on = done == 0
+            m = nxt.metrics
+            t_hit = jnp.where(on & (m["success"] > 0), (t + 1) * env.dt, t_hit)
+            succ = jnp.where(on, m["success"], succ)
+            coll = jnp.where(on, m["collision"], coll)
+            path = jnp.where(on, m["path_length"], path)
+            done = jnp.where(on, nxt.done, done)
+            s = jax.tree.map(lambda a, b: jnp.where(on, b, a), s, nxt)
+            return (s, done, succ, coll, path, t_hit), None
+
+        init = (s0, zero, zero, zero, zero, jnp.full((), jnp.nan))
+        (_, _, succ, coll, path, t_hit), _ = jax.lax.scan(body, init, jnp.arange(steps))
+        return {"success": succ, "collision": coll, "path_length": path, "time_to_target": t_hit}
+
+    run = jax.jit(jax.vmap(one))
+    keys = jax.random.split(jax.random.PRNGKey(seed), n)
+    jax.block_until_ready(run(keys, batch))  # compile (and a first run)
+    t0 = time.perf_counter()
+    out = jax.device_get(jax.block_until_ready(run(keys, batch)))
+    seconds = time.perf_counter() - t0
+    return {**{k: np.asarray(v) for k, v in out.items()}, "seconds": seconds}

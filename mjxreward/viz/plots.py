@@ -291,3 +291,28 @@ def path_png(ee_path: np.ndarray, path: str | os.PathLike, target: Sequence[floa
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     return _save(fig, path, dpi=100)
+
+
+def heldout_failures_png(targets: np.ndarray, obstacles: np.ndarray, success: np.ndarray,
+                         collision: np.ndarray, path: str | os.PathLike, title: str = "") -> str:
+    """Top view (x, y) of held-out targets: reached, collided and timed-out ones, with the
+    obstacle centres of the failures. Arrays: targets (N, 3), obstacles (N, K, 3), m;
+    success and collision (N,) in {0, 1}."""
+    ok, hit = np.asarray(success) > 0, np.asarray(collision) > 0
+    late = ~ok & ~hit
+    fig, ax = plt.subplots(figsize=(5.2, 4.6))
+    ax.scatter(targets[ok, 0], targets[ok, 1], s=6, c="#9bbf85", label=f"reached ({ok.sum()})")
+    ax.scatter(targets[hit, 0], targets[hit, 1], s=16, c="#c0392b", marker="x", label=f"collided ({hit.sum()})")
+    ax.scatter(targets[late, 0], targets[late, 1], s=16, c="#e67e22", marker="+", label=f"not reached ({late.sum()})")
+    bad = ~ok
+    if bad.any():
+        o = np.asarray(obstacles)[bad].reshape(-1, 3)
+        ax.scatter(o[:, 0], o[:, 1], s=4, c="#555555", alpha=0.4, label="obstacles of failures")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(fontsize=7, loc="best")
+    ax.set_title(title or "held-out layouts, top view", fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path)
+

@@ -1,0 +1,105 @@
+"""The learned policy against OMPL's RRT-Connect on the same held-out layouts.
+
+``python -m mjxreward.bench planner --run RUN [--layouts 100] [--time-limit 5]`` (or
+``mjxreward bench planner -- --run RUN``) plans every layout with OMPL (one query at a
+time) and rolls the run's policy out on all of them in one batch, then prints, side by
+side: success within the time limit, the end effector's path length (median over the
+layouts both solved, and their ratio), and wall time per query (the policy's: the batched
+rollout divided by the number of layouts). Without ``--run`` only OMPL runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+
+import numpy as np
+
+
+def _args(argv):
+    p = argparse.ArgumentParser(prog="mjxreward.bench planner")
+    p.add_argument("--run", type=pathlib.Path, default=None, help="a trained run directory")
+    p.add_argument("--scene", default=None, help="A or B (default: the run's)")
+    p.add_argument("--layouts", type=int, default=100, help="held-out layouts to plan")
+    p.add_argument("--time-limit", type=float, default=5.0, help="OMPL seconds per query")
+    p.add_argument("--json", type=pathlib.Path, default=None, help="also write the figures here")
+    return p.parse_args(argv)
+
+
+def compare(ompl_rows: list, policy: dict | None) -> dict:
+    """The side-by-side figures from per-layout OMPL results and the policy's arrays.
+
+    >>> from mjxreward.planners.ompl_adapter import PlanResult
+    >>> rows = [PlanResult(True, 0.5, 2.0), PlanResult(False, float("nan"), 5.0)]
+    >>> pol = {"success": np.array([1.0, 1.0]), "path_length": np.array([0.6, 0.7]), "seconds": 0.02}
+    >>> c = compare(rows, pol)
+    >>> c["ompl"]["success"], c["policy"]["success"], c["path_ratio_median"], c["policy"]["seconds_per_query"]
+    (0.5, 1.0, 1.2, 0.01)
+    """
+    ok_o = np.array([r.success for r in ompl_rows])
+    len_o = np.array([r.path_length for r in ompl_rows])
+    out = {"layouts": len(ompl_rows),
+           "ompl": {"success": float(ok_o.mean()),
+                    "path_length_median": float(np.median(len_o[ok_o])) if ok_o.any() else None,
+                    "seconds_per_query": float(np.median([r.seconds for r in ompl_rows]))}}
+    if policy is not None:
+        ok_p = policy["success"] > 0
+        both = ok_o & ok_p
+        out["policy"] = {"success": float(ok_p.mean()),
+                         "path_length_median": float(np.median(policy["path_length"][ok_p])) if ok_p.any() else None,
+                         "seconds_per_query": policy["seconds"] / len(ompl_rows)}
+        out["path_ratio_median"] = (float(np.median(policy["path_length"][both] / len_o[both]))
+                                    if both.any() else None)
+        out["success_ratio"] = out["policy"]["success"] / out["ompl"]["success"] if ok_o.any() else None
+        out["latency_ratio"] = out["ompl"]["seconds_per_query"] / max(out["policy"]["seconds_per_query"], 1e-12)
+    return out
+
+
+def main(argv=None) -> None:
+    from mjxreward.envs import load_scene
+    from mjxreward.envs.heldout import heldout_layouts
+    from mjxreward.envs.scene import Layout
+    from mjxreward.planners import ompl_adapter
+
+    a = _args(argv or [])
+    if not ompl_adapter.available():
+        raise SystemExit('OMPL is not installed: pip install -e ".[planners]"')
+    scene = a.scene
+    if a.run is not None:
+        from mjxreward.runner.rundir import read_run_config
+
+        cfg, _ = read_run_config(a.run)
+        scene = scene or cfg.scene
+    scene = scene or "A"
+    s = load_scene(scene)
+    lay = heldout_layouts(s, a.layouts)
+    rows = []
+    for i in range(a.layouts):
+        rows.append(ompl_adapter.plan(s, Layout(lay.target[i], lay.obstacles[i]), a.time_limit, seed=i))
+    policy = None
+    if a.run is not None:
+        from mjxreward.runner.policy import evaluate_layouts
+
+        policy = evaluate_layouts(a.run, lay)
+    c = compare(rows, policy)
+    print(f"scene {scene}: {a.layouts} held-out layouts, OMPL RRT-Connect time limit {a.time_limit} s")
+    print(f"{'':24}{'success':>10}{'path (m)':>11}{'s / query':>12}")
+    for name in ("ompl", "policy"):
+        if name in c:
+            r = c[name]
+            path = "–" if r["path_length_median"] is None else f"{r['path_length_median']:.3f}"
+            print(f"{name:24}{r['success']:>10.3f}{path:>11}{r['seconds_per_query']:>12.5f}")
+    if policy is not None:
+        fmt = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
+        print(f"policy / OMPL: success {fmt(c['success_ratio'])}, path length (median over the "
+              f"layouts both solved) {fmt(c['path_ratio_median'])}, latency 1/{c['latency_ratio']:.0f}")
+    reasons = {}
+    for r in rows:
+        if not r.success:
+            reasons[r.reason] = reasons.get(r.reason, 0) + 1
+    if reasons:
+        print("OMPL failures:", reasons)
+    if a.json is not None:
+        a.json.write_text(json.dumps({**c, "scene": scene, "time_limit": a.time_limit,
+                                      "ompl_failures": reasons}, indent=2))

@@ -1,0 +1,98 @@
+"""Native-MuJoCo kinematics of an arm scene for planners: collision checks by the env's own
+rule, damped-least-squares inverse kinematics and end-effector path lengths.
+
+Collision is what :class:`mjxreward.envs.arm.ArmEnv` calls one: an arm capsule within its
+radius of an obstacle sphere, or below the floor (exact capsule/sphere/plane distances).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from mjxreward.envs.scene import ArmScene, Layout
+
+
+class ArmKinematics:
+    """Forward/inverse kinematics and collision checks of ``scene`` for one layout.
+
+    Args:
+      scene: the loaded scene.
+      layout: the target and obstacle centres, m.
+      margin: extra clearance a configuration must keep from obstacles and floor, m (a
+        planner's straight segments are checked at a finite resolution).
+
+    >>> from mjxreward.envs import load_scene
+    >>> s = load_scene("A")
+    >>> kin = ArmKinematics(s, s.default_layout)
+    >>> kin.in_collision(s.home_qpos), bool(np.linalg.norm(kin.ee(s.home_qpos) - s.home_ee) < 1e-6)
+    (False, True)
+    """
+
+    def __init__(self, scene: ArmScene, layout: Layout, margin: float = 0.0):
+        self.scene, self.margin = scene, float(margin)
+        m = scene.model
+        self.model, self.data = m, mujoco.MjData(m)
+        self.target = np.asarray(layout.target, np.float64)
+        self.obstacles = np.asarray(layout.obstacles, np.float64).reshape(-1, 3)
+        g = scene.arm_geoms
+        capsule = np.isin(m.geom_type[g], (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER))
+        self._half = np.where(capsule, m.geom_size[g, 1], 0.0)
+        self._radius = np.where(capsule, m.geom_size[g, 0], m.geom_rbound[g])
+        floor = [i for i in range(m.ngeom)
+                 if m.geom_type[i] == mujoco.mjtGeom.mjGEOM_PLANE and m.geom_conaffinity[i]]
+        self._floor_z = float(m.geom_pos[floor[0], 2]) if floor else None
+        self.lower, self.upper = scene.joint_range[:6, 0].astype(np.float64), scene.joint_range[:6, 1].astype(np.float64)
+
+    def _forward(self, q, jacobian: bool = False) -> None:
+        self.data.qpos[:6] = q
+        mujoco.mj_kinematics(self.model, self.data)
+        if jacobian:  # mj_jacSite reads the com-based motion dofs
+            mujoco.mj_comPos(self.model, self.data)
+
+    def ee(self, q) -> np.ndarray:
+        """(3,) end-effector position at joint angles ``q`` (6,), m."""
+        self._forward(q)
+        return self.data.site_xpos[self.scene.ee_site].copy()
+
+    def in_collision(self, q) -> bool:
+        """True when configuration ``q`` puts an arm capsule within ``margin`` of an
+        obstacle surface or of the floor."""
+        self._forward(q)
+        g = self.scene.arm_geoms
+        centre = self.data.geom_xpos[g]
+        axis = self.data.geom_xmat[g].reshape(-1, 3, 3)[:, :, 2]
+        a, b = centre - self._half[:, None] * axis, centre + self._half[:, None] * axis
+        ab = b - a
+        for o, r in zip(self.obstacles, self.scene.obstacle_radii):
+            t = np.clip(np.sum((o - a) * ab, -1) / np.maximum(np.sum(ab * ab, -1), 1e-12), 0.0, 1.0)
+            dist = np.linalg.norm(a + t[:, None] * ab - o, axis=-1)
+            if np.any(dist < self._radius + r + self.margin):
+                return True
+        if self._floor_z is not None:
+            low = np.minimum(a[:, 2], b[:, 2]) - self._radius
+            if np.any(low < self._floor_z + self.margin):
+                return True
+        return False
+
+    def solve_ik(self, target, q0, iterations: int = 200, tolerance: float = 0.01,
+                 damping: float = 0.05) -> np.ndarray | None:
+        """Joint angles (6,) putting the end effector within ``tolerance`` of ``target``,
+        by damped least squares from ``q0`` inside the joint limits; ``None`` if it fails."""
+        q = np.clip(np.asarray(q0, np.float64), self.lower, self.upper)
+        jac = np.zeros((3, self.model.nv))
+        for _ in range(iterations):
+            self._forward(q, jacobian=True)
+            err = np.asarray(target, np.float64) - self.data.site_xpos[self.scene.ee_site]
+            if np.linalg.norm(err) < tolerance:
+                return q
+            mujoco.mj_jacSite(self.model, self.data, jac, None, self.scene.ee_site)
+            j = jac[:, :6]
+            dq = j.T @ np.linalg.solve(j @ j.T + damping**2 * np.eye(3), err)
+            q = np.clip(q + dq, self.lower, self.upper)
+        return None
+
+    def ee_path_length(self, joint_path: np.ndarray) -> float:
+        """Length of the end effector's path through a dense joint-space path (N, 6), m."""
+        pts = np.array([self.ee(q) for q in joint_path])
+        return float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=-1)))

@@ -1,0 +1,145 @@
+"""OMPL's RRT-Connect on an arm scene: the sampling-based baseline for a learned planner.
+
+A query is one layout. The start is the scene's home pose; the goal region is every
+configuration whose end effector lies within ``goal_tolerance`` of the target (the env's
+success radius), given to OMPL as a few collision-free inverse-kinematics solutions
+(``ompl.base.GoalStates``). States are checked by the env's collision rule with a small
+``margin`` (segments between states are checked at a finite resolution); the simplified
+path is then checked densely at margin 0, so "success" means the same as in the env.
+
+OMPL is optional (``pip install -e ".[planners]"``, the ``ompl`` 2.0 wheel; its nanobind API
+differs from the 1.x tutorials: states come from ``StateSpace.allocState()`` and are set by
+index). :func:`available` says whether it is installed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from mjxreward.envs.scene import ArmScene, Layout
+from mjxreward.planners.kinematics import ArmKinematics
+
+#: Fraction of the joint space's extent between checked states of a segment: the 12.6 rad
+#: range of each of 6 joints gives an extent of 30.8 rad, so 0.001 checks every 0.03 rad.
+CHECK_RESOLUTION = 0.001
+#: Clearance kept while planning, m (the final path is checked at the env's 0).
+MARGIN = 0.01
+#: The simplified path is interpolated to this many states per radian of its joint-space
+#: length before the dense collision check and the end-effector path length.
+DENSITY = 50
+
+
+def available() -> bool:
+    """Whether the ``ompl`` package is importable."""
+    try:
+        import ompl.geometric  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanResult:
+    """One query's outcome.
+
+    Attributes:
+      success: a collision-free path to the goal region was found within the time limit.
+      path_length: the end effector's path length along it, m (NaN without one).
+      seconds: wall time of the query: inverse kinematics, planning and simplification.
+      joint_path: (N, 6) the dense joint-space path, rad (``None`` without one).
+      reason: why it failed ("" on success).
+    """
+
+    success: bool
+    path_length: float
+    seconds: float
+    joint_path: np.ndarray | None = None
+    reason: str = ""
+
+
+def _goals(kin: ArmKinematics, target, start, tolerance: float, rng, tries: int) -> list:
+    """Collision-free IK solutions for ``target``, from the start and random restarts."""
+    out = []
+    seeds = [start] + [rng.uniform(kin.lower, kin.upper) for _ in range(tries - 1)]
+    for q0 in seeds:
+        q = kin.solve_ik(target, q0, tolerance=0.5 * tolerance)
+        if q is not None and not kin.in_collision(q):
+            out.append(q)
+        if len(out) >= 4:
+            break
+    return out
+
+
+def plan(scene: ArmScene, layout: Layout, time_limit: float = 5.0, goal_tolerance: float = 0.05,
+         seed: int = 0, ik_tries: int = 32) -> PlanResult:
+    """Plans from the home pose to the target of ``layout`` with RRT-Connect.
+
+    Args:
+      scene: the loaded scene.
+      layout: the target (3,) and obstacle centres (K, 3), m.
+      time_limit: seconds OMPL may plan.
+      goal_tolerance: the success radius around the target, m.
+      seed: seeds the IK restarts.
+      ik_tries: IK starts (the home pose, then random configurations).
+
+    Returns:
+      A :class:`PlanResult`.
+    """
+    import ompl.base as ob
+    import ompl.geometric as og
+    import ompl.util as ou
+
+    ou.setLogLevel(ou.LOG_ERROR)
+    t0 = time.perf_counter()
+    kin = ArmKinematics(scene, layout, margin=MARGIN)
+    start_q = np.asarray(scene.home_qpos[:6], np.float64)
+
+    def fail(reason):
+        return PlanResult(False, float("nan"), time.perf_counter() - t0, None, reason)
+
+    if kin.in_collision(start_q):
+        return fail("start pose in collision")
+    goals = _goals(kin, layout.target, start_q, goal_tolerance, np.random.default_rng(seed), ik_tries)
+    if not goals:
+        return fail("no collision-free inverse-kinematics solution")
+
+    space = ob.RealVectorStateSpace(6)
+    bounds = ob.RealVectorBounds(6)
+    for i in range(6):
+        bounds.setLow(i, float(kin.lower[i]))
+        bounds.setHigh(i, float(kin.upper[i]))
+    space.setBounds(bounds)
+    ss = og.SimpleSetup(space)
+    ss.setStateValidityChecker(lambda s: not kin.in_collision([s[i] for i in range(6)]))
+    si = ss.getSpaceInformation()
+    si.setStateValidityCheckingResolution(CHECK_RESOLUTION)
+
+    def state(q):
+        st = space.allocState()
+        for i in range(6):
+            st[i] = float(q[i])
+        return st
+
+    ss.setStartState(state(start_q))
+    goal = ob.GoalStates(si)
+    for q in goals:
+        goal.addState(state(q))
+    ss.setGoal(goal)
+    ss.setPlanner(og.RRTConnect(si))
+    ss.solve(float(time_limit))
+    if not ss.haveExactSolutionPath():
+        return fail(f"no path within {time_limit} s")
+    ss.simplifySolution()
+    path = ss.getSolutionPath()
+    path.interpolate(max(2, int(np.ceil(path.length() * DENSITY))))
+    dense = np.array([[path.getState(k)[i] for i in range(6)] for k in range(path.getStateCount())])
+    seconds = time.perf_counter() - t0
+    exact = ArmKinematics(scene, layout, margin=0.0)
+    if any(exact.in_collision(q) for q in dense):
+        return PlanResult(False, float("nan"), seconds, dense, "path collides when checked densely")
+    if np.linalg.norm(exact.ee(dense[-1]) - np.asarray(layout.target)) >= goal_tolerance:
+        return PlanResult(False, float("nan"), seconds, dense, "path ends outside the goal region")
+    return PlanResult(True, exact.ee_path_length(dense), seconds, dense)

@@ -1,0 +1,95 @@
+"""Held-out layouts, planner kinematics, the OMPL adapter and batched layout evaluation."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjxreward.envs import load_scene
+from mjxreward.envs.heldout import HELDOUT_SEED, heldout_layouts
+from mjxreward.envs.scene import Layout
+from mjxreward.planners import ompl_adapter
+from mjxreward.planners.kinematics import ArmKinematics
+
+
+@pytest.mark.parametrize("name", ["A", "B"])
+def test_heldout_layouts_are_fixed_valid_and_a_prefix_stream(name):
+    s = load_scene(name)
+    a, b = heldout_layouts(name, 300), heldout_layouts(s, 300)
+    assert np.array_equal(a.target, b.target) and np.array_equal(a.obstacles, b.obstacles)
+    small = heldout_layouts(name, 17)
+    assert np.array_equal(small.target, a.target[:17]) and np.array_equal(small.obstacles, a.obstacles[:17])
+    bad = s.layout_violations(a)
+    assert not any(np.any(v) for v in bad.values())
+    other = heldout_layouts(name, 300, seed=HELDOUT_SEED + 1)
+    assert not np.array_equal(other.target, a.target)
+    assert len({tuple(t) for t in a.target.tolist()}) == 300  # no repeats
+
+
+def test_heldout_layouts_are_disjoint_from_training_draws():
+    """The env's own sampler, under the keys a run's episodes use, never lands on one."""
+    s = load_scene("A")
+    keys = jax.random.split(jax.random.PRNGKey(0), 4096)
+    train = jax.vmap(lambda k: s.sample_layout(k))(keys)
+    held = heldout_layouts(s, 1000)
+    d = np.linalg.norm(np.asarray(train.target)[:, None] - held.target[None], axis=-1)
+    assert d.min() > 1e-5
+
+
+def test_heldout_bad_size_is_refused():
+    with pytest.raises(ValueError, match="n must be an integer >= 1, got 0"):
+        heldout_layouts("A", 0)
+
+
+def test_kinematics_collision_rule_and_inverse_kinematics():
+    s = load_scene("A")
+    free = ArmKinematics(s, s.default_layout)
+    assert not free.in_collision(s.home_qpos[:6])
+    # An obstacle centred on the elbow capsule: a collision in the start pose.
+    free._forward(s.home_qpos[:6])
+    on_arm = Layout(s.default_layout.target, free.data.geom_xpos[s.arm_geoms[2]][None].astype(np.float32))
+    assert ArmKinematics(s, on_arm).in_collision(s.home_qpos[:6])
+    # A pose with the hand on the floor collides; the IK solution reaches the target.
+    low = free.solve_ik([0.5, 0.2, -0.05], s.home_qpos[:6], tolerance=0.02)
+    assert low is None or free.in_collision(low)
+    q = free.solve_ik(s.default_layout.target, s.home_qpos[:6], tolerance=0.01)
+    assert q is not None and np.linalg.norm(free.ee(q) - s.default_layout.target) < 0.01
+    # A straight joint-space segment: the end-effector path is at least the chord.
+    path = np.linspace(s.home_qpos[:6], q, 50)
+    chord = np.linalg.norm(free.ee(q) - free.ee(s.home_qpos[:6]))
+    assert free.ee_path_length(path) >= chord - 1e-9
+
+
+@pytest.mark.skipif(not ompl_adapter.available(),
+                    reason='OMPL is an optional extra: pip install -e ".[planners]"')
+def test_ompl_adapter_solves_an_easy_layout():
+    s = load_scene("A")
+    r = ompl_adapter.plan(s, s.default_layout, time_limit=10.0)
+    assert r.success, r.reason
+    exact = ArmKinematics(s, s.default_layout)
+    assert not any(exact.in_collision(q) for q in r.joint_path)
+    assert np.allclose(r.joint_path[0], s.home_qpos[:6])
+    assert np.linalg.norm(exact.ee(r.joint_path[-1]) - s.default_layout.target) < 0.05
+    chord = np.linalg.norm(s.default_layout.target - s.home_ee) - 0.05
+    assert chord <= r.path_length < 5.0 and r.seconds > 0
+    # A target the arm cannot reach without collision: refused, with the reason.
+    boxed = Layout(s.default_layout.obstacles[0], s.default_layout.obstacles)
+    bad = ompl_adapter.plan(s, boxed, time_limit=1.0)
+    assert not bad.success and bad.reason and np.isnan(bad.path_length)
+
+
+def test_evaluate_layouts_batches_one_episode_per_layout():
+    from mjxreward.runner import TrainConfig
+    from mjxreward.runner.policy import evaluate_layouts
+
+    s = load_scene("A")
+    cfg = TrainConfig(scene="A", reward="sparse")
+    # Zero torque: the gravity-compensated arm holds its home pose. A target at the hand
+    # is reached on the first step; the others are never reached.
+    held = heldout_layouts(s, 2)
+    lay = Layout(np.concatenate([s.home_ee[None], held.target]),
+                 np.concatenate([held.obstacles[:1], held.obstacles]))
+    r = evaluate_layouts(lambda obs: jnp.zeros(6), lay, config=cfg)
+    assert r["success"].tolist() == [1.0, 0.0, 0.0] and r["collision"].tolist() == [0.0, 0.0, 0.0]
+    assert r["time_to_target"][0] == pytest.approx(0.04) and np.isnan(r["time_to_target"][1:]).all()
+    assert np.all(r["path_length"] < 0.01) and r["seconds"] > 0
