@@ -266,17 +266,22 @@ def render(
     print(f"video: {path}")
 
 
-def bench(suite: tyro.conf.Positional[Literal["rewards", "env", "train", "converge", "planner", "all"]] = "all",
-          args: tuple[str, ...] = ()) -> None:
+BENCH_SUITES = ("rewards", "env", "train", "converge", "planner", "all")
+
+
+def bench(suite: tyro.conf.Positional[Literal["rewards", "env", "train", "converge", "planner", "all"]] = "all") -> None:
     """Print benchmark figures (see mjxreward/bench/).
+
+    Options of a suite follow its name and go to it unparsed, e.g.
+    mjxreward bench planner --run RUN --layouts 100 (python -m mjxreward.bench SUITE --help
+    lists them).
 
     Args:
       suite: which benchmark.
-      args: extra options passed to the suite (e.g. --args --quick).
     """
     from mjxreward import bench as bench_lib
 
-    bench_lib.main([suite, *args])
+    bench_lib.main([suite])
 
 
 COMMANDS = {"train": train, "eval": eval, "experiment": experiment, "render": render,
@@ -322,6 +327,11 @@ def main(argv: list[str] | None = None) -> None:
     args = ["".join((ALIASES.get(head, head), sep, value))
             for head, sep, value in (a.partition("=") for a in args)]
     try:
+        if len(args) >= 2 and args[0] == "bench" and args[1] in BENCH_SUITES:
+            # A suite parses its own options (argparse), which tyro would refuse.
+            from mjxreward import bench as bench_lib
+
+            return bench_lib.main(args[1:])
         _check_choices(args)
         tyro.extras.subcommand_cli_from_dict(
             COMMANDS, args=args,

@@ -192,6 +192,12 @@ def test_override_values_are_python_literals_or_json():
                    "length_scale": "scene", "n": None}
 
 
+def test_bench_suite_options_reach_the_suite():
+    p = run("bench", "planner", "--help")
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "--layouts" in p.stdout and "--time-limit" in p.stdout
+
+
 def test_help_is_plain_prose_with_choices():
     for sub in ([], ["eval"], ["experiment"], ["render"], ["bench"]):
         text = run(*sub, "--help").stdout

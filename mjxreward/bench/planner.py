@@ -1,7 +1,7 @@
 """The learned policy against OMPL's RRT-Connect on the same held-out layouts.
 
-``python -m mjxreward.bench planner --run RUN [--layouts 100] [--time-limit 5]`` (or
-``mjxreward bench planner -- --run RUN``) plans every layout with OMPL (one query at a
+``mjxreward bench planner --run RUN [--layouts 100] [--time-limit 5]`` (or
+``python -m mjxreward.bench planner ...``) plans every layout with OMPL (one query at a
 time) and rolls the run's policy out on all of them in one batch, then prints, side by
 side: success within the time limit, the end effector's path length (median over the
 layouts both solved, and their ratio), and wall time per query (the policy's: the batched
