@@ -1,0 +1,116 @@
+"""Workspace-wide layouts: a target anywhere in a reachable shell in front of the arm and
+1-3 sphere obstacles of varied radius, one of them across the straight start-target
+segment. A building block of the workspace randomisation level (not yet an env option:
+the env's obstacle radii are still the MJCF's, see the README's known limits).
+
+The distributions (all uniform, independent unless stated):
+
+* target: distance ``r`` from the shoulder pivot in ``SHELL`` (0.35-0.75 m), azimuth about
+  the vertical through the shoulder in ``AZIMUTH`` (-30 to +70 degrees from +x), height
+  in ``HEIGHT`` (0.08-0.45 m);
+* obstacle count in {1, 2, 3} (one count per draw, so rejection does not bias it); radii
+  in ``RADIUS`` (0.03-0.07 m);
+* obstacle 0 "blocks": its centre is the point a fraction ``u`` in (0.35, 0.65) along the
+  segment from the end effector's start to the target, moved perpendicular to it by
+  ``radius + gap``, ``gap`` in (-0.02, 0.02) m, in a random direction, so its surface
+  passes within 2 cm of the segment;
+* obstacles 1 and 2: a point a fraction in (0.2, 0.8) along the segment plus an offset
+  uniform in a cube of half-side ``SPREAD`` (0.15 m);
+* unused obstacles sit at ``PARK``, far below the floor, with ``active`` False.
+
+A candidate is rejected when an active obstacle's surface is within ``TARGET_CLEARANCE``
+of the target or ``START_CLEARANCE`` of the arm in its start pose, or dips below the floor,
+or the target breaks the scene's reach rules; of ``CANDIDATES`` drawn at once the first
+valid one is used (``found`` says whether one was).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjxreward.envs.scene import (MIN_REACH, MIN_TARGET_HEIGHT, REACH, START_CLEARANCE,
+                                  TARGET_CLEARANCE, ArmScene, _point_segment_distance)
+
+MAX_OBSTACLES = 3
+SHELL = (0.35, 0.75)
+AZIMUTH = (np.deg2rad(-30.0), np.deg2rad(70.0))
+HEIGHT = (MIN_TARGET_HEIGHT, 0.45)
+RADIUS = (0.03, 0.07)
+BLOCK_GAP = 0.02
+SPREAD = 0.15
+PARK = (0.0, 0.0, -10.0)
+CANDIDATES = 16
+
+
+class WorkspaceLayout(NamedTuple):
+    """target (..., 3), obstacles (..., 3, 3) centres and radii (..., 3), m; active
+    (..., 3) bool; found (...) bool (False: no valid candidate, the draw is unusable)."""
+
+    target: jax.Array
+    obstacles: jax.Array
+    radii: jax.Array
+    active: jax.Array
+    found: jax.Array
+
+
+def workspace_violations(scene: ArmScene, lay: WorkspaceLayout) -> dict:
+    """Per-rule failure flags (batch dims lead) of workspace layouts: ``target_in_obstacle``,
+    ``target_out_of_reach``, ``obstacle_on_arm``, ``obstacle_below_floor``."""
+    t, o, r, on = lay.target, lay.obstacles, lay.radii, lay.active
+    d_to = jnp.linalg.norm(t[..., None, :] - o, axis=-1) - r
+    reach = jnp.linalg.norm(t - scene.shoulder_pos, axis=-1)
+    a, b, rad = scene.start_segments
+    gap = _point_segment_distance(o[..., :, None, :], a, b) - rad - r[..., None]
+    return {
+        "target_in_obstacle": jnp.any(on & (d_to < TARGET_CLEARANCE), -1),
+        "target_out_of_reach": (reach > REACH) | (reach < MIN_REACH) | (t[..., 2] < MIN_TARGET_HEIGHT),
+        "obstacle_on_arm": jnp.any(on[..., None] & (gap < START_CLEARANCE), (-2, -1)),
+        "obstacle_below_floor": jnp.any(on & (o[..., 2] - r < 0.0), -1),
+    }
+
+
+def _unit_perpendicular(d, v):
+    """A unit vector perpendicular to ``d`` (..., 3), from the random vector ``v``."""
+    d = d / jnp.linalg.norm(d, axis=-1, keepdims=True)
+    p = v - jnp.sum(v * d, -1, keepdims=True) * d
+    return p / jnp.maximum(jnp.linalg.norm(p, axis=-1, keepdims=True), 1e-9)
+
+
+def sample_workspace_layout(scene: ArmScene, rng: jax.Array) -> WorkspaceLayout:
+    """One workspace layout (jit- and vmap-safe); see the module docstring.
+
+    >>> from mjxreward.envs import load_scene
+    >>> lay = sample_workspace_layout(load_scene("A"), jax.random.PRNGKey(0))
+    >>> lay.obstacles.shape, lay.radii.shape, bool(lay.active[0]), bool(lay.found)
+    ((3, 3), (3,), True, True)
+    """
+    n, k = CANDIDATES, MAX_OBSTACLES
+    ks = jax.random.split(rng, 9)
+    u = lambda key, shape, lo, hi: jax.random.uniform(key, shape, minval=lo, maxval=hi)  # noqa: E731
+    sh = jnp.asarray(scene.shoulder_pos)
+    r, phi, z = u(ks[0], (n,), *SHELL), u(ks[1], (n,), *AZIMUTH), u(ks[2], (n,), *HEIGHT)
+    rho = jnp.sqrt(jnp.maximum(r**2 - (z - sh[2]) ** 2, 0.0))
+    target = jnp.stack([sh[0] + rho * jnp.cos(phi), sh[1] + rho * jnp.sin(phi), z], -1)
+    start = jnp.asarray(scene.home_ee)
+    seg = target - start
+    radii = u(ks[3], (n, k), *RADIUS)
+    # One count for all candidates: rejection would otherwise favour fewer obstacles.
+    count = jax.random.randint(ks[4], (), 1, k + 1)
+    active = jnp.broadcast_to(jnp.arange(k)[None, :] < count, (n, k))
+    frac = jnp.concatenate([u(ks[5], (n, 1), 0.35, 0.65), u(ks[6], (n, k - 1), 0.2, 0.8)], -1)
+    on_seg = start + frac[..., None] * seg[:, None, :]
+    side = _unit_perpendicular(seg, jax.random.normal(ks[7], (n, 3)))
+    block = on_seg[:, 0] + side * (radii[:, 0] + u(ks[8], (n,), -BLOCK_GAP, BLOCK_GAP))[:, None]
+    others = on_seg[:, 1:] + u(jax.random.fold_in(rng, 1), (n, k - 1, 3), -SPREAD, SPREAD)
+    centres = jnp.concatenate([block[:, None], others], 1)
+    centres = jnp.where(active[..., None], centres, jnp.asarray(PARK, jnp.float32))
+    cand = WorkspaceLayout(target, centres, radii, active, jnp.ones((n,), bool))
+    bad = workspace_violations(scene, cand)
+    ok = ~(bad["target_in_obstacle"] | bad["target_out_of_reach"] | bad["obstacle_on_arm"]
+           | bad["obstacle_below_floor"])
+    i = jnp.argmax(ok)
+    return WorkspaceLayout(target[i], centres[i], radii[i], active[i], ok[i])
