@@ -115,6 +115,7 @@ def _imports_of(prefix: str) -> set[str]:
     ("mjxreward.experiments", ("mjxreward.rewards", "mjxreward.envs", "mjxreward.runner",
                                "mjxreward.experiments", "mjxreward.viz.plots")),
     ("mjxreward.viz.plots", ("mjxreward.rewards",)),
+    ("mjxreward.planners", ("mjxreward.rewards", "mjxreward.envs", "mjxreward.planners")),
 ])
 def test_dependencies_point_down_the_pipeline(layer, allowed):
     """rewards -> envs -> runner <- agents -> experiments: the runner never names an agent
