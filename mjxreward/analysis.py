@@ -1,4 +1,5 @@
-"""Deprecated alias of the old ``mjxreward.analysis``: moved to mjxreward.experiments.analysis.
+"""Deprecated alias of the old ``mjxreward.analysis``: moved to
+mjxreward.experiments.analysis.
 
 Every name still resolves here, with a ``DeprecationWarning``, until 0.3.
 """

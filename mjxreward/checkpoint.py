@@ -1,4 +1,5 @@
-"""Deprecated alias of the old ``mjxreward.checkpoint``: moved to mjxreward.runner.checkpoint.
+"""Deprecated alias of the old ``mjxreward.checkpoint``: moved to
+mjxreward.runner.checkpoint.
 
 Every name still resolves here, with a ``DeprecationWarning``, until 0.3.
 """
