@@ -1,4 +1,4 @@
-"""Benchmarks: ``python -m mjxreward.bench {rewards,env,train,converge,all} [options]``.
+"""Benchmarks: ``python -m mjxreward.bench {rewards,env,train,converge,planner,all} [options]``.
 
 Prints figures (never asserts them): speed targets live here, not in timed unit tests.
 Each suite is a module ``mjxreward.bench.<name>`` exposing ``main(argv) -> None``.
