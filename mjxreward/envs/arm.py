@@ -158,15 +158,10 @@ class ArmEnv(Env):
         self._obstacle_radii = np.asarray(scene.obstacle_radii, np.float32)
         self._ctrl_limit = np.asarray(scene.ctrl_limit, np.float32)
         self._home_qpos = np.asarray(scene.home_qpos, np.float32)
-        m = model
-        arm = np.asarray(scene.arm_geoms)
-        self._arm_geoms = arm
-        is_capsule = np.isin(m.geom_type[arm], [mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER])
-        self._arm_half = np.where(is_capsule, m.geom_size[arm, 1], 0.0).astype(np.float32)
-        self._arm_radius = np.where(is_capsule, m.geom_size[arm, 0], m.geom_rbound[arm]).astype(np.float32)
-        floor = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE and m.geom_conaffinity[g]]
-        self._has_floor = bool(floor)
-        self._floor_z = float(m.geom_pos[floor[0], 2]) if floor else 0.0
+        self._arm_geoms = np.asarray(scene.arm_geoms)
+        self._arm_half, self._arm_radius = scene.arm_half, scene.arm_radius
+        self._has_floor = scene.floor_z is not None
+        self._floor_z = scene.floor_z if self._has_floor else 0.0
         self._obs_size = 21 + 4 * self.num_obstacles
 
     # ------------------------------------------------------------ Brax interface

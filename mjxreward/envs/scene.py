@@ -174,6 +174,9 @@ class ArmScene:
       default_layout: the :class:`Layout` written in the MJCF.
       ctrl_limit: (6,) torque limits, N m (the actuators' ctrlrange upper bound).
       arm_geoms: ids of the arm's colliding capsules.
+      arm_half, arm_radius: (n,) each arm geom's capsule half-length (0 for a non-capsule)
+        and radius (its bounding radius for a non-capsule), m.
+      floor_z: height of the colliding floor plane, m (``None`` without one).
       start_segments: ((n, 3), (n, 3), (n,)) the capsules' axis end points and radii in
         the start pose (for the start-clearance check).
     """
@@ -207,11 +210,24 @@ class ArmScene:
         self.arm_geoms = np.array(
             [g for g in range(m.ngeom) if m.geom_contype[g] and self._on_arm(m, g, arm_bodies)], np.int32
         )
+        # Each arm geom as a capsule: half-length along its z axis (0 for other shapes) and
+        # radius (the bounding radius for other shapes). The env and the planners use these.
+        g = self.arm_geoms
+        capsule = np.isin(m.geom_type[g], (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER))
+        self.arm_half = np.where(capsule, m.geom_size[g, 1], 0.0).astype(np.float32)
+        self.arm_radius = np.where(capsule, m.geom_size[g, 0], m.geom_rbound[g]).astype(np.float32)
+        floor = [i for i in range(m.ngeom)
+                 if m.geom_type[i] == mujoco.mjtGeom.mjGEOM_PLANE and m.geom_conaffinity[i]]
+        self.floor_z = float(m.geom_pos[floor[0], 2]) if floor else None
         data = mujoco.MjData(m)
         data.qpos[:] = self.home_qpos
         mujoco.mj_kinematics(m, data)
         self.home_ee = np.array(data.site_xpos[self.ee_site], np.float32)
         self.shoulder_pos = np.array(data.xpos[m.jnt_bodyid[1]], np.float32)  # shoulder_lift pivot
+        # NOTE: not arm_half/arm_radius. `geom_type[g] in (enum, enum)` is False for every
+        # geom here, so each link enters the start-clearance rule as its bounding sphere at
+        # its centre, not as its capsule. Kept as it is: the randomised and held-out layouts
+        # depend on it (see the README's known limits).
         ends0, ends1, radii = [], [], []
         for g in self.arm_geoms:
             c, axis = data.geom_xpos[g], data.geom_xmat[g].reshape(3, 3)[:, 2]
@@ -240,8 +256,13 @@ class ArmScene:
 
     # ------------------------------------------------------------------ layouts
 
-    def layout_violations(self, layout: Layout):
+    def layout_violations(self, layout: Layout, radii=None, active=None):
         """Per-rule failure flags of a layout (numpy or jnp; batch dims lead).
+
+        Args:
+          layout: target (..., 3) and obstacle centres (..., K, 3), m.
+          radii: (..., K) obstacle radii, m (default: the scene's).
+          active: (..., K) bool, the obstacles that count (default: all).
 
         Returns:
           A dict of (...) bool arrays: ``target_in_obstacle``, ``target_out_of_reach``,
@@ -250,15 +271,17 @@ class ArmScene:
         xp = jnp if isinstance(layout.target, jax.Array) else np
         t = layout.target
         o = layout.obstacles
-        d_to = xp.sqrt(xp.sum((t[..., None, :] - o) ** 2, -1)) - self.obstacle_radii  # (..., K)
+        r = self.obstacle_radii if radii is None else radii
+        on = True if active is None else active
+        d_to = xp.sqrt(xp.sum((t[..., None, :] - o) ** 2, -1)) - r  # (..., K)
         reach = xp.sqrt(xp.sum((t - self.shoulder_pos) ** 2, -1))
-        a, b, r = self.start_segments
+        a, b, rad = self.start_segments
         seg = _point_segment_distance(o[..., :, None, :], a, b)  # (..., K, n)
-        gap = seg - r - self.obstacle_radii[:, None]
+        gap = seg - rad - xp.asarray(r)[..., None]
         return {
-            "target_in_obstacle": xp.any(d_to < TARGET_CLEARANCE, -1),
+            "target_in_obstacle": xp.any(on & (d_to < TARGET_CLEARANCE), -1),
             "target_out_of_reach": (reach > REACH) | (reach < MIN_REACH) | (t[..., 2] < MIN_TARGET_HEIGHT),
-            "obstacle_on_arm": xp.any(gap < START_CLEARANCE, (-2, -1)),
+            "obstacle_on_arm": xp.any(xp.asarray(on)[..., None] & (gap < START_CLEARANCE), (-2, -1)),
         }
 
     def check_layout(self, target=None, obstacles=None) -> Layout:

@@ -32,8 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxreward.envs.scene import (MIN_REACH, MIN_TARGET_HEIGHT, REACH, START_CLEARANCE,
-                                  TARGET_CLEARANCE, ArmScene, _point_segment_distance)
+from mjxreward.envs.scene import MIN_TARGET_HEIGHT, ArmScene, Layout
 
 MAX_OBSTACLES = 3
 SHELL = (0.35, 0.75)
@@ -58,19 +57,12 @@ class WorkspaceLayout(NamedTuple):
 
 
 def workspace_violations(scene: ArmScene, lay: WorkspaceLayout) -> dict:
-    """Per-rule failure flags (batch dims lead) of workspace layouts: ``target_in_obstacle``,
-    ``target_out_of_reach``, ``obstacle_on_arm``, ``obstacle_below_floor``."""
-    t, o, r, on = lay.target, lay.obstacles, lay.radii, lay.active
-    d_to = jnp.linalg.norm(t[..., None, :] - o, axis=-1) - r
-    reach = jnp.linalg.norm(t - scene.shoulder_pos, axis=-1)
-    a, b, rad = scene.start_segments
-    gap = _point_segment_distance(o[..., :, None, :], a, b) - rad - r[..., None]
-    return {
-        "target_in_obstacle": jnp.any(on & (d_to < TARGET_CLEARANCE), -1),
-        "target_out_of_reach": (reach > REACH) | (reach < MIN_REACH) | (t[..., 2] < MIN_TARGET_HEIGHT),
-        "obstacle_on_arm": jnp.any(on[..., None] & (gap < START_CLEARANCE), (-2, -1)),
-        "obstacle_below_floor": jnp.any(on & (o[..., 2] - r < 0.0), -1),
-    }
+    """Per-rule failure flags (batch dims lead) of workspace layouts: the scene's rules
+    (``ArmScene.layout_violations``) on the active obstacles with their radii, and
+    ``obstacle_below_floor``."""
+    bad = scene.layout_violations(Layout(lay.target, lay.obstacles), lay.radii, lay.active)
+    bad["obstacle_below_floor"] = jnp.any(lay.active & (lay.obstacles[..., 2] - lay.radii < 0.0), -1)
+    return bad
 
 
 def _unit_perpendicular(d, v):

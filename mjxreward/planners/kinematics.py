@@ -10,7 +10,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from mjxreward.envs.scene import ArmScene, Layout
+from mjxreward.envs.scene import ArmScene, Layout, _point_segment_distance
 
 
 class ArmKinematics:
@@ -35,13 +35,6 @@ class ArmKinematics:
         self.model, self.data = m, mujoco.MjData(m)
         self.target = np.asarray(layout.target, np.float64)
         self.obstacles = np.asarray(layout.obstacles, np.float64).reshape(-1, 3)
-        g = scene.arm_geoms
-        capsule = np.isin(m.geom_type[g], (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER))
-        self._half = np.where(capsule, m.geom_size[g, 1], 0.0)
-        self._radius = np.where(capsule, m.geom_size[g, 0], m.geom_rbound[g])
-        floor = [i for i in range(m.ngeom)
-                 if m.geom_type[i] == mujoco.mjtGeom.mjGEOM_PLANE and m.geom_conaffinity[i]]
-        self._floor_z = float(m.geom_pos[floor[0], 2]) if floor else None
         self.lower, self.upper = scene.joint_range[:6, 0].astype(np.float64), scene.joint_range[:6, 1].astype(np.float64)
 
     def _forward(self, q, jacobian: bool = False) -> None:
@@ -59,21 +52,15 @@ class ArmKinematics:
         """True when configuration ``q`` puts an arm capsule within ``margin`` of an
         obstacle surface or of the floor."""
         self._forward(q)
-        g = self.scene.arm_geoms
-        centre = self.data.geom_xpos[g]
-        axis = self.data.geom_xmat[g].reshape(-1, 3, 3)[:, :, 2]
-        a, b = centre - self._half[:, None] * axis, centre + self._half[:, None] * axis
-        ab = b - a
-        for o, r in zip(self.obstacles, self.scene.obstacle_radii):
-            t = np.clip(np.sum((o - a) * ab, -1) / np.maximum(np.sum(ab * ab, -1), 1e-12), 0.0, 1.0)
-            dist = np.linalg.norm(a + t[:, None] * ab - o, axis=-1)
-            if np.any(dist < self._radius + r + self.margin):
-                return True
-        if self._floor_z is not None:
-            low = np.minimum(a[:, 2], b[:, 2]) - self._radius
-            if np.any(low < self._floor_z + self.margin):
-                return True
-        return False
+        s = self.scene
+        centre = self.data.geom_xpos[s.arm_geoms]
+        axis = self.data.geom_xmat[s.arm_geoms].reshape(-1, 3, 3)[:, :, 2]
+        a, b = centre - s.arm_half[:, None] * axis, centre + s.arm_half[:, None] * axis
+        dist = _point_segment_distance(self.obstacles[:, None, :], a[None], b[None])  # (K, n)
+        if np.any(dist < s.arm_radius[None] + s.obstacle_radii[:, None] + self.margin):
+            return True
+        return s.floor_z is not None and bool(
+            np.any(np.minimum(a[:, 2], b[:, 2]) - s.arm_radius < s.floor_z + self.margin))
 
     def solve_ik(self, target, q0, iterations: int = 200, tolerance: float = 0.01,
                  damping: float = 0.05) -> np.ndarray | None:
