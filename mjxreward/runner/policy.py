@@ -156,9 +156,8 @@ def evaluate_layouts(
         (_, _, succ, coll, path, t_hit), _ = jax.lax.scan(body, init, jnp.arange(steps))
         return {"success": succ, "collision": coll, "path_length": path, "time_to_target": t_hit}
 
-    run = jax.jit(jax.vmap(one))
     keys = jax.random.split(jax.random.PRNGKey(seed), n)
-    jax.block_until_ready(run(keys, batch))  # compile (and a first run)
+    run = jax.jit(jax.vmap(one)).lower(keys, batch).compile()  # ahead of time: not timed
     t0 = time.perf_counter()
     out = jax.device_get(jax.block_until_ready(run(keys, batch)))
     seconds = time.perf_counter() - t0
