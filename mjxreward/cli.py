@@ -22,7 +22,6 @@ import pathlib
 import sys
 from typing import Annotated, Literal, Optional
 
-import numpy as np
 import tyro
 
 from mjxreward.rewards import REWARDS
@@ -149,7 +148,7 @@ def eval(  # noqa: A001 - the subcommand's name
     seed_index: int = 0,
     seed: int = 12345,
     layouts: Literal["run", "heldout"] = "run",
-    heldout_n: int = 1000,
+    heldout_n: Optional[int] = None,
     figure: Optional[pathlib.Path] = None,
 ) -> None:
     """Evaluate a trained run's policy deterministically and print the metrics as JSON.
@@ -160,8 +159,10 @@ def eval(  # noqa: A001 - the subcommand's name
       seed_index: which of the run's seeds to evaluate.
       seed: RNG seed of the evaluation episodes.
       layouts: run (the run's own layouts) or heldout (one episode on each of the
-        scene's seeded held-out layouts, docs/environments.md).
-      heldout_n: how many held-out layouts (layouts=heldout).
+        scene's seeded held-out layouts, or the workspace set for a run trained with
+        randomize=workspace; docs/environments.md).
+      heldout_n: how many held-out layouts (layouts=heldout; default 1000, or for a
+        workspace-level run 3000: 1000 per obstacle count).
       figure: layouts=heldout: write a top view of the failures here (default
         RUN_DIR/heldout.png).
     """
@@ -175,31 +176,26 @@ def eval(  # noqa: A001 - the subcommand's name
     print(json.dumps({k: float(v) for k, v in metrics.items() if k != "per_episode"}, indent=2))
 
 
-def _eval_heldout(run_dir: pathlib.Path, n: int, seed_index: int, seed: int,
+def _eval_heldout(run_dir: pathlib.Path, n: Optional[int], seed_index: int, seed: int,
                   figure: pathlib.Path) -> None:
-    from mjxreward.envs.heldout import heldout_layouts
-    from mjxreward.runner.policy import evaluate_layouts
+    from mjxreward.envs.heldout import heldout_for, is_workspace
+    from mjxreward.runner.policy import evaluate_layouts, summarize_layouts
     from mjxreward.runner.rundir import read_run_config
     from mjxreward.viz.plots import heldout_failures_png
 
-    if n < 1:
+    if n is not None and n < 1:
         raise UsageError(f"--heldout-n must be >= 1, got {n}")
     cfg, _ = read_run_config(run_dir)
     if cfg.scene not in ("A", "B"):
         raise UsageError(f"held-out layouts exist for scenes A and B, not {cfg.scene!r}")
-    lay = heldout_layouts(cfg.scene, n)
+    lay = heldout_for(cfg.scene, cfg.env_overrides, n)
     r = evaluate_layouts(run_dir, lay, seed_index=seed_index, seed=seed)
-    ok = r["success"] > 0
-    summary = {
-        "layouts": n, "obstacles": int(lay.obstacles.shape[1]),
-        "success_rate": float(np.mean(r["success"])),
-        "collision_rate": float(np.mean(r["collision"])),
-        "path_length_median": float(np.median(r["path_length"][ok])) if ok.any() else None,
-        "time_to_target_median": float(np.nanmedian(r["time_to_target"])) if ok.any() else None,
-        "rollout_seconds": r["seconds"],
-        "figure": heldout_failures_png(lay.target, lay.obstacles, r["success"], r["collision"],
-                                       figure, f"{run_dir.name}: {n} held-out layouts of scene {cfg.scene}"),
-    }
+    which = "workspace" if is_workspace(cfg.env_overrides) else f"scene {cfg.scene}"
+    summary = {"set": which, **summarize_layouts(r, lay)}
+    summary["figure"] = heldout_failures_png(
+        lay.target, lay.obstacles, r["success"], r["collision"], figure,
+        f"{run_dir.name}: {len(r['success'])} held-out layouts ({which})",
+        active=getattr(lay, "active", None))
     print(json.dumps(summary, indent=2))
 
 

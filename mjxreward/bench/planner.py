@@ -5,7 +5,9 @@
 time) and rolls the run's policy out on all of them in one batch, then prints, side by
 side: success within the time limit, the end effector's path length (median over the
 layouts both solved, and their ratio), and wall time per query (the policy's: the batched
-rollout divided by the number of layouts). Without ``--run`` only OMPL runs.
+rollout divided by the number of layouts). Without ``--run`` only OMPL runs. A run trained
+with ``randomize=workspace`` (or ``--workspace``) is judged on the workspace held-out set,
+overall and per obstacle count.
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ def _args(argv):
     p.add_argument("--run", type=pathlib.Path, default=None, help="a trained run directory")
     p.add_argument("--scene", default=None, help="A or B (default: the run's)")
     p.add_argument("--layouts", type=int, default=100, help="held-out layouts to plan")
+    p.add_argument("--workspace", action="store_true",
+                   help="the workspace held-out set (implied by a workspace-level --run)")
     p.add_argument("--time-limit", type=float, default=5.0, help="OMPL seconds per query")
     p.add_argument("--json", type=pathlib.Path, default=None, help="also write the figures here")
     return p.parse_args(argv)
@@ -56,44 +60,47 @@ def compare(ompl_rows: list, policy: dict | None) -> dict:
     return out
 
 
+def _one(lay, i):
+    return type(lay)(*(np.asarray(f)[i] for f in lay))
+
+
 def main(argv=None) -> None:
     from mjxreward.envs import load_scene
-    from mjxreward.envs.heldout import heldout_layouts
-    from mjxreward.envs.scene import Layout
+    from mjxreward.envs.heldout import heldout_for, is_workspace
+    from mjxreward.envs.workspace import WORKSPACE_XML
     from mjxreward.planners import ompl_adapter
 
     a = _args(argv or [])
     if not ompl_adapter.available():
         raise SystemExit('OMPL is not installed: pip install -e ".[planners]"')
-    scene = a.scene
+    scene, overrides = a.scene, {"randomize": "workspace"} if a.workspace else {}
     if a.run is not None:
         from mjxreward.runner.rundir import read_run_config
 
         cfg, _ = read_run_config(a.run)
-        scene = scene or cfg.scene
+        scene, overrides = scene or cfg.scene, {**cfg.env_overrides, **overrides}
     scene = scene or "A"
-    s = load_scene(scene)
-    lay = heldout_layouts(s, a.layouts)
-    rows = []
-    for i in range(a.layouts):
-        rows.append(ompl_adapter.plan(s, Layout(lay.target[i], lay.obstacles[i]), a.time_limit, seed=i))
+    workspace = is_workspace(overrides)
+    s = load_scene(scene, WORKSPACE_XML if workspace else None)
+    lay = heldout_for(scene, overrides, a.layouts)
+    n = len(lay.target)
+    rows = [ompl_adapter.plan(s, _one(lay, i), a.time_limit, seed=i) for i in range(n)]
     policy = None
     if a.run is not None:
         from mjxreward.runner.policy import evaluate_layouts
 
         policy = evaluate_layouts(a.run, lay)
     c = compare(rows, policy)
-    print(f"scene {scene}: {a.layouts} held-out layouts, OMPL RRT-Connect time limit {a.time_limit} s")
-    print(f"{'':24}{'success':>10}{'path (m)':>11}{'s / query':>12}")
-    for name in ("ompl", "policy"):
-        if name in c:
-            r = c[name]
-            path = "–" if r["path_length_median"] is None else f"{r['path_length_median']:.3f}"
-            print(f"{name:24}{r['success']:>10.3f}{path:>11}{r['seconds_per_query']:>12.5f}")
-    if policy is not None:
-        fmt = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
-        print(f"policy / OMPL: success {fmt(c['success_ratio'])}, path length (median over the "
-              f"layouts both solved) {fmt(c['path_ratio_median'])}, latency 1/{c['latency_ratio']:.0f}")
+    if workspace:
+        counts = np.asarray(lay.active).sum(-1)
+        c["by_obstacles"] = {int(k): compare([r for r, m in zip(rows, counts == k) if m],
+                                             None if policy is None else _subset(policy, counts == k))
+                             for k in np.unique(counts)}
+    which = "workspace" if workspace else f"scene {scene}"
+    print(f"{which}: {n} held-out layouts, OMPL RRT-Connect time limit {a.time_limit} s")
+    _table(c, "all layouts")
+    for k, ck in c.get("by_obstacles", {}).items():
+        _table(ck, f"{k} obstacle(s)")
     reasons = {}
     for r in rows:
         if not r.success:
@@ -101,5 +108,25 @@ def main(argv=None) -> None:
     if reasons:
         print("OMPL failures:", reasons)
     if a.json is not None:
-        a.json.write_text(json.dumps({**c, "scene": scene, "time_limit": a.time_limit,
+        a.json.write_text(json.dumps({**c, "scene": scene, "set": which, "time_limit": a.time_limit,
                                       "ompl_failures": reasons}, indent=2))
+
+
+def _subset(policy: dict, mask) -> dict:
+    """The policy's per-layout arrays on ``mask``; its rollout time pro rata."""
+    out = {k: np.asarray(v)[mask] for k, v in policy.items() if k != "seconds"}
+    out["seconds"] = policy["seconds"] * float(np.mean(mask))
+    return out
+
+
+def _table(c: dict, title: str) -> None:
+    print(f"{title + ' (' + str(c['layouts']) + ')':24}{'success':>10}{'path (m)':>11}{'s / query':>12}")
+    for name in ("ompl", "policy"):
+        if name in c:
+            r = c[name]
+            path = "–" if r["path_length_median"] is None else f"{r['path_length_median']:.3f}"
+            print(f"  {name:22}{r['success']:>10.3f}{path:>11}{r['seconds_per_query']:>12.5f}")
+    if "policy" in c:
+        fmt = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
+        print(f"  policy / OMPL: success {fmt(c['success_ratio'])}, path length (median over the "
+              f"layouts both solved) {fmt(c['path_ratio_median'])}, latency 1/{c['latency_ratio']:.0f}")

@@ -81,6 +81,8 @@ from mjxreward.rewards import (
     reward_terms,
 )
 from mjxreward.envs.scene import SCENES, ArmScene, Layout, load_scene, resolve_scene
+from mjxreward.envs.workspace import (WORKSPACE_XML, WorkspaceLayout, default_workspace_layout,
+                                      sample_workspace_layout)
 
 #: Env overrides accepted by :func:`make`, with their defaults.
 ENV_DEFAULTS: dict[str, Any] = {
@@ -93,6 +95,9 @@ ENV_DEFAULTS: dict[str, Any] = {
     "obstacles": None,
     "xml_path": None,
 }
+
+#: ``randomize`` levels: fixed layout, draws around the default, workspace-wide draws.
+RANDOMIZE_LEVELS = ("none", "local", "workspace")
 
 #: The paper's best discipline-sequence length per scene (spec section 5).
 SCENE_SEQUENCE_LENGTH = {"A": 9, "B": 7}
@@ -126,7 +131,7 @@ class ArmEnv(Env):
         control_dt: float,
         physics_dt: float,
         episode_length: int,
-        randomize: bool,
+        randomize: str,
         init_noise: float,
         layout: Layout,
     ):
@@ -139,7 +144,11 @@ class ArmEnv(Env):
         self.physics_dt = float(physics_dt)
         self.n_substeps = int(round(control_dt / physics_dt))
         self.episode_length = int(episode_length)
-        self.randomize = bool(randomize)
+        if randomize not in RANDOMIZE_LEVELS:
+            raise ValueError(f"randomize must be one of {RANDOMIZE_LEVELS}, got {randomize!r}")
+        self.randomize_level = randomize
+        self.randomize = randomize != "none"
+        self.workspace = randomize == "workspace"
         self.init_noise = float(init_noise)
         self.layout = Layout(np.asarray(layout.target, np.float32), np.asarray(layout.obstacles, np.float32))
 
@@ -162,7 +171,10 @@ class ArmEnv(Env):
         self._arm_half, self._arm_radius = scene.arm_half, scene.arm_radius
         self._has_floor = scene.floor_z is not None
         self._floor_z = scene.floor_z if self._has_floor else 0.0
-        self._obs_size = 21 + 4 * self.num_obstacles
+        self._obs_size = 21 + (5 if self.workspace else 4) * self.num_obstacles
+        if self.workspace and model.nuserdata < self.num_obstacles:
+            raise ValueError(f"randomize='workspace' needs a model with nuserdata >= "
+                             f"{self.num_obstacles} (the per-episode radii), got {model.nuserdata}")
 
     # ------------------------------------------------------------ Brax interface
 
@@ -190,6 +202,11 @@ class ArmEnv(Env):
 
     # ------------------------------------------------------------ geometry
 
+    def _radii(self, d):
+        """(K,) obstacle radii of the episode, m: the model's, or (workspace level) the
+        episode's from ``userdata`` (0 for an unused, parked slot)."""
+        return d.userdata[: self.num_obstacles] if self.workspace else self._obstacle_radii
+
     def _geometry(self, d):
         ee = d.site_xpos[self._ee]
         target = d.mocap_pos[self._target_mocap]
@@ -197,7 +214,7 @@ class ArmEnv(Env):
         to_target = target - ee
         d_et = _norm(to_target)
         to_obstacles = obstacles - ee
-        d_eo = jnp.maximum(_norm(to_obstacles) - self._obstacle_radii, 0.0)
+        d_eo = jnp.maximum(_norm(to_obstacles) - self._radii(d), 0.0)
         return ee, target, obstacles, to_target, d_et, to_obstacles, d_eo
 
     def _penetration(self, d):
@@ -208,7 +225,7 @@ class ArmEnv(Env):
         b = centre + self._arm_half[:, None] * axis
         obstacles = d.mocap_pos[self._obstacle_mocap]
         dist = _segment_distance(obstacles[:, None, :], a[None], b[None])  # (K, n)
-        hit = jnp.any(dist < self._arm_radius[None] + self._obstacle_radii[:, None])
+        hit = jnp.any(dist < self._arm_radius[None] + self._radii(d)[:, None])
         if self._has_floor:
             low = jnp.minimum(a[:, 2], b[:, 2]) - self._arm_radius
             hit = hit | jnp.any(low < self._floor_z)
@@ -216,7 +233,15 @@ class ArmEnv(Env):
 
     def _obs(self, d, active):
         _, _, _, to_target, d_et, to_obstacles, d_eo = self._geometry(d)
-        per_obstacle = jnp.concatenate([to_obstacles, d_eo[:, None]], axis=-1).reshape(-1)
+        if self.workspace:
+            # A parked slot reads as absent: zero vector, "far" distance, radius 0.
+            radii = self._radii(d)
+            on = (radii > 0)[:, None]
+            per_obstacle = jnp.concatenate(
+                [jnp.where(on, to_obstacles, 0.0), jnp.where(on, d_eo[:, None], 1.0), radii[:, None]],
+                axis=-1).reshape(-1)
+        else:
+            per_obstacle = jnp.concatenate([to_obstacles, d_eo[:, None]], axis=-1).reshape(-1)
         return jnp.concatenate(
             [
                 d.qpos,
@@ -235,9 +260,23 @@ class ArmEnv(Env):
 
     # ------------------------------------------------------------ reset / step
 
-    def _fresh_data(self, rng, layout: Layout | None = None):
+    def _workspace_draw(self, key):
+        """A workspace layout; the default one (obstacle 0 only) when no draw is valid."""
+        lay = sample_workspace_layout(self.scene, key)
+        default = default_workspace_layout(self.scene)
+        return jax.tree.map(lambda a, b: jnp.where(lay.found, a, b), lay, default)
+
+    def _fresh_data(self, rng, layout=None):
         k_layout, k_q = jax.random.split(rng)
+        radii = None
+        if layout is None and self.workspace:
+            layout = self._workspace_draw(k_layout)
         if layout is not None:
+            if self.workspace:
+                if not isinstance(layout, WorkspaceLayout):
+                    raise ValueError("randomize='workspace' needs a WorkspaceLayout (radii and "
+                                     f"active slots), got {type(layout).__name__}")
+                radii = jnp.where(layout.active, jnp.asarray(layout.radii, jnp.float32), 0.0)
             layout = Layout(jnp.asarray(layout.target, jnp.float32),
                             jnp.asarray(layout.obstacles, jnp.float32))
         elif self.randomize:
@@ -250,6 +289,8 @@ class ArmEnv(Env):
         mocap = self._data0.mocap_pos.at[self._target_mocap].set(layout.target)
         mocap = mocap.at[self._obstacle_mocap].set(layout.obstacles)
         d = self._data0.replace(qpos=qpos, mocap_pos=mocap)
+        if radii is not None:
+            d = d.replace(userdata=d.userdata.at[: self.num_obstacles].set(radii))
         return mjx.kinematics(self.mjx_model, d)
 
     def reset(self, rng: jax.Array) -> State:
@@ -262,7 +303,8 @@ class ArmEnv(Env):
 
         Args:
           rng: a PRNG key (the start-pose noise, when ``init_noise > 0``).
-          layout: target (3,) and obstacle centres (K, 3), m.
+          layout: target (3,) and obstacle centres (K, 3), m; at the workspace level a
+            :class:`~mjxreward.envs.workspace.WorkspaceLayout` (radii and active slots too).
         """
         rng, key = jax.random.split(rng)
         d = self._fresh_data(key, layout)
@@ -288,7 +330,12 @@ class ArmEnv(Env):
         def body(carry, _):
             d, hit = carry
             d = mjx.step(self.mjx_model, d)
-            return (d, hit | jnp.any(d._impl.contact.dist < 0)), None
+            hit = hit | jnp.any(d._impl.contact.dist < 0)
+            if self.workspace:
+                # The obstacles take no part in MJX contacts here (per-episode radii): the
+                # exact distances at each substep's positions stand in for them.
+                hit = hit | self._penetration(d)
+            return (d, hit), None
 
         (d, hit), _ = jax.lax.scan(body, (d, jnp.zeros((), bool)), None, length=self.n_substeps)
         return d, hit
@@ -359,6 +406,15 @@ def _positive_number(name, value):
     return float(value)
 
 
+def _randomize_level(value) -> str:
+    if isinstance(value, (bool, np.bool_)):
+        return "local" if value else "none"
+    if isinstance(value, str) and value.lower() in RANDOMIZE_LEVELS:
+        return value.lower()
+    raise ValueError(f"randomize must be one of {list(RANDOMIZE_LEVELS)} (or True = 'local', "
+                     f"False = 'none'), got {value!r}")
+
+
 def make(scene="A", reward="sa", **overrides) -> ArmEnv:
     """Builds the environment for ``scene`` ('A'/'B') and ``reward`` (a name of REWARDS).
 
@@ -414,15 +470,21 @@ def make(scene="A", reward="sa", **overrides) -> ArmEnv:
     n = env_kw["episode_length"]
     if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
         raise ValueError(f"episode_length must be an integer >= 1 (control steps), got {n!r}")
-    if not isinstance(env_kw["randomize"], (bool, np.bool_)):
-        raise ValueError(f"randomize must be True or False, got {env_kw['randomize']!r}")
+    level = _randomize_level(env_kw["randomize"])
+    if level == "workspace":
+        given = [k for k in ("xml_path", "target", "obstacles") if env_kw[k] is not None]
+        if given:
+            raise ValueError(f"randomize='workspace' draws every layout on the package's "
+                             f"workspace model; drop {given}")
     noise = env_kw["init_noise"]
     if isinstance(noise, bool) or not isinstance(noise, numbers.Real) or not (0 <= noise < math.inf):
         raise ValueError(f"init_noise must be a finite number >= 0 (rad), got {noise!r}")
 
     arm_scene = load_scene(spec.name, env_kw["xml_path"])
-    if scene_scaled:
+    if scene_scaled:  # the named scene's length, also at the workspace level
         params = params.replace(length_scale=arm_scene.length_scale)
+    if level == "workspace":
+        arm_scene = load_scene(spec.name, WORKSPACE_XML)
     layout = arm_scene.check_layout(env_kw["target"], env_kw["obstacles"])
     return ArmEnv(
         arm_scene,
@@ -431,10 +493,10 @@ def make(scene="A", reward="sa", **overrides) -> ArmEnv:
         control_dt=control_dt,
         physics_dt=physics_dt,
         episode_length=int(n),
-        randomize=bool(env_kw["randomize"]),
+        randomize=level,
         init_noise=float(noise),
         layout=layout,
     )
 
 
-__all__ = ["ArmEnv", "ENV_DEFAULTS", "SCENES", "SCENE_SEQUENCE_LENGTH", "make"]
+__all__ = ["ArmEnv", "ENV_DEFAULTS", "RANDOMIZE_LEVELS", "SCENES", "SCENE_SEQUENCE_LENGTH", "make"]

@@ -9,11 +9,20 @@ are continuous); ``tests/test_heldout.py`` checks both against real training dra
 The ranges and the rejection rules are the scene's (:mod:`mjxreward.envs.scene`): target
 within ``TARGET_HALF_RANGE`` and obstacle centres within ``OBSTACLE_HALF_RANGE`` of the
 default layout; a layout is kept only when no rule of ``ArmScene.layout_violations`` fails.
+
+The workspace level (``randomize="workspace"``) has its own held-out set,
+:func:`heldout_workspace_layouts`: layout ``i`` has ``1 + i % 3`` obstacles, drawn by the
+workspace sampler (:mod:`mjxreward.envs.workspace`) from JAX's threefry PRNG under keys
+derived from :data:`HELDOUT_SEED` alone (threefry gives the same bits on every platform;
+``tests/test_heldout.py`` pins the first layout, so a JAX release that changed the stream
+would fail there rather than silently move the benchmark).
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from mjxreward.envs.workspace import MAX_OBSTACLES, WORKSPACE_XML, WorkspaceLayout, sample_workspace_layout
 
 from mjxreward.envs.scene import (OBSTACLE_HALF_RANGE, TARGET_HALF_RANGE, ArmScene, Layout,
                                   load_scene)
@@ -63,3 +72,73 @@ def heldout_layouts(scene: str | ArmScene = "A", n: int = HELDOUT_SIZE,
         targets.append(t[ok])
         obstacles.append(o[ok])
     return Layout(np.concatenate(targets)[:n], np.concatenate(obstacles)[:n])
+
+
+#: Workspace draws made at once per obstacle count (fixed: a layout's index never depends on n).
+_WORKSPACE_BATCH = 512
+
+
+def heldout_workspace_layouts(n: int = MAX_OBSTACLES * HELDOUT_SIZE,
+                              seed: int = HELDOUT_SEED) -> WorkspaceLayout:
+    """The first ``n`` layouts of the seeded held-out stream of the workspace level.
+
+    Layout ``i`` has ``1 + i % 3`` obstacles (the default ``n`` gives 1,000 of each count);
+    a longer ``n`` extends a shorter one.
+
+    Args:
+      n: how many layouts (>= 1).
+      seed: the stream's seed.
+
+    Returns:
+      A :class:`~mjxreward.envs.workspace.WorkspaceLayout` of NumPy arrays: target (n, 3),
+      obstacles (n, 3, 3), radii (n, 3), m; active (n, 3); found (n,) all True.
+
+    >>> lay = heldout_workspace_layouts(6)
+    >>> lay.active.sum(-1).tolist()
+    [1, 2, 3, 1, 2, 3]
+    """
+    import jax
+
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"n must be an integer >= 1, got {n!r}")
+    s = load_scene("A", WORKSPACE_XML)
+    draw = jax.jit(jax.vmap(lambda k, c: sample_workspace_layout(s, k, c), in_axes=(0, None)))
+    per_count = []
+    for c in range(1, MAX_OBSTACLES + 1):
+        need = len(range(c - 1, n, MAX_OBSTACLES))
+        key, kept, batch = jax.random.fold_in(jax.random.PRNGKey(seed), c), [], 0
+        while sum(len(k.target) for k in kept) < need:
+            keys = jax.random.split(jax.random.fold_in(key, batch), _WORKSPACE_BATCH)
+            lay = jax.tree.map(np.asarray, draw(keys, c))
+            kept.append(jax.tree.map(lambda a: a[lay.found], lay))
+            batch += 1
+        per_count.append(jax.tree.map(lambda *a: np.concatenate(a)[:need], *kept))
+    def interleave(*fields):  # layout i is entry i // 3 of count 1 + i % 3
+        out = np.empty((n,) + fields[0].shape[1:], fields[0].dtype)
+        for c, f in enumerate(fields):
+            out[c::MAX_OBSTACLES] = f
+        return out
+
+    return jax.tree.map(interleave, *per_count)
+
+
+def is_workspace(env_overrides) -> bool:
+    """Whether env overrides (a run config's ``env_overrides``) select the workspace level.
+
+    >>> is_workspace({"randomize": "workspace"}), is_workspace({"randomize": True})
+    (True, False)
+    """
+    value = dict(env_overrides or {}).get("randomize")
+    return isinstance(value, str) and value.lower() == "workspace"
+
+
+def heldout_for(scene: str, env_overrides=None, n: int | None = None):
+    """The held-out set a run is judged on: the workspace set for a workspace-level run
+    (default 3,000 layouts), else the scene's (default 1,000).
+
+    >>> heldout_for("A", {"randomize": "workspace"}, n=3).active.sum(-1).tolist()
+    [1, 2, 3]
+    """
+    if is_workspace(env_overrides):
+        return heldout_workspace_layouts(MAX_OBSTACLES * HELDOUT_SIZE if n is None else n)
+    return heldout_layouts(scene, HELDOUT_SIZE if n is None else n)

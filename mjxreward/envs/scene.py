@@ -6,7 +6,9 @@ No reward math lives here. A scene is an MJCF file (``scenes/`` ships as the pac
 * a site ``ee`` (the end effector E) on the last link;
 * a mocap body ``target`` (the target T; a site only, no collision);
 * mocap bodies ``obstacle0``, ``obstacle1``, ... each with one sphere geom of the same
-  name (the obstacles O_k, colliding with every arm capsule);
+  name (the obstacles O_k, colliding with every arm capsule; conaffinity 0 is allowed
+  only in a model with ``nuserdata`` > 0, whose env checks the obstacles itself: the
+  workspace model);
 * a keyframe ``home``: the start pose.
 
 The *layout* is the target position and the obstacle centres. It lives in the MJX data's
@@ -142,7 +144,9 @@ def validate_model(model: mujoco.MjModel, source: str = "<model>") -> None:
             problems.append(f"body 'obstacle{k}' must be a mocap body")
         if gid < 0 or model.geom_type[gid] != mujoco.mjtGeom.mjGEOM_SPHERE or model.geom_bodyid[gid] != bid:
             problems.append(f"body 'obstacle{k}' needs a sphere geom named 'obstacle{k}'")
-        elif model.geom_conaffinity[gid] == 0:
+        elif model.geom_conaffinity[gid] == 0 and model.nuserdata == 0:
+            # conaffinity 0 only where the env checks the obstacles itself (per-episode
+            # radii in userdata: the workspace model, scenes/workspace.xml).
             problems.append(f"geom 'obstacle{k}' must have conaffinity 1 to collide with the arm")
         k += 1
     if k == 0:

@@ -1,7 +1,7 @@
 """Workspace-wide layouts: a target anywhere in a reachable shell in front of the arm and
 1-3 sphere obstacles of varied radius, one of them across the straight start-target
-segment. A building block of the workspace randomisation level (not yet an env option:
-the env's obstacle radii are still the MJCF's, see the README's known limits).
+segment: the env's ``randomize="workspace"`` level (:mod:`mjxreward.envs.arm`), on the
+model :data:`WORKSPACE_XML` (three obstacle slots; unused ones parked with radius 0).
 
 The distributions (all uniform, independent unless stated):
 
@@ -26,6 +26,7 @@ valid one is used (``found`` says whether one was).
 
 from __future__ import annotations
 
+from importlib.resources import files
 from typing import NamedTuple
 
 import jax
@@ -43,6 +44,9 @@ BLOCK_GAP = 0.02
 SPREAD = 0.15
 PARK = (0.0, 0.0, -10.0)
 CANDIDATES = 16
+
+#: The workspace level's model: the paper scenes' arm with MAX_OBSTACLES obstacle slots.
+WORKSPACE_XML = str(files("mjxreward.scenes") / "workspace.xml")
 
 
 class WorkspaceLayout(NamedTuple):
@@ -72,8 +76,28 @@ def _unit_perpendicular(d, v):
     return p / jnp.maximum(jnp.linalg.norm(p, axis=-1, keepdims=True), 1e-9)
 
 
-def sample_workspace_layout(scene: ArmScene, rng: jax.Array) -> WorkspaceLayout:
+def default_workspace_layout(scene: ArmScene) -> WorkspaceLayout:
+    """The layout written in the workspace model: its obstacles below z = -1 m are parked
+    (inactive). The env falls back to it when no candidate of a draw is valid.
+
+    >>> from mjxreward.envs import load_scene
+    >>> lay = default_workspace_layout(load_scene("A", WORKSPACE_XML))
+    >>> lay.active.tolist(), bool(lay.found)
+    ([True, False, False], True)
+    """
+    base = scene.default_layout
+    active = np.asarray(base.obstacles)[:, 2] > -1.0
+    return WorkspaceLayout(jnp.asarray(base.target), jnp.asarray(base.obstacles),
+                           jnp.asarray(scene.obstacle_radii), jnp.asarray(active), jnp.asarray(True))
+
+
+def sample_workspace_layout(scene: ArmScene, rng: jax.Array, count=None) -> WorkspaceLayout:
     """One workspace layout (jit- and vmap-safe); see the module docstring.
+
+    Args:
+      scene: any arm scene (its start pose, shoulder and reach rules are used).
+      rng: a PRNG key.
+      count: the number of obstacles, 1-3 (an int or int array); ``None`` draws it.
 
     >>> from mjxreward.envs import load_scene
     >>> lay = sample_workspace_layout(load_scene("A"), jax.random.PRNGKey(0))
@@ -91,7 +115,7 @@ def sample_workspace_layout(scene: ArmScene, rng: jax.Array) -> WorkspaceLayout:
     seg = target - start
     radii = u(ks[3], (n, k), *RADIUS)
     # One count for all candidates: rejection would otherwise favour fewer obstacles.
-    count = jax.random.randint(ks[4], (), 1, k + 1)
+    count = jax.random.randint(ks[4], (), 1, k + 1) if count is None else jnp.asarray(count)
     active = jnp.broadcast_to(jnp.arange(k)[None, :] < count, (n, k))
     frac = jnp.concatenate([u(ks[5], (n, 1), 0.35, 0.65), u(ks[6], (n, k - 1), 0.2, 0.8)], -1)
     on_seg = start + frac[..., None] * seg[:, None, :]

@@ -39,7 +39,8 @@ at a time, each in its own process (its output in the cell's ``train.log``).
 A sub-table of a scale named after an algorithm (``[scales.default.ddpg]``) overrides that
 scale's fields for that algorithm's cells only: off-policy training costs many more CPU
 seconds per environment step, so its cells get their own budget (the report states each
-cell's budget).
+cell's budget). ``env_overrides`` and ``reward_overrides`` are TrainConfig fields, not
+sub-tables (``env_overrides = {randomize = "workspace"}`` sets the env of every cell).
 """
 
 from __future__ import annotations
@@ -135,7 +136,7 @@ class ExperimentSpec:
         if name not in self.scales:
             raise ValueError(f"unknown scale {name!r} for {self.name}; choose one of {sorted(self.scales)}")
         raw = self.scales[name]
-        out = {k: v for k, v in raw.items() if not isinstance(v, Mapping)}
+        out = {k: v for k, v in raw.items() if not _is_sub_table(k, v)}
         if algorithm is not None:
             out.update(raw.get(algorithm, {}))
         return out
@@ -147,6 +148,15 @@ class ExperimentSpec:
         out = self.scale(name, cell["algorithm"])
         out.update(self.scales[name].get(cell["reward"], {}))
         return out
+
+
+#: TrainConfig fields that are tables themselves (``env_overrides = {randomize = "workspace"}``
+#: in a scale), not per-algorithm or per-reward sub-tables.
+CONFIG_TABLES = ("env_overrides", "reward_overrides")
+
+
+def _is_sub_table(key: str, value) -> bool:
+    return isinstance(value, Mapping) and key not in CONFIG_TABLES
 
 
 def list_specs(spec_dir: pathlib.Path = SPEC_DIR) -> list[str]:
@@ -176,7 +186,7 @@ def load_spec(name_or_path: str | pathlib.Path, spec_dir: pathlib.Path = SPEC_DI
                                  f"[grid] does not vary 'sequence_length'")
         for scale_name, fields in raw.get("scales", {}).items():
             for k, v in fields.items():
-                if isinstance(v, Mapping) and k not in grid["algorithm"] + grid["reward"]:
+                if _is_sub_table(k, v) and k not in grid["algorithm"] + grid["reward"]:
                     raise ValueError(
                         f"{path.name}: [scales.{scale_name}.{k}] overrides an algorithm or "
                         f"reward the grid does not have; choose one of "

@@ -18,7 +18,8 @@ class ArmKinematics:
 
     Args:
       scene: the loaded scene.
-      layout: the target and obstacle centres, m.
+      layout: the target and obstacle centres, m (a ``WorkspaceLayout``: its radii and
+        active slots too).
       margin: extra clearance a configuration must keep from obstacles and floor, m (a
         planner's straight segments are checked at a finite resolution).
 
@@ -35,6 +36,11 @@ class ArmKinematics:
         self.model, self.data = m, mujoco.MjData(m)
         self.target = np.asarray(layout.target, np.float64)
         self.obstacles = np.asarray(layout.obstacles, np.float64).reshape(-1, 3)
+        # A workspace layout carries its own radii; its unused slots count with radius 0.
+        radii = getattr(layout, "radii", None)
+        radii = scene.obstacle_radii if radii is None else radii
+        active = getattr(layout, "active", None)
+        self.radii = np.where(True if active is None else active, radii, 0.0).astype(np.float64).reshape(-1)
         self.lower, self.upper = scene.joint_range[:6, 0].astype(np.float64), scene.joint_range[:6, 1].astype(np.float64)
 
     def _forward(self, q, jacobian: bool = False) -> None:
@@ -57,7 +63,7 @@ class ArmKinematics:
         axis = self.data.geom_xmat[s.arm_geoms].reshape(-1, 3, 3)[:, :, 2]
         a, b = centre - s.arm_half[:, None] * axis, centre + s.arm_half[:, None] * axis
         dist = _point_segment_distance(self.obstacles[:, None, :], a[None], b[None])  # (K, n)
-        if np.any(dist < s.arm_radius[None] + s.obstacle_radii[:, None] + self.margin):
+        if np.any(dist < s.arm_radius[None] + self.radii[:, None] + self.margin):
             return True
         return s.floor_z is not None and bool(
             np.any(np.minimum(a[:, 2], b[:, 2]) - s.arm_radius < s.floor_z + self.margin))

@@ -79,7 +79,8 @@ def plan(scene: ArmScene, layout: Layout, time_limit: float = 5.0, goal_toleranc
 
     Args:
       scene: the loaded scene.
-      layout: the target (3,) and obstacle centres (K, 3), m.
+      layout: the target (3,) and obstacle centres (K, 3), m; or one ``WorkspaceLayout``
+        (radii and active slots too; plan on the workspace model's scene).
       time_limit: seconds OMPL may plan.
       goal_tolerance: the success radius around the target, m.
       seed: seeds the IK restarts.

@@ -104,6 +104,10 @@ def evaluate(
     return out
 
 
+#: Layouts rolled out at once by :func:`evaluate_layouts`.
+LAYOUT_BATCH = 1024
+
+
 def evaluate_layouts(
     run_dir_or_policy: str | os.PathLike | Callable,
     layouts,
@@ -112,12 +116,14 @@ def evaluate_layouts(
     seed_index: int = 0,
     seed: int = 12345,
 ) -> dict:
-    """One deterministic episode of a policy on each of ``layouts``, all in one batch.
+    """One deterministic episode of a policy on each of ``layouts``, in batches of at most
+    :data:`LAYOUT_BATCH` (one compiled program; MJX on CPU deadlocked on larger batches).
 
     Args:
       run_dir_or_policy: a run directory or a callable ``obs -> action``.
       layouts: a ``Layout`` with target (N, 3) and obstacles (N, K, 3), m (e.g.
-        :func:`mjxreward.envs.heldout.heldout_layouts`).
+        :func:`mjxreward.envs.heldout.heldout_layouts`), or for a workspace-level run a
+        ``WorkspaceLayout`` (:func:`mjxreward.envs.heldout.heldout_workspace_layouts`).
       config: the env (default: the run's); its scene must be an arm scene.
       seed_index: which seed's policy, for a run directory.
       seed: the PRNG seed of the episodes (start-pose noise, when the env has any).
@@ -125,15 +131,17 @@ def evaluate_layouts(
     Returns:
       Per-layout NumPy arrays ``success``, ``collision`` (0/1), ``path_length`` (m, the
       end effector's, to the end of the episode), ``time_to_target`` (s; NaN when not
-      reached), and ``seconds``: wall time of the batched rollout after compiling.
+      reached), and ``seconds``: wall time of the batched rollouts after compiling.
     """
     policy, config = _policy_and_config(run_dir_or_policy, config, seed_index, "evaluate_layouts")
     env = make_env(config)
     if not hasattr(env, "reset_to"):
         raise ValueError(f"scene {config.scene!r} takes no layouts (it is not an arm scene)")
-    target = jnp.asarray(layouts.target, jnp.float32)
-    n, steps = target.shape[0], resolve_episode_length(config, env)
-    batch = type(layouts)(target, jnp.asarray(layouts.obstacles, jnp.float32))
+    n, steps = int(np.shape(layouts.target)[0]), resolve_episode_length(config, env)
+    size = min(n, LAYOUT_BATCH)
+    pad = -n % size  # the last batch repeats layout N-1, trimmed below
+    padded = jax.tree.map(lambda a: np.concatenate([np.asarray(a), np.repeat(np.asarray(a)[-1:], pad, 0)]),
+                          layouts)
 
     def one(key, layout):
         s0 = env.reset_to(key, layout)
@@ -156,9 +164,48 @@ def evaluate_layouts(
         (_, _, succ, coll, path, t_hit), _ = jax.lax.scan(body, init, jnp.arange(steps))
         return {"success": succ, "collision": coll, "path_length": path, "time_to_target": t_hit}
 
-    keys = jax.random.split(jax.random.PRNGKey(seed), n)
-    run = jax.jit(jax.vmap(one)).lower(keys, batch).compile()  # ahead of time: not timed
-    t0 = time.perf_counter()
-    out = jax.device_get(jax.block_until_ready(run(keys, batch)))
-    seconds = time.perf_counter() - t0
-    return {**{k: np.asarray(v) for k, v in out.items()}, "seconds": seconds}
+    keys = jax.random.split(jax.random.PRNGKey(seed), n + pad)
+    chunk = lambda tree, i: jax.tree.map(lambda a: jnp.asarray(a[i:i + size]), tree)  # noqa: E731
+    run = jax.jit(jax.vmap(one)).lower(chunk(keys, 0), chunk(padded, 0)).compile()  # not timed
+    outs, seconds = [], 0.0
+    for i in range(0, n + pad, size):
+        k, lay = jax.block_until_ready((chunk(keys, i), chunk(padded, i)))
+        t0 = time.perf_counter()
+        outs.append(jax.device_get(jax.block_until_ready(run(k, lay))))
+        seconds += time.perf_counter() - t0
+    out = {k: np.concatenate([o[k] for o in outs])[:n] for k in outs[0]}
+    return {**out, "seconds": seconds}
+
+
+def summarize_layouts(result: dict, layouts) -> dict:
+    """Held-out figures from :func:`evaluate_layouts`'s per-layout arrays: overall and, when
+    ``layouts`` has an ``active`` mask (workspace layouts), per obstacle count.
+
+    Returns:
+      ``{"layouts", "success_rate", "collision_rate", "path_length_median" (m, over
+      reached layouts; None if none), "time_to_target_median" (s), "rollout_seconds"}``,
+      plus ``"by_obstacles": {count: the same figures}`` for workspace layouts.
+
+    >>> r = {"success": np.array([1., 0., 1.]), "collision": np.array([0., 1., 0.]),
+    ...      "path_length": np.array([0.4, 0.9, 0.6]), "time_to_target": np.array([1., np.nan, 2.]),
+    ...      "seconds": 0.3}
+    >>> summarize_layouts(r, None)["path_length_median"]
+    0.5
+    """
+    def figures(mask):
+        ok = (result["success"] > 0) & mask
+        return {
+            "layouts": int(mask.sum()),
+            "success_rate": float(np.mean(result["success"][mask])),
+            "collision_rate": float(np.mean(result["collision"][mask])),
+            "path_length_median": float(np.median(result["path_length"][ok])) if ok.any() else None,
+            "time_to_target_median": float(np.nanmedian(result["time_to_target"][ok])) if ok.any() else None,
+        }
+
+    every = np.ones(len(result["success"]), bool)
+    out = {**figures(every), "rollout_seconds": float(result["seconds"])}
+    active = getattr(layouts, "active", None)
+    if active is not None:
+        counts = np.asarray(active).sum(-1)
+        out["by_obstacles"] = {int(c): figures(counts == c) for c in np.unique(counts)}
+    return out

@@ -294,10 +294,12 @@ def path_png(ee_path: np.ndarray, path: str | os.PathLike, target: Sequence[floa
 
 
 def heldout_failures_png(targets: np.ndarray, obstacles: np.ndarray, success: np.ndarray,
-                         collision: np.ndarray, path: str | os.PathLike, title: str = "") -> str:
+                         collision: np.ndarray, path: str | os.PathLike, title: str = "",
+                         active: np.ndarray | None = None) -> str:
     """Top view (x, y) of held-out targets: reached, collided and timed-out ones, with the
     obstacle centres of the failures. Arrays: targets (N, 3), obstacles (N, K, 3), m;
-    success and collision (N,) in {0, 1}."""
+    success and collision (N,) in {0, 1}; active (N, K) bool, the obstacles present
+    (workspace layouts; default all)."""
     ok, hit = np.asarray(success) > 0, np.asarray(collision) > 0
     late = ~ok & ~hit
     fig, ax = plt.subplots(figsize=(5.2, 4.6))
@@ -306,7 +308,8 @@ def heldout_failures_png(targets: np.ndarray, obstacles: np.ndarray, success: np
     ax.scatter(targets[late, 0], targets[late, 1], s=16, c="#e67e22", marker="+", label=f"not reached ({late.sum()})")
     bad = ~ok
     if bad.any():
-        o = np.asarray(obstacles)[bad].reshape(-1, 3)
+        on = np.ones(np.shape(obstacles)[:2], bool) if active is None else np.asarray(active, bool)
+        o = np.asarray(obstacles)[bad][on[bad]].reshape(-1, 3)
         ax.scatter(o[:, 0], o[:, 1], s=4, c="#555555", alpha=0.4, label="obstacles of failures")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
