@@ -192,6 +192,8 @@ def _eval_heldout(run_dir: pathlib.Path, n: Optional[int], seed_index: int, seed
     r = evaluate_layouts(run_dir, lay, seed_index=seed_index, seed=seed)
     which = "workspace" if is_workspace(cfg.env_overrides) else f"scene {cfg.scene}"
     summary = {"set": which, **summarize_layouts(r, lay)}
+    if not is_workspace(cfg.env_overrides):
+        summary["obstacles"] = int(lay.obstacles.shape[1])
     summary["figure"] = heldout_failures_png(
         lay.target, lay.obstacles, r["success"], r["collision"], figure,
         f"{run_dir.name}: {len(r['success'])} held-out layouts ({which})",

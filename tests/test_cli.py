@@ -161,7 +161,7 @@ def test_resume_after_sigkill_on_scene_a_equals_uninterrupted_run(tiny_run, tmp_
     (["train", "--resume", "/"], "--resume '/' is not a run directory (it has no config.json)"),
     (["eval", "/"], "'/' is not a run directory (it has no config.json)"),
     (["render", "/"], "'/' is not a run directory"),
-    (["experiment", "table9"], "unknown experiment 'table9'; choose one of ['table2', 'table3', 'table4', 'table5']"),
+    (["experiment", "table9"], "unknown experiment 'table9'; choose one of ['table2', 'table3', 'table4', 'table5', 'workspace']"),
     (["experiment", "table5", "--only", "scene=C"], "table5 has no scene='C'; its grid lists scene = ['A', 'B']"),
     (["experiment", "table5", "--only", "scene"], "bad --only 'scene': write NAME=VALUE, e.g. scene=A"),
     (["eval", "/", "--layouts", "heldout"], "'/' is not a run directory (it has no config.json)"),

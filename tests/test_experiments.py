@@ -173,6 +173,38 @@ def test_run_report_and_resume(spec, tmp_path):
     assert prov["in_parts"] and [len(p["cells_trained"]) for p in prov["parts"]] == [4, 1]
 
 
+def test_a_killed_part_stays_in_the_provenance(spec, tmp_path):
+    """A part that dies mid-cell (here: KeyboardInterrupt after the first cell wrote its
+    files) is recorded as killed, with an estimated end; the resumed part finishes, and
+    each cell's training seconds come from its own clock (the metrics' wall_time)."""
+    out = tmp_path / "out"
+
+    def train_cell(cell, scale, run_dir):
+        rows = [{"seed": 0, "env_steps": t, "success_rate": 1.0, "return": 1.0, "wall_time": 2.5 * t}
+                for t in (0, 10)]
+        (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+        (run_dir / "config.json").write_text(json.dumps(
+            {"config": {"seeds": 1, "num_envs": 4}, "iterations": 1, "steps_per_iteration": 10}))
+        if cell == spec.cells()[1] and not (run_dir / "second").exists():
+            (run_dir / "second").write_text("")
+            raise KeyboardInterrupt  # as a kill: the part never reaches its end
+
+    with pytest.raises(KeyboardInterrupt):
+        ex.run_experiment(spec, "smoke", out, train_cell=train_cell, log=lambda s: None)
+    prov = json.loads((out / "provenance.json").read_text())
+    assert [p["status"] for p in prov["parts"]] == ["running"]
+    ex.run_experiment(spec, "smoke", out, train_cell=train_cell, log=lambda s: None)
+    prov = json.loads((out / "provenance.json").read_text())
+    killed, done = prov["parts"]
+    assert killed["status"] == "killed" and killed["wall_seconds_estimated"]
+    assert killed["cells_trained"] == sorted(ex.cell_name(c) for c in spec.cells()[:2])
+    assert 0 <= killed["wall_seconds"] and killed["finished"] >= killed["started"]
+    assert done["status"] == "finished" and len(done["cells_trained"]) == len(spec.cells()) - 1
+    assert prov["in_parts"] and prov["wall_seconds_total"] == pytest.approx(
+        killed["wall_seconds"] + done["wall_seconds"], abs=0.11)
+    assert {c["train_seconds"] for c in prov["cells"].values()} == {25.0}
+
+
 def test_not_converged_baseline_is_reported(spec, tmp_path):
     def never(cell, scale, run_dir):
         rows = [{"seed": 0, "env_steps": t, "success_rate": 0.1, "return": 1.0} for t in (0, 10)]

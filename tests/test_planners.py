@@ -78,9 +78,12 @@ def test_ompl_adapter_solves_an_easy_layout():
     assert not bad.success and bad.reason and np.isnan(bad.path_length)
 
 
-def test_evaluate_layouts_batches_one_episode_per_layout():
+def test_evaluate_layouts_batches_one_episode_per_layout(monkeypatch):
     from mjxreward.runner import TrainConfig
-    from mjxreward.runner.policy import evaluate_layouts
+    from mjxreward.runner import policy as policy_mod
+    from mjxreward.runner.policy import evaluate_layouts, summarize_layouts
+
+    monkeypatch.setattr(policy_mod, "LAYOUT_BATCH", 2)  # 3 layouts: two batches, one padded
 
     s = load_scene("A")
     cfg = TrainConfig(scene="A", reward="sparse")
@@ -93,3 +96,22 @@ def test_evaluate_layouts_batches_one_episode_per_layout():
     assert r["success"].tolist() == [1.0, 0.0, 0.0] and r["collision"].tolist() == [0.0, 0.0, 0.0]
     assert r["time_to_target"][0] == pytest.approx(0.04) and np.isnan(r["time_to_target"][1:]).all()
     assert np.all(r["path_length"] < 0.01) and r["seconds"] > 0
+    assert summarize_layouts(r, lay)["success_rate"] == pytest.approx(1 / 3)
+
+
+def test_summarize_layouts_per_obstacle_count_by_hand():
+    from mjxreward.envs.workspace import WorkspaceLayout
+    from mjxreward.runner.policy import summarize_layouts
+
+    r = {"success": np.array([1.0, 0.0, 1.0, 1.0]), "collision": np.array([0.0, 1.0, 0.0, 0.0]),
+         "path_length": np.array([0.4, 0.9, 0.6, 0.5]),
+         "time_to_target": np.array([1.0, np.nan, 2.0, 4.0]), "seconds": 0.2}
+    active = np.array([[1, 0, 0], [1, 1, 0], [1, 1, 0], [1, 1, 1]], bool)
+    lay = WorkspaceLayout(None, None, None, active, None)
+    out = summarize_layouts(r, lay)
+    assert out["success_rate"] == 0.75 and out["collision_rate"] == 0.25
+    assert out["path_length_median"] == 0.5 and out["time_to_target_median"] == 2.0
+    two = out["by_obstacles"][2]
+    assert two == {"layouts": 2, "success_rate": 0.5, "collision_rate": 0.5,
+                   "path_length_median": 0.6, "time_to_target_median": 2.0}
+    assert out["by_obstacles"][1]["path_length_median"] == 0.4 and out["rollout_seconds"] == 0.2

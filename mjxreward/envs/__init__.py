@@ -3,8 +3,8 @@
 Modules: ``scene`` (MJCF loading, layouts, obstacle geometry), ``arm`` (:class:`ArmEnv`
 and :func:`make`, Brax's ``Env`` interface), ``toy`` (a pure-JAX point-reaching task for
 fast tests), ``registry`` (scene names -> env factories), ``heldout`` (the seeded
-held-out layouts), ``workspace`` (the workspace-wide layout sampler, not yet an env
-option).
+held-out layouts), ``workspace`` (the workspace-wide layout sampler of the
+``randomize="workspace"`` level).
 """
 
 from mjxreward.envs.arm import ENV_DEFAULTS, ArmEnv, make

@@ -21,6 +21,11 @@ slice                 size    content
 ``[19+4K : 21+4K]``   2       the active subtask L one-hot (approach, avoid)
 ====================  ======  =====================================================
 
+At the workspace level (``randomize="workspace"``, on ``scenes/workspace.xml``: K = 3
+slots, size 36) obstacle slot k takes 5 entries at ``[19 + 5k : 24 + 5k]``: O_k - E (3),
+D_EO_k (1) and its radius (1); a parked (unused) slot reads (0, 0, 0), 1.0 and 0. The
+subtask one-hot follows at ``[34:36]``.
+
 Action: ``action_size`` = 6 joint torques, clipped to [-1, 1] and scaled by the motors'
 torque limits (150, 150, 150, 28, 28, 28 N m). Gravity is compensated on top by MuJoCo
 (``gravcomp`` bodies with ``actuatorgravcomp`` joints, see ``scenes/arm.xml``); the sum is
@@ -35,7 +40,8 @@ Brax's ``EpisodeWrapper`` (pass ``env.episode_length`` to ``ppo.train`` / ``wrap
 Termination (``done`` = 1): success, D_ET < ``goal_tolerance`` (RewardParams, 0.05 m),
 or collision: any arm capsule touching an obstacle or the floor, either in an MJX contact
 (dist < 0) at one of the substeps or in the exact capsule/sphere/plane distances of the
-state the step ends in.
+state the step ends in (at the workspace level, whose obstacles take no part in MJX
+contacts, the exact distances are checked at every substep).
 
 Reward: ``mjxreward.rewards.get_reward(reward)(RewardInput, RewardParams)`` on the state
 after the step (``motion`` = ee displacement over the step). The :class:`RewardCarry`
@@ -44,7 +50,9 @@ lives in ``state.info['reward_carry']``. Brax's ``AutoResetWrapper`` restores on
 episode by ``pipeline_state.time == 0`` and re-initialises the carry (and the path
 length) there from the restored state. The layout (target and obstacle centres) lives in
 ``pipeline_state.mocap_pos``, so it is restored with the physics. With
-``randomize=True`` each episode draws a new layout (``mjxreward.envs.scene``): at ``reset``,
+``randomize`` "local" (``True``) or "workspace" each episode draws a new layout
+(``mjxreward.envs.scene``, ``mjxreward.envs.workspace``; the workspace level's radii ride
+in ``pipeline_state.userdata``): at ``reset``,
 and under the ``AutoResetWrapper`` by replacing ``info['first_pipeline_state']`` /
 ``info['first_obs']`` (the state the wrapper restores) with a new draw at the first step
 of every episode.
@@ -422,7 +430,8 @@ def make(scene="A", reward="sa", **overrides) -> ArmEnv:
       scene: 'A' (one obstacle) or 'B' (two), case-insensitive.
       reward: a key of :data:`mjxreward.rewards.REWARDS`, case-insensitive.
       **overrides: env settings (``control_dt``, ``physics_dt``, ``episode_length``,
-        ``randomize``, ``init_noise`` (uniform start-pose noise, rad), ``target`` (3,),
+        ``randomize`` (:data:`RANDOMIZE_LEVELS`: "none" = False, "local" = True,
+        "workspace"), ``init_noise`` (uniform start-pose noise, rad), ``target`` (3,),
         ``obstacles`` (K, 3), ``xml_path`` (a user MJCF replacing the scene's file)), a
         ``params`` RewardParams, and/or fields of RewardParams (e.g.
         ``sequence_length=7``).

@@ -20,6 +20,8 @@ would fail there rather than silently move the benchmark).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from mjxreward.envs.workspace import MAX_OBSTACLES, WORKSPACE_XML, WorkspaceLayout, sample_workspace_layout
@@ -78,6 +80,16 @@ def heldout_layouts(scene: str | ArmScene = "A", n: int = HELDOUT_SIZE,
 _WORKSPACE_BATCH = 512
 
 
+@functools.lru_cache(maxsize=1)
+def _workspace_draw():
+    """The batched workspace sampler, compiled once per process (count is static)."""
+    import jax
+
+    s = load_scene("A", WORKSPACE_XML)
+    return jax.jit(jax.vmap(lambda k, c: sample_workspace_layout(s, k, c), in_axes=(0, None)),
+                   static_argnums=1)
+
+
 def heldout_workspace_layouts(n: int = MAX_OBSTACLES * HELDOUT_SIZE,
                               seed: int = HELDOUT_SEED) -> WorkspaceLayout:
     """The first ``n`` layouts of the seeded held-out stream of the workspace level.
@@ -101,8 +113,7 @@ def heldout_workspace_layouts(n: int = MAX_OBSTACLES * HELDOUT_SIZE,
 
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"n must be an integer >= 1, got {n!r}")
-    s = load_scene("A", WORKSPACE_XML)
-    draw = jax.jit(jax.vmap(lambda k, c: sample_workspace_layout(s, k, c), in_axes=(0, None)))
+    draw = _workspace_draw()
     per_count = []
     for c in range(1, MAX_OBSTACLES + 1):
         need = len(range(c - 1, n, MAX_OBSTACLES))

@@ -15,7 +15,7 @@ from typing import Callable, Mapping, Sequence
 
 from mjxreward.experiments.report import write_report
 from mjxreward.experiments.spec import (DONE, ExperimentSpec, available_algorithms, cell_config,
-                                        cell_name, load_spec)
+                                        cell_name, load_spec, read_rows)
 from mjxreward.runner.loop import train
 from mjxreward.runner.rundir import git_revision, versions
 
@@ -102,6 +102,9 @@ def run_experiment(
     started = time.time()
 
     revision = git_revision()  # the code this part starts with
+    trained = [ex[1] for ex in todo]
+    # Recorded before training, so a part that is killed still appears (as "killed").
+    write_provenance(out, spec, scale, cells, trained, started, None, workers, command, revision)
     if workers == 1:
         for tag, cell, settings, run_dir in todo:
             log(f"{tag}: training")
@@ -109,7 +112,7 @@ def run_experiment(
             (run_dir / DONE).write_text("ok\n")
     else:
         failed = _run_parallel(todo, train_cell, log, workers)
-    write_provenance(out, spec, scale, cells, [ex[1] for ex in todo], started, time.time(),
+    write_provenance(out, spec, scale, cells, trained, started, time.time(),
                      workers, command, revision)
     report = write_report(spec, scale, out, cells)
     if failed:
@@ -158,18 +161,32 @@ def _machine() -> dict:
             "platform": platform.platform(), "python": platform.python_version()}
 
 
+def _last_write(run_dir: pathlib.Path, since: float) -> float | None:
+    """The newest modification time at or after ``since`` of the files in a cell folder."""
+    times = [p.stat().st_mtime for p in run_dir.rglob("*") if p.is_file()]
+    times = [t for t in times if t >= since]
+    return max(times) if times else None
+
+
 def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
                      cells: Sequence[Mapping], trained: Sequence[Mapping], started: float,
-                     finished: float, workers: int, command: str | None = None,
+                     finished: float | None, workers: int, command: str | None = None,
                      git: dict | None = None) -> pathlib.Path:
     """Adds this invocation as a part to ``out/provenance.json``: command, dates, wall time,
     git revision (at the part's start), package versions, machine, and every cell's seeds,
-    budget and the git revision it was started with (its config.json). A table run in
-    parts (killed and resumed, or several sittings) lists each part."""
+    budget, training seconds and the git revision it was started with (its config.json).
+    A table run in parts (killed and resumed, or several sittings) lists each part.
+
+    Called with ``finished=None`` when a part starts (``status`` "running") and again when
+    it ends ("finished"). A part still "running" when a later one starts was killed: it
+    becomes "killed", its end estimated by the last file its cells wrote
+    (``wall_seconds_estimated``), its ``cells_trained`` the cells it wrote to. A cell's
+    ``train_seconds`` is its own clock (the last evaluation's ``wall_time``, carried
+    across resumes by the checkpoints), so it counts every part, killed ones too."""
     import datetime
+    import os
     import shlex
     import sys
-
 
     path = out / "provenance.json"
     try:
@@ -178,26 +195,44 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
         prev = {}
     iso = lambda t: datetime.datetime.fromtimestamp(t, datetime.timezone.utc).isoformat(  # noqa: E731
         timespec="seconds")
-    part = {"command": command or shlex.join(["mjxreward" if sys.argv[0].endswith("mjxreward")
+    part_id = f"{started:.6f}-{os.getpid()}"
+    parts = []
+    for old in prev.get("parts", []):
+        if old.get("status") == "running" and old.get("id") == part_id:
+            continue  # this part's own start record, replaced below
+        if old.get("status") == "running":
+            t0 = datetime.datetime.fromisoformat(old["started"]).timestamp()
+            wrote = {c: _last_write(out / "cells" / c, t0) for c in old["cells_trained"]}
+            wrote = {c: t for c, t in wrote.items() if t is not None}
+            end = max(wrote.values(), default=t0)
+            old = {**old, "status": "killed", "finished": iso(end), "wall_seconds": round(end - t0, 1),
+                   "wall_seconds_estimated": True, "cells_trained": sorted(wrote)}
+        parts.append(old)
+    part = {"id": part_id, "command": command or shlex.join(["mjxreward" if sys.argv[0].endswith("mjxreward")
                                               else sys.argv[0], *sys.argv[1:]]),
-            "started": iso(started), "finished": iso(finished),
-            "wall_seconds": round(finished - started, 1), "workers": workers,
+            "status": "running" if finished is None else "finished",
+            "started": iso(started), "finished": None if finished is None else iso(finished),
+            "wall_seconds": None if finished is None else round(finished - started, 1),
+            "workers": workers,
             "cells_trained": [cell_name(c) for c in trained], "git": git or git_revision(),
             "versions": versions(), "machine": _machine()}
-    parts = prev.get("parts", []) + [part]
+    parts.append(part)
     budgets = {}
     for c in cells:
         d = out / "cells" / cell_name(c)
         try:
             conf = json.loads((d / "config.json").read_text())
+            rows = read_rows(d)
             budgets[cell_name(c)] = {
                 "seeds": conf["config"]["seeds"], "num_envs": conf["config"]["num_envs"],
                 "env_steps_per_seed": conf["iterations"] * conf["steps_per_iteration"],
+                "train_seconds": max((r["wall_time"] for r in rows if "wall_time" in r), default=None),
                 "done": (d / DONE).exists(), "git": conf.get("git")}
         except (OSError, ValueError, KeyError, TypeError):
             continue
+    ended = [p for p in parts if p["wall_seconds"] is not None]
     doc = {"experiment": spec.name, "scale": scale, "parts": parts,
-           "wall_seconds_total": round(sum(p["wall_seconds"] for p in parts), 1),
+           "wall_seconds_total": round(sum(p["wall_seconds"] for p in ended), 1),
            # Trained in parts: more than one invocation trained cells (a rerun that only
            # rebuilds the report adds a part that trained none).
            "in_parts": sum(1 for p in parts if p["cells_trained"]) > 1, "cells": budgets}

@@ -266,7 +266,8 @@ class Speedup:
     ``ratio`` is ``baseline median / cell median``. ``kind`` says what is known:
     ``"interval"`` (both medians reached: ``low <= ratio <= high``), ``"lower bound"``
     (the baseline's median lies beyond its budget: ratio > ``low``), ``"upper bound"``
-    (the cell's median lies beyond its budget: ratio < ``high``), or ``"none"``.
+    (the cell's median lies beyond its budget: ratio < ``high``), or ``"none"`` (neither
+    median reached, or the cell's median is 0 steps: it met the threshold untrained).
     """
 
     kind: str
@@ -290,11 +291,16 @@ def speedup(cell: Survival, base: Survival) -> Speedup:
     >>> s = speedup(fast, never)
     >>> s.kind, s.low
     ('lower bound', 16.0)
+    >>> speedup(kaplan_meier([0] * 8, [1] * 8), never).kind
+    'none'
     """
     level = 1 - (1 - cell.level) / 2
     c = kaplan_meier(cell.durations, cell.observed, level)
     b = kaplan_meier(base.durations, base.observed, level)
     c_reached, b_reached = math.isfinite(c.median), math.isfinite(b.median)
+    if c_reached and c.median == 0:
+        # Converged at the first evaluation, before any training: no ratio to speak of.
+        return Speedup("none", math.nan, 0.0, math.inf)
     c_hi = c.median_ci[1] if c_reached else math.inf
     c_lo = c.median_ci[0] if c_reached else c.follow_up
     b_lo = b.median_ci[0] if b_reached else b.follow_up

@@ -1,0 +1,158 @@
+"""The workspace randomisation level: the env on the 3-slot model, its held-out set, and
+the OMPL adapter on workspace layouts."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from brax.envs.wrappers import training as brax_wrappers
+
+from mjxreward.envs import load_scene, make
+from mjxreward.envs import workspace as W
+from mjxreward.envs.heldout import HELDOUT_SEED, heldout_for, heldout_workspace_layouts, is_workspace
+from mjxreward.planners import ompl_adapter
+from mjxreward.planners.kinematics import ArmKinematics
+
+# Observation slots of obstacle k at the workspace level: vector [19+5k : 22+5k], D_EO at
+# 22+5k, radius at 23+5k (the module doc of mjxreward.envs.arm).
+VEC, DEO, RAD = (lambda k: slice(19 + 5 * k, 22 + 5 * k)), (lambda k: 22 + 5 * k), (lambda k: 23 + 5 * k)
+
+
+@pytest.fixture(scope="module")
+def env():
+    return make("A", "sa", randomize="workspace")
+
+
+def _layout(env, pos0, radius0, active0, target=(0.6, 0.3, 0.2)):
+    park = np.asarray(W.PARK, np.float32)
+    return W.WorkspaceLayout(jnp.asarray(target, jnp.float32),
+                             jnp.asarray(np.stack([np.asarray(pos0, np.float32), park, park])),
+                             jnp.asarray([radius0, 0.05, 0.05], jnp.float32),
+                             jnp.asarray([active0, False, False]), jnp.asarray(True))
+
+
+@pytest.mark.parametrize("value, message", [
+    ("global", "randomize must be one of ['none', 'local', 'workspace'] (or True = 'local', False = 'none'), got 'global'"),
+    (1, "got 1"),
+])
+def test_bad_randomize_level_is_refused(value, message):
+    with pytest.raises(ValueError) as e:
+        make("A", "sa", randomize=value)
+    assert message in str(e.value)
+
+
+def test_workspace_level_refuses_a_fixed_layout_or_model():
+    with pytest.raises(ValueError, match=r"drop \['target'\]"):
+        make("A", "sa", randomize="workspace", target=[0.6, 0.3, 0.2])
+    with pytest.raises(ValueError, match=r"drop \['xml_path'\]"):
+        make("A", "sa", randomize="workspace", xml_path="scenes/scene_a.xml")
+
+
+def test_levels_and_their_models(env):
+    assert make("A", "sa", randomize=True).randomize_level == "local"
+    assert make("A", "sa").randomize_level == "none" and make("A", "sa").observation_size == 25
+    assert env.num_obstacles == W.MAX_OBSTACLES and env.observation_size == 21 + 5 * 3
+    # The named scene keeps choosing the reward defaults (scene B: n = 7).
+    assert make("B", "sa", randomize="workspace").params.sequence_length == 7
+    assert is_workspace({"randomize": "Workspace"}) and not is_workspace({})
+
+
+def test_per_episode_radius_sets_distance_observation_and_collision(env):
+    """The same centre, 0.15 m above the hand: radius 0.05 leaves 0.10 m of clearance, 0.2
+    swallows the hand (a collision on the first step), and an inactive slot is absent."""
+    above = env.scene.home_ee + np.array([0.0, 0.0, 0.15], np.float32)
+    lays = [_layout(env, above, 0.05, True), _layout(env, above, 0.2, True), _layout(env, above, 0.2, False)]
+    batch = jax.tree.map(lambda *a: jnp.stack(a), *lays)
+    keys = jax.random.split(jax.random.PRNGKey(0), 3)
+    s0 = jax.jit(jax.vmap(env.reset_to))(keys, batch)
+    s1 = jax.jit(jax.vmap(env.step))(s0, jnp.zeros((3, 6)))
+    obs = np.asarray(s0.obs)
+    np.testing.assert_allclose(obs[0, DEO(0)], 0.10, atol=1e-5)
+    np.testing.assert_allclose(obs[:, RAD(0)], [0.05, 0.2, 0.0], atol=1e-7)
+    np.testing.assert_allclose(obs[0, VEC(0)], [0.0, 0.0, 0.15], atol=1e-5)
+    assert obs[1, DEO(0)] == 0.0  # clipped: the hand is inside the sphere
+    # The inactive slot reads as absent: zero vector, distance 1, radius 0; so do slots 1-2.
+    np.testing.assert_array_equal(obs[2, VEC(0)], 0.0)
+    assert obs[2, DEO(0)] == 1.0 and np.all(obs[:, DEO(1)] == 1.0) and np.all(obs[:, RAD(2)] == 0.0)
+    np.testing.assert_allclose(np.asarray(s0.pipeline_state.userdata), [[0.05, 0, 0], [0.2, 0, 0], [0, 0, 0]])
+    assert np.asarray(s1.metrics["collision"]).tolist() == [0.0, 1.0, 0.0]
+    assert np.asarray(s1.done).tolist() == [0.0, 1.0, 0.0]
+
+
+def test_random_resets_draw_valid_workspace_layouts(env):
+    s = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(3), 256))
+    radii = np.asarray(s.pipeline_state.userdata)
+    centres = np.asarray(s.pipeline_state.mocap_pos)[:, env.scene.obstacle_mocap]
+    on = radii > 0
+    assert set(on.sum(-1).tolist()) == {1, 2, 3} and on[:, 0].all()
+    assert ((radii[on] >= W.RADIUS[0]) & (radii[on] <= W.RADIUS[1])).all()
+    assert np.allclose(centres[~on], W.PARK)
+    target = np.asarray(s.pipeline_state.mocap_pos)[:, env.scene.target_mocap]
+    lay = W.WorkspaceLayout(target, centres, radii, on, np.ones(len(on), bool))
+    assert not any(np.any(v) for v in W.workspace_violations(env.scene, lay).values())
+
+
+def test_auto_reset_starts_the_next_episode_on_a_new_workspace_layout(env):
+    """Under Brax's training wrappers the state an episode restarts from is replaced by a
+    fresh draw at the first step: the radii (in userdata) change with the centres."""
+    wrapped = brax_wrappers.wrap(env, episode_length=5)
+    s0 = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(1), 4))
+    s1 = jax.jit(wrapped.step)(s0, jnp.zeros((4, 6)))
+    first0 = np.asarray(s0.info["first_pipeline_state"].userdata)
+    first1 = np.asarray(s1.info["first_pipeline_state"].userdata)
+    assert not np.allclose(first0, first1)
+    np.testing.assert_array_equal(np.asarray(s1.pipeline_state.userdata), first0)  # this episode's
+
+
+def test_workspace_heldout_set_is_fixed_valid_interleaved_and_a_prefix_stream():
+    a = heldout_workspace_layouts(300)
+    b = heldout_workspace_layouts(30)
+    for fa, fb in zip(a, b):
+        np.testing.assert_array_equal(fa[:30], fb)
+    assert a.active.sum(-1).tolist() == [1, 2, 3] * 100 and a.found.all()
+    s = load_scene("A", W.WORKSPACE_XML)
+    assert not any(np.any(v) for v in W.workspace_violations(s, a).values())
+    assert len({tuple(t) for t in a.target.tolist()}) == 300
+    other = heldout_workspace_layouts(30, seed=HELDOUT_SEED + 1)
+    assert not np.allclose(other.target, b.target)
+    # Pinned: a JAX release that changed threefry's stream would move the benchmark.
+    np.testing.assert_allclose(a.target[0], [0.47200495, 0.66010064, 0.41805586], atol=1e-6)
+    assert heldout_for("A", {"randomize": "workspace"}, 6).target.shape == (6, 3)
+    assert heldout_for("A", {}, 6).obstacles.shape == (6, 1, 3)
+
+
+def test_workspace_heldout_set_is_disjoint_from_training_draws(env):
+    keys = jax.random.split(jax.random.PRNGKey(0), 2048)
+    s = jax.jit(jax.vmap(env.reset))(keys)
+    train = np.asarray(s.pipeline_state.mocap_pos)[:, env.scene.target_mocap]
+    held = heldout_workspace_layouts(900).target
+    assert np.linalg.norm(train[:, None] - held[None], axis=-1).min() > 1e-5
+
+
+def test_kinematics_use_a_workspace_layouts_radii():
+    s = load_scene("A", W.WORKSPACE_XML)
+    near = s.home_ee + np.array([0.0, 0.0, 0.15], np.float32)
+    lay = lambda r, on: W.WorkspaceLayout(np.array([0.6, 0.3, 0.2], np.float32),  # noqa: E731
+                                          np.stack([near, W.PARK, W.PARK]).astype(np.float32),
+                                          np.array([r, 0.05, 0.05], np.float32),
+                                          np.array([on, False, False]), np.array(True))
+    q = s.home_qpos[:6]
+    assert not ArmKinematics(s, lay(0.05, True)).in_collision(q)
+    assert ArmKinematics(s, lay(0.2, True)).in_collision(q)
+    assert not ArmKinematics(s, lay(0.2, False)).in_collision(q)
+
+
+@pytest.mark.skipif(not ompl_adapter.available(),
+                    reason='OMPL is an optional extra: pip install -e ".[planners]"')
+def test_ompl_adapter_solves_an_easy_workspace_layout():
+    s = load_scene("A", W.WORKSPACE_XML)
+    # Target of scene A's default layout; one small obstacle well off the straight path.
+    lay = W.WorkspaceLayout(np.array([0.618, 0.333, 0.135], np.float32),
+                            np.stack([[0.3, -0.3, 0.4], W.PARK, W.PARK]).astype(np.float32),
+                            np.array([0.03, 0.05, 0.05], np.float32),
+                            np.array([True, False, False]), np.array(True))
+    r = ompl_adapter.plan(s, lay, time_limit=10.0)
+    assert r.success, r.reason
+    exact = ArmKinematics(s, lay)
+    assert not any(exact.in_collision(q) for q in r.joint_path)
+    assert np.linalg.norm(exact.ee(r.joint_path[-1]) - lay.target) < 0.05
