@@ -46,6 +46,22 @@ def test_write_videos(frames, tmp_path):
         render.write_video(frames[0], tmp_path / "b.gif")
 
 
+def test_per_frame_obstacle_radii_are_drawn_on_a_copy():
+    """The workspace level's radii: a sphere grown per frame changes the picture, radius 0
+    hides it, and the caller's model keeps its own size."""
+    m = mujoco.MjModel.from_xml_string(XML.replace(
+        "</worldbody>", '<geom name="ball" type="sphere" pos=".3 -.3 .3" size=".05" rgba=".9 .1 .1 1"/></worldbody>'))
+    ball = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "ball")
+    qpos = np.zeros((3, 1))
+    f = render.render_frames(m, qpos, width=96, height=72, obstacle_radii=np.array([[0.05], [0.15], [0.0]]),
+                             obstacle_geoms=[ball])
+    plain = render.render_frames(m, qpos[:1], width=96, height=72)
+    np.testing.assert_array_equal(f[0], plain[0])
+    red = lambda img: int(((img[..., 0] > 150) & (img[..., 1] < 80)).sum())  # noqa: E731
+    assert red(f[1]) > 2 * red(f[0]) > 0 and red(f[2]) == 0
+    assert m.geom_size[ball, 0] == 0.05
+
+
 def test_bad_qpos_shape():
     m = mujoco.MjModel.from_xml_string(XML)
     with pytest.raises(ValueError, match=r"qpos must have shape \(T, 1\)"):

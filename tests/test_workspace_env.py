@@ -156,3 +156,27 @@ def test_ompl_adapter_solves_an_easy_workspace_layout():
     exact = ArmKinematics(s, lay)
     assert not any(exact.in_collision(q) for q in r.joint_path)
     assert np.linalg.norm(exact.ee(r.joint_path[-1]) - lay.target) < 0.05
+
+
+@pytest.mark.slow
+def test_workspace_level_trains_from_the_cli_and_is_judged_per_obstacle_count(tmp_path, capsys):
+    """`mjxreward train --env-param randomize=workspace` (tiny), then `mjxreward eval RUN
+    --layouts heldout` on the workspace set: figures overall and per obstacle count."""
+    import json
+
+    from mjxreward import cli
+
+    out = tmp_path / "ws"
+    cli.main(["train", "--scene", "A", "--reward", "sa", "--seeds", "1", "--num-envs", "8",
+              "--num-minibatches", "2", "--unroll-length", "5", "--timesteps", "80",
+              "--policy-hidden", "8", "--value-hidden", "8", "--eval-interval", "2",
+              "--eval-episodes", "2", "--episode-length", "10", "--quiet",
+              "--env-param", "randomize=workspace", "--out", str(out)])
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["config"]["env_overrides"] == {"randomize": "workspace"} and cfg["obs_size"] == 36
+    capsys.readouterr()
+    cli.main(["eval", str(out), "--layouts", "heldout", "--heldout-n", "6"])
+    held = json.loads(capsys.readouterr().out)
+    assert held["set"] == "workspace" and held["layouts"] == 6
+    assert {int(k): v["layouts"] for k, v in held["by_obstacles"].items()} == {1: 2, 2: 2, 3: 2}
+    assert 0.0 <= held["success_rate"] <= 1.0 and (out / "heldout.png").read_bytes()[:4] == b"\x89PNG"

@@ -8,6 +8,7 @@ package to install. Videos are written with mediapy through the ffmpeg binary th
 
 from __future__ import annotations
 
+import copy
 import os
 import pathlib
 from typing import Sequence
@@ -108,6 +109,8 @@ def render_frames(
     height: int = 360,
     camera: str | int | None = None,
     trail_every: int = 1,
+    obstacle_radii: np.ndarray | None = None,
+    obstacle_geoms: Sequence[int] | None = None,
 ) -> np.ndarray:
     """Renders one frame per row of ``qpos``, with the end-effector trail and target.
 
@@ -121,6 +124,10 @@ def render_frames(
       width, height: frame size in pixels.
       camera: a camera name or id of the model; default: a free camera looking at the arm.
       trail_every: draw every k-th trail point.
+      obstacle_radii: (T, K) per-frame radii of the geoms ``obstacle_geoms``, m (the
+        workspace level's episode radii; 0 hides a parked slot). Drawn on a copy of
+        ``model``.
+      obstacle_geoms: (K,) geom ids the radii belong to.
 
     Returns:
       (T, height, width, 3) uint8 frames.
@@ -133,6 +140,10 @@ def render_frames(
         raise ValueError(f"qpos must have shape (T, {model.nq}), got {qpos.shape}")
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
     model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+    if obstacle_radii is not None:
+        model = copy.copy(model)  # the caller's model keeps its sizes
+        geoms = np.asarray(obstacle_geoms)
+        rgba = model.geom_rgba[geoms].copy()
     data = mujoco.MjData(model)
     renderer = mujoco.Renderer(model, height, width)
     cam = mujoco.MjvCamera()
@@ -146,6 +157,10 @@ def render_frames(
             data.qpos[:] = qpos[t]
             if mocap_pos is not None:
                 data.mocap_pos[:] = mocap_pos[t]
+            if obstacle_radii is not None:
+                r = np.asarray(obstacle_radii[t], np.float64)
+                model.geom_size[geoms, 0] = r
+                model.geom_rgba[geoms] = np.where((r > 0)[:, None], rgba, 0.0)
             mujoco.mj_forward(model, data)
             renderer.update_scene(data, camera=cam if camera is None else camera)
             if ee_path is not None:
@@ -189,7 +204,8 @@ def rollout(env, policy, key, steps: int):
     moving once done) and returns host arrays for rendering.
 
     Returns:
-      dict with ``qpos`` (T+1, nq), ``mocap_pos`` (T+1, nmocap, 3), ``ee`` (T+1, 3),
+      dict with ``qpos`` (T+1, nq), ``mocap_pos`` (T+1, nmocap, 3), ``userdata``
+        (T+1, nuserdata; the workspace level's obstacle radii), ``ee`` (T+1, 3),
       ``done`` (T+1,) and ``metrics`` {name: (T+1,)}.
     """
     import jax
@@ -212,6 +228,7 @@ def rollout(env, policy, key, steps: int):
     return {
         "qpos": np.asarray(ps.qpos),
         "mocap_pos": np.asarray(ps.mocap_pos),
+        "userdata": np.asarray(ps.userdata),
         "ee": np.asarray(ps.site_xpos[:, env.scene.ee_site]),
         "done": np.asarray(traj.done),
         "metrics": {k: np.asarray(v) for k, v in traj.metrics.items()},
@@ -250,6 +267,11 @@ def render_run(run_dir, out, episodes: int = 1, seed_index: int = 0, width: int 
         r = rollout(env, policy, k, env.episode_length)
         last = int(np.argmax(r["done"] > 0)) if np.any(r["done"] > 0) else len(r["done"]) - 1
         sl = slice(0, last + 1)
+        radii = {}
+        if getattr(env, "workspace", False):
+            radii = {"obstacle_radii": r["userdata"][sl, : env.num_obstacles],
+                     "obstacle_geoms": env.scene.obstacle_geoms}
         frames.append(render_frames(env.mj_model, r["qpos"][sl], ee_path=r["ee"][sl],
-                                    mocap_pos=r["mocap_pos"][sl], width=width, height=height))
+                                    mocap_pos=r["mocap_pos"][sl], width=width, height=height,
+                                    **radii))
     return write_video(np.concatenate(frames), out, fps=fps or 1.0 / env.dt)
