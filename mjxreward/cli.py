@@ -180,7 +180,7 @@ def _eval_heldout(run_dir: pathlib.Path, n: Optional[int], seed_index: int, seed
                   figure: pathlib.Path) -> None:
     from mjxreward.envs.heldout import heldout_for, is_workspace
     from mjxreward.runner.policy import evaluate_layouts, summarize_layouts
-    from mjxreward.runner.rundir import read_run_config
+    from mjxreward.runner.rundir import read_run_config, stamp
     from mjxreward.viz.plots import heldout_failures_png
 
     if n is not None and n < 1:
@@ -198,6 +198,7 @@ def _eval_heldout(run_dir: pathlib.Path, n: Optional[int], seed_index: int, seed
         lay.target, lay.obstacles, r["success"], r["collision"], figure,
         f"{run_dir.name}: {len(r['success'])} held-out layouts ({which})",
         active=getattr(lay, "active", None))
+    summary["provenance"] = stamp()
     print(json.dumps(summary, indent=2))
 
 

@@ -180,3 +180,22 @@ def test_workspace_level_trains_from_the_cli_and_is_judged_per_obstacle_count(tm
     assert held["set"] == "workspace" and held["layouts"] == 6
     assert {int(k): v["layouts"] for k, v in held["by_obstacles"].items()} == {1: 2, 2: 2, 3: 2}
     assert 0.0 <= held["success_rate"] <= 1.0 and (out / "heldout.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.skipif(not ompl_adapter.available(),
+                    reason='OMPL is an optional extra: pip install -e ".[planners]"')
+def test_bench_planner_on_the_workspace_set_writes_figures_per_count_with_provenance(tmp_path, capsys):
+    import json
+
+    from mjxreward.bench import planner
+
+    out = tmp_path / "planner.json"
+    planner.main(["--workspace", "--layouts", "3", "--time-limit", "2", "--json", str(out)])
+    printed = capsys.readouterr().out
+    assert "workspace: 3 held-out layouts" in printed and "3 obstacle(s) (1)" in printed
+    doc = json.loads(out.read_text())
+    assert doc["set"] == "workspace" and doc["layouts"] == 3
+    assert sorted(doc["by_obstacles"]) == ["1", "2", "3"]
+    assert all(doc["by_obstacles"][k]["layouts"] == 1 for k in "123")
+    assert {"command", "date", "git", "versions", "machine"} <= set(doc["provenance"])
+    assert 0.0 <= doc["ompl"]["success"] <= 1.0 and doc["ompl"]["seconds_per_query"] > 0

@@ -108,8 +108,11 @@ def main(argv=None) -> None:
     if reasons:
         print("OMPL failures:", reasons)
     if a.json is not None:
+        from mjxreward.runner.rundir import stamp
+
         a.json.write_text(json.dumps({**c, "scene": scene, "set": which, "time_limit": a.time_limit,
-                                      "ompl_failures": reasons}, indent=2))
+                                      "ompl_failures": reasons,
+                                      "provenance": stamp()}, indent=2) + "\n")
 
 
 def _subset(policy: dict, mask) -> dict:

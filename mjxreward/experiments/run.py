@@ -17,7 +17,7 @@ from mjxreward.experiments.report import write_report
 from mjxreward.experiments.spec import (DONE, ExperimentSpec, available_algorithms, cell_config,
                                         cell_name, load_spec, read_rows)
 from mjxreward.runner.loop import train
-from mjxreward.runner.rundir import git_revision, versions
+from mjxreward.runner.rundir import git_revision, machine, versions
 
 
 class CellInterrupted(RuntimeError):
@@ -144,23 +144,6 @@ def publish(out: str | pathlib.Path, dest: str | pathlib.Path) -> list[pathlib.P
     return [pathlib.Path(shutil.copy2(f, dest / f.name)) for f in files]
 
 
-def _machine() -> dict:
-    import os
-    import platform
-
-    model = None
-    try:
-        for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    return {"cores": cores, "cpu": model or platform.processor() or None,
-            "platform": platform.platform(), "python": platform.python_version()}
-
-
 def _last_write(run_dir: pathlib.Path, since: float) -> float | None:
     """The newest modification time at or after ``since`` of the files in a cell folder."""
     times = [p.stat().st_mtime for p in run_dir.rglob("*") if p.is_file()]
@@ -215,7 +198,7 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
             "wall_seconds": None if finished is None else round(finished - started, 1),
             "workers": workers,
             "cells_trained": [cell_name(c) for c in trained], "git": git or git_revision(),
-            "versions": versions(), "machine": _machine()}
+            "versions": versions(), "machine": machine()}
     parts.append(part)
     budgets = {}
     for c in cells:

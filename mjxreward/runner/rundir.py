@@ -40,6 +40,24 @@ def versions() -> dict:
     return out
 
 
+def machine() -> dict:
+    """The machine a result was measured on: ``{"cores", "cpu", ...}``."""
+    import os
+    import platform
+
+    model = None
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return {"cores": cores, "cpu": model or platform.processor() or None,
+            "platform": platform.platform(), "python": platform.python_version()}
+
+
 def git_revision() -> dict:
     """``{"revision": HEAD or None, "dirty": tracked files changed, or None}`` of the
     checkout this package runs from."""
@@ -52,6 +70,20 @@ def git_revision() -> dict:
     except Exception:  # noqa: BLE001 -- no git, or not a checkout: unknown, not an error
         return {"revision": None, "dirty": None}
     return {"revision": rev, "dirty": dirty if rev else None}
+
+
+def stamp(command: str | None = None) -> dict:
+    """What a published figure names: the command (default: this process's), the UTC date,
+    the git revision, the package versions and the machine."""
+    import datetime
+    import shlex
+
+    if command is None:
+        prog = "mjxreward" if sys.argv[0].endswith("mjxreward") else sys.argv[0]
+        command = shlex.join([prog, *sys.argv[1:]])
+    return {"command": command,
+            "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "git": git_revision(), "versions": versions(), "machine": machine()}
 
 
 def read_jsonl(path: Path) -> list[dict]:
