@@ -22,6 +22,7 @@ import numpy as np
 def _args(argv):
     p = argparse.ArgumentParser(prog="mjxreward.bench planner")
     p.add_argument("--run", type=pathlib.Path, default=None, help="a trained run directory")
+    p.add_argument("--seed-index", type=int, default=0, help="which of the run's seeds")
     p.add_argument("--scene", default=None, help="A or B (default: the run's)")
     p.add_argument("--layouts", type=int, default=100, help="held-out layouts to plan")
     p.add_argument("--workspace", action="store_true",
@@ -89,7 +90,7 @@ def main(argv=None) -> None:
     if a.run is not None:
         from mjxreward.runner.policy import evaluate_layouts
 
-        policy = evaluate_layouts(a.run, lay)
+        policy = evaluate_layouts(a.run, lay, seed_index=a.seed_index)
     c = compare(rows, policy)
     if workspace:
         counts = np.asarray(lay.active).sum(-1)
@@ -111,6 +112,7 @@ def main(argv=None) -> None:
         from mjxreward.runner.rundir import stamp
 
         a.json.write_text(json.dumps({**c, "scene": scene, "set": which, "time_limit": a.time_limit,
+                                      "seed_index": a.seed_index if a.run is not None else None,
                                       "ompl_failures": reasons,
                                       "provenance": stamp()}, indent=2) + "\n")
 
