@@ -232,6 +232,20 @@ def test_never_converged_baseline_beaten_is_infinitely_faster(spec, tmp_path):
     assert text.count("| **bound only** |") == 4
 
 
+def test_a_lower_bound_of_at_most_one_is_said_to_exclude_nothing(spec, tmp_path):
+    """2 seeds, one converged at step 10 and one never by 20: the cell's median interval
+    is unbounded above, so the bound is sparse's follow-up over infinity, 0x."""
+    def half_sa(cell, scale, run_dir):
+        rows = [{"seed": k, "env_steps": t, "return": 1.0,
+                 "success_rate": float(cell["reward"] == "sa" and k == 0 and t >= 10)}
+                for k in (0, 1) for t in (0, 10, 20)]
+        (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+
+    text = ex.run_experiment(spec, "smoke", tmp_path / "o", train_cell=half_sa, log=lambda s: None).read_text()
+    assert "(does not exclude no speed-up (1×)); 1/2 seeds by 20; sparse 0/2 by 20" in text
+    assert "is below the claimed" not in text and "reaches the claimed" not in text
+
+
 def test_per_algorithm_scale_overrides(tmp_path):
     spec_text = SPEC.replace('algorithm = ["ppo"]', 'algorithm = ["ppo", "ddpg"]')
     spec_text = spec_text.replace("timesteps = 1000\n", "timesteps = 1000\n[scales.smoke.ddpg]\ntimesteps = 300\nseeds = 1\n")

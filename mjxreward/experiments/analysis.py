@@ -356,8 +356,12 @@ def _judge_convergence(claim, comp: Comparison, baseline: str) -> tuple[str, str
                 f"({100 * (s.ratio - 1):+.0f}%)")
     elif s.kind == "lower bound":
         v = stats.bound_verdict(s.kind, s.low, target)
-        reach = "reaches" if s.low >= target else "is below"
-        text = f"≥ {fmt_ratio(s.low)} ({reach} the claimed {fmt_ratio(target)})"
+        if s.low <= 1.0:
+            # E.g. the cell's median interval is unbounded above: the bound says nothing.
+            why = "does not exclude no speed-up (1×)"
+        else:
+            why = f"{'reaches' if s.low >= target else 'is below'} the claimed {fmt_ratio(target)}"
+        text = f"≥ {fmt_ratio(s.low)} ({why})"
     elif s.kind == "upper bound":
         v = stats.bound_verdict(s.kind, s.high, target)
         text = f"≤ {fmt_ratio(s.high)} (the cell's median lies beyond its budget)"
