@@ -157,7 +157,7 @@ def test_resume_after_sigkill_on_scene_a_equals_uninterrupted_run(tiny_run, tmp_
     (["train", "--reward-param", "length_scale=auto"], "length_scale must be a number > 0 (m) or 'scene', got 'auto'"),
     (["train", "--env-param", "target=[0.432,0.277,0.108]"], "is inside or within 0.05 m of an obstacle"),
     (["train", "--env-param", "control_dt=0.015"], "control_dt (0.015) must be a whole multiple"),
-    (["train", "--env-param", "randomize=maybe"], "randomize must be True or False, got 'maybe'"),
+    (["train", "--env-param", "randomize=maybe"], "randomize must be one of ['none', 'local', 'workspace'] (or True = 'local', False = 'none'), got 'maybe'"),
     (["train", "--resume", "/"], "--resume '/' is not a run directory (it has no config.json)"),
     (["eval", "/"], "'/' is not a run directory (it has no config.json)"),
     (["render", "/"], "'/' is not a run directory"),

@@ -256,7 +256,7 @@ def test_randomized_layouts_change_per_episode_under_autoreset():
         (("A", "sa"), {"target": [0.432, 0.277, 0.12]}, r"target \[.*\] is inside or within"),
         (("A", "sa"), {"colour": "red"}, r"unknown override\(s\) \['colour'\]; allowed: env \[.*'control_dt'"),
         (("A", "sa"), {"sequence_length": 0}, r"sequence_length must be an integer >= 1"),
-        (("A", "sa"), {"randomize": "yes"}, r"randomize must be True or False"),
+        (("A", "sa"), {"randomize": "yes"}, r"randomize must be one of \[.none., .local., .workspace.\] \(or True = .local., False = .none.\), got .yes."),
         (("A", "azimuth"), {"length_scale": "auto"}, r"length_scale must be a number > 0 \(m\) or 'scene', got 'auto'"),
     ],
 )

@@ -21,10 +21,8 @@ slice                 size    content
 ``[19+4K : 21+4K]``   2       the active subtask L one-hot (approach, avoid)
 ====================  ======  =====================================================
 
-At the workspace level (``randomize="workspace"``, on ``scenes/workspace.xml``: K = 3
-slots, size 36) obstacle slot k takes 5 entries at ``[19 + 5k : 24 + 5k]``: O_k - E (3),
-D_EO_k (1) and its radius (1); a parked (unused) slot reads (0, 0, 0), 1.0 and 0. The
-subtask one-hot follows at ``[34:36]``.
+Workspace level (K = 3 slots, size 36): slot k is ``[19+5k : 24+5k]`` = O_k - E, D_EO_k,
+radius_k; a parked slot reads (0, 0, 0), 1.0, 0 (docs/environments.md).
 
 Action: ``action_size`` = 6 joint torques, clipped to [-1, 1] and scaled by the motors'
 torque limits (150, 150, 150, 28, 28, 28 N m). Gravity is compensated on top by MuJoCo
@@ -40,8 +38,7 @@ Brax's ``EpisodeWrapper`` (pass ``env.episode_length`` to ``ppo.train`` / ``wrap
 Termination (``done`` = 1): success, D_ET < ``goal_tolerance`` (RewardParams, 0.05 m),
 or collision: any arm capsule touching an obstacle or the floor, either in an MJX contact
 (dist < 0) at one of the substeps or in the exact capsule/sphere/plane distances of the
-state the step ends in (at the workspace level, whose obstacles take no part in MJX
-contacts, the exact distances are checked at every substep).
+state the step ends in (workspace level: exact distances at every substep instead).
 
 Reward: ``mjxreward.rewards.get_reward(reward)(RewardInput, RewardParams)`` on the state
 after the step (``motion`` = ee displacement over the step). The :class:`RewardCarry`
@@ -49,13 +46,10 @@ lives in ``state.info['reward_carry']``. Brax's ``AutoResetWrapper`` restores on
 ``pipeline_state`` and ``obs`` at a reset, so the env recognises the first step of an
 episode by ``pipeline_state.time == 0`` and re-initialises the carry (and the path
 length) there from the restored state. The layout (target and obstacle centres) lives in
-``pipeline_state.mocap_pos``, so it is restored with the physics. With
-``randomize`` "local" (``True``) or "workspace" each episode draws a new layout
-(``mjxreward.envs.scene``, ``mjxreward.envs.workspace``; the workspace level's radii ride
-in ``pipeline_state.userdata``): at ``reset``,
-and under the ``AutoResetWrapper`` by replacing ``info['first_pipeline_state']`` /
-``info['first_obs']`` (the state the wrapper restores) with a new draw at the first step
-of every episode.
+``pipeline_state.mocap_pos`` (workspace radii: ``userdata``), restored with the physics.
+With ``randomize`` "local"/"workspace" each episode draws a new layout at ``reset`` and,
+under the ``AutoResetWrapper``, by replacing ``info['first_pipeline_state']`` /
+``info['first_obs']`` with a new draw at the first step of every episode.
 
 Metrics (same keys at reset and step, per step; Brax's eval sums them over an episode):
 ``success`` (reached, no collision), ``collision``, ``distance`` (D_ET), ``obstacle_distance``
@@ -88,7 +82,8 @@ from mjxreward.rewards import (
     reward_carry_init,
     reward_terms,
 )
-from mjxreward.envs.scene import SCENES, ArmScene, Layout, load_scene, resolve_scene
+from mjxreward.envs.scene import (SCENES, ArmScene, Layout, _point_segment_distance, load_scene,
+                                  resolve_scene)
 from mjxreward.envs.workspace import (WORKSPACE_XML, WorkspaceLayout, default_workspace_layout,
                                       sample_workspace_layout)
 
@@ -115,12 +110,6 @@ _REWARD_FIELDS = tuple(f.name for f in dataclasses.fields(RewardParams))
 
 def _norm(v, axis=-1):
     return jnp.sqrt(jnp.sum(v * v, axis=axis))
-
-
-def _segment_distance(p, a, b):
-    ab = b - a
-    t = jnp.clip(jnp.sum((p - a) * ab, -1) / jnp.maximum(jnp.sum(ab * ab, -1), 1e-12), 0.0, 1.0)
-    return _norm(p - (a + t[..., None] * ab))
 
 
 class ArmEnv(Env):
@@ -232,7 +221,7 @@ class ArmEnv(Env):
         a = centre - self._arm_half[:, None] * axis
         b = centre + self._arm_half[:, None] * axis
         obstacles = d.mocap_pos[self._obstacle_mocap]
-        dist = _segment_distance(obstacles[:, None, :], a[None], b[None])  # (K, n)
+        dist = _point_segment_distance(obstacles[:, None, :], a[None], b[None])  # (K, n)
         hit = jnp.any(dist < self._arm_radius[None] + self._radii(d)[:, None])
         if self._has_floor:
             low = jnp.minimum(a[:, 2], b[:, 2]) - self._arm_radius
