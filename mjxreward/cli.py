@@ -190,9 +190,10 @@ def _eval_heldout(run_dir: pathlib.Path, n: Optional[int], seed_index: int, seed
         raise UsageError(f"held-out layouts exist for scenes A and B, not {cfg.scene!r}")
     lay = heldout_for(cfg.scene, cfg.env_overrides, n)
     r = evaluate_layouts(run_dir, lay, seed_index=seed_index, seed=seed)
-    which = "workspace" if is_workspace(cfg.env_overrides) else f"scene {cfg.scene}"
+    workspace = is_workspace(cfg.env_overrides)
+    which = "workspace" if workspace else f"scene {cfg.scene}"
     summary = {"set": which, **summarize_layouts(r, lay)}
-    if not is_workspace(cfg.env_overrides):
+    if not workspace:
         summary["obstacles"] = int(lay.obstacles.shape[1])
     summary["figure"] = heldout_failures_png(
         lay.target, lay.obstacles, r["success"], r["collision"], figure,

@@ -14,7 +14,7 @@ The workspace level (``randomize="workspace"``) has its own held-out set,
 :func:`heldout_workspace_layouts`: layout ``i`` has ``1 + i % 3`` obstacles, drawn by the
 workspace sampler (:mod:`mjxreward.envs.workspace`) from JAX's threefry PRNG under keys
 derived from :data:`HELDOUT_SEED` alone (threefry gives the same bits on every platform;
-``tests/test_heldout.py`` pins the first layout, so a JAX release that changed the stream
+``tests/test_workspace_env.py`` pins the first layout, so a JAX release that changed the stream
 would fail there rather than silently move the benchmark).
 """
 

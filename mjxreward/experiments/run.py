@@ -17,7 +17,7 @@ from mjxreward.experiments.report import write_report
 from mjxreward.experiments.spec import (DONE, ExperimentSpec, available_algorithms, cell_config,
                                         cell_name, load_spec, read_rows)
 from mjxreward.runner.loop import train
-from mjxreward.runner.rundir import git_revision, machine, versions
+from mjxreward.runner.rundir import command_line, git_revision, machine, versions
 
 
 class CellInterrupted(RuntimeError):
@@ -168,8 +168,6 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
     across resumes by the checkpoints), so it counts every part, killed ones too."""
     import datetime
     import os
-    import shlex
-    import sys
 
     path = out / "provenance.json"
     try:
@@ -191,8 +189,7 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
             old = {**old, "status": "killed", "finished": iso(end), "wall_seconds": round(end - t0, 1),
                    "wall_seconds_estimated": True, "cells_trained": sorted(wrote)}
         parts.append(old)
-    part = {"id": part_id, "command": command or shlex.join(["mjxreward" if sys.argv[0].endswith("mjxreward")
-                                              else sys.argv[0], *sys.argv[1:]]),
+    part = {"id": part_id, "command": command or command_line(),
             "status": "running" if finished is None else "finished",
             "started": iso(started), "finished": None if finished is None else iso(finished),
             "wall_seconds": None if finished is None else round(finished - started, 1),

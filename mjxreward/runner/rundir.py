@@ -72,16 +72,20 @@ def git_revision() -> dict:
     return {"revision": rev, "dirty": dirty if rev else None}
 
 
+def command_line() -> str:
+    """This process's command line, the console script named ``mjxreward``."""
+    import shlex
+
+    prog = "mjxreward" if sys.argv[0].endswith("mjxreward") else sys.argv[0]
+    return shlex.join([prog, *sys.argv[1:]])
+
+
 def stamp(command: str | None = None) -> dict:
     """What a published figure names: the command (default: this process's), the UTC date,
     the git revision, the package versions and the machine."""
     import datetime
-    import shlex
 
-    if command is None:
-        prog = "mjxreward" if sys.argv[0].endswith("mjxreward") else sys.argv[0]
-        command = shlex.join([prog, *sys.argv[1:]])
-    return {"command": command,
+    return {"command": command or command_line(),
             "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "git": git_revision(), "versions": versions(), "machine": machine()}
 
