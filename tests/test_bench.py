@@ -32,3 +32,22 @@ def test_converge_summary_known_answers():
     assert _bench_converge._km_text(_bench_converge.summarize(never, 0.9)) == "> 300"
     # The threshold is inclusive, as in the experiment reports.
     assert _bench_converge.summarize(rows, 0.89)["converged"] == 2
+
+
+def test_trace_cost_counts_one_pass_per_batching_of_a_loop_body():
+    """A scan whose carry starts unbatched is batched twice under vmap (JAX's fixpoint);
+    the same scan with its carry tied to the batched input, once."""
+    import jax
+    import jax.numpy as jnp
+
+    from mjxreward.bench.trace import trace_cost
+    from mjxreward.runner.rollout import tied_to_key
+
+    def scan_sum(key, start):
+        x = jax.random.uniform(key)
+        return jax.lax.scan(lambda c, _: (c + x, None), start, None, length=3)[0]
+
+    keys = jax.ShapeDtypeStruct((4, 2), jnp.uint32)
+    _, untied = trace_cost(jax.vmap(lambda k: scan_sum(k, jnp.zeros(()))), keys)
+    _, tied = trace_cost(jax.vmap(lambda k: scan_sum(k, tied_to_key(k, jnp.zeros(())))), keys)
+    assert (untied, tied) == (2, 1)

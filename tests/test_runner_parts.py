@@ -88,3 +88,54 @@ def test_progress_prints_lines_with_rate_and_eta_off_a_terminal(capsys):
     Progress(1000, 0, enabled=False).update(10, 0.1, "hidden")
     out = capsys.readouterr().out.splitlines()
     assert len(out) == 1 and out[0].startswith("iter 1  ") and "steps/s  ETA " in out[0]
+
+
+class _ToyEvalEnv:
+    """A batched env whose reset ignores the key (like the paper scenes' fixed start pose)."""
+
+    def reset(self, keys):
+        import jax.numpy as jnp
+        from brax.envs.base import State
+
+        e = keys.shape[0]
+        zero = jnp.zeros(e)
+        return State(None, jnp.zeros((e, 2)), zero, zero, {"success": zero, "distance": zero + 1.0})
+
+    def step(self, s, action):
+        import jax.numpy as jnp
+
+        obs = s.obs + action
+        dist = jnp.linalg.norm(obs - 1.0, axis=-1)
+        done = (dist < 0.5).astype(jnp.float32)
+        return s.replace(obs=obs, reward=-dist, done=done,
+                         metrics={"success": done, "distance": dist})
+
+
+def test_eval_rollout_batches_the_episode_once_under_a_seed_vmap(monkeypatch):
+    """vmap over seeds of an evaluation whose start state ignores the key: ``lax.scan``
+    batches the episode body once (not twice, as when its carry starts seed-independent),
+    and every seed's figures equal its own unbatched rollout."""
+    import jax
+    import jax.numpy as jnp
+    from jax._src.interpreters import batching
+
+    from mjxreward.runner.rollout import eval_rollout
+
+    env, gains = _ToyEvalEnv(), jnp.array([0.1, 0.3, 0.6])
+
+    def per_seed(gain, key):
+        return eval_rollout(env, lambda o: gain * (1.0 - o), key, episodes=4, episode_length=6)
+
+    keys = jax.random.split(jax.random.PRNGKey(0), 3)
+    passes = []
+    real = batching.batch_jaxpr
+    monkeypatch.setattr(batching, "batch_jaxpr", lambda *a, **k: passes.append(1) or real(*a, **k))
+    batched = jax.jit(jax.vmap(per_seed))(gains, keys)
+    assert len(passes) == 1
+    monkeypatch.undo()
+    for i in range(3):
+        one = per_seed(gains[i], keys[i])
+        for name, value in one.items():
+            np.testing.assert_array_equal(np.asarray(batched[name][i]), np.asarray(value), err_msg=name)
+    # gain 0.6 reaches the goal (distance < 0.5) within 6 steps; gain 0.1 does not
+    assert float(batched["success"][2].mean()) == 1.0 and float(batched["success"][0].mean()) == 0.0

@@ -1,8 +1,8 @@
-"""Benchmarks: ``python -m mjxreward.bench {rewards,env,train,converge,planner,all} [options]``.
+"""Benchmarks: ``python -m mjxreward.bench {rewards,env,train,trace,converge,planner,all} [options]``.
 
 Prints figures (never asserts them): speed targets live here, not in timed unit tests.
 Each suite is a module ``mjxreward.bench.<name>`` exposing ``main(argv) -> None``.
-``all`` runs rewards, env and train; ``converge`` (time to 90% success of whole training
+``all`` runs rewards, env, train and trace; ``converge`` (time to 90% success of whole training
 runs, ~30 min) and ``planner`` (a trained policy against OMPL's RRT-Connect on held-out
 layouts) only run when named.
 """
@@ -12,7 +12,7 @@ from __future__ import annotations
 import importlib
 import sys
 
-SUITES = ("rewards", "env", "train")
+SUITES = ("rewards", "env", "train", "trace")
 LONG = ("converge", "planner")
 
 

@@ -324,18 +324,18 @@ class ArmEnv(Env):
     def _substeps(self, d):
         """k MJX steps in ``lax.scan``; also: did any substep see a penetrating contact?"""
 
-        def body(carry, _):
-            d, hit = carry
+        def body(d, _):
             d = mjx.step(self.mjx_model, d)
-            hit = hit | jnp.any(d._impl.contact.dist < 0)
+            hit = jnp.any(d._impl.contact.dist < 0)
             if self.workspace:
                 # The obstacles take no part in MJX contacts here (per-episode radii): the
                 # exact distances at each substep's positions stand in for them.
                 hit = hit | self._penetration(d)
-            return (d, hit), None
+            return d, hit
 
-        (d, hit), _ = jax.lax.scan(body, (d, jnp.zeros((), bool)), None, length=self.n_substeps)
-        return d, hit
+        # Flags as scan output, not carry: a constant-start carry is batched twice by vmap.
+        d, hits = jax.lax.scan(body, d, None, length=self.n_substeps)
+        return d, jnp.any(hits)
 
     def step(self, state: State, action: jax.Array) -> State:
         """One control step: torques, k substeps, observation, reward, termination."""

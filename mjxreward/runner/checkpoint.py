@@ -29,7 +29,6 @@ lists the differing fields) and the digest must match the arrays read back (else
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 from pathlib import Path
 from typing import Any

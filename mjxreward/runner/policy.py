@@ -17,7 +17,7 @@ from mjxreward.envs.registry import make_env
 from mjxreward.runner import checkpoint as ckpt_lib
 from mjxreward.runner.config import TrainConfig
 from mjxreward.runner.program import make_network, policy_fn, resolve_episode_length, seed_keys
-from mjxreward.runner.rollout import eval_rollout, summarize_eval
+from mjxreward.runner.rollout import eval_rollout, summarize_eval, tied_to_key
 from mjxreward.runner.rundir import read_run_config
 
 
@@ -160,7 +160,7 @@ def evaluate_layouts(
             s = jax.tree.map(lambda a, b: jnp.where(on, b, a), s, nxt)
             return (s, done, succ, coll, path, t_hit), None
 
-        init = (s0, zero, zero, zero, zero, jnp.full((), jnp.nan))
+        init = tied_to_key(key, (s0, zero, zero, zero, zero, jnp.full((), jnp.nan)))
         (_, _, succ, coll, path, t_hit), _ = jax.lax.scan(body, init, jnp.arange(steps))
         return {"success": succ, "collision": coll, "path_length": path, "time_to_target": t_hit}
 

@@ -119,7 +119,10 @@ class CompiledProgram:
         """The mesh over ``devices`` and the shardings of the stacked state."""
         c = self.config
         self.mesh = make_mesh(c.seeds, c.num_envs, devices)
-        abstract = jax.eval_shape(jax.vmap(self.init_one), seed_keys(c))
+        # One vmapped function object for the shapes and the compiled init, so JAX's trace
+        # cache serves the second use (the reset's MJX kinematics are traced once).
+        self._init_all = jax.vmap(self.init_one)
+        abstract = jax.eval_shape(self._init_all, seed_keys(c))
         self.state_sharding = state_shardings(self.mesh, abstract, c.num_envs)
         self.seed_sharding = NamedSharding(self.mesh, P("seed"))
         self.abstract_state = jax.tree.map(
@@ -134,9 +137,8 @@ class CompiledProgram:
             return self
         t0 = time.perf_counter()
         keys = seed_keys(self.config)
-        self._init = jax.jit(
-            lambda: jax.vmap(self.init_one)(keys), out_shardings=self.state_sharding
-        )
+        init = jax.jit(self._init_all, out_shardings=self.state_sharding)
+        self._init = lambda: init(keys)
         self._step = (
             jax.jit(
                 jax.vmap(self.train_iteration),

@@ -1,0 +1,97 @@
+"""Tracing benchmark: ``python -m mjxreward.bench trace [options]``.
+
+Before XLA compiles anything, JAX traces each program (Python runs once with abstract
+values, and ``vmap`` re-batches the traced MJX step at every batch level) and lowers it to
+StableHLO. On CPU, for small runs, this costs as much as the XLA compile itself and the
+persistent compilation cache does not store it. Prints, for the seed-vmapped PPO/SAC/...
+``train_iteration`` and ``eval_one`` of one configuration, and for ``vmap(env.step)``:
+
+* the CPU seconds of tracing and lowering (no XLA compile);
+* the batching passes: how many times ``vmap`` batched a loop body (``scan``/``while``).
+  Loops whose carry starts seed-independent are batched more than once (JAX's fixpoint
+  over the carry's batch axes), which is what ``runner.rollout.tied_to_key`` avoids.
+
+    python -m mjxreward.bench trace --scene A --algorithm ppo
+
+Figures only; nothing is asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import time
+
+import jax
+import jax.numpy as jnp
+
+from mjxreward.runner.config import TrainConfig
+from mjxreward.runner.program import make_program
+
+
+def _parse(argv):
+    p = argparse.ArgumentParser(prog="python -m mjxreward.bench trace", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scene", default="A")
+    p.add_argument("--reward", default="sa")
+    p.add_argument("--algorithm", default="ppo")
+    p.add_argument("--seeds", type=int, default=2)
+    p.add_argument("--num-envs", type=int, default=8)
+    p.add_argument("--json", action="store_true", help="one JSON line per program")
+    return p.parse_args(argv)
+
+
+@contextlib.contextmanager
+def counting_batching_passes():
+    """Counts ``batching.batch_jaxpr`` calls (one per loop body batched) in a list."""
+    from jax._src.interpreters import batching
+
+    calls, real = [], batching.batch_jaxpr
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    batching.batch_jaxpr = counted
+    try:
+        yield calls
+    finally:
+        batching.batch_jaxpr = real
+
+
+def trace_cost(fn, *abstract_args) -> tuple[float, int]:
+    """CPU seconds to trace and lower ``jax.jit(fn)`` at ``abstract_args``, and the number
+    of loop bodies ``vmap`` batched on the way.
+
+    >>> seconds, passes = trace_cost(jax.vmap(lambda x: x * 2.0), jax.ShapeDtypeStruct((4,), jnp.float32))
+    >>> passes
+    0
+    """
+    with counting_batching_passes() as calls:
+        t0 = time.process_time()
+        jax.jit(fn).lower(*abstract_args)
+        return time.process_time() - t0, len(calls)
+
+
+def main(argv: list[str] | None = None) -> None:
+    a = _parse(argv)
+    config = TrainConfig(scene=a.scene, reward=a.reward, algorithm=a.algorithm, seeds=a.seeds,
+                         num_envs=a.num_envs)
+    program = make_program(config)
+    env = program.raw_env
+    one = jax.eval_shape(env.reset, jax.random.PRNGKey(0))
+    batch = lambda t: jax.tree.map(lambda x: jax.ShapeDtypeStruct((a.num_envs, *x.shape), x.dtype), t)  # noqa: E731
+    jobs = {
+        "vmap(env.step)": (jax.vmap(env.step), batch(one),
+                           jax.ShapeDtypeStruct((a.num_envs, env.action_size), jnp.float32)),
+        "train_iteration": (jax.vmap(program.train_iteration), program.abstract_state),
+        "eval_one": (jax.vmap(program.eval_one), program.abstract_state),
+    }
+    for name, (fn, *args) in jobs.items():
+        seconds, passes = trace_cost(fn, *args)
+        row = {"program": name, "scene": a.scene, "algorithm": a.algorithm, "seeds": a.seeds,
+               "num_envs": a.num_envs, "trace_lower_cpu_s": round(seconds, 2),
+               "batching_passes": passes, "jax": jax.__version__}
+        print(json.dumps(row) if a.json else
+              f"{name:>16}: trace + lower {seconds:6.1f} s CPU, {passes:3d} batching passes")
