@@ -450,3 +450,30 @@ def test_killed_experiment_resumes_to_a_byte_identical_report(tmp_path):
         got = (tmp_path / "killed" / name).read_bytes()
         assert got == (tmp_path / "reference" / name).read_bytes(), name
     assert ckpt_lib.Checkpointer(half / "checkpoints", {}, 2).latest_step() == 20
+
+
+@pytest.mark.parametrize("algorithm", ["ppo", "ddpg"])
+def test_all_seed_evaluation_equals_each_seed_evaluated_alone(algorithm):
+    """The program evaluates every seed in one batch of episodes; each seed's figures equal
+    its own rollout (its policy, its key folded with its iteration, its episodes)."""
+    from mjxreward.runner.rollout import eval_rollout, summarize_eval
+
+    extra = {"batch_size": 32, "max_replay_size": 2048, "min_replay_size": 64,
+             "grad_updates_per_step": 2} if algorithm == "ddpg" else {}
+    cfg = runner.TrainConfig(**{**BASE, "seeds": 3, "eval_episodes": 5, "algorithm": algorithm,
+                                **extra})
+    program = runner.make_program(cfg)
+    state, _ = program.step(program.init())
+    got = jax.device_get(program.evaluate(state))
+    assert {v.shape for v in got.values()} == {(3,)}
+    for i in range(3):
+        one = jax.tree.map(lambda x: x[i], state)
+        key = jax.random.fold_in(one.eval_key, one.iteration)
+        policy = program.eval_policy(one)
+        ref = summarize_eval(eval_rollout(program.eval_env, lambda o: policy(o, key), key,
+                                          5, program.episode_length))
+        assert set(ref) == set(got)
+        for name, value in ref.items():
+            np.testing.assert_allclose(got[name][i], np.asarray(value), rtol=1e-6, atol=1e-7,
+                                       err_msg=f"seed {i}: {name}")
+    assert len({float(v) for v in got["return"]}) == 3  # three different policies

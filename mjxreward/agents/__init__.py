@@ -1,4 +1,4 @@
-"""Agents: each builds a program (``init_one`` / ``train_iteration`` / ``eval_one``) from
+"""Agents: each builds a program (per-seed ``init_one`` / ``train_iteration``) from
 Brax parts and registers it with the runner (:func:`mjxreward.runner.program.register_agent`).
 
 Modules: ``ppo`` (PPO and its A2C preset: the paper's DPPO and A3C rows), ``offpolicy``

@@ -75,7 +75,6 @@ from brax.training.agents.sac import networks as sac_networks
 from flax import struct
 
 from mjxreward.runner.program import Agent, CompiledProgram, register_agent
-from mjxreward.runner.rollout import eval_rollout, summarize_eval
 
 __all__ = [
     "OFF_POLICY",
@@ -226,7 +225,8 @@ class OffPolicyProgram(CompiledProgram):
     Attributes:
       init, step, evaluate: compiled ``() -> state``, ``state -> (state, metrics)``,
         ``state -> eval metrics`` of every seed (leading seed axis).
-      train_iteration, eval_one, init_one: the per-seed pure functions.
+      train_iteration, init_one: the per-seed pure functions (evaluation:
+        ``CompiledProgram.eval_seeds``).
       replay_buffer: the Brax ``UniformSamplingQueue`` (one state per seed).
       mesh, state_sharding, abstract_state, compile_seconds: as ``PPOProgram``.
     """
@@ -423,15 +423,7 @@ class OffPolicyProgram(CompiledProgram):
         )
         return new_state, metrics
 
-    def eval_one(self, state: OffPolicyState) -> dict:
-        """Deterministic evaluation of one seed (fresh episodes per iteration)."""
-        key = jax.random.fold_in(state.eval_key, state.iteration)
-        policy = self.make_policy((state.normalizer, state.params.policy), deterministic=True)
-        per_ep = eval_rollout(self.eval_env, lambda o: policy(o, key)[0], key,
-                                self.config.eval_episodes, self.episode_length)
-        return summarize_eval(per_ep)
-
-    # compile / init / step / evaluate: inherited from CompiledProgram
+    # compile / init / step / evaluate (eval_seeds): inherited from CompiledProgram
 
 
 for _name in OFF_POLICY:

@@ -25,7 +25,6 @@ from flax import struct
 
 from mjxreward.runner.config import TrainConfig
 from mjxreward.runner.program import Agent, CompiledProgram, register_agent
-from mjxreward.runner.rollout import eval_rollout, summarize_eval
 
 @struct.dataclass
 class TrainState:
@@ -61,7 +60,8 @@ class PPOProgram(CompiledProgram):
       init: ``() -> TrainState`` with a leading seed axis (compiled).
       step: ``TrainState -> (TrainState, metrics)``, one iteration of every seed.
       evaluate: ``TrainState -> metrics``, deterministic evaluation of every seed.
-      train_iteration, eval_one, init_one: the per-seed pure functions.
+      train_iteration, init_one: the per-seed pure functions (evaluation:
+        ``CompiledProgram.eval_seeds``).
       mesh, state_sharding: the device layout.
       compile_seconds: time spent compiling ``step`` (and ``evaluate``).
     """
@@ -184,16 +184,6 @@ class PPOProgram(CompiledProgram):
             iteration=state.iteration + 1,
         )
         return new_state, metrics
-
-    def eval_one(self, state: TrainState) -> dict:
-        """Deterministic evaluation of one seed (fresh episodes per iteration)."""
-        c = self.config
-        key = jax.random.fold_in(state.eval_key, state.iteration)
-        policy = self.make_policy((state.normalizer, state.params.policy), deterministic=True)
-        per_ep = eval_rollout(
-            self.eval_env, lambda o: policy(o, key)[0], key, c.eval_episodes, self.episode_length
-        )
-        return summarize_eval(per_ep)
 
 
 for _name in ("ppo", "a2c"):

@@ -1,9 +1,11 @@
 """The compiled, vmapped, sharded program every algorithm builds, and the agent registry.
 
 All seeds of a configuration train in **one** XLA program: an agent supplies pure per-seed
-``init_one(key)``, ``train_iteration(state) -> (state, metrics)`` and ``eval_one(state)``;
-:class:`CompiledProgram` ``jax.vmap``-s them over a leading seed axis and compiles them
-once, ahead of time (so the compile is timed and never repeated). The seed axis -- and,
+``init_one(key)`` and ``train_iteration(state) -> (state, metrics)``, and a state with
+``normalizer`` and ``params.policy`` for the deterministic policy; :class:`CompiledProgram`
+``jax.vmap``-s them over a leading seed axis, evaluates every seed's policy in one batch of
+episodes (:meth:`CompiledProgram.eval_seeds`) and compiles both once, ahead of time (so the
+compile is timed and never repeated). The seed axis -- and,
 when the seeds do not fill the devices, the env axis -- is sharded over a
 ``jax.sharding.Mesh`` of all devices (``('seed', 'env')``); jit's SPMD partitioner spreads
 the work.
@@ -30,6 +32,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 from mjxreward.envs.registry import make_env, scene_factory
 from mjxreward.runner.checkpoint import stable_json
 from mjxreward.runner.config import TrainConfig
+from mjxreward.runner.rollout import eval_rollout, summarize_eval
 
 # ----------------------------------------------------------------------------- devices
 
@@ -85,8 +88,8 @@ def resolve_episode_length(config: TrainConfig, env) -> int:
 
 
 class CompiledProgram:
-    """Compiles an agent's per-seed ``init_one``/``train_iteration``/``eval_one``: vmapped
-    over seeds, sharded, jitted ahead of time, once.
+    """Compiles an agent's per-seed ``init_one``/``train_iteration`` (vmapped over seeds) and
+    the evaluation of every seed (:meth:`eval_seeds`): sharded, jitted ahead of time, once.
 
     An agent's ``__init__`` calls :meth:`_set_env` first (wrapped envs, sizes), builds its
     networks and optimisers, then :meth:`_set_layout` (mesh, shardings, abstract state).
@@ -151,7 +154,7 @@ class CompiledProgram:
         )
         self._eval = (
             jax.jit(
-                jax.vmap(self.eval_one),
+                self.eval_seeds,
                 in_shardings=(self.state_sharding,),
                 out_shardings=self.seed_sharding,
             )
@@ -160,6 +163,39 @@ class CompiledProgram:
         )
         self.compile_seconds = time.perf_counter() - t0
         return self
+
+    def eval_policy(self, state) -> Callable:
+        """One seed's deterministic ``(obs, key) -> action`` (its normaliser and policy)."""
+        policy = self.make_policy((state.normalizer, state.params.policy), deterministic=True)
+        return lambda obs, key: policy(obs, key)[0]
+
+    def eval_seeds(self, state) -> dict:
+        """Deterministic evaluation of every seed of a stacked state (traceable).
+
+        Each seed plays ``eval_episodes`` fresh episodes, keyed by its ``eval_key`` folded
+        with its iteration. The episodes of all seeds step as **one** env batch of
+        ``seeds * eval_episodes``, and only the policies are vmapped over seeds: under a
+        seed vmap of a per-seed rollout, JAX would batch the traced MJX step a second
+        time (``python -m mjxreward.bench trace`` prints the cost).
+
+        Args:
+          state: the stacked training state (leading seed axis ``S``).
+
+        Returns:
+          ``{metric: (S,) array}``, the names of :func:`~mjxreward.runner.rollout.summarize_eval`.
+        """
+        seeds, episodes = self.config.seeds, self.config.eval_episodes
+        keys = jax.vmap(jax.random.fold_in)(state.eval_key, state.iteration)
+        starts = jax.vmap(lambda k: jax.random.split(k, episodes))(keys).reshape(seeds * episodes, -1)
+
+        def act(obs):
+            per_seed = jax.vmap(lambda s, o, k: self.eval_policy(s)(o, k))(
+                state, obs.reshape(seeds, episodes, -1), keys)
+            return per_seed.reshape(seeds * episodes, -1)
+
+        per_ep = eval_rollout(self.eval_env, act, keys[0], seeds * episodes, self.episode_length,
+                              starts=starts)
+        return summarize_eval({k: v.reshape(seeds, episodes) for k, v in per_ep.items()})
 
     def init(self) -> Any:
         """The stacked initial state of every seed (compiled)."""

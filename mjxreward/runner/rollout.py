@@ -62,7 +62,7 @@ def tied_to_key(key: jax.Array, tree):
     return jax.tree.map(lambda x: jnp.where(first == first, x, x), tree)
 
 
-def eval_rollout(eval_env, policy_fn, key, episodes: int, episode_length: int):
+def eval_rollout(eval_env, policy_fn, key, episodes: int, episode_length: int, starts=None):
     """Runs ``episodes`` deterministic episodes; returns per-episode arrays (traceable).
 
     ``eval_env`` is the raw env wrapped with Brax's ``VmapWrapper`` and ``EpisodeWrapper``
@@ -70,9 +70,17 @@ def eval_rollout(eval_env, policy_fn, key, episodes: int, episode_length: int):
     Keys of the result: ``return``, ``episode_length`` and every env metric, aggregated
     as: flags (``success``, ``collision``) -- 1 if it occurred; distances and path
     lengths -- the value on the episode's last step; everything else (reward terms) --
-    the sum over the episode.
+    the sum over the episode; each ``(episodes,)``.
+
+    Args:
+      eval_env: the wrapped env (above).
+      policy_fn: ``(episodes, obs) -> (episodes, action)``.
+      key: a PRNG key; the episodes' reset keys are ``split(key, episodes)``.
+      episodes, episode_length: the batch and the steps per episode.
+      starts: ``(episodes, 2)`` reset keys to use instead (``key`` then only ties the
+        carry, see :func:`tied_to_key`).
     """
-    state = eval_env.reset(jax.random.split(key, episodes))
+    state = eval_env.reset(jax.random.split(key, episodes) if starts is None else starts)
     kinds = _aggregate_names(sorted(state.metrics))
     acc = {
         "return": jnp.zeros(episodes),
