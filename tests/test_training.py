@@ -477,3 +477,21 @@ def test_all_seed_evaluation_equals_each_seed_evaluated_alone(algorithm):
             np.testing.assert_allclose(got[name][i], np.asarray(value), rtol=1e-6, atol=1e-7,
                                        err_msg=f"seed {i}: {name}")
     assert len({float(v) for v in got["return"]}) == 3  # three different policies
+
+
+@pytest.mark.parametrize("algorithm", ["ppo", "a2c"])
+def test_all_seed_iteration_equals_each_seed_iterated_alone(algorithm):
+    """PPO/A2C step every seed's envs as one batch; the new state and metrics equal the
+    per-seed ``train_iteration`` vmapped over seeds, leaf for leaf."""
+    cfg = runner.TrainConfig(**{**BASE, "seeds": 3, "algorithm": algorithm})
+    program = runner.make_program(cfg)
+    state = program.init()
+    state, _ = program.step(state)  # an iteration in: episodes under way, normaliser moved
+    got = jax.jit(program.train_seeds)(state)
+    want = jax.jit(jax.vmap(program.train_iteration))(state)
+    assert jax.tree.structure(got) == jax.tree.structure(want)
+    for path, g, w in zip(jax.tree_util.tree_leaves_with_path(got), jax.tree.leaves(got), jax.tree.leaves(want)):
+        np.testing.assert_allclose(np.asarray(g, np.float64), np.asarray(w, np.float64), rtol=1e-5,
+                                   atol=1e-6, err_msg=jax.tree_util.keystr(path[0]))
+    new, metrics = got
+    assert not np.array_equal(np.asarray(new.env_state.obs[0]), np.asarray(new.env_state.obs[1]))

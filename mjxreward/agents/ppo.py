@@ -26,6 +26,10 @@ from flax import struct
 from mjxreward.runner.config import TrainConfig
 from mjxreward.runner.program import Agent, CompiledProgram, register_agent
 
+#: The env info fields every unroll keeps (truncation for GAE; episode ends and metrics).
+_UNROLL_FIELDS = ("truncation", "episode_metrics", "episode_done")
+
+
 @struct.dataclass
 class TrainState:
     """The complete training state of one seed (leading seed axis when vmapped)."""
@@ -109,18 +113,56 @@ class PPOProgram(CompiledProgram):
         )
 
     def train_iteration(self, state: TrainState) -> tuple[TrainState, dict]:
-        """One PPO/A2C iteration of one seed: unroll, update normaliser, epochs of SGD."""
-        c = self.config
+        """One PPO/A2C iteration of one seed: unroll, update normaliser, epochs of SGD.
+
+        The compiled program runs :meth:`train_seeds`, which gives every seed the same
+        result; this per-seed form is its reference.
+        """
         key, k_unroll, k_sgd = jax.random.split(state.key, 3)
         policy = self.make_policy((state.normalizer, state.params.policy))
         env_state, data = acting.generate_unroll(
-            self.env,
-            state.env_state,
-            policy,
-            k_unroll,
-            c.unroll_length,
-            extra_fields=("truncation", "episode_metrics", "episode_done"),
+            self.env, state.env_state, policy, k_unroll, self.config.unroll_length,
+            extra_fields=_UNROLL_FIELDS,
         )
+        return self._update(state, key, k_sgd, env_state, data)
+
+    def train_seeds(self, state: TrainState) -> tuple[TrainState, dict]:
+        """One iteration of every seed of a stacked state (leading seed axis ``S``).
+
+        The unroll steps the envs of all seeds as **one** batch of ``S * num_envs`` and
+        vmaps only the policies over seeds; the update is vmapped per seed. Under a seed
+        vmap of the per-seed unroll, JAX would batch the traced MJX step a second time
+        (``python -m mjxreward.bench trace`` prints the cost).
+        """
+        c = self.config
+        seeds, envs = c.seeds, c.num_envs
+        keys = jax.vmap(lambda k: jax.random.split(k, 3))(state.key)
+        flat = lambda x: x.reshape((seeds * envs,) + x.shape[2:])  # noqa: E731
+        per_seed = lambda x: x.reshape((seeds, envs) + x.shape[1:])  # noqa: E731
+        acting_params = (state.normalizer, state.params.policy)
+
+        def policy(obs, seed_keys):
+            act = lambda p, o, k: self.make_policy(p)(o, k)  # noqa: E731
+            out = jax.vmap(act)(acting_params, per_seed(obs), seed_keys)
+            return jax.tree.map(flat, out)
+
+        def step(carry, _):
+            env_state, seed_keys = carry
+            now_next = jax.vmap(jax.random.split)(seed_keys)  # as generate_unroll, per seed
+            env_state, transition = acting.actor_step(
+                self.env, env_state, policy, now_next[:, 0], extra_fields=_UNROLL_FIELDS)
+            return (env_state, now_next[:, 1]), transition
+
+        (env_state, _), data = jax.lax.scan(
+            step, (jax.tree.map(flat, state.env_state), keys[:, 1]), None, length=c.unroll_length)
+        env_state = jax.tree.map(per_seed, env_state)
+        # [T, S * E, ...] -> [S, T, E, ...]: each seed's unroll as generate_unroll returns it.
+        data = jax.tree.map(lambda x: jnp.moveaxis(x.reshape((x.shape[0], seeds, envs) + x.shape[2:]), 1, 0), data)
+        return jax.vmap(self._update)(state, keys[:, 0], keys[:, 2], env_state, data)
+
+    def _update(self, state: TrainState, key, k_sgd, env_state, data) -> tuple[TrainState, dict]:
+        """One seed's update from its unroll ``data`` ([T, E, ...]): normaliser, SGD epochs."""
+        c = self.config
         # [T, E, ...] -> [E, T, ...] as compute_ppo_loss expects.
         data = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), data)
         ep_done = data.extras["state_extras"].pop("episode_done")

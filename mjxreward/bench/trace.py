@@ -3,8 +3,9 @@
 Before XLA compiles anything, JAX traces each program (Python runs once with abstract
 values, and ``vmap`` re-batches the traced MJX step at every batch level) and lowers it to
 StableHLO. On CPU, for small runs, this costs as much as the XLA compile itself and the
-persistent compilation cache does not store it. Prints, for the seed-vmapped PPO/SAC/...
-``train_iteration`` and the all-seed evaluation ``eval_seeds`` of one configuration, and for ``vmap(env.step)``:
+persistent compilation cache does not store it. Prints, for one configuration's
+``train_seeds`` and ``eval_seeds`` (every seed's iteration and evaluation), and for
+``vmap(env.step)``:
 
 * the CPU seconds of tracing and lowering (no XLA compile);
 * the batching passes: how many times ``vmap`` batched a loop body (``scan``/``while``).
@@ -85,7 +86,7 @@ def main(argv: list[str] | None = None) -> None:
     jobs = {
         "vmap(env.step)": (jax.vmap(env.step), batch(one),
                            jax.ShapeDtypeStruct((a.num_envs, env.action_size), jnp.float32)),
-        "train_iteration": (jax.vmap(program.train_iteration), program.abstract_state),
+        "train_seeds": (program.train_seeds, program.abstract_state),
         "eval_seeds": (program.eval_seeds, program.abstract_state),
     }
     for name, (fn, *args) in jobs.items():

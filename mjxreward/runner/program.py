@@ -144,7 +144,7 @@ class CompiledProgram:
         self._init = lambda: init(keys)
         self._step = (
             jax.jit(
-                jax.vmap(self.train_iteration),
+                self.train_seeds,
                 in_shardings=(self.state_sharding,),
                 out_shardings=(self.state_sharding, self.seed_sharding),
                 donate_argnums=0,
@@ -163,6 +163,11 @@ class CompiledProgram:
         )
         self.compile_seconds = time.perf_counter() - t0
         return self
+
+    def train_seeds(self, state):
+        """One iteration of every seed of a stacked state: ``vmap(train_iteration)`` unless
+        an agent batches its seeds itself (PPO/A2C step all seeds' envs as one batch)."""
+        return jax.vmap(self.train_iteration)(state)
 
     def eval_policy(self, state) -> Callable:
         """One seed's deterministic ``(obs, key) -> action`` (its normaliser and policy)."""
