@@ -3,9 +3,9 @@
 Brax's own parts (``ppo_networks.make_ppo_networks``/``make_inference_fn``,
 ``ppo_losses.compute_ppo_loss`` with its GAE, ``acting.generate_unroll``,
 ``running_statistics`` and optax) are composed into a pure per-seed
-``train_iteration(state) -> (state, metrics)``; :class:`CompiledProgram` vmaps, shards
-and compiles it. The two algorithms differ only in their presets
-(:data:`mjxreward.runner.config.ALGORITHMS`).
+``train_iteration(state) -> (state, metrics)`` and its all-seed form ``train_seeds`` (one
+env batch for every seed's unroll), which :class:`CompiledProgram` shards and compiles.
+The two algorithms differ only in their presets (:data:`mjxreward.runner.config.ALGORITHMS`).
 """
 
 from __future__ import annotations
@@ -58,14 +58,14 @@ def make_networks(config: TrainConfig, obs_size: int, action_size: int):
 
 
 class PPOProgram(CompiledProgram):
-    """The compiled pieces of a run: per-seed functions, then vmapped, sharded and jitted.
+    """The compiled pieces of a run: per-seed functions, their all-seed forms, sharded and jitted.
 
     Attributes:
       init: ``() -> TrainState`` with a leading seed axis (compiled).
       step: ``TrainState -> (TrainState, metrics)``, one iteration of every seed.
       evaluate: ``TrainState -> metrics``, deterministic evaluation of every seed.
-      train_iteration, init_one: the per-seed pure functions (evaluation:
-        ``CompiledProgram.eval_seeds``).
+      train_iteration, init_one: the per-seed pure functions; ``train_seeds`` and
+        ``CompiledProgram.eval_seeds``: every seed at once (what ``step``/``evaluate`` run).
       mesh, state_sharding: the device layout.
       compile_seconds: time spent compiling ``step`` (and ``evaluate``).
     """
@@ -157,7 +157,8 @@ class PPOProgram(CompiledProgram):
             step, (jax.tree.map(flat, state.env_state), keys[:, 1]), None, length=c.unroll_length)
         env_state = jax.tree.map(per_seed, env_state)
         # [T, S * E, ...] -> [S, T, E, ...]: each seed's unroll as generate_unroll returns it.
-        data = jax.tree.map(lambda x: jnp.moveaxis(x.reshape((x.shape[0], seeds, envs) + x.shape[2:]), 1, 0), data)
+        by_seed = lambda x: jnp.moveaxis(x.reshape((x.shape[0], seeds, envs) + x.shape[2:]), 1, 0)  # noqa: E731
+        data = jax.tree.map(by_seed, data)
         return jax.vmap(self._update)(state, keys[:, 0], keys[:, 2], env_state, data)
 
     def _update(self, state: TrainState, key, k_sgd, env_state, data) -> tuple[TrainState, dict]:
