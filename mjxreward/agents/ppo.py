@@ -24,7 +24,7 @@ from brax.training.agents.ppo import networks as ppo_networks
 from flax import struct
 
 from mjxreward.runner.config import TrainConfig
-from mjxreward.runner.program import Agent, CompiledProgram, register_agent
+from mjxreward.runner.program import Agent, CompiledProgram, register_agent, seed_batched_policy
 
 #: The env info fields every unroll keeps (truncation for GAE; episode ends and metrics).
 _UNROLL_FIELDS = ("truncation", "episode_metrics", "episode_done")
@@ -139,12 +139,8 @@ class PPOProgram(CompiledProgram):
         keys = jax.vmap(lambda k: jax.random.split(k, 3))(state.key)
         flat = lambda x: x.reshape((seeds * envs,) + x.shape[2:])  # noqa: E731
         per_seed = lambda x: x.reshape((seeds, envs) + x.shape[1:])  # noqa: E731
-        acting_params = (state.normalizer, state.params.policy)
-
-        def policy(obs, seed_keys):
-            act = lambda p, o, k: self.make_policy(p)(o, k)  # noqa: E731
-            out = jax.vmap(act)(acting_params, per_seed(obs), seed_keys)
-            return jax.tree.map(flat, out)
+        policy = seed_batched_policy(self.make_policy, (state.normalizer, state.params.policy),
+                                     seeds, envs)
 
         def step(carry, _):
             env_state, seed_keys = carry

@@ -84,6 +84,33 @@ def resolve_episode_length(config: TrainConfig, env) -> int:
     return int(getattr(env, "episode_length", 200))
 
 
+def seed_batched_policy(policy_of: Callable, params: Any, seeds: int, n: int) -> Callable:
+    """A policy over one flat batch of ``seeds * n`` rows: rows ``[i * n, (i + 1) * n)`` go
+    to seed ``i``'s policy ``policy_of(params_i)`` with seed ``i``'s key.
+
+    The envs of all seeds then step as one batch; only the networks are vmapped over seeds.
+
+    Args:
+      policy_of: ``params_i -> ((n, ...) obs, key) -> pytree`` of one seed.
+      params: a pytree with a leading seed axis of size ``seeds``.
+      seeds, n: the seed count and the rows per seed.
+
+    Returns:
+      ``(obs (seeds * n, ...), keys (seeds, ...)) -> pytree`` with leading ``seeds * n``.
+
+    >>> act = seed_batched_policy(lambda w: lambda o, k: o * w, jnp.array([1.0, 10.0]), 2, 2)
+    >>> act(jnp.arange(4.0), jnp.zeros((2, 2), jnp.uint32)).tolist()
+    [0.0, 1.0, 20.0, 30.0]
+    """
+
+    def act(obs, keys):
+        out = jax.vmap(lambda p, o, k: policy_of(p)(o, k))(
+            params, obs.reshape((seeds, n) + obs.shape[1:]), keys)
+        return jax.tree.map(lambda x: x.reshape((seeds * n,) + x.shape[2:]), out)
+
+    return act
+
+
 # ----------------------------------------------------------------------------- program base
 
 
@@ -193,13 +220,9 @@ class CompiledProgram:
         keys = jax.vmap(jax.random.fold_in)(state.eval_key, state.iteration)
         starts = jax.vmap(lambda k: jax.random.split(k, episodes))(keys).reshape(seeds * episodes, -1)
 
-        def act(obs):
-            per_seed = jax.vmap(lambda s, o, k: self.eval_policy(s)(o, k))(
-                state, obs.reshape(seeds, episodes, -1), keys)
-            return per_seed.reshape(seeds * episodes, -1)
-
-        per_ep = eval_rollout(self.eval_env, act, keys[0], seeds * episodes, self.episode_length,
-                              starts=starts)
+        act = seed_batched_policy(self.eval_policy, state, seeds, episodes)
+        per_ep = eval_rollout(self.eval_env, lambda obs: act(obs, keys), keys[0],
+                              seeds * episodes, self.episode_length, starts=starts)
         return summarize_eval({k: v.reshape(seeds, episodes) for k, v in per_ep.items()})
 
     def init(self) -> Any:

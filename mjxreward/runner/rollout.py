@@ -42,8 +42,12 @@ def tied_to_key(key: jax.Array, tree):
     unbatched carry, finds the carry batched after one step, and batches the whole body
     (an MJX step under the env vmap) again. A carry tied to the per-seed key is batched
     from the start. ``python -m mjxreward.bench trace`` (scene A, PPO, 2 seeds x 8 envs,
-    2026-12-14, jax 0.9.2, 2-core CPU): the evaluation program traced in 14.8 s of CPU
-    with 19 batching passes, against 20.6 s and 34 passes before.
+    2026-12-14, jax 0.9.2, 2-core CPU) at commit 10c0c65, when the evaluation program was
+    a seed vmap of this rollout: 14.8 s of CPU and 19 batching passes, against 20.6 s and
+    34 untied. The programs now step every seed's episodes as one batch
+    (:meth:`~mjxreward.runner.program.CompiledProgram.eval_seeds`), where there is no seed
+    vmap to tie against; :func:`~mjxreward.runner.policy.evaluate_layouts` (a vmap over
+    layouts) and callers that vmap this rollout still gain.
 
     Args:
       key: a PRNG key (raw ``uint32`` or typed), batched wherever the carry should be.
