@@ -217,6 +217,7 @@ def experiment(
       name: table2, table3, table4 or table5 (or a path to a spec .toml).
       scale: smoke (CI, minutes), default (a 2-core CPU, see each spec), paper (30 seeds).
       out: output directory (default runs/NAME-SCALE); rerunning resumes unfinished cells.
+        Ctrl-C or SIGTERM checkpoints the running cells and exits (status 128 + signal).
       workers: cells trained at a time, one process each (2 on a 2-core CPU: ~1.7x faster).
       publish: also copy report.md, curves.csv, provenance.json and the figures here
         (e.g. results/table5).
@@ -231,8 +232,12 @@ def experiment(
         for key, value in _parse_pairs(only, "--only", "scene=A"):
             keep.setdefault(key, []).append(value)
         spec = spec.restrict(**keep)
-    report = experiments.run_experiment(spec, scale, out or pathlib.Path(f"runs/{spec.name}-{scale}"),
-                                        workers=workers)
+    try:
+        report = experiments.run_experiment(spec, scale, out or pathlib.Path(f"runs/{spec.name}-{scale}"),
+                                            workers=workers)
+    except experiments.CellInterrupted as e:  # a requested stop, not a failure: no traceback
+        print(f"mjxreward: stopped: {e}", file=sys.stderr)
+        raise SystemExit(128 + e.signum) from None
     print(f"report: {report}")
     if publish is not None:
         experiments.publish(report.parent, publish)

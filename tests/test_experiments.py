@@ -114,6 +114,8 @@ def test_a_signalled_cell_is_not_marked_done(spec, tmp_path, monkeypatch):
     with pytest.raises(ex.CellInterrupted, match=r"stopped by a signal at 300 env steps"):
         ex.run_experiment(spec, "smoke", out, log=lambda s: None)
     assert not list(out.glob("cells/*/DONE"))
+    part = json.loads((out / "provenance.json").read_text())["parts"][-1]
+    assert part["status"] == "stopped" and part["wall_seconds"] is not None  # not "killed"
 
 
 def test_cell_stats_known_answers():

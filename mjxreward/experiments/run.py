@@ -9,7 +9,10 @@ that was resumed, the command, the machine, the versions and the git revision.
 from __future__ import annotations
 
 import json
+import os
 import pathlib
+import signal
+import threading
 import time
 from typing import Callable, Mapping, Sequence
 
@@ -18,10 +21,22 @@ from mjxreward.experiments.spec import (DONE, ExperimentSpec, available_algorith
                                         cell_name, load_spec, read_rows)
 from mjxreward.runner.loop import train
 from mjxreward.runner.rundir import command_line, git_revision, machine, versions
+from mjxreward.runner.signals import defer_stop_signals, stop_requested
 
 
 class CellInterrupted(RuntimeError):
-    """A cell's training stopped on SIGINT/SIGTERM (checkpointed, not done)."""
+    """A cell's training stopped on SIGINT/SIGTERM (checkpointed, not done).
+
+    Attributes:
+      signum: the signal's number (``signal.SIGINT`` when not known).
+    """
+
+    def __init__(self, message: str, signum: int = signal.SIGINT):
+        super().__init__(message)
+        self.signum = int(signum)
+
+    def __reduce__(self):  # crosses the process boundary from a cell worker intact
+        return type(self), (str(self), self.signum)
 
 
 def default_train_cell(cell: Mapping, scale: Mapping, run_dir: pathlib.Path) -> None:
@@ -36,7 +51,8 @@ def default_train_cell(cell: Mapping, scale: Mapping, run_dir: pathlib.Path) -> 
     result = train(config, run_dir=str(run_dir), resume=resume)
     if result.interrupted:
         raise CellInterrupted(f"{run_dir.name} stopped by a signal at {result.env_steps:,} env "
-                              "steps per seed (checkpointed); rerun the experiment to resume it")
+                              "steps per seed (checkpointed); rerun the experiment to resume it",
+                              getattr(signal, stop_requested() or "SIGINT"))
 
 
 def run_experiment(
@@ -105,13 +121,19 @@ def run_experiment(
     trained = [ex[1] for ex in todo]
     # Recorded before training, so a part that is killed still appears (as "killed").
     write_provenance(out, spec, scale, cells, trained, started, None, workers, command, revision)
-    if workers == 1:
-        for tag, cell, settings, run_dir in todo:
-            log(f"{tag}: training")
-            train_cell(cell, settings, run_dir)
-            (run_dir / DONE).write_text("ok\n")
-    else:
-        failed = _run_parallel(todo, train_cell, log, workers)
+    try:
+        if workers == 1:
+            for tag, cell, settings, run_dir in todo:
+                log(f"{tag}: training")
+                train_cell(cell, settings, run_dir)
+                (run_dir / DONE).write_text("ok\n")
+        else:
+            failed = _run_parallel(todo, train_cell, log, workers)
+    except CellInterrupted:
+        # A deliberate stop: the part's end is known, unlike a kill's.
+        write_provenance(out, spec, scale, cells, trained, started, time.time(),
+                         workers, command, revision, status="stopped")
+        raise
     write_provenance(out, spec, scale, cells, trained, started, time.time(),
                      workers, command, revision)
     report = write_report(spec, scale, out, cells)
@@ -154,20 +176,19 @@ def _last_write(run_dir: pathlib.Path, since: float) -> float | None:
 def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
                      cells: Sequence[Mapping], trained: Sequence[Mapping], started: float,
                      finished: float | None, workers: int, command: str | None = None,
-                     git: dict | None = None) -> pathlib.Path:
+                     git: dict | None = None, status: str = "finished") -> pathlib.Path:
     """Adds this invocation as a part to ``out/provenance.json``: command, dates, wall time,
     git revision (at the part's start), package versions, machine, and every cell's seeds,
     budget, training seconds and the git revision it was started with (its config.json).
     A table run in parts (killed and resumed, or several sittings) lists each part.
 
     Called with ``finished=None`` when a part starts (``status`` "running") and again when
-    it ends ("finished"). A part still "running" when a later one starts was killed: it
-    becomes "killed", its end estimated by the last file its cells wrote
-    (``wall_seconds_estimated``), its ``cells_trained`` the cells it wrote to. A cell's
+    it ends (``status``: "finished", or "stopped" when a signal stopped it). A part still
+    "running" when a later one starts was killed: it becomes "killed", its end estimated
+    by the last file its cells wrote (``wall_seconds_estimated``), its ``cells_trained`` the cells it wrote to. A cell's
     ``train_seconds`` is its own clock (the last evaluation's ``wall_time``, carried
     across resumes by the checkpoints), so it counts every part, killed ones too."""
     import datetime
-    import os
 
     path = out / "provenance.json"
     try:
@@ -190,7 +211,7 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
                    "wall_seconds_estimated": True, "cells_trained": sorted(wrote)}
         parts.append(old)
     part = {"id": part_id, "command": command or command_line(),
-            "status": "running" if finished is None else "finished",
+            "status": "running" if finished is None else status,
             "started": iso(started), "finished": None if finished is None else iso(finished),
             "wall_seconds": None if finished is None else round(finished - started, 1),
             "workers": workers,
@@ -220,10 +241,28 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
     return path
 
 
-def _worker_init(counter, n_workers: int) -> None:
-    """Pins each worker process to its own core when there is one core per worker."""
-    import os
+# Set while a worker process trains a cell (the parent watchdog waits for it to clear).
+_IN_CELL = threading.Event()
 
+
+def _worker_init(counter, n_workers: int) -> None:
+    """Runs first in each worker process: stop signals become a stop request
+    (:func:`~mjxreward.runner.signals.defer_stop_signals`), a watchdog stops the worker if
+    the experiment's process dies, and each worker is pinned to its own core when there
+    is one core per worker."""
+    defer_stop_signals()
+    parent = os.getppid()
+
+    def watch() -> None:  # an orphaned worker would train on for hours, unseen
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os.kill(os.getpid(), signal.SIGTERM)  # the running cell checkpoints and returns
+        while _IN_CELL.is_set():
+            time.sleep(0.2)
+        # Nobody is left to hand this worker another cell, but its pool queue would wait.
+        os._exit(128 + signal.SIGTERM)
+
+    threading.Thread(target=watch, name="parent-watchdog", daemon=True).start()
     with counter.get_lock():
         index = counter.value
         counter.value += 1
@@ -237,20 +276,25 @@ def _train_logged(train_cell, cell, settings, run_dir: pathlib.Path) -> None:
     """Runs in a worker process: one cell, its output appended to ``run_dir/train.log``.
 
     File descriptors 1 and 2 are redirected, not just ``sys.stdout``: XLA's C++ logging
-    writes to them directly.
+    writes to them directly. A worker asked to stop starts no further cell.
     """
-    import os
     import sys
 
+    asked = stop_requested()
+    if asked is not None:
+        raise CellInterrupted(f"{run_dir.name} not started: the experiment received {asked}",
+                              getattr(signal, asked))
     sys.stdout.flush()
     sys.stderr.flush()
     saved = os.dup(1), os.dup(2)
     with open(run_dir / "train.log", "a") as f:
         os.dup2(f.fileno(), 1)
         os.dup2(f.fileno(), 2)
+        _IN_CELL.set()
         try:
             train_cell(cell, settings, run_dir)
         finally:
+            _IN_CELL.clear()
             sys.stdout.flush()
             sys.stderr.flush()
             os.dup2(saved[0], 1)
@@ -259,27 +303,79 @@ def _train_logged(train_cell, cell, settings, run_dir: pathlib.Path) -> None:
             os.close(saved[1])
 
 
+class _ForwardStop:
+    """While open (main thread), SIGINT/SIGTERM to the experiment's process are passed on
+    to its worker processes, which checkpoint their cells and stop, instead of killing
+    this process and leaving them training, orphaned."""
+
+    def __init__(self, log: Callable[[str], None]):
+        self.log, self.signum, self._old = log, None, {}
+
+    def _forward(self, signum, frame):  # noqa: ARG002
+        import multiprocessing as mp
+
+        first = self.signum is None
+        self.signum = signum
+        for child in mp.active_children():
+            try:
+                os.kill(child.pid, signum)
+            except ProcessLookupError:
+                pass
+        if first:
+            self.log(f"received {signal.Signals(signum).name}: the running cells checkpoint and "
+                     "stop, no further cell starts; rerun the experiment to resume")
+
+    def __enter__(self) -> "_ForwardStop":
+        if threading.current_thread() is threading.main_thread():
+            self._old = {sig: signal.signal(sig, self._forward) for sig in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler)
+
+
 def _run_parallel(todo, train_cell, log, workers: int) -> list[str]:
+    """Trains ``todo`` in ``workers`` processes; returns the failed cells' descriptions.
+
+    Raises:
+      CellInterrupted: a stop signal arrived; the running cells were checkpointed, the
+        others not started.
+    """
     import concurrent.futures as cf
     import multiprocessing as mp
 
     ctx = mp.get_context("spawn")
     counter = ctx.Value("i", 0)
-    failed = []
-    with cf.ProcessPoolExecutor(max_workers=min(workers, max(len(todo), 1)), mp_context=ctx,
-                                initializer=_worker_init, initargs=(counter, workers)) as pool:
+    failed, stopped, signums = [], [], []
+    with _ForwardStop(log) as stop, cf.ProcessPoolExecutor(
+            max_workers=min(workers, max(len(todo), 1)), mp_context=ctx,
+            initializer=_worker_init, initargs=(counter, workers)) as pool:
         futures = {}
         for tag, cell, settings, run_dir in todo:
             log(f"{tag}: queued (log: {run_dir / 'train.log'})")
             futures[pool.submit(_train_logged, train_cell, cell, settings, run_dir)] = (tag, run_dir)
         for fut in cf.as_completed(futures):
+            if stop.signum is not None:
+                for other in futures:
+                    other.cancel()  # not yet handed to a worker: never starts
             tag, run_dir = futures[fut]
             try:
                 fut.result()
+            except (CellInterrupted, cf.CancelledError) as e:
+                stopped.append(tag)
+                signums.append(getattr(e, "signum", stop.signum))
+                log(f"{tag}: stopped ({e or 'not started'})")
+                continue
             except Exception as e:  # noqa: BLE001  (reported, the other cells go on)
                 failed.append(f"{tag}: {type(e).__name__}: {e}")
                 log(f"{tag}: FAILED ({type(e).__name__}: {e})")
                 continue
             (run_dir / DONE).write_text("ok\n")
             log(f"{tag}: done")
+    if stop.signum is not None or stopped:  # a signal to the parent, or to a worker alone
+        signum = next(s for s in (stop.signum, *signums, signal.SIGINT) if s is not None)
+        raise CellInterrupted(f"stopped by {signal.Signals(signum).name}: {len(stopped)} cell(s) "
+                              f"checkpointed or not started ({len(failed)} failed); rerun the "
+                              "experiment to resume", signum)
     return failed
