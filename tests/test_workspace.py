@@ -6,7 +6,7 @@ import pytest
 
 from mjxreward.envs import load_scene
 from mjxreward.envs import workspace as W
-from mjxreward.envs.scene import _point_segment_distance
+from mjxreward.envs.scene import point_segment_distance
 
 
 @pytest.fixture(scope="module")
@@ -53,5 +53,5 @@ def test_distributions_cover_the_documented_ranges(draws):
 def test_obstacle_zero_crosses_the_start_target_segment(draws):
     s, lay = draws
     ok = lay.found
-    d = _point_segment_distance(lay.obstacles[:, 0], s.home_ee[None], lay.target) - lay.radii[:, 0]
+    d = point_segment_distance(lay.obstacles[:, 0], s.home_ee[None], lay.target) - lay.radii[:, 0]
     assert (d[ok] <= W.BLOCK_GAP + 1e-5).all()

@@ -82,7 +82,7 @@ from mjxreward.rewards import (
     reward_carry_init,
     reward_terms,
 )
-from mjxreward.envs.scene import (SCENES, ArmScene, Layout, _point_segment_distance, load_scene,
+from mjxreward.envs.scene import (SCENES, ArmScene, Layout, point_segment_distance, load_scene,
                                   resolve_scene)
 from mjxreward.envs.workspace import (WORKSPACE_XML, WorkspaceLayout, default_workspace_layout,
                                       sample_workspace_layout)
@@ -221,7 +221,7 @@ class ArmEnv(Env):
         a = centre - self._arm_half[:, None] * axis
         b = centre + self._arm_half[:, None] * axis
         obstacles = d.mocap_pos[self._obstacle_mocap]
-        dist = _point_segment_distance(obstacles[:, None, :], a[None], b[None])  # (K, n)
+        dist = point_segment_distance(obstacles[:, None, :], a[None], b[None])  # (K, n)
         hit = jnp.any(dist < self._arm_radius[None] + self._radii(d)[:, None])
         if self._has_floor:
             low = jnp.minimum(a[:, 2], b[:, 2]) - self._arm_radius

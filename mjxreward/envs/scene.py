@@ -157,8 +157,26 @@ def validate_model(model: mujoco.MjModel, source: str = "<model>") -> None:
         raise ValueError(f"invalid scene {source}: " + "; ".join(problems))
 
 
-def _point_segment_distance(p, a, b):
-    """Distance from points p (..., 3) to the segments a-b (..., 3), numpy or jnp."""
+def point_segment_distance(p, a, b):
+    """Distance from points to line segments (numpy in, numpy out; jax in, jax out).
+
+    The scene's clearance measure: an obstacle centre's distance to a link or to the
+    straight start-target segment.
+
+    Args:
+      p: points, shape (..., 3), metres.
+      a: segment starts, shape broadcastable with ``p``, (..., 3), metres.
+      b: segment ends, same shape as ``a``; ``a == b`` is a point.
+
+    Returns:
+      The distances, shape ``p.shape[:-1]`` broadcast with ``a.shape[:-1]``, metres.
+
+    >>> import numpy as np
+    >>> float(point_segment_distance(np.array([0.5, 1.0, 0.0]), np.zeros(3), np.array([1.0, 0, 0])))
+    1.0
+    >>> float(point_segment_distance(np.array([2.0, 0.0, 0.0]), np.zeros(3), np.array([1.0, 0, 0])))
+    1.0
+    """
     xp = jnp if isinstance(p, jax.Array) or isinstance(a, jax.Array) else np
     ab = b - a
     t = xp.clip(xp.sum((p - a) * ab, -1) / xp.maximum(xp.sum(ab * ab, -1), 1e-12), 0.0, 1.0)
@@ -280,7 +298,7 @@ class ArmScene:
         d_to = xp.sqrt(xp.sum((t[..., None, :] - o) ** 2, -1)) - r  # (..., K)
         reach = xp.sqrt(xp.sum((t - self.shoulder_pos) ** 2, -1))
         a, b, rad = self.start_segments
-        seg = _point_segment_distance(o[..., :, None, :], a, b)  # (..., K, n)
+        seg = point_segment_distance(o[..., :, None, :], a, b)  # (..., K, n)
         gap = seg - rad - xp.asarray(r)[..., None]
         return {
             "target_in_obstacle": xp.any(on & (d_to < TARGET_CLEARANCE), -1),

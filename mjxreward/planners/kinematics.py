@@ -10,7 +10,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from mjxreward.envs.scene import ArmScene, Layout, _point_segment_distance
+from mjxreward.envs.scene import ArmScene, Layout, point_segment_distance
 
 
 class ArmKinematics:
@@ -62,7 +62,7 @@ class ArmKinematics:
         centre = self.data.geom_xpos[s.arm_geoms]
         axis = self.data.geom_xmat[s.arm_geoms].reshape(-1, 3, 3)[:, :, 2]
         a, b = centre - s.arm_half[:, None] * axis, centre + s.arm_half[:, None] * axis
-        dist = _point_segment_distance(self.obstacles[:, None, :], a[None], b[None])  # (K, n)
+        dist = point_segment_distance(self.obstacles[:, None, :], a[None], b[None])  # (K, n)
         if np.any(dist < s.arm_radius[None] + self.radii[:, None] + self.margin):
             return True
         return s.floor_z is not None and bool(
