@@ -149,6 +149,84 @@ def test_resume_after_sigkill_on_scene_a_equals_uninterrupted_run(tiny_run, tmp_
     assert _rows(killed) == _rows(ref)
 
 
+# TINY as a one-cell experiment: the cell's TrainConfig is the tiny run's.
+TINY_SPEC = """
+name = "tiny_stop"
+title = "Stop and resume on scene A"
+[grid]
+scene = ["A"]
+reward = ["sa"]
+algorithm = ["ppo"]
+sequence_length = [5]
+[scales.smoke]
+seeds = 2
+num_envs = 8
+num_minibatches = 2
+unroll_length = 5
+timesteps = 400
+policy_hidden = [16]
+value_hidden = [16]
+eval_interval = 2
+eval_episodes = 2
+episode_length = 20
+checkpoint_interval = 2
+"""
+
+
+def _descendants(pid: int) -> list[int]:
+    kids = []
+    for task in pathlib.Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            kids += [int(k) for k in (task / "children").read_text().split()]
+        except OSError:
+            pass
+    return kids + [d for k in kids for d in _descendants(k)]
+
+
+def _running(pid: int) -> bool:
+    try:
+        return pathlib.Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.slow
+@pytest.mark.xdist_group("cli")
+def test_sigterm_stops_an_experiment_worker_on_scene_a_and_a_rerun_resumes(tiny_run, tmp_path):
+    """``mjxreward experiment --workers 2`` sent SIGTERM while its cell worker compiles:
+    the worker keeps the signal, saves a checkpoint at its first iteration and exits; the
+    command prints one line and exits 143, leaving no process behind. A rerun in a fresh
+    process resumes the cell and ends with the tiny run's evaluation rows."""
+    import signal
+    import time
+
+    ref, _ = tiny_run
+    spec, out = tmp_path / "tiny_stop.toml", tmp_path / "exp"
+    spec.write_text(TINY_SPEC)
+    cmd = [EXE, "experiment", str(spec), "--scale", "smoke", "--workers", "2", "--out", str(out)]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    cell = out / "cells" / "scene-A_reward-sa_algorithm-ppo_sequence_length-5"
+    deadline = time.time() + 300
+    while not (cell / "checkpoints").exists():  # made before the program compiles
+        assert p.poll() is None and time.time() < deadline, p.communicate()
+        time.sleep(0.05)
+    family = _descendants(p.pid)
+    p.send_signal(signal.SIGTERM)
+    stdout, stderr = p.communicate(timeout=600)
+    assert p.returncode == 128 + signal.SIGTERM, stderr[-3000:]
+    last = stderr.strip().splitlines()[-1]
+    assert last.startswith("mjxreward: stopped: stopped by SIGTERM: 1 cell(s)"), stderr[-3000:]
+    assert "Traceback" not in stderr and not (cell / "DONE").exists()
+    steps = sorted(int(d.name) for d in (cell / "checkpoints").iterdir() if d.name.isdigit())
+    assert steps == [1], steps  # kept through the compile, acted on at the first iteration
+    time.sleep(1.0)
+    assert family and not [k for k in family if _running(k)]
+    p = run("experiment", str(spec), "--scale", "smoke", "--workers", "2", "--out", str(out))
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert "from the checkpoint of iteration 1" in (cell / "train.log").read_text()
+    assert (cell / "DONE").exists() and _rows(cell) == _rows(ref)
+
+
 @pytest.mark.parametrize("args, message", [
     (["train", "--scene", "C"], "unknown scene 'C'; choose one of ['A', 'B']"),
     (["train", "--reward=dense"], "unknown reward 'dense'; choose one of ['azimuth',"),

@@ -225,6 +225,16 @@ def test_resume_after_sigkill_equals_uninterrupted_run(child_runs, run):
     assert [strip(r) for r in rows] == [strip(r) for r in run.history]
 
 
+def test_resume_after_sigterm_equals_uninterrupted_run(child_runs, run):
+    """The SIGTERM run's checkpoint (iteration 4) lies between two evaluations (every 5):
+    resumed there, it adds no evaluation the uninterrupted run did not make."""
+    tmp, _ = child_runs
+    resumed = runner.train(CFG, run_dir=tmp / "term", resume=True, verbose=False)
+    assert _params_equal(resumed.params, run.params)
+    strip = lambda r: {k: v for k, v in r.items() if k != "wall_time"}  # noqa: E731
+    assert [strip(r) for r in resumed.history] == [strip(r) for r in run.history]
+
+
 def test_resume_of_finished_run_is_a_no_op(run, tmp_path):
     d = tmp_path / "done"
     shutil.copytree(run.run_dir, d)

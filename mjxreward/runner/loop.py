@@ -196,7 +196,10 @@ def train(
                 {"wall_time": wall(), "env_steps": iteration * cfg.steps_per_iteration},
             )
 
-    if iteration == 0 or not any(r.get("iteration") == iteration for r in history):
+    # A run stopped by a signal can be checkpointed between two evaluations; resumed there,
+    # it must not add an evaluation the uninterrupted run never made.
+    on_grid = iteration % cfg.eval_interval == 0 or iteration == cfg.iterations
+    if iteration == 0 or (on_grid and not any(r.get("iteration") == iteration for r in history)):
         evaluate(state, iteration)
 
     interrupted = False
