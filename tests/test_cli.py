@@ -219,7 +219,9 @@ def test_sigterm_stops_an_experiment_worker_on_scene_a_and_a_rerun_resumes(tiny_
     assert "Traceback" not in stderr and not (cell / "DONE").exists()
     steps = sorted(int(d.name) for d in (cell / "checkpoints").iterdir() if d.name.isdigit())
     assert steps == [1], steps  # kept through the compile, acted on at the first iteration
-    time.sleep(1.0)
+    deadline = time.time() + 10  # the worker and multiprocessing's resource tracker
+    while [k for k in family if _running(k)] and time.time() < deadline:
+        time.sleep(0.1)
     assert family and not [k for k in family if _running(k)]
     p = run("experiment", str(spec), "--scale", "smoke", "--workers", "2", "--out", str(out))
     assert p.returncode == 0, p.stderr[-3000:]
