@@ -210,6 +210,7 @@ def experiment(
     workers: int = 1,
     publish: Optional[pathlib.Path] = None,
     only: tuple[str, ...] = (),
+    status: bool = False,
 ) -> None:
     """Run one of the paper's experiments (train/experiments/NAME.toml) and write report.md.
 
@@ -223,6 +224,9 @@ def experiment(
         (e.g. results/table5).
       only: run a slice of the grid, KEY=VALUE, repeatable (--only scene=A --only
         reward=sa --only reward=sparse); the report covers that slice.
+      status: train nothing; print where the experiment in --out stands (each cell done,
+        part-way or not started, and the time left at --workers, estimated from the
+        rates its cells measured). Safe beside a running experiment.
     """
     from mjxreward import experiments
 
@@ -232,9 +236,15 @@ def experiment(
         for key, value in _parse_pairs(only, "--only", "scene=A"):
             keep.setdefault(key, []).append(value)
         spec = spec.restrict(**keep)
+    out = out or pathlib.Path(f"runs/{spec.name}-{scale}")
+    if status:
+        if not (out / "cells").is_dir():
+            raise UsageError(f"--out {str(out)!r} holds no experiment (no cells/ folder); "
+                             "give the --out of an earlier mjxreward experiment")
+        print(experiments.format_progress(experiments.experiment_progress(spec, scale, out), workers))
+        return
     try:
-        report = experiments.run_experiment(spec, scale, out or pathlib.Path(f"runs/{spec.name}-{scale}"),
-                                            workers=workers)
+        report = experiments.run_experiment(spec, scale, out, workers=workers)
     except experiments.CellInterrupted as e:  # a requested stop, not a failure: no traceback
         print(f"mjxreward: stopped: {e}", file=sys.stderr)
         raise SystemExit(128 + e.signum) from None

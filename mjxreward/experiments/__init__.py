@@ -4,7 +4,8 @@ Modules: ``spec`` (the TOML specs of ``train/experiments/``: grid, scales, claim
 ``run`` (training every cell, in worker processes, resumable; provenance), ``report``
 (``curves.csv``, ``report.md`` and figures, rebuilt from ``curves.csv``), ``analysis``
 (per-cell statistics, comparisons, claim verdicts), ``stats`` (survival statistics with
-lifelines, aggregate RL statistics with rliable). The names of all five are re-exported.
+lifelines, aggregate RL statistics with rliable), ``status`` (where a running or stopped
+experiment stands, and the time it has left). The names of all six are re-exported.
 """
 
 from mjxreward.experiments import stats
@@ -14,17 +15,19 @@ from mjxreward.experiments.analysis import (VERDICT_RULE, CellStats, ClaimResult
                                             sweep_ranking)
 from mjxreward.experiments.report import (CURVE_COLUMNS, read_curves, rebuild_report,
                                           write_report)
-from mjxreward.experiments.run import (PUBLISHED, CellInterrupted, default_train_cell, publish, run_experiment,
-                                       write_provenance)
+from mjxreward.experiments.run import (PUBLISHED, CellInterrupted, default_train_cell, publish,
+                                       run_experiment, write_provenance)
 from mjxreward.experiments.spec import (CLAIM_METRICS, DONE, SCALES, SPEC_DIR, Claim,
                                         ExperimentSpec, available_algorithms, cell_config,
                                         cell_name, list_specs, load_spec, read_rows)
+from mjxreward.experiments.status import CellProgress, experiment_progress, format_progress
 
 __all__ = [
     "CLAIM_METRICS", "CURVE_COLUMNS", "DONE", "PUBLISHED", "SCALES", "SPEC_DIR", "VERDICT_RULE",
-    "CellInterrupted", "CellStats", "Claim", "ClaimResult", "Comparison", "ExperimentSpec", "available_algorithms",
-    "baseline_for", "cell_config", "cell_name", "cell_stats", "claim_matches", "compare",
-    "comparisons", "default_train_cell", "fmt_ratio", "fmt_steps", "judge_claims", "list_specs",
-    "load_spec", "publish", "read_curves", "read_rows", "rebuild_report", "run_experiment",
-    "stats", "sweep_ranking", "write_provenance", "write_report",
+    "CellInterrupted", "CellProgress", "CellStats", "Claim", "ClaimResult", "Comparison",
+    "ExperimentSpec", "available_algorithms", "baseline_for", "cell_config", "cell_name",
+    "cell_stats", "claim_matches", "compare", "comparisons", "default_train_cell",
+    "experiment_progress", "fmt_ratio", "fmt_steps", "format_progress", "judge_claims",
+    "list_specs", "load_spec", "publish", "read_curves", "read_rows", "rebuild_report",
+    "run_experiment", "stats", "sweep_ranking", "write_provenance", "write_report",
 ]

@@ -1,0 +1,165 @@
+"""Where an experiment stands, running or stopped: each cell done, part-way or not started,
+and the training time left, estimated from the rates its own cells measured.
+
+Reads only what the runner writes (``DONE``, ``config.json``, ``metrics.jsonl``,
+``train.log``, the checkpoint folders) and trains nothing, so it is safe beside a running
+experiment.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import statistics
+from typing import Mapping, NamedTuple, Sequence
+
+from mjxreward.experiments.spec import DONE, ExperimentSpec, cell_config, cell_name, read_rows
+
+
+class CellProgress(NamedTuple):
+    """One cell of an experiment.
+
+    Attributes:
+      name: the cell's folder name (:func:`~mjxreward.experiments.cell_name`).
+      algorithm: its algorithm.
+      state: ``"done"``, ``"part-way"`` (started, possibly running now) or
+        ``"not started"``.
+      seeds: seeds trained together in the cell.
+      budget: env steps per seed the cell trains to.
+      resumable: env steps per seed a rerun resumes from (its latest checkpoint; the
+        budget when done, 0 before the first checkpoint).
+      train_seconds: the cell's own clock at its last evaluation (``None``: none yet).
+      remaining_seconds: estimated training seconds still to go on one worker (0 when
+        done, ``None`` when no cell of its algorithm has measured a rate yet).
+    """
+
+    name: str
+    algorithm: str
+    state: str
+    seeds: int
+    budget: int
+    resumable: int
+    train_seconds: float | None
+    remaining_seconds: float | None
+
+
+def _latest_checkpoint(run_dir: pathlib.Path) -> int:
+    steps = [int(d.name) for d in (run_dir / "checkpoints").glob("*") if d.name.isdigit()]
+    return max(steps, default=0)
+
+
+def _measure(cell: Mapping, settings: Mapping, run_dir: pathlib.Path) -> dict:
+    """What the folder says: state, seeds, budget, resumable steps, clock, steps timed."""
+    seeds, budget = int(settings.get("seeds", 1)), int(settings.get("timesteps", 0))
+    per_iteration = None
+    try:  # the budget the cell will train to: whole iterations
+        cfg = cell_config(cell, settings)
+        seeds, budget = cfg.seeds, cfg.iterations * cfg.steps_per_iteration
+    except (ValueError, TypeError):
+        pass
+    try:
+        conf = json.loads((run_dir / "config.json").read_text())
+        per_iteration = int(conf["steps_per_iteration"])
+        budget = int(conf["iterations"]) * per_iteration
+        seeds = int(conf["config"]["seeds"])
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    rows = [r for r in read_rows(run_dir) if "wall_time" in r]
+    last = max(rows, key=lambda r: r["env_steps"], default=None)
+    done = (run_dir / DONE).exists()
+    if done:
+        resumable = budget
+    else:
+        resumable = _latest_checkpoint(run_dir) * per_iteration if per_iteration else 0
+    # A worker opens train.log as it starts a cell; a serial run makes checkpoints/ first.
+    started = last or resumable or any((run_dir / f).exists() for f in ("train.log", "checkpoints"))
+    state = "done" if done else "part-way" if started else "not started"
+    return {"state": state, "seeds": seeds, "budget": budget, "resumable": resumable,
+            "train_seconds": None if last is None else float(last["wall_time"]),
+            "timed_steps": 0 if last is None else int(last["env_steps"])}
+
+
+def _rates(measured: Sequence[tuple[str, dict]]) -> dict[str, float]:
+    """Seconds per env step per seed, per algorithm: the median over its done cells (their
+    clocks include compiling), else over its part-way cells' clocks so far."""
+    rates = {}
+    for want in ("done", "part-way"):
+        found: dict[str, list[float]] = {}
+        for algo, m in measured:
+            if m["state"] == want and m["train_seconds"] and m["timed_steps"]:
+                found.setdefault(algo, []).append(m["train_seconds"] / (m["seeds"] * m["timed_steps"]))
+        for algo, values in found.items():
+            rates.setdefault(algo, statistics.median(values))
+    return rates
+
+
+def experiment_progress(spec: ExperimentSpec, scale: str, out: str | pathlib.Path) -> list[CellProgress]:
+    """Every cell of ``spec`` at ``scale`` in the experiment folder ``out``, in grid order.
+
+    Args:
+      spec: the experiment's spec (:func:`~mjxreward.experiments.load_spec`).
+      scale: the scale it runs at (its budgets and seeds, for cells not started yet).
+      out: the folder given to ``run_experiment`` / ``mjxreward experiment --out``.
+
+    Returns:
+      One :class:`CellProgress` per cell.
+
+    Raises:
+      ValueError: an unknown scale.
+
+    >>> import pathlib, tempfile
+    >>> from mjxreward.experiments import load_spec
+    >>> rows = experiment_progress(load_spec("table5"), "smoke", tempfile.mkdtemp())
+    >>> len(rows), rows[0].state, rows[0].remaining_seconds
+    (8, 'not started', None)
+    """
+    spec.scale(scale)
+    out = pathlib.Path(out)
+    cells = spec.cells()
+    measured = [(c["algorithm"], _measure(c, spec.cell_settings(scale, c), out / "cells" / cell_name(c)))
+                for c in cells]
+    rates = _rates(measured)
+    result = []
+    for cell, (algo, m) in zip(cells, measured):
+        rate = rates.get(algo)
+        left = 0.0 if m["state"] == "done" else (
+            None if rate is None else rate * m["seeds"] * max(m["budget"] - m["resumable"], 0))
+        result.append(CellProgress(cell_name(cell), algo, m["state"], m["seeds"], m["budget"],
+                                   m["resumable"], m["train_seconds"], left))
+    return result
+
+
+def _hours(seconds: float) -> str:
+    minutes = round(seconds / 60)
+    return f"{minutes // 60} h {minutes % 60:02d} min" if minutes >= 60 else f"{minutes} min"
+
+
+def format_progress(rows: Sequence[CellProgress], workers: int = 1) -> str:
+    """A plain-text table of :func:`experiment_progress`, with the totals and the wall
+    time left at ``workers`` cells at a time (one core each), an estimate.
+
+    >>> row = CellProgress("c", "ppo", "part-way", 2, 1000, 400, 30.0, 45.0)
+    >>> print(format_progress([row]).splitlines()[-1])
+    0/1 done, 1 part-way, 0 not started; left: about 1 min of training, 1 min of wall time with 1 worker(s)
+    """
+    if not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    lines = ["| cell | algorithm | state | seeds | resumes from / budget (env steps per seed) "
+             "| clock | left (est.) |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        clock = "–" if r.train_seconds is None else _hours(r.train_seconds)
+        left = "unknown" if r.remaining_seconds is None else _hours(r.remaining_seconds)
+        lines.append(f"| {r.name} | {r.algorithm} | {r.state} | {r.seeds} | {r.resumable:,} / "
+                     f"{r.budget:,} | {clock} | {left} |")
+    count = {s: sum(r.state == s for r in rows) for s in ("done", "part-way", "not started")}
+    known = [r.remaining_seconds for r in rows if r.remaining_seconds is not None]
+    unknown = len(rows) - len(known)
+    total = sum(known)
+    # Cells are whole jobs: with fewer cells left than workers, the longest one bounds it.
+    wall = max(total / max(min(workers, len(rows) - count["done"]), 1), max(known, default=0.0))
+    tail = (f"{count['done']}/{len(rows)} done, {count['part-way']} part-way, "
+            f"{count['not started']} not started; left: about {_hours(total)} of training, "
+            f"{_hours(wall)} of wall time with {workers} worker(s)")
+    if unknown:
+        tail += f" (plus {unknown} cell(s) of an algorithm not yet timed)"
+    return "\n".join(lines + ["", tail])

@@ -1,0 +1,110 @@
+"""Where an experiment stands: cell states and the time left, from hand-made cell folders
+whose rates are worked out by hand."""
+
+import json
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from mjxreward import experiments as ex
+
+# 100 env steps per iteration, 10 iterations: a budget of 1000 env steps per seed.
+SPEC = """
+name = "timed"
+title = "Status check"
+[grid]
+scene = ["A"]
+reward = ["sparse", "sa"]
+algorithm = ["ppo", "a2c"]
+[scales.smoke]
+seeds = 2
+num_envs = 10
+unroll_length = 10
+num_minibatches = 2
+timesteps = 1000
+"""
+
+
+def _cell(out, reward, algorithm, *, done=False, checkpoint=None, last=None, log=False):
+    d = out / "cells" / f"scene-A_reward-{reward}_algorithm-{algorithm}"
+    d.mkdir(parents=True)
+    if last is not None or checkpoint is not None:
+        (d / "config.json").write_text(json.dumps(
+            {"iterations": 10, "steps_per_iteration": 100, "config": {"seeds": 2}}))
+    if last is not None:  # (env_steps, wall_time) of the last evaluation, seeds 0 and 1
+        rows = [{"seed": s, "env_steps": t, "wall_time": w} for t, w in ((0, 1.0), last) for s in (0, 1)]
+        (d / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    if checkpoint is not None:
+        (d / "checkpoints" / str(checkpoint)).mkdir(parents=True)
+    if log:
+        (d / "train.log").write_text("")
+    if done:
+        (d / ex.DONE).write_text("ok\n")
+    return d
+
+
+@pytest.fixture
+def spec(tmp_path):
+    (tmp_path / "timed.toml").write_text(SPEC)
+    return ex.load_spec("timed", spec_dir=tmp_path)
+
+
+def test_states_and_time_left_by_hand(spec, tmp_path):
+    out = tmp_path / "out"
+    (out / "cells").mkdir(parents=True)
+    done = _cell(out, "sparse", "ppo", done=True, last=(1000, 200.0))
+    _cell(out, "sa", "ppo", checkpoint=4, last=(400, 90.0))
+    _cell(out, "sa", "a2c", log=True)  # started, nothing measured yet
+    rows = {r.name.split("_reward-")[1]: r for r in ex.experiment_progress(spec, "smoke", out)}
+    assert [r.state for r in rows.values()] == ["done", "not started", "part-way", "part-way"]
+    # PPO's rate from its done cell: 200 s / (2 seeds x 1000 steps) = 0.1 s per seed-step.
+    assert rows["sa_algorithm-ppo"].resumable == 400
+    assert rows["sa_algorithm-ppo"].remaining_seconds == pytest.approx(0.1 * 2 * 600)
+    assert rows["sparse_algorithm-ppo"].remaining_seconds == 0.0
+    # A2C has timed nothing: its cells' time left is unknown, and said so.
+    assert rows["sparse_algorithm-a2c"].budget == 1000 and rows["sparse_algorithm-a2c"].seeds == 2
+    assert rows["sparse_algorithm-a2c"].remaining_seconds is None
+    text = ex.format_progress(list(rows.values()), workers=2)
+    # 120 s left on PPO's one cell: with 2 workers the one cell bounds the wall time.
+    assert text.splitlines()[-1] == ("1/4 done, 2 part-way, 1 not started; left: about 2 min of "
+                                     "training, 2 min of wall time with 2 worker(s) (plus 2 "
+                                     "cell(s) of an algorithm not yet timed)")
+    assert "| scene-A_reward-sa_algorithm-ppo | ppo | part-way | 2 | 400 / 1,000 | 2 min | 2 min |" in text
+    # No done cell: the rate is the median of the part-way clocks so far,
+    # 200 / (2 x 1000) = 0.1 and 90 / (2 x 400) = 0.1125 -> 0.10625.
+    (done / ex.DONE).unlink()
+    (done / "checkpoints" / "8").mkdir(parents=True)
+    rows = {r.name.split("_reward-")[1]: r for r in ex.experiment_progress(spec, "smoke", out)}
+    assert rows["sparse_algorithm-ppo"].remaining_seconds == pytest.approx(0.10625 * 2 * 200)
+    assert rows["sa_algorithm-ppo"].remaining_seconds == pytest.approx(0.10625 * 2 * 600)
+    with pytest.raises(ValueError, match="workers must be an integer >= 1, got 0"):
+        ex.format_progress(list(rows.values()), workers=0)
+
+
+def test_many_cells_share_the_workers(spec, tmp_path):
+    """Four PPO-timed hours of cells on 2 workers: half the training time of wall time."""
+    rows = [ex.CellProgress(f"c{i}", "ppo", "not started", 1, 100, 0, None, 3600.0) for i in range(4)]
+    assert ex.format_progress(rows, workers=2).endswith(
+        "left: about 4 h 00 min of training, 2 h 00 min of wall time with 2 worker(s)")
+
+
+def test_cli_status_reads_a_folder_and_refuses_a_non_experiment(spec, tmp_path):
+    exe = shutil.which("mjxreward") or str(pathlib.Path(sys.executable).parent / "mjxreward")
+    out = tmp_path / "out"
+    (out / "cells").mkdir(parents=True)
+    _cell(out, "sparse", "ppo", done=True, last=(1000, 200.0))
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    p = subprocess.run([exe, "experiment", str(tmp_path / "timed.toml"), "--out", str(out), "--status"],
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "1/4 done, 0 part-way, 3 not started" in p.stdout
+    assert not (out / "report.md").exists()  # nothing trained, nothing written
+    p = subprocess.run([exe, "experiment", str(tmp_path / "timed.toml"), "--out", str(tmp_path), "--status"],
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert p.returncode == 2
+    assert p.stderr.strip() == (f"mjxreward: error: --out {str(tmp_path)!r} holds no experiment (no "
+                                "cells/ folder); give the --out of an earlier mjxreward experiment")
