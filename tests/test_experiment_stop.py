@@ -47,7 +47,7 @@ SCRIPT = textwrap.dedent("""
     spec = ex.load_spec("synthetic", spec_dir=sys.argv[1])
     try:
         ex.run_experiment(spec, "smoke", sys.argv[2], train_cell=t.stoppable_trainer,
-                          workers=2, log=lambda s: print(s, flush=True))
+                          workers=int(sys.argv[3]), log=lambda s: print(s, flush=True))
     except ex.CellInterrupted as e:
         print("INTERRUPTED", e.signum, e, flush=True)
         raise SystemExit(128 + e.signum)
@@ -66,14 +66,14 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def _start(tmp_path):
+def _start(tmp_path, workers=2):
     (tmp_path / "synthetic.toml").write_text(SPEC)
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")])}
-    proc = subprocess.Popen([sys.executable, "-c", SCRIPT, str(tmp_path), str(out)], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen([sys.executable, "-c", SCRIPT, str(tmp_path), str(out), str(workers)],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.time() + 120
-    while len(list(out.glob("cells/*/pid"))) < 2:
+    while len(list(out.glob("cells/*/pid"))) < workers:
         assert proc.poll() is None and time.time() < deadline, proc.communicate()[0]
         time.sleep(0.05)
     pids = [int(p.read_text()) for p in out.glob("cells/*/pid")]
@@ -87,9 +87,11 @@ def _wait_gone(pids, seconds):
     return [p for p in pids if _alive(p)]
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-def test_a_signal_to_the_experiment_stops_its_workers_at_a_checkpoint(tmp_path, sig):
-    proc, out, pids = _start(tmp_path)
+@pytest.mark.parametrize("sig, workers", [(signal.SIGTERM, 2), (signal.SIGINT, 2), (signal.SIGTERM, 1)])
+def test_a_signal_to_the_experiment_stops_its_workers_at_a_checkpoint(tmp_path, sig, workers):
+    """Workers: the signal is forwarded. Serially (the cell trains in the experiment's own
+    process): the same stop, with the signal's own exit status."""
+    proc, out, pids = _start(tmp_path, workers)
     proc.send_signal(sig)
     try:
         text, _ = proc.communicate(timeout=60)
@@ -97,10 +99,13 @@ def test_a_signal_to_the_experiment_stops_its_workers_at_a_checkpoint(tmp_path, 
         proc.kill()
         raise
     assert proc.returncode == 128 + sig, text
-    assert f"INTERRUPTED {int(sig)} stopped by {sig.name}: 4 cell(s)" in text, text
+    if workers == 2:
+        assert f"INTERRUPTED {int(sig)} stopped by {sig.name}: 4 cell(s)" in text, text
+    else:
+        assert f"INTERRUPTED {int(sig)} scene-A_reward-sparse" in text and f"stopped by {sig.name}" in text
     assert not _wait_gone(pids, 5)  # no orphan trains on
     started = {p.parent.name for p in out.glob("cells/*/pid")}
-    assert len(started) == 2  # the two queued cells never started
+    assert len(started) == workers  # the queued cells never started
     for name in started:  # each running cell reached its checkpoint, and none is done
         assert (out / "cells" / name / "stopped").read_text() == sig.name
     assert not list(out.glob("cells/*/DONE"))

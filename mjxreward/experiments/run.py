@@ -50,9 +50,10 @@ def default_train_cell(cell: Mapping, scale: Mapping, run_dir: pathlib.Path) -> 
     resume = (run_dir / "config.json").exists()
     result = train(config, run_dir=str(run_dir), resume=resume)
     if result.interrupted:
-        raise CellInterrupted(f"{run_dir.name} stopped by a signal at {result.env_steps:,} env "
-                              "steps per seed (checkpointed); rerun the experiment to resume it",
-                              getattr(signal, stop_requested() or "SIGINT"))
+        name = stop_requested()  # known where stop signals are deferred (always, when run here)
+        raise CellInterrupted(f"{run_dir.name} stopped by {name or 'a signal'} at "
+                              f"{result.env_steps:,} env steps per seed (checkpointed); rerun the "
+                              "experiment to resume it", getattr(signal, name or "SIGINT"))
 
 
 def run_experiment(
@@ -123,10 +124,7 @@ def run_experiment(
     write_provenance(out, spec, scale, cells, trained, started, None, workers, command, revision)
     try:
         if workers == 1:
-            for tag, cell, settings, run_dir in todo:
-                log(f"{tag}: training")
-                train_cell(cell, settings, run_dir)
-                (run_dir / DONE).write_text("ok\n")
+            _run_serial(todo, train_cell, log)
         else:
             failed = _run_parallel(todo, train_cell, log, workers)
     except CellInterrupted:
@@ -241,6 +239,27 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
     return path
 
 
+def _run_serial(todo, train_cell, log) -> None:
+    """Trains ``todo`` here, one after another. A stop signal is kept while a cell sets up
+    or compiles (it stops at its first iteration) and between cells (none starts after).
+
+    Raises:
+      CellInterrupted: a stop signal arrived; the running cell was checkpointed.
+    """
+    undo = defer_stop_signals()
+    try:
+        for tag, cell, settings, run_dir in todo:
+            asked = stop_requested()
+            if asked is not None:
+                raise CellInterrupted(f"stopped by {asked} before {run_dir.name}",
+                                      getattr(signal, asked))
+            log(f"{tag}: training")
+            train_cell(cell, settings, run_dir)
+            (run_dir / DONE).write_text("ok\n")
+    finally:
+        undo()
+
+
 # Set while a worker process trains a cell (the parent watchdog waits for it to clear).
 _IN_CELL = threading.Event()
 
@@ -308,22 +327,18 @@ class _ForwardStop:
     to its worker processes, which checkpoint their cells and stop, instead of killing
     this process and leaving them training, orphaned."""
 
-    def __init__(self, log: Callable[[str], None]):
-        self.log, self.signum, self._old = log, None, {}
+    def __init__(self):
+        self.signum, self._old = None, {}
 
     def _forward(self, signum, frame):  # noqa: ARG002
         import multiprocessing as mp
 
-        first = self.signum is None
         self.signum = signum
         for child in mp.active_children():
             try:
                 os.kill(child.pid, signum)
             except ProcessLookupError:
                 pass
-        if first:
-            self.log(f"received {signal.Signals(signum).name}: the running cells checkpoint and "
-                     "stop, no further cell starts; rerun the experiment to resume")
 
     def __enter__(self) -> "_ForwardStop":
         if threading.current_thread() is threading.main_thread():
@@ -348,15 +363,19 @@ def _run_parallel(todo, train_cell, log, workers: int) -> list[str]:
     ctx = mp.get_context("spawn")
     counter = ctx.Value("i", 0)
     failed, stopped, signums = [], [], []
-    with _ForwardStop(log) as stop, cf.ProcessPoolExecutor(
+    with _ForwardStop() as stop, cf.ProcessPoolExecutor(
             max_workers=min(workers, max(len(todo), 1)), mp_context=ctx,
             initializer=_worker_init, initargs=(counter, workers)) as pool:
         futures = {}
         for tag, cell, settings, run_dir in todo:
             log(f"{tag}: queued (log: {run_dir / 'train.log'})")
             futures[pool.submit(_train_logged, train_cell, cell, settings, run_dir)] = (tag, run_dir)
+        announced = False
         for fut in cf.as_completed(futures):
-            if stop.signum is not None:
+            if stop.signum is not None and not announced:  # logged here, not in the handler
+                announced = True
+                log(f"received {signal.Signals(stop.signum).name}: the running cells checkpoint "
+                    "and stop, no further cell starts; rerun the experiment to resume")
                 for other in futures:
                     other.cancel()  # not yet handed to a worker: never starts
             tag, run_dir = futures[fut]

@@ -16,7 +16,8 @@ from typing import Callable
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-# The process-wide stop request of :func:`defer_stop_signals` (``None``: not deferring).
+# The process-wide stop request of :func:`defer_stop_signals`: whether it is in force, and
+# the signal received since (``None``: none).
 _deferred: dict = {"on": False, "signum": None}
 
 
@@ -29,7 +30,8 @@ def defer_stop_signals() -> Callable[[], None]:
 
     From now on a stop signal never kills the process outright: outside a guard it is
     noted (:func:`stop_requested`), and every later :class:`SignalGuard` opens with it.
-    Main thread only (Python's rule for handlers).
+    Python lets only the main thread install handlers; from another thread this does
+    nothing.
 
     Returns:
       A function that restores the previous handlers and forgets the request.
@@ -45,6 +47,8 @@ def defer_stop_signals() -> Callable[[], None]:
     >>> undo(); stop_requested() is None
     True
     """
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
     old = {sig: signal.signal(sig, _keep) for sig in SIGNALS}
     _deferred.update(on=True, signum=None)
 
