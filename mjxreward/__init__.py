@@ -53,7 +53,7 @@ from mjxreward import agents  # noqa: E402,F401  (registers ppo, a2c, ddpg, sac 
 from mjxreward.runner import TrainConfig, TrainResult, evaluate, load_policy, train  # noqa: E402
 from mjxreward.viz.rendering import render_run as render  # noqa: E402
 
-__version__ = "0.2.0"
+from mjxreward._version import __version__  # noqa: E402
 
 __all__ = [
     "ENV_DEFAULTS",

@@ -105,6 +105,15 @@ def _imports_of(prefix: str) -> set[str]:
     return {t for m, ts in graph.items() if m == prefix or m.startswith(prefix + ".") for t in ts}
 
 
+#: Modules that import nothing of the package, so any layer may read them.
+LEAVES = ("mjxreward._version",)
+
+
+def test_leaves_import_nothing_of_the_package():
+    graph = import_graph()
+    assert all(graph.get(m, set()) == set() for m in LEAVES), {m: graph.get(m) for m in LEAVES}
+
+
 @pytest.mark.parametrize("layer, allowed", [
     ("mjxreward.rewards", ("mjxreward.rewards",)),
     ("mjxreward.envs", ("mjxreward.rewards", "mjxreward.envs")),
@@ -121,7 +130,7 @@ def test_dependencies_point_down_the_pipeline(layer, allowed):
     """rewards -> envs -> runner <- agents -> experiments: the runner never names an agent
     (agents register themselves), and nothing below experiments imports it."""
     bad = sorted(t for t in _imports_of(layer)
-                 if not any(t == a or t.startswith(a + ".") for a in allowed))
+                 if t not in LEAVES and not any(t == a or t.startswith(a + ".") for a in allowed))
     assert bad == [], f"{layer} imports {bad}"
 
 
@@ -163,7 +172,7 @@ def test_old_import_paths_warn_and_give_the_same_object(old, name, new):
 
 def test_every_old_module_is_a_stub_and_unknown_names_fail_clearly():
     top = {f.stem for f in PKG.glob("*.py")}
-    assert top - set(STUBS) == {"__init__", "_deprecated", "_xla", "cli"}
+    assert top - set(STUBS) == {"__init__", "_deprecated", "_version", "_xla", "cli"}
     stub = importlib.import_module("mjxreward.training")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -218,3 +227,13 @@ def test_a_checkpoint_written_before_the_move_resumes_bit_identically(tmp_path):
     old, fresh = got["meta"]
     assert old["state_sha256"] == fresh["state_sha256"]
     assert old["state_structure"] == fresh["state_structure"]
+
+
+def test_version_is_pyproject_version():
+    import tomllib
+
+    project = tomllib.loads((PKG.parent / "pyproject.toml").read_text())["project"]
+    assert mjxreward.__version__ == project["version"]
+    from mjxreward.runner.rundir import versions
+
+    assert versions()["mjxreward"] == project["version"]  # the code's, not install metadata

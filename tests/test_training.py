@@ -23,6 +23,7 @@ import pytest
 import jax
 
 from mjxreward.runner import checkpoint as ckpt_lib
+import mjxreward
 from mjxreward import runner
 from mjxreward.envs import register_scene
 from mjxreward.envs.toy import make_toy
@@ -177,6 +178,7 @@ def test_tiny_run_improves_and_writes_run_dir(run):
     assert {r["seed"] for r in lines} == {0, 1}
     conf = json.loads((d / "config.json").read_text())
     assert conf["config"]["num_epochs"] == 2 and conf["versions"]["jax"] == jax.__version__
+    assert conf["versions"]["mjxreward"] == mjxreward.__version__  # the code, not stale metadata
     assert "revision" in conf["git"]
     assert list((d / "tb").glob("events.out.tfevents.*"))
     assert (d / "learning_curve.png").stat().st_size > 0

@@ -5,10 +5,12 @@ Modules: ``spec`` (the TOML specs of ``train/experiments/``: grid, scales, claim
 (``curves.csv``, ``report.md`` and figures, rebuilt from ``curves.csv``), ``analysis``
 (per-cell statistics, comparisons, claim verdicts), ``stats`` (survival statistics with
 lifelines, aggregate RL statistics with rliable), ``status`` (where a running or stopped
-experiment stands, and the time it has left). The names of all six are re-exported.
+experiment stands, and the time it has left). The names of these six are re-exported;
+``landscape`` (what the dense terms pay where: the evidence of the results' discussion)
+is reached as ``experiments.landscape``.
 """
 
-from mjxreward.experiments import stats
+from mjxreward.experiments import landscape, stats
 from mjxreward.experiments.analysis import (VERDICT_RULE, CellStats, ClaimResult, Comparison,
                                             baseline_for, cell_stats, claim_matches, compare,
                                             comparisons, fmt_ratio, fmt_steps, judge_claims,
@@ -29,5 +31,5 @@ __all__ = [
     "cell_stats", "claim_matches", "compare", "comparisons", "default_train_cell",
     "experiment_progress", "fmt_ratio", "fmt_steps", "format_progress", "judge_claims",
     "list_specs", "load_spec", "publish", "read_curves", "read_rows", "rebuild_report",
-    "run_experiment", "stats", "sweep_ranking", "write_provenance", "write_report",
+    "landscape", "run_experiment", "stats", "sweep_ranking", "write_provenance", "write_report",
 ]

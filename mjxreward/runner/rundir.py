@@ -27,11 +27,18 @@ _VERSIONED = ("jax", "jaxlib", "brax", "mujoco", "mujoco_mjx", "flax", "optax",
 
 
 def versions() -> dict:
-    """Python's and the installed versions of the packages a result depends on."""
+    """Python's and the installed versions of the packages a result depends on;
+    mjxreward's own is the running code's ``__version__`` (an editable install's metadata
+    keeps the version it was installed at)."""
     from importlib import metadata
+
+    from mjxreward._version import __version__
 
     out = {"python": sys.version.split()[0]}
     for mod in _VERSIONED:
+        if mod == "mjxreward":
+            out[mod] = __version__
+            continue
         name = {"orbax.checkpoint": "orbax-checkpoint", "mujoco_mjx": "mujoco-mjx"}.get(mod, mod)
         try:
             out[mod] = metadata.version(name)
