@@ -139,3 +139,26 @@ def test_eval_rollout_batches_the_episode_once_under_a_seed_vmap(monkeypatch):
             np.testing.assert_array_equal(np.asarray(batched[name][i]), np.asarray(value), err_msg=name)
     # gain 0.6 reaches the goal (distance < 0.5) within 6 steps; gain 0.1 does not
     assert float(batched["success"][2].mean()) == 1.0 and float(batched["success"][0].mean()) == 0.0
+
+
+def test_flat_layout_keeps_each_mesh_block_contiguous_and_inverts():
+    """For every (seed, env) block of a mesh, its rows of the flat batch are one contiguous
+    run, the blocks in the mesh's device order; per_seed undoes flat."""
+    import itertools
+
+    import jax.numpy as jnp
+
+    from mjxreward.runner.program import FlatLayout
+
+    for seeds, n, ds, de in itertools.product((1, 2, 3, 4, 6), (2, 4, 8), (1, 2, 3), (1, 2, 4)):
+        if seeds % ds or n % de:
+            continue
+        lay = FlatLayout(seeds, n, ds, de)
+        s_idx, e_idx = np.meshgrid(np.arange(seeds), np.arange(n), indexing="ij")
+        x = jnp.asarray(np.stack([s_idx, e_idx], -1))  # x[s, e] = (s, e)
+        flat = np.asarray(lay.flat(x))
+        block = (flat[:, 0] // (seeds // ds)) * de + flat[:, 1] // (n // de)  # device of each row
+        assert (np.diff(block) >= 0).all() and len(np.unique(block)) == ds * de, (seeds, n, ds, de)
+        assert (np.asarray(lay.per_seed(lay.flat(x))) == np.asarray(x)).all()
+        if ds == de == 1:
+            assert (flat == np.asarray(x).reshape(seeds * n, 2)).all()  # plain seed-major

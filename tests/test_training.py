@@ -336,14 +336,25 @@ def test_two_devices_give_the_per_seed_results_of_one(tmp_path):
         cfg1 = cfg.replace(seeds=1)
         one1 = runner.train(cfg1, verbose=False, devices=jax.devices()[:1])
         two1 = runner.train(cfg1, verbose=False)
+        # 3 seeds on 2 devices: a (1, 2) mesh, so each device holds every seed's half of the
+        # envs; the flat env batch must keep those halves whole (runner.program.FlatLayout).
+        cfg3 = cfg.replace(seeds=3)
+        one3 = runner.train(cfg3, verbose=False, devices=jax.devices()[:1])
+        two3 = runner.train(cfg3, verbose=False)
+        prog3 = runner.make_program(cfg3)
+        prog3.compile()
         la, lb = jax.tree.leaves(one.params), jax.tree.leaves(two.params)
         lc, ld = jax.tree.leaves(one1.params), jax.tree.leaves(two1.params)
+        le, lf = jax.tree.leaves(one3.params), jax.tree.leaves(two3.params)
         out = dict(
             mesh=[dict(runner.make_mesh(cfg.seeds, cfg.num_envs).shape),
-                  dict(runner.make_mesh(1, cfg.num_envs).shape)],
+                  dict(runner.make_mesh(1, cfg.num_envs).shape),
+                  dict(prog3.mesh.shape)],
             bitwise=all(np.array_equal(a, b) for a, b in zip(la, lb)),
             seed_sharded_maxdiff=max(float(np.max(np.abs(a - b))) for a, b in zip(la, lb)),
             env_sharded_maxdiff=max(float(np.max(np.abs(a - b))) for a, b in zip(lc, ld)),
+            three_seed_maxdiff=max(float(np.max(np.abs(a - b))) for a, b in zip(le, lf)),
+            three_seed_all_gathers=prog3._step.as_text().count("all-gather"),
             return_diff=max(abs(a["return"] - b["return"]) for a, b in zip(one.metrics, two.metrics)),
             success_equal=[a["success_rate"] for a in one.metrics] == [b["success_rate"] for b in two.metrics],
         )
@@ -353,12 +364,15 @@ def test_two_devices_give_the_per_seed_results_of_one(tmp_path):
     line = [x for x in proc.stdout.splitlines() if x.startswith("RESULT")]
     assert line, proc.stdout + proc.stderr
     res = json.loads(line[0].split(" ", 1)[1])
-    assert res["mesh"] == [{"seed": 2, "env": 1}, {"seed": 1, "env": 2}], res
+    assert res["mesh"] == [{"seed": 2, "env": 1}, {"seed": 1, "env": 2}, {"seed": 1, "env": 2}], res
     # Equal up to float rounding, not bitwise: with the seed axis split, each device runs
     # the vmapped program at batch 1 instead of 2, and XLA:CPU's kernels then round the
     # last bit differently (measured: ~1e-7 after 6 iterations).
     assert res["seed_sharded_maxdiff"] < 1e-5, res
     assert res["env_sharded_maxdiff"] < 1e-5, res
+    assert res["three_seed_maxdiff"] < 1e-5, res
+    # Seed-major flattening gave 27 all-gathers here (the env batch gathered every step).
+    assert res["three_seed_all_gathers"] == 0, res
     assert res["return_diff"] < 1e-3 and res["success_equal"], res
 
 

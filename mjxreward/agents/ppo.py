@@ -24,7 +24,8 @@ from brax.training.agents.ppo import networks as ppo_networks
 from flax import struct
 
 from mjxreward.runner.config import TrainConfig
-from mjxreward.runner.program import Agent, CompiledProgram, register_agent, seed_batched_policy
+from mjxreward.runner.program import (Agent, CompiledProgram, flat_layout, register_agent,
+                                      seed_batched_policy)
 
 #: The env info fields every unroll keeps (truncation for GAE; episode ends and metrics).
 _UNROLL_FIELDS = ("truncation", "episode_metrics", "episode_done")
@@ -137,10 +138,9 @@ class PPOProgram(CompiledProgram):
         c = self.config
         seeds, envs = c.seeds, c.num_envs
         keys = jax.vmap(lambda k: jax.random.split(k, 3))(state.key)
-        flat = lambda x: x.reshape((seeds * envs,) + x.shape[2:])  # noqa: E731
-        per_seed = lambda x: x.reshape((seeds, envs) + x.shape[1:])  # noqa: E731
+        lay = flat_layout(self.mesh, seeds, envs)  # each device's envs stay one block
         policy = seed_batched_policy(self.make_policy, (state.normalizer, state.params.policy),
-                                     seeds, envs)
+                                     seeds, envs, lay)
 
         def step(carry, _):
             env_state, seed_keys = carry
@@ -150,11 +150,10 @@ class PPOProgram(CompiledProgram):
             return (env_state, now_next[:, 1]), transition
 
         (env_state, _), data = jax.lax.scan(
-            step, (jax.tree.map(flat, state.env_state), keys[:, 1]), None, length=c.unroll_length)
-        env_state = jax.tree.map(per_seed, env_state)
+            step, (jax.tree.map(lay.flat, state.env_state), keys[:, 1]), None, length=c.unroll_length)
+        env_state = jax.tree.map(lay.per_seed, env_state)
         # [T, S * E, ...] -> [S, T, E, ...]: each seed's unroll as generate_unroll returns it.
-        by_seed = lambda x: jnp.moveaxis(x.reshape((x.shape[0], seeds, envs) + x.shape[2:]), 1, 0)  # noqa: E731
-        data = jax.tree.map(by_seed, data)
+        data = jax.tree.map(lambda x: jnp.moveaxis(jax.vmap(lay.per_seed)(x), 1, 0), data)
         return jax.vmap(self._update)(state, keys[:, 0], keys[:, 2], env_state, data)
 
     def _update(self, state: TrainState, key, k_sgd, env_state, data) -> tuple[TrainState, dict]:

@@ -20,7 +20,7 @@ import dataclasses
 import json
 import math
 import time
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -84,9 +84,58 @@ def resolve_episode_length(config: TrainConfig, env) -> int:
     return int(getattr(env, "episode_length", 200))
 
 
-def seed_batched_policy(policy_of: Callable, params: Any, seeds: int, n: int) -> Callable:
-    """A policy over one flat batch of ``seeds * n`` rows: rows ``[i * n, (i + 1) * n)`` go
-    to seed ``i``'s policy ``policy_of(params_i)`` with seed ``i``'s key.
+class FlatLayout(NamedTuple):
+    """The row order of a flat ``(seeds * n, ...)`` batch made of a ``(seeds, n, ...)`` one.
+
+    Rows run over (seed block, env block, seed within its block, env within its block),
+    the blocks being those of a ``('seed', 'env')`` mesh of ``d_seed x d_env`` devices: each
+    device's share of the stacked batch is then one contiguous run of rows, in the mesh's
+    device order, so flattening moves no data between devices. (Plain seed-major order
+    would split a device's share whenever the env axis is sharded and a device holds more
+    than one seed, and XLA would gather the batch at every step.) ``d_seed = d_env = 1``
+    is plain seed-major order.
+
+    >>> lay = FlatLayout(seeds=2, n=4, d_seed=1, d_env=2)
+    >>> x = 10 * jnp.arange(2)[:, None] + jnp.arange(4)[None]   # x[s, e] = 10 s + e
+    >>> lay.flat(x).tolist()
+    [0, 1, 10, 11, 2, 3, 12, 13]
+    >>> bool((lay.per_seed(lay.flat(x)) == x).all())
+    True
+    """
+
+    seeds: int
+    n: int
+    d_seed: int = 1
+    d_env: int = 1
+
+    def flat(self, x):
+        """``(seeds, n, ...) -> (seeds * n, ...)`` in this layout's row order."""
+        ds, de = self.d_seed, self.d_env
+        rest = x.shape[2:]
+        x = x.reshape((ds, self.seeds // ds, de, self.n // de) + rest)
+        x = jnp.transpose(x, (0, 2, 1, 3) + tuple(range(4, x.ndim)))
+        return x.reshape((self.seeds * self.n,) + rest)
+
+    def per_seed(self, y):
+        """The inverse of :meth:`flat`: ``(seeds * n, ...) -> (seeds, n, ...)``."""
+        ds, de = self.d_seed, self.d_env
+        rest = y.shape[1:]
+        y = y.reshape((ds, de, self.seeds // ds, self.n // de) + rest)
+        y = jnp.transpose(y, (0, 2, 1, 3) + tuple(range(4, y.ndim)))
+        return y.reshape((self.seeds, self.n) + rest)
+
+
+def flat_layout(mesh: Mesh, seeds: int, n: int) -> FlatLayout:
+    """The :class:`FlatLayout` of ``seeds x n`` rows on ``mesh``: its seed blocks, and its
+    env blocks when they divide ``n`` (an evaluation batch need not be sharded)."""
+    d_seed, d_env = mesh.shape["seed"], mesh.shape["env"]
+    return FlatLayout(seeds, n, d_seed if seeds % d_seed == 0 else 1, d_env if n % d_env == 0 else 1)
+
+
+def seed_batched_policy(policy_of: Callable, params: Any, seeds: int, n: int,
+                        layout: FlatLayout | None = None) -> Callable:
+    """A policy over one flat batch of ``seeds * n`` rows, each row handled by its own
+    seed's policy ``policy_of(params_i)`` with seed ``i``'s key.
 
     The envs of all seeds then step as one batch; only the networks are vmapped over seeds.
 
@@ -94,6 +143,8 @@ def seed_batched_policy(policy_of: Callable, params: Any, seeds: int, n: int) ->
       policy_of: ``params_i -> ((n, ...) obs, key) -> pytree`` of one seed.
       params: a pytree with a leading seed axis of size ``seeds``.
       seeds, n: the seed count and the rows per seed.
+      layout: the flat batch's row order (default: seed-major, rows ``[i * n, (i + 1) *
+        n)`` are seed ``i``'s).
 
     Returns:
       ``(obs (seeds * n, ...), keys (seeds, ...)) -> pytree`` with leading ``seeds * n``.
@@ -102,11 +153,11 @@ def seed_batched_policy(policy_of: Callable, params: Any, seeds: int, n: int) ->
     >>> act(jnp.arange(4.0), jnp.zeros((2, 2), jnp.uint32)).tolist()
     [0.0, 1.0, 20.0, 30.0]
     """
+    lay = FlatLayout(seeds, n) if layout is None else layout
 
     def act(obs, keys):
-        out = jax.vmap(lambda p, o, k: policy_of(p)(o, k))(
-            params, obs.reshape((seeds, n) + obs.shape[1:]), keys)
-        return jax.tree.map(lambda x: x.reshape((seeds * n,) + x.shape[2:]), out)
+        out = jax.vmap(lambda p, o, k: policy_of(p)(o, k))(params, lay.per_seed(obs), keys)
+        return jax.tree.map(lay.flat, out)
 
     return act
 
@@ -218,12 +269,12 @@ class CompiledProgram:
         """
         seeds, episodes = self.config.seeds, self.config.eval_episodes
         keys = jax.vmap(jax.random.fold_in)(state.eval_key, state.iteration)
-        starts = jax.vmap(lambda k: jax.random.split(k, episodes))(keys).reshape(seeds * episodes, -1)
-
-        act = seed_batched_policy(self.eval_policy, state, seeds, episodes)
+        lay = flat_layout(self.mesh, seeds, episodes)
+        starts = lay.flat(jax.vmap(lambda k: jax.random.split(k, episodes))(keys))  # (S * E, 2)
+        act = seed_batched_policy(self.eval_policy, state, seeds, episodes, lay)
         per_ep = eval_rollout(self.eval_env, lambda obs: act(obs, keys), keys[0],
                               seeds * episodes, self.episode_length, starts=starts)
-        return summarize_eval({k: v.reshape(seeds, episodes) for k, v in per_ep.items()})
+        return summarize_eval({k: lay.per_seed(v) for k, v in per_ep.items()})
 
     def init(self) -> Any:
         """The stacked initial state of every seed (compiled)."""
