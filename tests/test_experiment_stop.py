@@ -111,6 +111,8 @@ def test_a_signal_to_the_experiment_stops_its_workers_at_a_checkpoint(tmp_path, 
     assert not list(out.glob("cells/*/DONE"))
     part = json.loads((out / "provenance.json").read_text())["parts"][-1]
     assert part["status"] == "stopped" and part["wall_seconds"] is not None
+    assert sorted(part["cells_trained"]) == sorted(started)  # not the cells never reached
+    assert "stopped ()" not in text  # a cancelled cell says "not started"
 
 
 def test_workers_of_a_killed_experiment_stop_at_a_checkpoint(tmp_path):

@@ -208,12 +208,15 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
             old = {**old, "status": "killed", "finished": iso(end), "wall_seconds": round(end - t0, 1),
                    "wall_seconds_estimated": True, "cells_trained": sorted(wrote)}
         parts.append(old)
+    names = [cell_name(c) for c in trained]
+    if status == "stopped":  # the cells it reached, not the ones it would have trained
+        names = [c for c in names if _last_write(out / "cells" / c, started) is not None]
     part = {"id": part_id, "command": command or command_line(),
             "status": "running" if finished is None else status,
             "started": iso(started), "finished": None if finished is None else iso(finished),
             "wall_seconds": None if finished is None else round(finished - started, 1),
             "workers": workers,
-            "cells_trained": [cell_name(c) for c in trained], "git": git or git_revision(),
+            "cells_trained": names, "git": git or git_revision(),
             "versions": versions(), "machine": machine()}
     parts.append(part)
     budgets = {}
@@ -384,7 +387,7 @@ def _run_parallel(todo, train_cell, log, workers: int) -> list[str]:
             except (CellInterrupted, cf.CancelledError) as e:
                 stopped.append(tag)
                 signums.append(getattr(e, "signum", stop.signum))
-                log(f"{tag}: stopped ({e or 'not started'})")
+                log(f"{tag}: stopped ({str(e) or 'not started'})")
                 continue
             except Exception as e:  # noqa: BLE001  (reported, the other cells go on)
                 failed.append(f"{tag}: {type(e).__name__}: {e}")
