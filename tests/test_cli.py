@@ -149,7 +149,8 @@ def test_resume_after_sigkill_on_scene_a_equals_uninterrupted_run(tiny_run, tmp_
     assert _rows(killed) == _rows(ref)
 
 
-# TINY as a one-cell experiment: the cell's TrainConfig is the tiny run's.
+# TINY as a one-cell experiment (the cell's TrainConfig is the tiny run's, so its
+# compilation is cached by the time this runs).
 TINY_SPEC = """
 name = "tiny_stop"
 title = "Stop and resume on scene A"
@@ -192,15 +193,13 @@ def _running(pid: int) -> bool:
 
 @pytest.mark.slow
 @pytest.mark.xdist_group("cli")
-def test_sigterm_stops_an_experiment_worker_on_scene_a_and_a_rerun_resumes(tiny_run, tmp_path):
+def test_sigterm_stops_an_experiment_worker_on_scene_a(tmp_path):
     """``mjxreward experiment --workers 2`` sent SIGTERM while its cell worker compiles:
     the worker keeps the signal, saves a checkpoint at its first iteration and exits; the
-    command prints one line and exits 143, leaving no process behind. A rerun in a fresh
-    process resumes the cell and ends with the tiny run's evaluation rows."""
+    command prints one line and exits 143, leaving no process behind."""
     import signal
     import time
 
-    ref, _ = tiny_run
     spec, out = tmp_path / "tiny_stop.toml", tmp_path / "exp"
     spec.write_text(TINY_SPEC)
     cmd = [EXE, "experiment", str(spec), "--scale", "smoke", "--workers", "2", "--out", str(out)]
@@ -223,10 +222,8 @@ def test_sigterm_stops_an_experiment_worker_on_scene_a_and_a_rerun_resumes(tiny_
     while [k for k in family if _running(k)] and time.time() < deadline:
         time.sleep(0.1)
     assert family and not [k for k in family if _running(k)]
-    p = run("experiment", str(spec), "--scale", "smoke", "--workers", "2", "--out", str(out))
-    assert p.returncode == 0, p.stderr[-3000:]
-    assert "from the checkpoint of iteration 1" in (cell / "train.log").read_text()
-    assert (cell / "DONE").exists() and _rows(cell) == _rows(ref)
+    # Resuming such a checkpoint on scene A: test_resume_after_sigkill_on_scene_a_...; one
+    # between two evaluations: tests/test_training.py::test_resume_after_sigterm_...
 
 
 @pytest.mark.parametrize("args, message", [
