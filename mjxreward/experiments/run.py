@@ -21,7 +21,7 @@ from mjxreward.experiments.spec import (DONE, ExperimentSpec, available_algorith
                                         cell_name, load_spec, read_rows)
 from mjxreward.runner.loop import train
 from mjxreward.runner.rundir import command_line, git_revision, machine, versions
-from mjxreward.runner.signals import defer_stop_signals, stop_requested
+from mjxreward.runner.signals import SignalGuard, defer_stop_signals, stop_requested
 
 
 class CellInterrupted(RuntimeError):
@@ -183,7 +183,8 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
     Called with ``finished=None`` when a part starts (``status`` "running") and again when
     it ends (``status``: "finished", or "stopped" when a signal stopped it). A part still
     "running" when a later one starts was killed: it becomes "killed", its end estimated
-    by the last file its cells wrote (``wall_seconds_estimated``), its ``cells_trained`` the cells it wrote to. A cell's
+    by the last file its cells wrote (``wall_seconds_estimated``), its ``cells_trained``
+    the cells it wrote to. A cell's
     ``train_seconds`` is its own clock (the last evaluation's ``wall_time``, carried
     across resumes by the checkpoints), so it counts every part, killed ones too."""
     import datetime
@@ -242,6 +243,15 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
     return path
 
 
+def _refuse_if_stopping(run_dir: pathlib.Path) -> None:
+    """Raises :class:`CellInterrupted` (the cell not started) once this process has been
+    asked to stop."""
+    asked = stop_requested()
+    if asked is not None:
+        raise CellInterrupted(f"{run_dir.name} not started: the experiment received {asked}",
+                              getattr(signal, asked))
+
+
 def _run_serial(todo, train_cell, log) -> None:
     """Trains ``todo`` here, one after another. A stop signal is kept while a cell sets up
     or compiles (it stops at its first iteration) and between cells (none starts after).
@@ -252,10 +262,7 @@ def _run_serial(todo, train_cell, log) -> None:
     undo = defer_stop_signals()
     try:
         for tag, cell, settings, run_dir in todo:
-            asked = stop_requested()
-            if asked is not None:
-                raise CellInterrupted(f"stopped by {asked} before {run_dir.name}",
-                                      getattr(signal, asked))
+            _refuse_if_stopping(run_dir)
             log(f"{tag}: training")
             train_cell(cell, settings, run_dir)
             (run_dir / DONE).write_text("ok\n")
@@ -302,10 +309,7 @@ def _train_logged(train_cell, cell, settings, run_dir: pathlib.Path) -> None:
     """
     import sys
 
-    asked = stop_requested()
-    if asked is not None:
-        raise CellInterrupted(f"{run_dir.name} not started: the experiment received {asked}",
-                              getattr(signal, asked))
+    _refuse_if_stopping(run_dir)
     sys.stdout.flush()
     sys.stderr.flush()
     saved = os.dup(1), os.dup(2)
@@ -325,32 +329,20 @@ def _train_logged(train_cell, cell, settings, run_dir: pathlib.Path) -> None:
             os.close(saved[1])
 
 
-class _ForwardStop:
-    """While open (main thread), SIGINT/SIGTERM to the experiment's process are passed on
-    to its worker processes, which checkpoint their cells and stop, instead of killing
-    this process and leaving them training, orphaned."""
+class _ForwardStop(SignalGuard):
+    """While open (main thread), SIGINT/SIGTERM to the experiment's process are noted and
+    passed on to its worker processes, which checkpoint their cells and stop, instead of
+    killing this process and leaving them training, orphaned."""
 
-    def __init__(self):
-        self.signum, self._old = None, {}
-
-    def _forward(self, signum, frame):  # noqa: ARG002
+    def _note(self, signum, frame):
         import multiprocessing as mp
 
-        self.signum = signum
+        super()._note(signum, frame)
         for child in mp.active_children():
             try:
                 os.kill(child.pid, signum)
             except ProcessLookupError:
                 pass
-
-    def __enter__(self) -> "_ForwardStop":
-        if threading.current_thread() is threading.main_thread():
-            self._old = {sig: signal.signal(sig, self._forward) for sig in (signal.SIGINT, signal.SIGTERM)}
-        return self
-
-    def __exit__(self, *exc) -> None:
-        for sig, handler in self._old.items():
-            signal.signal(sig, handler)
 
 
 def _run_parallel(todo, train_cell, log, workers: int) -> list[str]:
@@ -375,9 +367,9 @@ def _run_parallel(todo, train_cell, log, workers: int) -> list[str]:
             futures[pool.submit(_train_logged, train_cell, cell, settings, run_dir)] = (tag, run_dir)
         announced = False
         for fut in cf.as_completed(futures):
-            if stop.signum is not None and not announced:  # logged here, not in the handler
+            if stop.received is not None and not announced:  # logged here, not in the handler
                 announced = True
-                log(f"received {signal.Signals(stop.signum).name}: the running cells checkpoint "
+                log(f"received {signal.Signals(stop.received).name}: the running cells checkpoint "
                     "and stop, no further cell starts; rerun the experiment to resume")
                 for other in futures:
                     other.cancel()  # not yet handed to a worker: never starts
@@ -386,7 +378,7 @@ def _run_parallel(todo, train_cell, log, workers: int) -> list[str]:
                 fut.result()
             except (CellInterrupted, cf.CancelledError) as e:
                 stopped.append(tag)
-                signums.append(getattr(e, "signum", stop.signum))
+                signums.append(getattr(e, "signum", stop.received))
                 log(f"{tag}: stopped ({str(e) or 'not started'})")
                 continue
             except Exception as e:  # noqa: BLE001  (reported, the other cells go on)
@@ -395,8 +387,8 @@ def _run_parallel(todo, train_cell, log, workers: int) -> list[str]:
                 continue
             (run_dir / DONE).write_text("ok\n")
             log(f"{tag}: done")
-    if stop.signum is not None or stopped:  # a signal to the parent, or to a worker alone
-        signum = next(s for s in (stop.signum, *signums, signal.SIGINT) if s is not None)
+    if stop.received is not None or stopped:  # a signal to the parent, or to a worker alone
+        signum = next(s for s in (stop.received, *signums, signal.SIGINT) if s is not None)
         raise CellInterrupted(f"stopped by {signal.Signals(signum).name}: {len(stopped)} cell(s) "
                               f"checkpointed or not started ({len(failed)} failed); rerun the "
                               "experiment to resume", signum)
