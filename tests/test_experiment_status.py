@@ -34,7 +34,8 @@ def _cell(out, reward, algorithm, *, done=False, checkpoint=None, last=None, log
     d.mkdir(parents=True)
     if last is not None or checkpoint is not None:
         (d / "config.json").write_text(json.dumps(
-            {"iterations": 10, "steps_per_iteration": 100, "config": {"seeds": 2}}))
+            {"iterations": 10, "steps_per_iteration": 100, "config": {"seeds": 2, "num_envs": 10},
+             "git": {"commit": "abc1234"}}))
     if last is not None:  # (env_steps, wall_time) of the last evaluation, seeds 0 and 1
         rows = [{"seed": s, "env_steps": t, "wall_time": w} for t, w in ((0, 1.0), last) for s in (0, 1)]
         (d / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
@@ -45,6 +46,20 @@ def _cell(out, reward, algorithm, *, done=False, checkpoint=None, last=None, log
     if done:
         (d / ex.DONE).write_text("ok\n")
     return d
+
+
+def test_read_cell_run_by_hand(tmp_path):
+    out = tmp_path / "out"
+    assert ex.read_cell_run(out / "nothing") is None
+    d = _cell(out, "sa", "ppo", checkpoint=4, last=(400, 90.0))
+    assert ex.read_cell_run(d) == ex.CellRun(
+        seeds=2, num_envs=10, steps_per_iteration=100, budget=1000, train_seconds=90.0,
+        timed_steps=400, done=False, git={"commit": "abc1234"})
+    started = _cell(out, "sa", "a2c", checkpoint=0)  # config written, no evaluation yet
+    run = ex.read_cell_run(started)
+    assert (run.train_seconds, run.timed_steps, run.done) == (None, 0, False)
+    (started / "config.json").write_text("{")  # torn write: unreadable, so unknown
+    assert ex.read_cell_run(started) is None
 
 
 @pytest.fixture

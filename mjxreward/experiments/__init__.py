@@ -19,17 +19,18 @@ from mjxreward.experiments.report import (CURVE_COLUMNS, read_curves, rebuild_re
                                           write_report)
 from mjxreward.experiments.run import (PUBLISHED, CellInterrupted, default_train_cell, publish,
                                        run_experiment, write_provenance)
-from mjxreward.experiments.spec import (CLAIM_METRICS, DONE, SCALES, SPEC_DIR, Claim,
+from mjxreward.experiments.spec import (CLAIM_METRICS, DONE, SCALES, SPEC_DIR, CellRun, Claim,
                                         ExperimentSpec, available_algorithms, cell_config,
-                                        cell_name, list_specs, load_spec, read_rows)
+                                        cell_name, list_specs, load_spec, read_cell_run,
+                                        read_rows)
 from mjxreward.experiments.status import CellProgress, experiment_progress, format_progress
 
 __all__ = [
     "CLAIM_METRICS", "CURVE_COLUMNS", "DONE", "PUBLISHED", "SCALES", "SPEC_DIR", "VERDICT_RULE",
-    "CellInterrupted", "CellProgress", "CellStats", "Claim", "ClaimResult", "Comparison",
+    "CellInterrupted", "CellProgress", "CellRun", "CellStats", "Claim", "ClaimResult", "Comparison",
     "ExperimentSpec", "available_algorithms", "baseline_for", "cell_config", "cell_name",
     "cell_stats", "claim_matches", "compare", "comparisons", "default_train_cell",
     "experiment_progress", "fmt_ratio", "fmt_steps", "format_progress", "judge_claims",
-    "list_specs", "load_spec", "publish", "read_curves", "read_rows", "rebuild_report",
+    "list_specs", "load_spec", "publish", "read_cell_run", "read_curves", "read_rows", "rebuild_report",
     "landscape", "run_experiment", "stats", "sweep_ranking", "write_provenance", "write_report",
 ]

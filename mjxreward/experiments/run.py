@@ -18,7 +18,7 @@ from typing import Callable, Mapping, Sequence
 
 from mjxreward.experiments.report import write_report
 from mjxreward.experiments.spec import (DONE, ExperimentSpec, available_algorithms, cell_config,
-                                        cell_name, load_spec, read_rows)
+                                        cell_name, load_spec, read_cell_run)
 from mjxreward.runner.loop import train
 from mjxreward.runner.rundir import command_line, git_revision, machine, versions
 from mjxreward.runner.signals import SignalGuard, defer_stop_signals, stop_requested
@@ -222,17 +222,11 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
     parts.append(part)
     budgets = {}
     for c in cells:
-        d = out / "cells" / cell_name(c)
-        try:
-            conf = json.loads((d / "config.json").read_text())
-            rows = read_rows(d)
+        run = read_cell_run(out / "cells" / cell_name(c))
+        if run is not None:
             budgets[cell_name(c)] = {
-                "seeds": conf["config"]["seeds"], "num_envs": conf["config"]["num_envs"],
-                "env_steps_per_seed": conf["iterations"] * conf["steps_per_iteration"],
-                "train_seconds": max((r["wall_time"] for r in rows if "wall_time" in r), default=None),
-                "done": (d / DONE).exists(), "git": conf.get("git")}
-        except (OSError, ValueError, KeyError, TypeError):
-            continue
+                "seeds": run.seeds, "num_envs": run.num_envs, "env_steps_per_seed": run.budget,
+                "train_seconds": run.train_seconds, "done": run.done, "git": run.git}
     ended = [p for p in parts if p["wall_seconds"] is not None]
     doc = {"experiment": spec.name, "scale": scale, "parts": parts,
            "wall_seconds_total": round(sum(p["wall_seconds"] for p in ended), 1),

@@ -50,7 +50,7 @@ import itertools
 import json
 import pathlib
 import tomllib
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping, NamedTuple, Sequence
 
 from mjxreward.rewards import RewardParams
 from mjxreward.runner.config import ALGORITHMS, TrainConfig
@@ -229,6 +229,55 @@ def read_rows(run_dir: pathlib.Path) -> list[dict]:
     if not path.exists():
         return []
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+class CellRun(NamedTuple):
+    """What a cell's run directory records about its training (its ``config.json`` and
+    the clock of its last evaluation row).
+
+    Attributes:
+      seeds: seeds trained side by side.
+      num_envs: environments per seed.
+      steps_per_iteration: env steps per seed per training iteration.
+      budget: env steps per seed the cell trains to (whole iterations).
+      train_seconds: the cell's own clock at its last evaluation (s; carried across
+        resumes), ``None`` before its first.
+      timed_steps: env steps per seed at that evaluation (0 before the first).
+      done: whether the cell is marked finished (:data:`DONE`).
+      git: the git revision the cell was started with (``None`` when unknown).
+    """
+
+    seeds: int
+    num_envs: int
+    steps_per_iteration: int
+    budget: int
+    train_seconds: float | None
+    timed_steps: int
+    done: bool
+    git: dict | None
+
+
+def read_cell_run(run_dir: pathlib.Path) -> CellRun | None:
+    """The :class:`CellRun` of ``run_dir``, or ``None`` before its ``config.json`` exists
+    (or when that file cannot be read).
+
+    >>> import pathlib, tempfile
+    >>> read_cell_run(pathlib.Path(tempfile.mkdtemp())) is None
+    True
+    """
+    try:
+        conf = json.loads((run_dir / "config.json").read_text())
+        seeds, num_envs = int(conf["config"]["seeds"]), int(conf["config"]["num_envs"])
+        per_iteration = int(conf["steps_per_iteration"])
+        budget = int(conf["iterations"]) * per_iteration
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    timed = [r for r in read_rows(run_dir) if "wall_time" in r]
+    last = max(timed, key=lambda r: r["env_steps"], default=None)
+    return CellRun(seeds=seeds, num_envs=num_envs, steps_per_iteration=per_iteration,
+                   budget=budget, train_seconds=None if last is None else float(last["wall_time"]),
+                   timed_steps=0 if last is None else int(last["env_steps"]),
+                   done=(run_dir / DONE).exists(), git=conf.get("git"))
 
 
 def cell_config(cell: Mapping, settings: Mapping):

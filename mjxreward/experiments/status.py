@@ -8,12 +8,11 @@ experiment.
 
 from __future__ import annotations
 
-import json
 import pathlib
 import statistics
 from typing import Mapping, NamedTuple, Sequence
 
-from mjxreward.experiments.spec import DONE, ExperimentSpec, cell_config, cell_name, read_rows
+from mjxreward.experiments.spec import DONE, ExperimentSpec, cell_config, cell_name, read_cell_run
 
 
 class CellProgress(NamedTuple):
@@ -51,32 +50,26 @@ def _latest_checkpoint(run_dir: pathlib.Path) -> int:
 def _measure(cell: Mapping, settings: Mapping, run_dir: pathlib.Path) -> dict:
     """What the folder says: state, seeds, budget, resumable steps, clock, steps timed."""
     seeds, budget = int(settings.get("seeds", 1)), int(settings.get("timesteps", 0))
-    per_iteration = None
     try:  # the budget the cell will train to: whole iterations
         cfg = cell_config(cell, settings)
         seeds, budget = cfg.seeds, cfg.iterations * cfg.steps_per_iteration
     except (ValueError, TypeError):
         pass
-    try:
-        conf = json.loads((run_dir / "config.json").read_text())
-        per_iteration = int(conf["steps_per_iteration"])
-        budget = int(conf["iterations"]) * per_iteration
-        seeds = int(conf["config"]["seeds"])
-    except (OSError, ValueError, KeyError, TypeError):
-        pass
-    rows = [r for r in read_rows(run_dir) if "wall_time" in r]
-    last = max(rows, key=lambda r: r["env_steps"], default=None)
+    run = read_cell_run(run_dir)
+    if run is not None:
+        seeds, budget = run.seeds, run.budget
     done = (run_dir / DONE).exists()
     if done:
         resumable = budget
     else:
-        resumable = _latest_checkpoint(run_dir) * per_iteration if per_iteration else 0
+        resumable = _latest_checkpoint(run_dir) * run.steps_per_iteration if run else 0
+    timed = run is not None and run.train_seconds is not None
     # A worker opens train.log as it starts a cell; a serial run makes checkpoints/ first.
-    started = last or resumable or any((run_dir / f).exists() for f in ("train.log", "checkpoints"))
+    started = timed or resumable or any((run_dir / f).exists() for f in ("train.log", "checkpoints"))
     state = "done" if done else "part-way" if started else "not started"
     return {"state": state, "seeds": seeds, "budget": budget, "resumable": resumable,
-            "train_seconds": None if last is None else float(last["wall_time"]),
-            "timed_steps": 0 if last is None else int(last["env_steps"])}
+            "train_seconds": run.train_seconds if run else None,
+            "timed_steps": run.timed_steps if run else 0}
 
 
 def _rates(measured: Sequence[tuple[str, dict]]) -> dict[str, float]:
