@@ -33,6 +33,11 @@ def test_report_rebuilds_from_its_curves(table, tmp_path):
     spec = ex.load_spec(prov["experiment"])
     assert set(prov["cells"]) == {ex.cell_name(c) for c in spec.cells()}
     assert all(c["done"] for c in prov["cells"].values())
+    for cell in spec.cells():  # each cell trained what its spec's scale says, to the end
+        cfg = ex.cell_config(cell, spec.cell_settings(prov["scale"], cell))
+        got = prov["cells"][ex.cell_name(cell)]
+        assert (got["seeds"], got["num_envs"], got["env_steps_per_seed"]) == (
+            cfg.seeds, cfg.num_envs, cfg.iterations * cfg.steps_per_iteration), ex.cell_name(cell)
     shutil.copy(table / "curves.csv", tmp_path / "curves.csv")
     rebuilt = ex.rebuild_report(spec, prov["scale"], tmp_path).read_text()
     assert rebuilt == (table / "report.md").read_text()
