@@ -6,11 +6,12 @@ Modules: ``spec`` (the TOML specs of ``train/experiments/``: grid, scales, claim
 (per-cell statistics, comparisons, claim verdicts), ``stats`` (survival statistics with
 lifelines, aggregate RL statistics with rliable), ``status`` (where a running or stopped
 experiment stands, and the time it has left). The names of these six are re-exported;
-``landscape`` (what the dense terms pay where: the evidence of the results' discussion)
-is reached as ``experiments.landscape``.
+``landscape`` (what the dense terms pay where) and ``exploration`` (how often an untrained
+policy reaches the goal, the sparse reward's only signal), the evidence of the results'
+discussion, are reached as ``experiments.landscape`` and ``experiments.exploration``.
 """
 
-from mjxreward.experiments import landscape, stats
+from mjxreward.experiments import exploration, landscape, stats
 from mjxreward.experiments.analysis import (VERDICT_RULE, CellStats, ClaimResult, Comparison,
                                             baseline_for, cell_stats, claim_matches, compare,
                                             comparisons, fmt_ratio, fmt_steps, judge_claims,
@@ -30,7 +31,7 @@ __all__ = [
     "CellInterrupted", "CellProgress", "CellRun", "CellStats", "Claim", "ClaimResult", "Comparison",
     "ExperimentSpec", "available_algorithms", "baseline_for", "cell_config", "cell_name",
     "cell_stats", "claim_matches", "compare", "comparisons", "default_train_cell",
-    "experiment_progress", "fmt_ratio", "fmt_steps", "format_progress", "judge_claims",
+    "experiment_progress", "exploration", "fmt_ratio", "fmt_steps", "format_progress", "judge_claims",
     "list_specs", "load_spec", "publish", "read_cell_run", "read_curves", "read_rows", "rebuild_report",
     "landscape", "run_experiment", "stats", "sweep_ranking", "write_provenance", "write_report",
 ]

@@ -1,0 +1,161 @@
+"""How often exploration alone reaches the goal: the only signal the sparse reward gives.
+
+The sparse reward pays nothing until the end effector comes within ``goal_tolerance``
+(5 cm) of the target. Before its first success, a learner sees only zeros; what it
+collects then is what its untrained policy does. :func:`exploration_probe` plays that
+policy in a scene and counts the episodes that reach the goal, collide, or neither, and
+how close they came. Two policies:
+
+- ``"ppo-init"``: PPO's own stochastic policy at initialisation (the preset's networks,
+  Brax's tanh-Gaussian, a fresh init per probe seed), sampled every control step: what
+  PPO's first rollouts collect.
+- ``"uniform"``: actions drawn uniformly from [-1, 1]^6 every step (normalised torques).
+
+Run ``python -m mjxreward.experiments.exploration`` for the table of ``docs/results.md``.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import NamedTuple, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+#: The policies :func:`exploration_probe` can play.
+POLICIES = ("ppo-init", "uniform")
+
+
+class Exploration(NamedTuple):
+    """What ``episodes`` exploration episodes did.
+
+    Attributes:
+      scene, policy: what was played.
+      episodes: episodes played (each up to the env's ``episode_length`` control steps).
+      reached: fraction that came within ``goal_tolerance`` of the target (a sparse reward).
+      collided: fraction that ended in a collision first.
+      min_distance: (episodes,) each episode's closest approach to the target, m.
+      length: (episodes,) control steps each episode lasted.
+      start_distance: the target's distance at the start, m.
+    """
+
+    scene: str
+    policy: str
+    episodes: int
+    reached: float
+    collided: float
+    min_distance: np.ndarray
+    length: np.ndarray
+    start_distance: float
+
+
+def _policy_sampler(env, policy: str, key: jax.Array):
+    """``(obs (E, o), key) -> (E, a)`` actions in [-1, 1]."""
+    if policy == "uniform":
+        return lambda obs, k: jax.random.uniform(k, (obs.shape[0], env.action_size), minval=-1.0, maxval=1.0)
+    from brax.training.acme import running_statistics, specs
+
+    from mjxreward.runner.config import TrainConfig
+    from mjxreward.runner.program import get_agent, make_network
+
+    config = TrainConfig(algorithm="ppo")  # the preset's networks
+    network = make_network(config, env.observation_size, env.action_size)
+    params = (running_statistics.init_state(specs.Array((env.observation_size,), jnp.float32)),
+              network.policy_network.init(key))
+    act = get_agent("ppo").make_inference_fn(network)(params, deterministic=False)
+    return lambda obs, k: act(obs, k)[0]
+
+
+def exploration_probe(scene: str = "A", policy: str = "ppo-init", episodes: int = 256,
+                      seed: int = 0, **env_overrides) -> Exploration:
+    """Plays ``episodes`` episodes of an untrained ``policy`` in ``scene`` (default layout).
+
+    An episode ends at the goal, at a collision, or after ``episode_length`` control
+    steps (150 by default), as in training.
+
+    Args:
+      scene: "A" or "B".
+      policy: one of :data:`POLICIES`.
+      episodes: how many, >= 1.
+      seed: the probe's PRNG seed (the network init for "ppo-init", and the actions).
+      **env_overrides: passed to :func:`mjxreward.make` (e.g. ``goal_tolerance``).
+
+    Returns:
+      An :class:`Exploration`.
+
+    Raises:
+      ValueError: an unknown policy, or ``episodes`` < 1 (before any tracing).
+
+    >>> exploration_probe("A", policy="greedy")
+    Traceback (most recent call last):
+    ...
+    ValueError: policy must be one of ['ppo-init', 'uniform'], got 'greedy'
+    """
+    if policy not in POLICIES:
+        raise ValueError(f"policy must be one of {list(POLICIES)}, got {policy!r}")
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    from mjxreward.envs.arm import make
+
+    env = make(scene, reward="sparse", **env_overrides)
+    init_key, reset_key, act_key = jax.random.split(jax.random.PRNGKey(seed), 3)
+    sample = _policy_sampler(env, policy, init_key)
+
+    @jax.jit
+    def run(reset_key, act_key):
+        state = jax.vmap(env.reset)(jax.random.split(reset_key, episodes))
+        start = state.metrics["distance"]
+        zeros = jnp.zeros(episodes, bool)
+
+        def body(carry, k):
+            s, alive, closest, reached, collided, length = carry
+            ns = jax.vmap(env.step)(s, sample(s.obs, k))
+            closest = jnp.where(alive, jnp.minimum(closest, ns.metrics["distance"]), closest)
+            reached = reached | (alive & (ns.metrics["success"] > 0))
+            collided = collided | (alive & (ns.metrics["collision"] > 0))
+            return (ns, alive & (ns.done == 0), closest, reached, collided, length + alive), None
+
+        keys = jax.random.split(act_key, env.episode_length)
+        (_, _, closest, reached, collided, length), _ = jax.lax.scan(
+            body, (state, ~zeros, start, zeros, zeros, jnp.zeros(episodes, jnp.int32)), keys)
+        return start, closest, reached, collided, length
+
+    start, closest, reached, collided, length = jax.device_get(run(reset_key, act_key))
+    return Exploration(scene=str(scene), policy=policy, episodes=episodes,
+                       reached=float(np.mean(reached)), collided=float(np.mean(collided)),
+                       min_distance=np.asarray(closest), length=np.asarray(length),
+                       start_distance=float(start[0]))
+
+
+def exploration_report(scenes: Sequence[str] = ("A", "B"), policies: Sequence[str] = POLICIES,
+                       episodes: int = 1024, seed: int = 0) -> str:
+    """A markdown table of :func:`exploration_probe` per scene and policy."""
+    lines = ["| scene | policy | episodes | reached the goal | collided | control steps, median "
+             "[10%, 90%] | closest approach, median [10%, 90%] (m) | start distance (m) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for scene in scenes:
+        for policy in policies:
+            r = exploration_probe(scene, policy, episodes, seed)
+            q10, q50, q90 = np.quantile(r.min_distance, (0.1, 0.5, 0.9))
+            n10, n50, n90 = np.quantile(r.length, (0.1, 0.5, 0.9))
+            lines.append(f"| {scene} | {policy} | {r.episodes} | {r.reached:.4f} | {r.collided:.3f} "
+                         f"| {n50:.0f} [{n10:.0f}, {n90:.0f}] | {q50:.3f} [{q10:.3f}, {q90:.3f}] "
+                         f"| {r.start_distance:.3f} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Prints :func:`exploration_report` (scenes named as arguments, default A and B) and
+    the provenance of the figures."""
+    import json
+
+    from mjxreward.runner.rundir import stamp
+
+    args = list(sys.argv[1:] if argv is None else argv) or ["A", "B"]
+    print(exploration_report(args))
+    print(json.dumps(stamp("python -m mjxreward.experiments.exploration " + " ".join(args))))
+
+
+if __name__ == "__main__":
+    main()
