@@ -10,18 +10,24 @@ from mjxreward.envs.arm import make
 from mjxreward.experiments import exploration
 
 
-def test_every_episode_reaches_a_10_m_goal_at_its_first_step():
+def test_every_episode_reaches_a_10_m_goal_at_its_first_step(monkeypatch):
     # A 10 m tolerance holds everywhere in reach: each episode ends after one control
     # step, a success and no collision, its closest approach that step's distance.
+    # Batches of 3: 4 episodes run as two batches, the second trimmed to one episode.
+    monkeypatch.setattr(exploration, "BATCH", 3)
     r = exploration.exploration_probe("A", "uniform", episodes=4, seed=3, episode_length=3,
                                       goal_tolerance=10.0)
     assert (r.reached, r.collided, r.episodes) == (1.0, 0.0, 4)
-    assert r.length.tolist() == [1, 1, 1, 1]
+    assert r.length.tolist() == [1, 1, 1, 1] and r.min_distance.shape == (4,)
     assert r.start_distance == pytest.approx(0.3594, abs=1e-3)
     # The closest approach counts the start: one 40 ms step of full-range torques from
     # rest moves the end effector by a few centimetres at most, either way.
     assert np.all(r.min_distance <= r.start_distance + 1e-6)
     assert np.all(r.start_distance - r.min_distance < 0.05)
+    # The first batch does not depend on how many follow it.
+    first = exploration.exploration_probe("A", "uniform", episodes=3, seed=3, episode_length=3,
+                                          goal_tolerance=10.0)
+    np.testing.assert_array_equal(first.min_distance, r.min_distance[:3])
 
 
 def test_ppo_init_samples_the_untrained_tanh_gaussian():

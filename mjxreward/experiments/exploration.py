@@ -25,6 +25,8 @@ import numpy as np
 
 #: The policies :func:`exploration_probe` can play.
 POLICIES = ("ppo-init", "uniform")
+#: Episodes stepped at once (MJX on CPU deadlocked intermittently on larger batches).
+BATCH = 1024
 
 
 class Exploration(NamedTuple):
@@ -102,11 +104,13 @@ def exploration_probe(scene: str = "A", policy: str = "ppo-init", episodes: int 
     init_key, reset_key, act_key = jax.random.split(jax.random.PRNGKey(seed), 3)
     sample = _policy_sampler(env, policy, init_key)
 
+    size = min(episodes, BATCH)
+
     @jax.jit
     def run(reset_key, act_key):
-        state = jax.vmap(env.reset)(jax.random.split(reset_key, episodes))
+        state = jax.vmap(env.reset)(jax.random.split(reset_key, size))
         start = state.metrics["distance"]
-        zeros = jnp.zeros(episodes, bool)
+        zeros = jnp.zeros(size, bool)
 
         def body(carry, k):
             s, alive, closest, reached, collided, length = carry
@@ -118,10 +122,14 @@ def exploration_probe(scene: str = "A", policy: str = "ppo-init", episodes: int 
 
         keys = jax.random.split(act_key, env.episode_length)
         (_, _, closest, reached, collided, length), _ = jax.lax.scan(
-            body, (state, ~zeros, start, zeros, zeros, jnp.zeros(episodes, jnp.int32)), keys)
+            body, (state, ~zeros, start, zeros, zeros, jnp.zeros(size, jnp.int32)), keys)
         return start, closest, reached, collided, length
 
-    start, closest, reached, collided, length = jax.device_get(run(reset_key, act_key))
+    # Batches of at most BATCH episodes, one compiled program; batch i > 0 folds i into the
+    # keys, so the first BATCH episodes are the same whatever the total.
+    chunks = [jax.device_get(run(*(k if i == 0 else jax.random.fold_in(k, i) for k in (reset_key, act_key))))
+              for i in range(-(-episodes // size))]
+    start, closest, reached, collided, length = (np.concatenate(c)[:episodes] for c in zip(*chunks))
     return Exploration(scene=str(scene), policy=policy, episodes=episodes,
                        reached=float(np.mean(reached)), collided=float(np.mean(collided)),
                        min_distance=np.asarray(closest), length=np.asarray(length),
