@@ -23,7 +23,7 @@ import numpy as np
 from mjxreward.runner.config import TrainConfig
 
 _VERSIONED = ("jax", "jaxlib", "brax", "mujoco", "mujoco_mjx", "flax", "optax",
-              "orbax.checkpoint", "numpy", "lifelines", "rliable", "mjxreward")
+              "orbax.checkpoint", "numpy", "lifelines", "rliable")
 
 
 def versions() -> dict:
@@ -36,14 +36,12 @@ def versions() -> dict:
 
     out = {"python": sys.version.split()[0]}
     for mod in _VERSIONED:
-        if mod == "mjxreward":
-            out[mod] = __version__
-            continue
         name = {"orbax.checkpoint": "orbax-checkpoint", "mujoco_mjx": "mujoco-mjx"}.get(mod, mod)
         try:
             out[mod] = metadata.version(name)
         except metadata.PackageNotFoundError:
             out[mod] = None
+    out["mjxreward"] = __version__
     return out
 
 
