@@ -211,6 +211,7 @@ def experiment(
     publish: Optional[pathlib.Path] = None,
     only: tuple[str, ...] = (),
     status: bool = False,
+    rebuild: bool = False,
 ) -> None:
     """Run one of the paper's experiments (train/experiments/NAME.toml) and write report.md.
 
@@ -227,6 +228,9 @@ def experiment(
       status: train nothing; print where the experiment in --out stands (each cell done,
         part-way or not started, and the time left at --workers, estimated from the
         rates its cells measured). Safe beside a running experiment.
+      rebuild: train nothing; rebuild report.md and the figures of --out (a run, or a
+        published folder such as results/table5) from its curves.csv with this version's
+        statistics, and record the rebuild in its provenance.json.
     """
     from mjxreward import experiments
 
@@ -237,6 +241,12 @@ def experiment(
             keep.setdefault(key, []).append(value)
         spec = spec.restrict(**keep)
     out = out or pathlib.Path(f"runs/{spec.name}-{scale}")
+    if rebuild:
+        if not (out / "curves.csv").is_file():
+            raise UsageError(f"--out {str(out)!r} holds no curves.csv to rebuild a report from; "
+                             "give a published folder (results/NAME) or an experiment's --out")
+        print(f"report: {experiments.rebuild(spec, out, scale)}")
+        return
     if status:
         if not (out / "cells").is_dir():
             raise UsageError(f"--out {str(out)!r} holds no experiment (no cells/ folder); "

@@ -2,6 +2,7 @@
 
 import json
 import math
+from fractions import Fraction
 
 import pytest
 
@@ -124,8 +125,8 @@ def test_cell_stats_known_answers():
     c = ex.cell_stats({"reward": "x"}, rows)
     assert c.converged == 2 and c.convergence_steps == [300.0, 300.0]
     assert c.convergence_mean == 300.0 and c.success_mean == 1.0 and c.success_std == 0.0
-    # returns after convergence: 300, 400 -> mean 350, std 50.
-    assert c.return_mean == 350.0 and c.return_std == 50.0
+    # returns after the converging evaluation (300, left out): 400 alone.
+    assert c.return_mean == 400.0 and c.return_std == 0.0
 
 
 def test_cell_stats_final_task_figures():
@@ -154,7 +155,7 @@ def test_run_report_and_resume(spec, tmp_path):
     lines = {line.split(" | ")[0]: line for line in text.splitlines() if line.startswith("| SA converges")}
     for n in (3, 9):
         at50 = lines[f"| SA converges at least 50% faster (sequence_length = {n})"]
-        assert at50.endswith("| **reproduced** |")
+        assert at50.endswith("| **reproduced in size** |")
         assert "2× [2×, 2×] (+100%); 2/2 seeds by 1 k; sparse 2/2 by 1 k" in at50
         assert lines[f"| SA converges at least 500% faster (sequence_length = {n})"].endswith(
             "| **contradicted** |")
@@ -218,20 +219,29 @@ def test_not_converged_baseline_is_reported(spec, tmp_path):
     assert text.count("| **inconclusive** |") == 4  # 2 claims x 2 values of n
 
 
-def test_never_converged_baseline_beaten_is_infinitely_faster(spec, tmp_path):
-    def only_sa(cell, scale, run_dir):
-        ok = cell["reward"] == "sa"
-        rows = [{"seed": 0, "env_steps": t, "success_rate": float(ok and t >= 10), "return": 1.0}
-                for t in (0, 10, 20)]
-        (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+def test_never_converged_baseline_beaten_gives_a_bound_judged_by_the_rule(spec, tmp_path):
+    def only_sa(seeds):
+        def train(cell, scale, run_dir):
+            ok = cell["reward"] == "sa"
+            rows = [{"seed": k, "env_steps": t, "success_rate": float(ok and t >= 10), "return": 1.0}
+                    for k in range(seeds) for t in (0, 10, 20)]
+            (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+        return train
 
-    text = ex.run_experiment(spec, "smoke", tmp_path / "o", train_cell=only_sa, log=lambda s: None).read_text()
-    # sa: 1/1 seed at step 10; sparse never by 20: its median lies beyond 20, so the
-    # speed-up is at least 20 / 10 = 2x, above the claimed 1.5x, below the claimed 6x.
+    text = ex.run_experiment(spec, "smoke", tmp_path / "o", train_cell=only_sa(6),
+                             log=lambda s: None).read_text()
+    # sa: 6/6 seeds at step 10; sparse 0/6 by 20: P(0 of 6 | median <= 20) = 1/64 <= 0.025,
+    # so its median lies beyond 20 and the speed-up is at least 20 / 10 = 2x: above the
+    # claimed 1.5x (reproduced in size), below the claimed 6x (direction only).
     assert "| ≥ 2× |" in text
-    assert "≥ 2× (reaches the claimed 1.5×); 1/1 seeds by 20; sparse 0/1 by 20" in text
-    assert "≥ 2× (is below the claimed 6×)" in text
-    assert text.count("| **bound only** |") == 4
+    assert "≥ 2×, a bound (reaches the claimed 1.5×); 6/6 seeds by 20; sparse 0/6 by 20" in text
+    assert "≥ 2×, a bound (is below the claimed 6×)" in text
+    assert text.count("| **reproduced in size** |") == 2 and text.count("| **direction only** |") == 2
+    # One seed a side: 0 of 1 converged says nothing about sparse's median (P = 0.5).
+    text = ex.run_experiment(spec, "smoke", tmp_path / "one", train_cell=only_sa(1),
+                             log=lambda s: None).read_text()
+    assert "| ≥ 0× |" in text and "(0/1 seeds converged: P = 0.5 > 0.025)" in text
+    assert text.count("| **inconclusive** |") == 4
 
 
 def test_a_lower_bound_of_at_most_one_is_said_to_exclude_nothing(spec, tmp_path):
@@ -244,7 +254,9 @@ def test_a_lower_bound_of_at_most_one_is_said_to_exclude_nothing(spec, tmp_path)
         (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
 
     text = ex.run_experiment(spec, "smoke", tmp_path / "o", train_cell=half_sa, log=lambda s: None).read_text()
-    assert "(does not exclude no speed-up (1×)); 1/2 seeds by 20; sparse 0/2 by 20" in text
+    assert ("a bound that does not exclude no speed-up (1×): the baseline's median is not "
+            "shown to lie beyond its budget (0/2 seeds converged: P = 0.25 > 0.025); 1/2 seeds "
+            "by 20; sparse 0/2 by 20") in text
     assert "is below the claimed" not in text and "reaches the claimed" not in text
 
 
@@ -338,7 +350,7 @@ reward = ["subtask"]
 algorithm = ["ppo"]
 sequence_length = [3, 5, 7, 9]
 [scales.smoke]
-seeds = 2
+seeds = 6
 timesteps = 1000
 [[claims]]
 text = "n = 9 best in A"
@@ -354,11 +366,11 @@ value = 7
 
 
 def sweep_trainer(cell, scale, run_dir):
-    """Scene A: n = 9 converges on both seeds at 400, n = 5 on both at 300 but n = 7 on one
-    seed only at 200; n = 3 never. Scene B: nothing converges, success rises with n up to 5.
+    """Scene A: n = 9 converges on every seed at 400, n = 5 on every seed at 300 but n = 7 on
+    seed 0 only at 200; n = 3 never. Scene B: nothing converges, success rises with n up to 5.
     """
     n, rows = cell["sequence_length"], []
-    for seed in range(2):
+    for seed in range(scale["seeds"]):
         if cell["scene"] == "A":
             conv = {9: 400, 5: 300, 7: 200 if seed == 0 else None, 3: None}[n]
             curve = [float(conv is not None and t >= conv) for t in range(0, 1001, 100)]
@@ -377,28 +389,38 @@ def test_sweep_ranking_and_best_n_claims(tmp_path):
     table = [ex.cell_stats(c, ex.read_rows(out / "cells" / ex.cell_name(c))) for c in spec.cells()]
     ranking = ex.sweep_ranking(table)
     order = {dict(g)["scene"]: [c.cell["sequence_length"] for c in cs] for g, cs in ranking.items()}
-    # A: per-seed success AUC (11 evaluations) n=5: 8/11 twice, n=9: 7/11 twice, n=7: 9/11
-    # and 0 (IQM of two values: their mean), n=3: 0.
-    assert order["A"] == [5, 9, 7, 3]
-    # B: no n converges; AUC 0.3, 0.5, 0.5, 0.5: ties keep n order (stable sort).
+    # A: per-seed success AUC (11 evaluations) n=5: 8/11 on all six, n=9: 7/11, n=7: 9/11
+    # and five 0s (IQM of the middle four: 0), n=3: 0. n = 7 and 3 tie on IQM and on
+    # median steps (both beyond the budget): one shared rank, in grid order.
+    assert order["A"] == [5, 9, 3, 7]
+    ranked_a = ranking[(("scene", "A"), ("reward", "subtask"), ("algorithm", "ppo"))]
+    assert ex.sweep_ranks(ranked_a) == [1, 2, 3, 3]
+    # B: no n converges; AUC 0.3, 0.5, 0.5, 0.5: a three-way tie for first, in n order.
     assert order["B"] == [5, 7, 9, 3]
+    assert ex.sweep_ranks(ranking[(("scene", "B"), ("reward", "subtask"), ("algorithm", "ppo"))]) == [1, 1, 1, 4]
     a5 = next(c for c in table if c.cell == {"scene": "A", "reward": "subtask", "algorithm": "ppo",
                                              "sequence_length": 5})
     assert a5.success_auc == pytest.approx(8 / 11)  # successes at 300..1000 of 0..1000
     assert a5.auc_iqm[0] == pytest.approx(8 / 11)
     a7 = next(c for c in ranking[(("scene", "A"), ("reward", "subtask"), ("algorithm", "ppo"))]
               if c.cell["sequence_length"] == 7)
-    assert a7.auc_iqm[0] == pytest.approx(9 / 22)
+    assert a7.auc_iqm[0] == 0.0 and a7.auc_iqm_exact == 0
     claims = {line.split(" | ")[0]: line for line in text.splitlines() if line.startswith("| n = ")}
-    # A: n = 5 beats n = 9 on every pair of seeds: P = 1 [1, 1] > 0.5, contradicted.
-    assert ("best n = 5 (IQM success AUC 0.727); n = 9 ranks 2 of 4 (0.636); P(best beats it) = "
-            "1.00 [1.00, 1.00]") in claims["| n = 9 best in A"]
-    assert claims["| n = 9 best in A"].endswith("| **contradicted** |")
-    # B: n = 5 and 7 tie (P = 0.5): the paper's n is not shown worse, nor best: inconclusive.
-    assert "P(best beats it) = 0.50 [0.50, 0.50]" in claims["| n = 7 best in B"]
-    assert claims["| n = 7 best in B"].endswith("| **inconclusive** |")
+    # A: n = 9 against 5, 7, 3. Against 5 and 3 the six seeds are separated: exact p =
+    # 2/924 each, Holm x3 -> 0.0065; against 7 (one seed of 7 above all of 9's, five
+    # below) the exact p is 0.015 (14/924), Holm x1 keeps it under 0.05. Beaten by 5:
+    # contradicted, whatever it beats.
+    a = claims["| n = 9 best in A"]
+    assert "best n = 5 (IQM success AUC 0.727); n = 9 ranks 2 of 4 (0.636)" in a
+    assert "beats 3, 7, beaten by 5; smallest adjusted p = 0.0065 (n = 5, raw 0.0022 (exact))" in a
+    assert a.endswith("| **contradicted** |")
+    # B: n = 5, 7 and 9 tie for first; 7 beats only 3: inconclusive.
+    b = claims["| n = 7 best in B"]
+    assert "best n = 5, 7, 9 (tied)" in b and "n = 7 ranks 1 of 4" in b and "beats 3, beaten by none" in b
+    assert b.endswith("| **inconclusive** |")
     assert "## Sequence length n" in text
-    assert "| scene=A, reward=subtask, algorithm=ppo | 1 | 5 | 2/2 | 300 | 0.727" in text
+    assert "| scene=A, reward=subtask, algorithm=ppo | 1 | 5 | 6/6 | 300 | 0.727" in text
+    assert "| scene=B, reward=subtask, algorithm=ppo | 1 | 9 | 0/6 |" in text
     assert (out / "n_sweep.png").exists()
 
 
@@ -422,33 +444,56 @@ def _stats(reward, curves, **cell):
 
 
 def test_mean_and_std_claims_on_success_after_convergence():
-    # sparse: 6 seeds converge at 100 then alternate 0.9 / 1.0 (mean 0.95, std 0.05);
+    # sparse: 6 seeds converge at 100 (0.9, left out), then 1.0, 0.9, 1.0 (mean 29/30);
     # sa: converge at 100 and stay at 1.0 (mean 1.0, std 0).
     base = _stats("sparse", [[0.0, 0.9, 1.0, 0.9, 1.0]] * 6)
     cell = _stats("sa", [[0.0, 1.0, 1.0, 1.0, 1.0]] * 6)
     comp = ex.compare(cell, base)
-    assert comp.mean[0] == pytest.approx(100 * (1.0 / 0.95 - 1))  # +5.26%
-    assert comp.std[0] == pytest.approx(100.0)  # std 0 against 0.05: a 100% reduction
+    assert base.seed_success_mean == [pytest.approx(29 / 30)] * 6
+    assert comp.mean[0] == pytest.approx(100 * (30 / 29 - 1))  # +3.45%
+    assert comp.std[0] == pytest.approx(100.0)  # std 0 against 0.047: a 100% reduction
     mk = lambda metric, value: ex.Claim(text=f"{metric} {value}", metric=metric, value=value, reward="sa")  # noqa: E731
     got = {r.claim.text: r.verdict for r in ex.judge_claims(
         [mk("mean", 3.0), mk("mean", 13.0), mk("std", 29.2)], [base, cell], [comp])}
-    assert got == {"mean 3.0": "reproduced", "mean 13.0": "contradicted", "std 29.2": "reproduced"}
+    assert got == {"mean 3.0": "reproduced in size", "mean 13.0": "contradicted",
+                   "std 29.2": "reproduced in size"}
     # A baseline that never converged has no after-convergence window: no interval.
     never = _stats("sparse", [[0.0, 0.1, 0.2, 0.1, 0.0]] * 6)
     comp = ex.compare(cell, never)
     assert comp.mean is None and comp.std is None
     (r,) = ex.judge_claims([mk("std", 29.2)], [never, cell], [comp])
-    assert r.verdict == "inconclusive" and "sparse never converged" in r.ours[0]
+    assert r.verdict == "inconclusive" and "sparse has no converged seed" in r.ours[0]
 
 
-def test_best_n_claim_reproduced_when_the_paper_n_beats_the_runner_up():
-    table = [_stats("subtask", [[0.0, 1.0, 1.0, 1.0]] * 4, sequence_length=9),
-             _stats("subtask", [[0.0, 0.0, 1.0, 1.0]] * 4, sequence_length=5),
-             _stats("subtask", [[0.0, 0.0, 0.0, 0.0]] * 4, sequence_length=3)]
+def test_best_n_claim_reproduced_when_the_paper_n_beats_every_other_n():
+    def table(seeds):
+        return [_stats("subtask", [[0.0, 1.0, 1.0, 1.0]] * seeds, sequence_length=9),
+                _stats("subtask", [[0.0, 0.0, 1.0, 1.0]] * seeds, sequence_length=5),
+                _stats("subtask", [[0.0, 0.0, 0.0, 0.0]] * seeds, sequence_length=3)]
+
     claim = ex.Claim(text="n = 9 best", metric="best_n", value=9, scene="A")
-    (r,) = ex.judge_claims([claim], table, [])
-    assert r.verdict == "reproduced"
-    assert "n = 9 ranks 1 of 3" in r.ours[0] and "runner-up n = 5) = 1.00 [1.00, 1.00]" in r.ours[0]
+    # 6 seeds: separated from both, exact p = 2/924 each, Holm x2 -> 0.0043 < 0.05.
+    (r,) = ex.judge_claims([claim], table(6), [])
+    assert r.verdict == "reproduced in size"
+    assert "n = 9 ranks 1 of 3" in r.ours[0] and "beats 5, 3, beaten by none" in r.ours[0]
+    # 4 seeds: 2/70 = 0.029 each, Holm x2 -> 0.057: ranked first, but not shown best.
+    (r,) = ex.judge_claims([claim], table(4), [])
+    assert r.verdict == "inconclusive" and "smallest adjusted p = 0.057" in r.ours[0]
+
+
+def test_exact_iqm_tie_is_decided_by_the_stated_tie_break():
+    # 20 evaluations. n = 3's middle seeds have AUC 2/20 and 4/20 (converging late, at
+    # 1800 and 1600); n = 4's have 3/20 twice (converging at 100, then falling back). Both
+    # IQMs are 3/20 exactly; in floating point n = 3's is 0.15000000000000002 > 0.15. The
+    # tie-break, the fewer median steps (1600 against 100), puts n = 4 first.
+    late = lambda k: [0.0] * (20 - k) + [1.0] * k  # noqa: E731
+    early = [0.0, 1.0, 1.0, 1.0] + [0.0] * 16
+    n3 = _stats("subtask", [[0.0] * 20, late(2), late(4), [1.0] * 20], sequence_length=3)
+    n4 = _stats("subtask", [[0.0] * 20, early, early, [1.0] * 20], sequence_length=4)
+    assert n3.auc_iqm[0] > n4.auc_iqm[0] and n3.auc_iqm_exact == n4.auc_iqm_exact == Fraction(3, 20)
+    assert (n3.survival.median, n4.survival.median) == (1600.0, 100.0)
+    (ranked,) = ex.sweep_ranking([n3, n4]).values()
+    assert [c.cell["sequence_length"] for c in ranked] == [4, 3] and ex.sweep_ranks(ranked) == [1, 2]
 
 
 LSCALE_SPEC = """

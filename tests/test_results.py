@@ -38,6 +38,11 @@ def test_report_rebuilds_from_its_curves(table, tmp_path):
         got = prov["cells"][ex.cell_name(cell)]
         assert (got["seeds"], got["num_envs"], got["env_steps_per_seed"]) == (
             cfg.seeds, cfg.num_envs, cfg.iterations * cfg.steps_per_iteration), ex.cell_name(cell)
-    shutil.copy(table / "curves.csv", tmp_path / "curves.csv")
-    rebuilt = ex.rebuild_report(spec, prov["scale"], tmp_path).read_text()
+    for name in ("curves.csv", "provenance.json"):
+        shutil.copy(table / name, tmp_path / name)
+    rebuilt = ex.rebuild(spec, tmp_path, command="mjxreward experiment --rebuild").read_text()
     assert rebuilt == (table / "report.md").read_text()
+    # The rebuild is recorded, after whatever rebuilds the published provenance lists.
+    after = json.loads((tmp_path / "provenance.json").read_text())
+    assert after["parts"] == prov["parts"] and len(after["rebuilds"]) == len(prov.get("rebuilds", [])) + 1
+    assert after["rebuilds"][-1]["command"] == "mjxreward experiment --rebuild"

@@ -2,6 +2,8 @@
 
 import math
 
+from fractions import Fraction
+
 import numpy as np
 import pytest
 
@@ -20,12 +22,15 @@ def test_convergence_step_first_crossing():
         stats.convergence_step([0, 1], [0.5])
 
 
-def test_after_convergence_takes_tail():
+def test_after_convergence_leaves_out_the_converging_evaluation():
+    # Converges at step 20 (0.9); the window is what follows it, not the evaluation that
+    # was chosen for reaching the threshold.
     steps = [0, 10, 20, 30, 40]
     success = [0.0, 0.5, 0.9, 0.7, 1.0]
     returns = [1, 2, 3, 4, 5]
-    np.testing.assert_array_equal(stats.after_convergence(steps, returns, success), [3, 4, 5])
+    np.testing.assert_array_equal(stats.after_convergence(steps, returns, success), [4, 5])
     assert stats.after_convergence(steps, returns, [0] * 5).size == 0
+    assert stats.after_convergence(steps, returns, [0, 0, 0, 0, 1.0]).size == 0
 
 
 def test_mean_interval_coverage_of_normal_mean():
@@ -60,17 +65,130 @@ def test_kaplan_meier_by_hand():
         stats.censor([1.0], [])
 
 
+def test_kaplan_meier_median_in_exact_arithmetic():
+    # 3 of 6 converge: S(300) = 5/6 * 4/5 * 3/4 = 1/2 exactly, so the median is 300. In
+    # floating point (lifelines: exp of a sum of logs) it is 0.5000000000000001 > 0.5.
+    d, e = [100.0, 200.0, 300.0, 1000.0, 1000.0, 1000.0], [True] * 3 + [False] * 3
+    assert stats.product_limit(d, e) == [(100.0, Fraction(5, 6)), (200.0, Fraction(2, 3)),
+                                         (300.0, Fraction(1, 2))]
+    s = stats.kaplan_meier(d, e)
+    assert s.median == 300.0 and s.converged_by_budget == 0.5
+    # Ties and censoring between events: 2 converge at 10 (of 6), one censored at 15,
+    # 1 converges at 20 (of 3 at risk): S = 4/6, then 4/6 * 2/3 = 4/9 <= 1/2.
+    d2, e2 = [10.0, 10.0, 15.0, 20.0, 30.0, 30.0], [True, True, False, True, False, False]
+    assert stats.product_limit(d2, e2)[-1] == (20.0, Fraction(4, 9))
+    assert stats.kaplan_meier(d2, e2).median == 20.0
+    # A band value a rounding error above 0.5 counts as 0.5.
+    assert stats._first_crossing(np.array([1.0, 2.0]), np.array([0.6, 0.5000000000000001])) == 2.0
+    assert stats._first_crossing(np.array([1.0, 2.0]), np.array([0.6, 0.5001])) == math.inf
+
+
+def _logrank_chi2_by_hand(a, b):
+    """The textbook log-rank chi-square, written as loops over the event times."""
+    pooled = [(t, o, 0) for t, o in a] + [(t, o, 1) for t, o in b]
+    o_e = var = 0.0
+    for t in sorted({t for t, o, _ in pooled if o}):
+        risk = [g for u, _, g in pooled if u >= t]
+        n, n_a = len(risk), risk.count(0)
+        d = sum(1 for u, o, _ in pooled if o and u == t)
+        d_a = sum(1 for u, o, g in pooled if o and u == t and g == 0)
+        o_e += d_a - d * n_a / n
+        if n > 1:
+            var += d * (n_a / n) * (1 - n_a / n) * (n - d) / (n - 1)
+    return o_e ** 2 / var
+
+
+def test_logrank_exact_permutation_enumerated_by_hand():
+    # a converges at 1 and 2, b is censored at 5 and 5. The 6 labellings' statistics:
+    # {1, 2}: O-E = 2 - (1/2 + 1/3) = 7/6, V = 1/4 + 2/9 = 17/36 -> 49/17;
+    # {5, 5}: O-E = 0 - (1/2 + 2/3) = -7/6 -> 49/17 (the same labelling seen from b);
+    # the four mixed ones: O-E = +-1/6 -> 1/17. Two of six are as extreme: p = 1/3.
+    a = stats.kaplan_meier([1.0, 2.0], [True, True])
+    b = stats.kaplan_meier([5.0, 5.0], [False, False])
+    assert _logrank_chi2_by_hand([(1, True), (2, True)], [(5, False), (5, False)]) == pytest.approx(49 / 17)
+    t = stats.logrank_test(a, b)
+    assert (t.p, t.method, t.permutations) == (pytest.approx(1 / 3), "exact", 6)
+    stat = stats._logrank_chi2(np.r_[a.durations, b.durations], np.r_[a.observed, b.observed])
+    masks, exact = stats._label_assignments(4, 2)
+    assert exact and sorted(np.round(stat(masks) * 17, 9)) == [1, 1, 1, 1, 49, 49]
+
+
+def test_logrank_statistic_matches_lifelines_and_the_p_floor():
+    from lifelines.statistics import logrank_test
+
+    rng = np.random.default_rng(3)
+    da, db = rng.integers(1, 9, 6).astype(float), rng.integers(3, 12, 6).astype(float)
+    ea, eb = da < 8, db < 10
+    da[~ea], db[~eb] = 10.0, 10.0  # censored at the common budget
+    stat = stats._logrank_chi2(np.r_[da, db], np.r_[ea, eb])
+    obs = np.zeros((1, 12), bool)
+    obs[0, :6] = True
+    ref = logrank_test(da, db, ea, eb).test_statistic
+    assert stat(obs)[0] == pytest.approx(ref, rel=1e-9)
+    assert stat(obs)[0] == pytest.approx(_logrank_chi2_by_hand(list(zip(da, ea)), list(zip(db, eb))))
+    # 6 fast against 6 never: chi-square says ~1e-4, but of 924 labellings two (a or b
+    # holding the six converged seeds) are as extreme: p = 2/924.
+    fast = stats.kaplan_meier([1.0, 2, 3, 4, 5, 6], [True] * 6)
+    never = stats.kaplan_meier([10.0] * 6, [False] * 6)
+    t = stats.logrank_test(fast, never)
+    assert t.method == "exact" and t.permutations == 924 and t.p == pytest.approx(2 / 924)
+    assert logrank_test(fast.durations, never.durations, fast.observed, never.observed).p_value < t.p
+
+
+def test_logrank_censors_at_the_common_horizon_and_goes_monte_carlo_when_large():
+    # b ran twice as long and converged after a's budget: censored at 10 like a, nothing
+    # differs within the common horizon.
+    a = stats.kaplan_meier([10.0] * 3, [False] * 3)
+    b = stats.kaplan_meier([15.0] * 3, [True] * 3)
+    assert stats.logrank_test(a, b).method == "none"
+    # 16 against 16: C(32, 16) > EXACT_LIMIT, so random labellings, p = (hits + 1) / (R + 1).
+    fast = stats.kaplan_meier(np.arange(1.0, 17), [True] * 16)
+    never = stats.kaplan_meier([50.0] * 16, [False] * 16)
+    t = stats.logrank_test(fast, never)
+    assert t.method == "Monte Carlo" and t.p == pytest.approx(1 / (stats.PERMUTATIONS + 1))
+    # A seed cut short before the common horizon: the labels are no longer exchangeable.
+    short = stats.kaplan_meier([1.0, 2.0, 3.0, 10.0], [True, True, False, False])
+    assert stats.logrank_test(short, never).method == "chi-square"
+
+
+def test_mann_whitney_exact_against_scipy_and_by_hand():
+    from scipy.stats import mannwhitneyu
+
+    # 3 against 3, fully separated: 2 of the C(6, 3) = 20 labellings are as extreme.
+    assert stats.mann_whitney_test([3.0, 4.0, 5.0], [0.0, 1.0, 2.0]).p == pytest.approx(0.1)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        x, y = rng.normal(size=5), rng.normal(0.5, size=6)
+        want = mannwhitneyu(x, y, alternative="two-sided", method="exact").pvalue
+        assert stats.mann_whitney_test(x, y).p == pytest.approx(want, rel=1e-9)
+    # Ties: 0/1 scores, 2 of 4 ones against 0 of 4: midranks; labellings with both ones
+    # on one side are as extreme: 2 * C(6, 2) / C(8, 4) = 30 / 70.
+    assert stats.mann_whitney_test([1, 1, 0, 0], [0, 0, 0, 0]).p == pytest.approx(30 / 70)
+
+
+def test_holm_by_hand():
+    # Sorted 0.01 < 0.02 < 0.04 < 0.30: times 4, 3, 2, 1 -> 0.04, 0.06, 0.08, 0.30.
+    got = stats.holm([0.04, 0.30, 0.01, 0.02])
+    np.testing.assert_allclose(got, [0.08, 0.30, 0.04, 0.06])
+    assert stats.holm([0.5, 0.6]) == [1.0, 1.0]  # capped, and monotone in the sorted order
+
+
 def test_logrank_by_hand():
     # Group a converges at 1, 2, 3, 4; group b (4 seeds) is censored at 10. At each event
     # time t with n at risk (n_a in a): E_a = n_a / n, V = n_a n_b (n - 1) / (n^2 (n - 1)).
     # t=1: 4/8, 16/64; t=2: 3/7, 12/49; t=3: 2/6, 8/36; t=4: 1/5, 4/25.
+    # The statistic is that of the chi-square test; its p is the permutation one: of the
+    # C(8, 4) = 70 labellings, only "a holds all four converged seeds" and "b does" reach
+    # it (p = 2/70), where chi-square with 1 dof would say erfc(sqrt(chi2 / 2)).
     e_a = 4 / 8 + 3 / 7 + 2 / 6 + 1 / 5
     var = 16 / 64 + 12 / 49 + 8 / 36 + 4 / 25
     chi2 = (4 - e_a) ** 2 / var
-    p_hand = math.erfc(math.sqrt(chi2 / 2))  # survival function of chi-square, 1 dof
     a = stats.kaplan_meier([1, 2, 3, 4], [True] * 4)
     b = stats.kaplan_meier([10] * 4, [False] * 4)
-    assert stats.logrank_p(a, b) == pytest.approx(p_hand, rel=1e-9)
+    stat = stats._logrank_chi2(np.r_[a.durations, b.durations], np.r_[a.observed, b.observed])
+    assert stat(np.array([[True] * 4 + [False] * 4]))[0] == pytest.approx(chi2, rel=1e-12)
+    assert stats.logrank_p(a, b) == pytest.approx(2 / 70)
+    assert math.erfc(math.sqrt(chi2 / 2)) < 2 / 70  # the approximation overstates
     assert stats.logrank_p(b, b) == 1.0  # no events at all
     assert stats.hazard_ratio(a, b) is None  # b never converges: no finite ratio
 
@@ -98,6 +216,31 @@ def test_speedup_interval_and_bounds():
     assert stats.speedup(never, never).kind == "none"
 
 
+def test_a_median_beyond_the_budget_needs_enough_censored_seeds():
+    # "Median beyond the budget" holds at one-sided 2.5% when P(X <= events | N, 1/2) is
+    # at most 0.025: 0/5 gives 1/32 = 0.031 (not shown), 0/6 gives 1/64, 1/10 gives 11/1024.
+    fast = stats.kaplan_meier([100.0] * 8, [True] * 8)
+    assert stats.kaplan_meier([1600.0] * 5, [False] * 5).beyond_budget_p() == 1 / 32
+    assert stats.kaplan_meier([9.0] + [1600.0] * 9, [True] + [False] * 9).beyond_budget_p() == 11 / 1024
+    for n, low in ((2, 0.0), (5, 0.0), (6, 16.0)):
+        s = stats.speedup(fast, stats.kaplan_meier([1600.0] * n, [False] * n))
+        assert (s.kind, s.low) == ("lower bound", low), n
+        assert ("not shown to lie beyond its budget" in s.note) == (low == 0.0)
+    # At 1 - 0.05 / 2 (a claim over two cells) one-sided 1.25%: 6 seeds no longer suffice.
+    assert stats.speedup(fast, stats.kaplan_meier([1600.0] * 6, [False] * 6), level=0.975).low == 0.0
+
+
+def test_a_median_beyond_the_budget_uses_its_finite_interval_end():
+    # 4 of 10 baseline seeds converge early (100-400), 6 are censored at 10 000: the KM
+    # median lies beyond the budget, but the lower band reaches 0.5 at a finite step, and
+    # that step, not the budget, is the lower end of the baseline's median.
+    base = stats.kaplan_meier([100.0, 200, 300, 400] + [10_000.0] * 6, [True] * 4 + [False] * 6)
+    fast = stats.kaplan_meier([50.0] * 8, [True] * 8)
+    b = stats.kaplan_meier(base.durations, base.observed, level=0.975)
+    assert base.median == math.inf and math.isfinite(b.median_ci[0]) and b.median_ci[0] < 10_000
+    s = stats.speedup(fast, base)
+    assert s.kind == "lower bound" and s.low == pytest.approx(b.median_ci[0] / 50.0)
+
 def test_iqm_and_probability_of_improvement():
     v, lo, hi = stats.iqm([0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.0, 1.0])
     assert v == pytest.approx(0.7)  # mean of the middle four: 0.4, 0.6, 0.8, 1.0
@@ -109,26 +252,72 @@ def test_iqm_and_probability_of_improvement():
     assert stats.probability_of_improvement([1.0], [1.0])[0] == 0.5
 
 
+def test_probability_of_improvement_interval_is_newcombes_and_never_zero_width():
+    from scipy.stats import norm
+
+    # Every seed above every seed of an all-zero baseline: p = 1, but not "[1.00, 1.00]".
+    p, lo, hi = stats.probability_of_improvement([1.0] * 6, [0.0] * 6)
+    assert (p, hi) == (1.0, 1.0) and 0.5 < lo < 0.9
+    # The ends solve (p - t)^2 = z^2 V(t) with Newcombe's variance (m = n = 6, N* = 6).
+    z, k = norm.ppf(0.975), 5
+    v = lo * (1 - lo) / 36 * (1 + k * (1 - lo) / (2 - lo) + k * lo / (1 + lo))
+    assert (1 - lo) ** 2 == pytest.approx(z * z * v, rel=1e-9)
+    # More seeds, a tighter interval; the mirror image mirrors it.
+    assert stats.probability_of_improvement([1.0] * 10, [0.0] * 10)[1] > lo
+    q, qlo, qhi = stats.probability_of_improvement([0.0] * 6, [1.0] * 6)
+    assert (q, qlo) == (0.0, 0.0) and qhi == pytest.approx(1 - lo)
+    # Coverage on normal samples with theta = Phi(0.8 / sqrt 2) = 0.714, 8 seeds a side.
+    rng = np.random.default_rng(2)
+    theta = norm.cdf(0.8 / math.sqrt(2))
+    hits = 0
+    for _ in range(300):
+        _, a, b = stats.probability_of_improvement(rng.normal(0.8, 1, 8), rng.normal(0, 1, 8))
+        hits += a <= theta <= b
+    assert 0.90 <= hits / 300 <= 0.99
+
+
+def test_exact_iqm_ties_where_floating_point_does_not():
+    # Middle scores {2/20, 4/20} and {3/20, 3/20} have the same IQM, 3/20; in floating
+    # point the first is 0.15000000000000002 and the second 0.15.
+    a = [0.0, 2 / 20, 4 / 20, 1.0]
+    b = [0.0, 3 / 20, 3 / 20, 1.0]
+    assert stats.iqm(a)[0] != stats.iqm(b)[0]
+    assert stats.exact_iqm([0, Fraction(2, 20), Fraction(4, 20), 1]) == Fraction(3, 20)
+    assert stats.exact_iqm([0, Fraction(3, 20), Fraction(3, 20), 1]) == Fraction(3, 20)
+    rng = np.random.default_rng(5)
+    for n in (1, 3, 6, 10, 16):  # rliable's definition, exactly
+        x = rng.integers(0, 64, n) / 64
+        assert float(stats.exact_iqm(x)) == pytest.approx(stats.iqm(x)[0], rel=1e-12)
+
+
 @pytest.mark.parametrize("low, high, claimed, null, want", [
-    (50.0, 250.0, 200.0, 0.0, "reproduced"),     # excludes 0, reaches the claim
-    (-10.0, 300.0, 200.0, 0.0, "inconclusive"),  # spans both
-    (5.0, 120.0, 200.0, 0.0, "contradicted"),    # a real effect, surely below the claim
-    (-50.0, -5.0, 29.2, 0.0, "contradicted"),    # the other sign
-    (1.5, math.inf, 3.0, 1.0, "reproduced"),     # speed-up ratio, null 1x
-    (0.8, 5.0, 3.0, 1.0, "inconclusive"),
+    (250.0, 400.0, 200.0, 0.0, "reproduced in size"),  # the lower end reaches the claim
+    (200.0, 400.0, 200.0, 0.0, "reproduced in size"),  # "at or above"
+    (50.0, 250.0, 200.0, 0.0, "direction only"),       # excludes 0, not the claim
+    (1.01, 50.0, 3.0, 1.0, "direction only"),          # [1.01, 50] does not show 3x
+    (-10.0, 300.0, 200.0, 0.0, "inconclusive"),        # spans both
+    (5.0, 120.0, 200.0, 0.0, "contradicted"),          # a real effect, surely below the claim
+    (-50.0, -5.0, 29.2, 0.0, "contradicted"),          # the other sign
+    (3.2, math.inf, 3.0, 1.0, "reproduced in size"),   # a lower bound that reaches 3x
+    (1.6, math.inf, 3.0, 1.0, "direction only"),       # a lower bound below 3x
+    (0.9, math.inf, 3.0, 1.0, "inconclusive"),         # a bound <= 1x says nothing
+    (0.0, 2.5, 3.0, 1.0, "contradicted"),              # an upper bound below the claim
+    (0.0, 5.0, 3.0, 1.0, "inconclusive"),
     (math.nan, math.nan, 3.0, 1.0, "inconclusive"),
 ])
 def test_verdict_rule(low, high, claimed, null, want):
     assert stats.verdict(low, high, claimed, null) == want
 
 
-def test_point_claims_and_bounds():
+def test_point_claims_and_combining_cells():
     assert stats.verdict(30.0, 40.0, 16.6, at_least=False) == "contradicted"  # surely above
-    assert stats.verdict(10.0, 20.0, 16.6, at_least=False) == "reproduced"
-    assert stats.bound_verdict("lower bound", 16.0, 3.0) == "bound only"
-    assert stats.bound_verdict("lower bound", 2.0, 3.0) == "bound only"
-    assert stats.bound_verdict("upper bound", 0.5, 3.0) == "contradicted"
-    assert stats.bound_verdict("upper bound", 5.0, 3.0) == "inconclusive"
+    assert stats.verdict(10.0, 20.0, 16.6, at_least=False) == "reproduced in size"
+    assert stats.verdict(2.0, 10.0, 16.6, at_least=False) == "contradicted"
+    assert stats.combine(["reproduced in size"] * 2) == "reproduced in size"
+    assert stats.combine(["reproduced in size", "direction only"]) == "direction only"
+    assert stats.combine(["direction only", "inconclusive"]) == "inconclusive"
+    assert stats.combine(["inconclusive", "contradicted"]) == "contradicted"
+    assert stats.combine([]) == "inconclusive"
 
 
 def test_std_reduction():

@@ -310,17 +310,20 @@ def test_non_finite_env_stops_with_message(tmp_path):
 
 
 def test_huge_learning_rate_stops_and_keeps_last_good_checkpoint(tmp_path):
-    cfg = runner.TrainConfig(**{**BASE, "learning_rate": 1e30, "checkpoint_interval": 1},
-                               timesteps=256 * 6)
+    # Adam at lr 1e5 on the toy task: the first update is still finite (a checkpoint is
+    # written after it), the second is not. (1e30 fails at the first update, before any
+    # checkpoint, which would leave nothing to keep.)
+    cfg = runner.TrainConfig(**{**BASE, "learning_rate": 1e5, "checkpoint_interval": 1},
+                             timesteps=256 * 6)
     with pytest.raises(runner.NonFiniteError, match=r"non-finite .* at iteration (\d+)") as e:
         runner.train(cfg, run_dir=tmp_path / "lr", verbose=False)
     import re
 
     failed = int(re.search(r"iteration (\d+)", str(e.value)).group(1))
     steps = ckpt_lib.Checkpointer(tmp_path / "lr" / "checkpoints", {}, 2).all_steps()
-    assert all(s < failed for s in steps)
-    if steps:
-        assert f"last good checkpoint (iteration {steps[-1]})" in str(e.value)
+    assert failed >= 2 and steps, (failed, steps)  # a good checkpoint before the failure
+    assert all(s < failed for s in steps) and steps[-1] == failed - 1
+    assert f"last good checkpoint (iteration {steps[-1]})" in str(e.value)
 
 
 # ----------------------------------------------------------------------------- devices

@@ -15,11 +15,11 @@ from mjxreward.experiments import exploration, landscape, stats
 from mjxreward.experiments.analysis import (VERDICT_RULE, CellStats, ClaimResult, Comparison,
                                             baseline_for, cell_stats, claim_matches, compare,
                                             comparisons, fmt_ratio, fmt_steps, judge_claims,
-                                            sweep_ranking)
+                                            sweep_ranking, sweep_ranks)
 from mjxreward.experiments.report import (CURVE_COLUMNS, read_curves, rebuild_report,
                                           write_report)
 from mjxreward.experiments.run import (PUBLISHED, CellInterrupted, default_train_cell, publish,
-                                       run_experiment, write_provenance)
+                                       rebuild, run_experiment, write_provenance)
 from mjxreward.experiments.spec import (CLAIM_METRICS, DONE, SCALES, SPEC_DIR, CellRun, Claim,
                                         ExperimentSpec, available_algorithms, cell_config,
                                         cell_name, list_specs, load_spec, read_cell_run,
@@ -32,6 +32,6 @@ __all__ = [
     "ExperimentSpec", "available_algorithms", "baseline_for", "cell_config", "cell_name",
     "cell_stats", "claim_matches", "compare", "comparisons", "default_train_cell",
     "experiment_progress", "exploration", "fmt_ratio", "fmt_steps", "format_progress", "judge_claims",
-    "list_specs", "load_spec", "publish", "read_cell_run", "read_curves", "read_rows", "rebuild_report",
-    "landscape", "run_experiment", "stats", "sweep_ranking", "write_provenance", "write_report",
+    "list_specs", "load_spec", "publish", "read_cell_run", "read_curves", "read_rows", "rebuild", "rebuild_report",
+    "landscape", "run_experiment", "stats", "sweep_ranking", "sweep_ranks", "write_provenance", "write_report",
 ]

@@ -19,23 +19,31 @@ import dataclasses
 import math
 from typing import Any, Mapping, Sequence
 
+from fractions import Fraction
+
 import numpy as np
 
 from mjxreward.experiments import stats
 
 #: The rule, stated in every report (and in docs/statistics.md).
 VERDICT_RULE = (
-    "Each claim is judged on an interval of ours at 95%: **contradicted** when the whole "
-    "interval lies below the paper's effect; **reproduced** when it excludes no effect and "
-    "reaches the paper's effect; **inconclusive** when it spans both the paper's effect "
-    "and no effect (or no interval exists); **bound only** when a median lies beyond its "
-    "budget, so only a lower bound on the speed-up is known (the bound is given). "
-    "Convergence claims compare speed-ups (ratio of Kaplan-Meier median steps to "
-    "convergence; no effect = 1x, the paper's +X% = (1 + X/100)x); mean and std claims the "
-    "% change of the mean, and the % reduction of the std, of the success rate over the "
-    "evaluations after convergence (no effect = 0%); best-n claims the probability that "
-    "the best n beats the paper's n (contradicted when its interval lies above 0.5) or "
-    "that the paper's n beats the runner-up (reproduced when its interval lies above 0.5)."
+    "Each claim is judged on an interval of ours at 95% (at 1 - 0.05/k each when the claim "
+    "covers k cells, Bonferroni), or on a bound, read as the half-line it bounds: "
+    "**reproduced in size** when the interval's lower end is at or above the paper's "
+    "effect; **direction only** when it excludes no effect but not the paper's effect; "
+    "**contradicted** when the whole interval lies below the paper's effect (the claimed "
+    "size is excluded); **inconclusive** when it spans both the paper's effect and no "
+    "effect, or no interval exists. A claim over several cells is contradicted if any cell "
+    "contradicts it, reproduced in size if all reproduce it, direction only if each gives "
+    "at least the direction. Convergence claims compare speed-ups (ratio of Kaplan-Meier "
+    "median steps to convergence; no effect = 1x, the paper's +X% = (1 + X/100)x; a median "
+    "beyond its budget gives a bound only when the exact binomial shows it at one-sided "
+    "2.5%); mean and std claims the % change of the mean, and the % reduction of the std, "
+    "of the success rate over the evaluations after the converging one (no effect = 0%); "
+    "best-n claims test the paper's n against every other n (exact Mann-Whitney test of "
+    "per-seed success AUC, Holm-adjusted): contradicted when some n beats it, reproduced "
+    "in size when it beats every other n. Log-rank p-values are exact permutation tests "
+    "(Monte Carlo above 200,000 labellings), Holm-adjusted over a claim's cells."
 )
 
 
@@ -57,7 +65,9 @@ class CellStats:
       return_mean, return_mean_ci, return_std, return_std_ci: the same for the return.
       seed_auc: per seed, the mean success over all evaluations (the area under the
         success curve per unit of budget).
+      seed_auc_exact: the same as exact fractions of the logged success values.
       auc_iqm: ``(iqm, low, high)`` of ``seed_auc`` (rliable).
+      auc_iqm_exact: the IQM of ``seed_auc_exact`` as a fraction (ranks without rounding).
       success_auc: the plain mean of ``seed_auc``.
       final_success, final_collision, final_distance: the last evaluation's, averaged
         over seeds (NaN when not logged).
@@ -84,6 +94,8 @@ class CellStats:
     auc_iqm: tuple
     final_success: float
     success_auc: float = math.nan
+    seed_auc_exact: list = dataclasses.field(default_factory=list, repr=False)
+    auc_iqm_exact: Fraction = Fraction(0)
     final_collision: float = math.nan
     final_distance: float = math.nan
     curves: list = dataclasses.field(default_factory=list, repr=False)  # per seed (steps, success)
@@ -114,7 +126,8 @@ def cell_stats(cell: Mapping, rows: Sequence[Mapping], threshold: float = 0.9) -
 
     Per seed: the convergence step (first evaluation with success rate >= threshold, else
     censored at the last evaluation), and the mean and std of success rate and return
-    over the evaluations from then on.
+    over the evaluations after the converging one (that one was picked for its success,
+    so it is left out; a seed that converged at its last evaluation has no window).
 
     >>> rows = [{"seed": s, "env_steps": t, "success_rate": float(t >= 200 * (s + 1)),
     ...          "return": 1.0} for s in (0, 1) for t in (0, 100, 200, 300)]
@@ -128,21 +141,22 @@ def cell_stats(cell: Mapping, rows: Sequence[Mapping], threshold: float = 0.9) -
     ret = curves_by_seed(rows, "return")
     if not succ:
         raise ValueError(f"cell {dict(cell)} has no evaluation rows with a success_rate")
-    conv, budgets, s_mean, s_std, r_mean, r_std, final, auc = [], [], [], [], [], [], [], []
+    conv, budgets, s_mean, s_std, r_mean, r_std, final, auc, exact = ([] for _ in range(9))
     for seed, (steps, sv) in sorted(succ.items()):
         c = stats.convergence_step(steps, sv, threshold)
         conv.append(c)
         budgets.append(float(steps[-1]))
         final.append(float(sv[-1]))
         auc.append(float(sv.mean()))
-        if c is None:
+        exact.append(sum(map(Fraction, sv.tolist()), Fraction(0)) / len(sv))
+        after = steps > c if c is not None else np.zeros(len(steps), bool)
+        if not after.any():
             continue
-        after = steps >= c
         s_mean.append(float(sv[after].mean()))
         s_std.append(float(sv[after].std()))
         if seed in ret:
             rs, rv = ret[seed]
-            tail = rv[rs >= c]
+            tail = rv[rs > c]
             if tail.size:
                 r_mean.append(float(tail.mean()))
                 r_std.append(float(tail.std()))
@@ -160,7 +174,8 @@ def cell_stats(cell: Mapping, rows: Sequence[Mapping], threshold: float = 0.9) -
         return_mean_ci=rci, return_std=rs_, return_std_ci=rsci, seed_auc=auc,
         curves=[succ[s] for s in sorted(succ)],
         auc_iqm=stats.iqm(auc), final_success=float(np.mean(final)),
-        success_auc=float(np.mean(auc)),
+        success_auc=float(np.mean(auc)), seed_auc_exact=exact,
+        auc_iqm_exact=stats.exact_iqm(exact),
         final_collision=_final_mean(rows, "collision_rate"),
         final_distance=_final_mean(rows, "final_distance"),
     )
@@ -175,7 +190,7 @@ class Comparison:
 
     Attributes:
       speedup: ratio of median steps to convergence, interval or bound.
-      logrank_p: log-rank p-value of equal convergence rates.
+      logrank: log-rank test of equal convergence rates (exact permutation when small).
       hazard_ratio: Cox ``(hr, low, high)``, ``None`` when a side never converged.
       poi: ``(p, low, high)``: P(a seed of this cell has the higher success AUC), both
         AUCs taken over the shorter of the two budgets.
@@ -186,7 +201,7 @@ class Comparison:
     this: CellStats
     base: CellStats
     speedup: stats.Speedup
-    logrank_p: float
+    logrank: stats.PValue
     hazard_ratio: tuple | None
     poi: tuple
     mean: tuple | None
@@ -195,6 +210,10 @@ class Comparison:
     @property
     def cell(self) -> dict:
         return self.this.cell
+
+    @property
+    def logrank_p(self) -> float:
+        return self.logrank.p
 
 
 def _mean_change(a: np.ndarray, b: np.ndarray) -> float:
@@ -207,19 +226,30 @@ def _std_reduction(a: np.ndarray, b: np.ndarray) -> float:
     return math.nan if v is None else v
 
 
+def after_convergence_interval(this: CellStats, base: CellStats, metric: str,
+                               level: float = stats.LEVEL) -> tuple | None:
+    """``(figure, low, high)`` of the after-convergence ``metric`` ("mean": % change of
+    the mean success; "std": % reduction of its std), resampling the converged seeds of
+    both cells; ``None`` when a side has no seed with an after-convergence window."""
+    if not (this.seed_success_mean and base.seed_success_mean):
+        return None
+    if metric == "mean":
+        return stats.two_sample_interval(this.seed_success_mean, base.seed_success_mean,
+                                         _mean_change, level)
+    return stats.two_sample_interval(this.seed_success_std, base.seed_success_std,
+                                     _std_reduction, level)
+
+
 def compare(this: CellStats, base: CellStats) -> Comparison:
     """The statistics of ``this`` against ``base`` (see :class:`Comparison`)."""
-    both = this.seed_success_mean and base.seed_success_mean
     horizon = min(max(this.budgets), max(base.budgets))  # AUCs over the same steps
     return Comparison(
         this=this, base=base, speedup=stats.speedup(this.survival, base.survival),
-        logrank_p=stats.logrank_p(this.survival, base.survival),
+        logrank=stats.logrank_test(this.survival, base.survival),
         hazard_ratio=stats.hazard_ratio(this.survival, base.survival),
         poi=stats.probability_of_improvement(this.auc_until(horizon), base.auc_until(horizon)),
-        mean=(stats.two_sample_interval(this.seed_success_mean, base.seed_success_mean,
-                                        _mean_change) if both else None),
-        std=(stats.two_sample_interval(this.seed_success_std, base.seed_success_std,
-                                       _std_reduction) if both else None),
+        mean=after_convergence_interval(this, base, "mean"),
+        std=after_convergence_interval(this, base, "std"),
     )
 
 
@@ -267,12 +297,21 @@ def comparisons(table: Sequence[CellStats], baseline_reward: str = "sparse") -> 
 
 def sweep_key(c: CellStats):
     """Sort key of a sweep, best first: the highest IQM of per-seed success AUC (speed and
-    reliability in one score), then the fewest median steps to convergence."""
-    return (-c.auc_iqm[0], c.survival.median)
+    reliability in one score), compared exactly, then the fewest median steps to
+    convergence. Cells with equal keys are tied (:func:`sweep_ranks`)."""
+    return (-c.auc_iqm_exact, c.survival.median)
+
+
+def sweep_ranks(ranked: Sequence[CellStats]) -> list[int]:
+    """Competition ranks of cells sorted by :func:`sweep_key`: tied cells share the best
+    rank of their tie (1, 1, 3, ...)."""
+    keys = [sweep_key(c) for c in ranked]
+    return [1 + sum(k < key for k in keys) for key in keys]
 
 
 def sweep_ranking(table: Sequence[CellStats], key: str = "sequence_length") -> dict[tuple, list[CellStats]]:
-    """The cells of an n sweep grouped by every other grid key, each group best first.
+    """The cells of an n sweep grouped by every other grid key, each group best first
+    (tied cells in grid order).
 
     Returns:
       ``{((grid key, value), ...): [CellStats, ...]}`` over the cells that vary ``key``.
@@ -306,19 +345,6 @@ def claim_matches(claim, cell: Mapping[str, Any]) -> bool:
                for k in ("reward", "algorithm", "scene"))
 
 
-def _combine(verdicts: Sequence[str]) -> str:
-    """One verdict for a claim over several cells (e.g. both scenes): contradicted if any
-    cell contradicts it, reproduced if all reproduce it, bound only if each cell reproduces
-    it or gives a bound, else inconclusive."""
-    if "contradicted" in verdicts:
-        return "contradicted"
-    if all(v == "reproduced" for v in verdicts):
-        return "reproduced"
-    if all(v in ("reproduced", "bound only") for v in verdicts):
-        return "bound only"
-    return "inconclusive"
-
-
 def fmt_steps(x: float) -> str:
     """``1.2 M``, ``307 k``, ``950``; ``∞`` for inf."""
     if not math.isfinite(x):
@@ -341,70 +367,92 @@ def _where(c: CellStats, claim) -> str:
     return ", ".join(f"{k}={v}" for k, v in c.cell.items() if k not in named)
 
 
-def _judge_convergence(claim, comp: Comparison, baseline: str) -> tuple[str, str]:
+def _judge_convergence(claim, comp: Comparison, baseline: str, level: float,
+                       p_adj: float) -> tuple[str, str]:
     target = 1 + claim.value / 100
-    s, c, b = comp.speedup, comp.this, comp.base
+    c, b = comp.this, comp.base
+    s = stats.speedup(c.survival, b.survival, level)
     counts = (f"{c.converged}/{c.seeds} seeds by {fmt_steps(max(c.budgets))}; {baseline} "
               f"{b.converged}/{b.seeds} by {fmt_steps(max(b.budgets))}")
-    extra = f"log-rank p = {comp.logrank_p:.2g}"
+    extra = f"log-rank p = {comp.logrank}"
+    if p_adj != comp.logrank.p:
+        extra += f", Holm-adjusted {p_adj:.2g}"
     if comp.hazard_ratio is not None:
         hr, lo, hi = comp.hazard_ratio
         extra += f", hazard ratio {hr:.3g} [{lo:.3g}, {hi:.3g}]"
+    v = stats.verdict(s.low, s.high, target, null=1.0, at_least=claim.at_least)
+    at = f" at {100 * level:.4g}%" if level != stats.LEVEL else ""
     if s.kind == "interval":
-        v = stats.verdict(s.low, s.high, target, null=1.0, at_least=claim.at_least)
-        text = (f"{fmt_ratio(s.ratio)} [{fmt_ratio(s.low)}, {fmt_ratio(s.high)}] "
+        text = (f"{fmt_ratio(s.ratio)} [{fmt_ratio(s.low)}, {fmt_ratio(s.high)}]{at} "
                 f"({100 * (s.ratio - 1):+.0f}%)")
     elif s.kind == "lower bound":
-        v = stats.bound_verdict(s.kind, s.low, target)
         if s.low <= 1.0:
             # E.g. the cell's median interval is unbounded above: the bound says nothing.
-            why = "does not exclude no speed-up (1×)"
+            why = s.note or "the cell's median interval is open above"
+            text = f"≥ {fmt_ratio(s.low)}{at}, a bound that does not exclude no speed-up (1×): {why}"
         else:
-            why = f"{'reaches' if s.low >= target else 'is below'} the claimed {fmt_ratio(target)}"
-        text = f"≥ {fmt_ratio(s.low)} ({why})"
+            reach = "reaches" if s.low >= target else "is below"
+            text = f"≥ {fmt_ratio(s.low)}{at}, a bound ({reach} the claimed {fmt_ratio(target)})"
     elif s.kind == "upper bound":
-        v = stats.bound_verdict(s.kind, s.high, target)
-        text = f"≤ {fmt_ratio(s.high)} (the cell's median lies beyond its budget)"
+        text = (f"≤ {fmt_ratio(s.high)}{at}, a bound (the cell's median lies beyond its "
+                f"budget{'; ' + s.note if s.note else ''})")
     else:
-        v, text = "inconclusive", "no median reached on either side: no interval or bound"
+        text = "no median reached on either side: no interval or bound"
     return v, f"{text}; {counts}; {extra}"
 
 
-def _judge_after_convergence(claim, comp: Comparison, baseline: str) -> tuple[str, str]:
-    fig = comp.mean if claim.metric == "mean" else comp.std
+def _judge_after_convergence(claim, comp: Comparison, baseline: str, level: float,
+                             p_adj: float) -> tuple[str, str]:
+    fig = after_convergence_interval(comp.this, comp.base, claim.metric, level)
     what = "mean success" if claim.metric == "mean" else "success std reduction"
     if fig is None:
         who = baseline if not comp.base.seed_success_mean else "this cell"
-        return "inconclusive", (f"no interval: {who} never converged, so it has no "
-                                f"evaluations after convergence")
+        return "inconclusive", (f"no interval: {who} has no converged seed with "
+                                f"evaluations after the converging one")
     v, lo, hi = fig
     if any(map(math.isnan, (v, lo, hi))):
         return "inconclusive", f"{what}: undefined (the baseline's figure is 0)"
+    at = f" at {100 * level:.4g}%" if level != stats.LEVEL else ""
     return (stats.verdict(lo, hi, claim.value, 0.0, claim.at_least),
-            f"{what} {v:+.1f}% [{lo:+.1f}, {hi:+.1f}] "
-            f"({comp.this.converged} and {comp.base.converged} converged seeds)")
+            f"{what} {v:+.1f}% [{lo:+.1f}, {hi:+.1f}]{at} "
+            f"({len(comp.this.seed_success_mean)} and {len(comp.base.seed_success_mean)} "
+            f"seeds with a window)")
 
 
 def _judge_best_n(claim, ranked: list[CellStats]) -> tuple[str, str]:
+    """The paper's n against every other n: exact Mann-Whitney tests of per-seed success
+    AUC, Holm-adjusted over the other n. Testing every n, not only the one that ranked
+    first on the same data, avoids the winner's curse of a best-against-runner-up test."""
     want = int(claim.value)
     ns = [c.cell["sequence_length"] for c in ranked]
     if want not in ns:
         return "inconclusive", f"n = {want} was not run"
-    best, mine = ranked[0], ranked[ns.index(want)]
-    if mine is best:
-        runner = ranked[1] if len(ranked) > 1 else None
-        if runner is None:
-            return "inconclusive", "only one n was run"
-        p, lo, hi = stats.probability_of_improvement(mine.seed_auc, runner.seed_auc)
-        v = "reproduced" if lo > 0.5 else "inconclusive"
-        return v, (f"n = {want} ranks 1 of {len(ns)} (IQM success AUC {mine.auc_iqm[0]:.3g}); "
-                   f"P(it beats runner-up n = {runner.cell['sequence_length']}) = {p:.2f} "
-                   f"[{lo:.2f}, {hi:.2f}]")
-    p, lo, hi = stats.probability_of_improvement(best.seed_auc, mine.seed_auc)
-    v = "contradicted" if lo > 0.5 else "inconclusive"
-    return v, (f"best n = {best.cell['sequence_length']} (IQM success AUC "
-               f"{best.auc_iqm[0]:.3g}); n = {want} ranks {ns.index(want) + 1} of {len(ns)} "
-               f"({mine.auc_iqm[0]:.3g}); P(best beats it) = {p:.2f} [{lo:.2f}, {hi:.2f}]")
+    if len(ns) < 2:
+        return "inconclusive", "only one n was run"
+    ranks = sweep_ranks(ranked)
+    mine = ranked[ns.index(want)]
+    others = [c for c in ranked if c is not mine]
+    tests = [stats.mann_whitney_test(mine.seed_auc, o.seed_auc) for o in others]
+    adj = stats.holm([t.p for t in tests])
+    ahead = [stats.probability_of_improvement(mine.seed_auc, o.seed_auc)[0] for o in others]
+    beats = [o for o, p, a in zip(others, adj, ahead) if p < 1 - stats.LEVEL and a > 0.5]
+    beaten = [o for o, p, a in zip(others, adj, ahead) if p < 1 - stats.LEVEL and a < 0.5]
+    if beaten:
+        v = "contradicted"
+    elif len(beats) == len(others):
+        v = "reproduced in size"
+    else:
+        v = "inconclusive"
+    best = [c for c, r in zip(ranked, ranks) if r == 1]
+    tie = " (tied)" if len(best) > 1 else ""
+    lead = (f"best n = {', '.join(str(c.cell['sequence_length']) for c in best)}{tie} (IQM "
+            f"success AUC {float(best[0].auc_iqm_exact):.3g}); n = {want} ranks "
+            f"{ranks[ns.index(want)]} of {len(ns)} ({float(mine.auc_iqm_exact):.3g})")
+    i = int(np.argmin(adj))
+    names = lambda cs: ", ".join(str(c.cell["sequence_length"]) for c in cs) or "none"  # noqa: E731
+    return v, (f"{lead}; against each other n (exact Mann-Whitney, Holm over {len(others)}): "
+               f"beats {names(beats)}, beaten by {names(beaten)}; smallest adjusted p = "
+               f"{adj[i]:.2g} (n = {others[i].cell['sequence_length']}, raw {tests[i]})")
 
 
 def judge_claims(claims: Sequence, table: Sequence[CellStats], comps: Sequence[Comparison],
@@ -435,12 +483,16 @@ def judge_claims(claims: Sequence, table: Sequence[CellStats], comps: Sequence[C
                     extra = tuple((k, v) for k, v in comp.cell.items() if k not in _BASE)
                     variants.setdefault(extra, []).append(comp)
             for extra, group in variants.items():
+                # k cells test one claim: each interval at 1 - (1 - LEVEL) / k (Bonferroni),
+                # the log-rank p-values Holm-adjusted over the k.
+                level = 1 - (1 - stats.LEVEL) / len(group)
+                adj = stats.holm([c.logrank.p for c in group])
                 vs, texts = [], []
-                for comp in group:
-                    v, text = judge(cl, comp, baseline_reward)
+                for comp, p_adj in zip(group, adj):
+                    v, text = judge(cl, comp, baseline_reward, level, p_adj)
                     vs.append(v)
                     texts.append(f"{_where(comp.this, cl)}: {text}")
-                out.append(ClaimResult(cl, _combine(vs), paper, texts, [c.cell for c in group],
+                out.append(ClaimResult(cl, stats.combine(vs), paper, texts, [c.cell for c in group],
                                        dict(extra)))
             if not variants:
                 out.append(ClaimResult(cl, "inconclusive", paper, ["no matching cell was run"], []))
@@ -448,5 +500,5 @@ def judge_claims(claims: Sequence, table: Sequence[CellStats], comps: Sequence[C
         if not verdicts:
             out.append(ClaimResult(cl, "inconclusive", paper, ["no matching cell was run"], []))
             continue
-        out.append(ClaimResult(cl, _combine(verdicts), paper, ours, cells))
+        out.append(ClaimResult(cl, stats.combine(verdicts), paper, ours, cells))
     return out

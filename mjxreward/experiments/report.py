@@ -14,7 +14,8 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from mjxreward.experiments.analysis import (VERDICT_RULE, CellStats, cell_stats, comparisons,
-                                            fmt_ratio, fmt_steps, judge_claims, sweep_ranking)
+                                            fmt_ratio, fmt_steps, judge_claims, sweep_ranking,
+                                            sweep_ranks)
 from mjxreward.experiments.spec import ExperimentSpec, available_algorithms, cell_name, read_rows
 
 
@@ -92,12 +93,14 @@ def rebuild_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
              f"Experiment `{spec.name}`, scale `{scale}`, {len(cells)} cells. A seed converges "
              f"at the first evaluation whose success rate reaches {spec.threshold}; a seed "
              f"that never does is censored at its budget. Steps to convergence are "
-             f"Kaplan-Meier medians (lifelines) with 95% intervals (∞: the median lies beyond "
-             f"the budget). IQM: the interquartile mean over seeds of each seed's mean success "
-             f"over all evaluations (the success AUC), with rliable's stratified bootstrap 95% "
-             f"interval. Success after convergence: mean (std) over the evaluations from "
-             f"convergence on, averaged over converged seeds. Final figures: the last "
-             f"evaluation's, averaged over all seeds.",
+             f"Kaplan-Meier medians (the exact product limit: the first step where the share "
+             f"not yet converged is at most 1/2) with 95% intervals (lifelines' exponential "
+             f"Greenwood band; ∞: the median lies beyond the budget). IQM: the interquartile "
+             f"mean over seeds of each seed's mean success over all evaluations (the success "
+             f"AUC), with rliable's stratified bootstrap 95% interval. Success after "
+             f"convergence: mean (std) over the evaluations after the converging one, "
+             f"averaged over the converged seeds that have such evaluations. Final figures: "
+             f"the last evaluation's, averaged over all seeds.",
              "", "## How the claims are judged", "", VERDICT_RULE,
              "", "## Cells", ""]
     keys = list(cells[0])
@@ -127,15 +130,19 @@ def rebuild_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
     lines += ["", f"## Against `{spec.baseline_reward}`", ""]
     if comps:
         lines += ["Speed-up: the baseline's median steps to convergence over the cell's, with "
-                  "a 95% interval, or a bound (≥: the baseline's median lies beyond its budget). "
+                  "a 95% interval, or a bound (≥: the baseline's median lies beyond its budget, "
+                  "shown by the exact binomial at one-sided 2.5%; ≥ 0×: not shown). Log-rank p: "
+                  "a permutation test, exact (every labelling of the seeds) or Monte Carlo "
+                  "(100,000 labellings); chi-square only where a seed was cut short. "
                   "P(improvement): the probability that a seed of the cell has a higher success "
-                  "AUC than a seed of the baseline (rliable). Mean and std: the % change of the "
-                  "mean and the % reduction of the std of the success rate after convergence.", "",
+                  "AUC than a seed of the baseline (rliable's estimate, Newcombe's 95% score "
+                  "interval). Mean and std: the % change of the mean and the % reduction of the "
+                  "std of the success rate after convergence.", "",
                   "| cell | speed-up | log-rank p | hazard ratio | P(improvement) | mean success "
                   "after conv. | std reduction |", "|---|---|---|---|---|---|---|"]
         for c in comps:
             lines.append(f"| {cell_name(c.cell)} | {_speedup_text(c.speedup)} | "
-                         f"{c.logrank_p:.2g} | {_hr_text(c.hazard_ratio)} | "
+                         f"{c.logrank} | {_hr_text(c.hazard_ratio)} | "
                          f"{c.poi[0]:.2f} [{c.poi[1]:.2f}, {c.poi[2]:.2f}] | "
                          f"{_pct_text(c.mean)} | {_pct_text(c.std)} |")
     else:
@@ -209,12 +216,13 @@ def _length_scale_section(table: Sequence[CellStats], values: Sequence) -> list[
 def _sweep_section(table: Sequence[CellStats]) -> list[str]:
     lines = ["", "## Sequence length n", "",
              "Each group best first: the highest IQM of per-seed success AUC (mean success over "
-             "all evaluations), then the fewest median steps to convergence.", "",
+             "all evaluations, compared exactly), then the fewest median steps to convergence; "
+             "cells equal on both share a rank.", "",
              "| group | rank | n | seeds converged | median steps to convergence | IQM success AUC |",
              "|---|---|---|---|---|---|"]
     for g, ranked in sweep_ranking(table).items():
         name = ", ".join(f"{k}={v}" for k, v in g)
-        for i, c in enumerate(ranked, 1):
+        for i, c in zip(sweep_ranks(ranked), ranked):
             conv = "not converged" if c.converged == 0 else fmt_steps(c.survival.median)
             lines.append(f"| {name} | {i} | {c.cell['sequence_length']} | {c.converged}/{c.seeds} "
                          f"| {conv} | {_fmt(c.auc_iqm[0])} {_fmt(tuple(c.auc_iqm[1:]))} |")

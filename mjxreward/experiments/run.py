@@ -16,7 +16,7 @@ import threading
 import time
 from typing import Callable, Mapping, Sequence
 
-from mjxreward.experiments.report import write_report
+from mjxreward.experiments.report import rebuild_report, write_report
 from mjxreward.experiments.spec import (DONE, ExperimentSpec, available_algorithms, cell_config,
                                         cell_name, load_spec, read_cell_run)
 from mjxreward.runner.loop import train
@@ -162,6 +162,36 @@ def publish(out: str | pathlib.Path, dest: str | pathlib.Path) -> list[pathlib.P
         old.unlink()
     files = [out / n for n in PUBLISHED if (out / n).exists()] + sorted(out.glob("*.png"))
     return [pathlib.Path(shutil.copy2(f, dest / f.name)) for f in files]
+
+
+def rebuild(spec: ExperimentSpec, out: str | pathlib.Path, scale: str | None = None,
+            command: str | None = None) -> pathlib.Path:
+    """Rebuilds ``report.md`` and the figures of ``out`` (a run's ``--out`` or a published
+    folder such as ``results/table5``) from its ``curves.csv`` with today's statistics,
+    training nothing, and records the rebuild (date, command, git revision, versions) under
+    ``"rebuilds"`` in its ``provenance.json``. The scale is the provenance's, else ``scale``.
+
+    Raises:
+      FileNotFoundError: ``out`` has no ``curves.csv``.
+    """
+    import datetime
+
+    out = pathlib.Path(out)
+    if not (out / "curves.csv").exists():
+        raise FileNotFoundError(f"{str(out)!r} holds no curves.csv to rebuild a report from")
+    path = out / "provenance.json"
+    try:
+        prov = json.loads(path.read_text())
+    except (OSError, ValueError):
+        prov = None
+    scale = (prov or {}).get("scale") or scale or "default"
+    report = rebuild_report(spec, scale, out)
+    if prov is not None:
+        prov.setdefault("rebuilds", []).append({
+            "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "command": command or command_line(), "git": git_revision(), "versions": versions()})
+        path.write_text(json.dumps(prov, indent=2) + "\n")
+    return report
 
 
 def _last_write(run_dir: pathlib.Path, since: float) -> float | None:
