@@ -1,8 +1,9 @@
-"""Benchmarks: ``python -m mjxreward.bench {rewards,env,train,trace,converge,planner,all} [options]``.
+"""Benchmarks: ``python -m mjxreward.bench {rewards,env,train,trace,evaluation,converge,planner,all} [options]``.
 
 Prints figures (never asserts them): speed targets live here, not in timed unit tests.
 Each suite is a module ``mjxreward.bench.<name>`` exposing ``main(argv) -> None``.
-``all`` runs rewards, env, train and trace; ``converge`` (time to 90% success of whole training
+``all`` runs rewards, env, train and trace; ``evaluation`` (what the one-episode
+evaluation of a fixed layout saves per cell, minutes at the default scale), ``converge`` (time to 90% success of whole training
 runs, ~30 min) and ``planner`` (a trained policy against OMPL's RRT-Connect on held-out
 layouts) only run when named.
 """
@@ -13,7 +14,7 @@ import importlib
 import sys
 
 SUITES = ("rewards", "env", "train", "trace")
-LONG = ("converge", "planner")
+LONG = ("evaluation", "converge", "planner")
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -116,8 +116,8 @@ class ArmEnv(Env):
     """The reaching task on one scene with one reward variant (see the module doc).
 
     Build it with :func:`make`. The MJX model is a compile-time constant of ``reset`` and
-    ``step`` (closed over, not a jit argument: faster on CPU).
-    """
+    ``step`` (closed over, not a jit argument: faster on CPU). ``identical_episodes``:
+    fixed layout, no start noise (a deterministic policy plays one episode only)."""
 
     def __init__(
         self,
@@ -144,9 +144,9 @@ class ArmEnv(Env):
         if randomize not in RANDOMIZE_LEVELS:
             raise ValueError(f"randomize must be one of {RANDOMIZE_LEVELS}, got {randomize!r}")
         self.randomize_level = randomize
-        self.randomize = randomize != "none"
-        self.workspace = randomize == "workspace"
+        self.randomize, self.workspace = randomize != "none", randomize == "workspace"
         self.init_noise = float(init_noise)
+        self.identical_episodes = not self.randomize and self.init_noise == 0.0
         self.layout = Layout(np.asarray(layout.target, np.float32), np.asarray(layout.obstacles, np.float32))
 
         model = scene.model

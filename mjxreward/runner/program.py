@@ -32,7 +32,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 from mjxreward.envs.registry import make_env, scene_factory
 from mjxreward.runner.checkpoint import stable_json
 from mjxreward.runner.config import TrainConfig
-from mjxreward.runner.rollout import eval_rollout, summarize_eval
+from mjxreward.runner.rollout import episodes_to_play, eval_rollout, summarize_eval
 
 # ----------------------------------------------------------------------------- devices
 
@@ -190,6 +190,8 @@ class CompiledProgram:
         self.eval_env = brax_wrappers.EpisodeWrapper(
             brax_wrappers.VmapWrapper(env), self.episode_length, 1
         )
+        # On a fixed layout without start noise the config's episodes are all one episode.
+        self.eval_episodes = episodes_to_play(env, config.eval_episodes)
         obs_size = env.observation_size
         if not isinstance(obs_size, int):
             raise ValueError(f"only flat array observations are supported, got {obs_size!r}")
@@ -256,7 +258,8 @@ class CompiledProgram:
         """Deterministic evaluation of every seed of a stacked state (traceable).
 
         Each seed plays ``eval_episodes`` fresh episodes, keyed by its ``eval_key`` folded
-        with its iteration. The episodes of all seeds step as **one** env batch of
+        with its iteration; one, when the env's episodes are identical
+        (:func:`~mjxreward.runner.rollout.episodes_to_play`), which gives the same means. The episodes of all seeds step as **one** env batch of
         ``seeds * eval_episodes``, and only the policies are vmapped over seeds: under a
         seed vmap of a per-seed rollout, JAX would batch the traced MJX step a second
         time (``python -m mjxreward.bench trace`` prints the cost).
@@ -267,7 +270,7 @@ class CompiledProgram:
         Returns:
           ``{metric: (S,) array}``, the names of :func:`~mjxreward.runner.rollout.summarize_eval`.
         """
-        seeds, episodes = self.config.seeds, self.config.eval_episodes
+        seeds, episodes = self.config.seeds, self.eval_episodes
         keys = jax.vmap(jax.random.fold_in)(state.eval_key, state.iteration)
         lay = flat_layout(self.mesh, seeds, episodes)
         starts = lay.flat(jax.vmap(lambda k: jax.random.split(k, episodes))(keys))  # (S * E, 2)

@@ -34,6 +34,21 @@ def _target_distance_key(metric_names: Sequence[str]) -> str | None:
     return cands[0] if cands else None
 
 
+def episodes_to_play(env, episodes: int) -> int:
+    """How many deterministic evaluation episodes give the figures of ``episodes``.
+
+    An env that declares ``identical_episodes`` (the arm scenes on a fixed layout with no
+    start noise: every reset is the same state, and the physics and the deterministic
+    policy are functions of the state) plays the same episode ``episodes`` times; one of
+    them gives every mean. Any other env plays all of them.
+
+    >>> class Fixed: identical_episodes = True
+    >>> episodes_to_play(Fixed(), 64), episodes_to_play(object(), 64)
+    (1, 64)
+    """
+    return 1 if getattr(env, "identical_episodes", False) else int(episodes)
+
+
 def tied_to_key(key: jax.Array, tree):
     """``tree`` unchanged in value, but computed from ``key`` (a select XLA folds away).
 
