@@ -212,6 +212,7 @@ def experiment(
     only: tuple[str, ...] = (),
     status: bool = False,
     rebuild: bool = False,
+    import_from: Optional[pathlib.Path] = None,
 ) -> None:
     """Run one of the paper's experiments (train/experiments/NAME.toml) and write report.md.
 
@@ -231,6 +232,10 @@ def experiment(
       rebuild: train nothing; rebuild report.md and the figures of --out (a run, or a
         published folder such as results/table5) from its curves.csv with this version's
         statistics, and record the rebuild in its provenance.json.
+      import_from: a published folder (results/NAME): its cells that the spec at --scale
+        still trains the same way (seeds, envs, budget) are written into --out as finished
+        cells first, so only the cells the spec changed are trained (a finished cell the
+        scale gives more seeds trains only the new seeds).
     """
     from mjxreward import experiments
 
@@ -253,6 +258,11 @@ def experiment(
                              "give the --out of an earlier mjxreward experiment")
         print(experiments.format_progress(experiments.experiment_progress(spec, scale, out), workers))
         return
+    if import_from is not None:
+        if not (import_from / "curves.csv").is_file() or not (import_from / "provenance.json").is_file():
+            raise UsageError(f"--import-from {str(import_from)!r} is not a published folder "
+                             "(it needs curves.csv and provenance.json), e.g. results/table5")
+        experiments.import_published(spec, scale, import_from, out)
     try:
         report = experiments.run_experiment(spec, scale, out, workers=workers)
     except experiments.CellInterrupted as e:  # a requested stop, not a failure: no traceback

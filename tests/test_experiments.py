@@ -551,3 +551,92 @@ def test_probability_of_improvement_uses_the_common_horizon():
     base = _stats("sparse", [[0.0] * 6 + [1.0, 1.0]] * 3)
     assert base.seed_auc[0] == 0.25 and base.auc_until(300) == [0.0] * 3
     assert ex.compare(cell, base).poi[0] == 0.5
+
+
+def seeded_trainer(calls):
+    """A trainer whose curve of seed s depends on s alone (as a real run's seed i uses
+    PRNGKey(seed + i)), writing the config.json a real run writes."""
+
+    def train_cell(cell, settings, run_dir):
+        cfg = ex.cell_config(cell, settings)
+        calls.append((ex.cell_name(cell), run_dir.name, cfg.seeds, cfg.seed))
+        rows = []
+        for s in range(cfg.seed, cfg.seed + cfg.seeds):
+            conv = (300 if cell["reward"] == "sa" else 700) + 100 * (s % 3)
+            rows += [{"seed": s, "env_steps": t, "success_rate": float(t >= conv),
+                      "return": float(t >= conv)} for t in range(0, 1001, 100)]
+        (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+        (run_dir / "config.json").write_text(json.dumps(
+            {"config": cfg.to_dict(), "iterations": cfg.iterations,
+             "steps_per_iteration": cfg.steps_per_iteration}))
+
+    return train_cell
+
+
+def _spec_with(tmp_path, name, text):
+    (tmp_path / f"{name}.toml").write_text(text.replace('name = "synthetic"', f'name = "{name}"'))
+    return ex.load_spec(name, spec_dir=tmp_path)
+
+
+def test_extending_a_cell_trains_only_the_new_seeds_and_equals_the_union(tmp_path):
+    two = _spec_with(tmp_path, "synthetic", SPEC)
+    four = _spec_with(tmp_path, "synthetic", SPEC.replace("seeds = 2", "seeds = 4"))
+    out, calls = tmp_path / "out", []
+    ex.run_experiment(two, "smoke", out, train_cell=seeded_trainer(calls), log=lambda s: None)
+    assert {c[2] for c in calls} == {2} and len(calls) == 4
+    calls.clear()
+    report = ex.run_experiment(four, "smoke", out, train_cell=seeded_trainer(calls), log=lambda s: None)
+    # Only seeds 2 and 3 of each cell were trained, in a folder of their own, then merged.
+    assert sorted(c[1:] for c in calls) == [("extend-seeds-2-4", 2, 2)] * 4
+    for cell in four.cells():
+        run = ex.read_cell_run(out / "cells" / ex.cell_name(cell))
+        assert run.seeds == 4 and sorted({r["seed"] for r in ex.read_rows(out / "cells" / ex.cell_name(cell))}) == [0, 1, 2, 3]
+    # The report is the one of a 4-seed run from scratch, and of the union of the curves.
+    fresh = ex.run_experiment(four, "smoke", tmp_path / "fresh", train_cell=seeded_trainer([]),
+                              log=lambda s: None)
+    assert report.read_text() == fresh.read_text()
+    assert (out / "curves.csv").read_text() == (tmp_path / "fresh" / "curves.csv").read_text()
+    calls.clear()  # a rerun trains nothing and merges nothing twice
+    again = ex.run_experiment(four, "smoke", out, train_cell=seeded_trainer(calls), log=lambda s: None)
+    assert calls == [] and again.read_text() == fresh.read_text()
+
+
+def test_importing_a_published_table_trains_only_the_cells_the_spec_changed(tmp_path):
+    spec = _spec_with(tmp_path, "synthetic", SPEC)
+    first = tmp_path / "first"
+    ex.run_experiment(spec, "smoke", first, train_cell=seeded_trainer([]), log=lambda s: None)
+    pub = tmp_path / "pub"
+    ex.publish(first, pub)
+    # Same spec: every cell is imported, nothing trains, the report is the published one.
+    calls, logged = [], []
+    assert len(ex.import_published(spec, "smoke", pub, tmp_path / "same", log=logged.append)) == 4
+    text = ex.run_experiment(spec, "smoke", tmp_path / "same", train_cell=seeded_trainer(calls),
+                             log=lambda s: None).read_text()
+    assert calls == [] and text == (pub / "report.md").read_text()
+    prov = json.loads((tmp_path / "same" / "provenance.json").read_text())
+    assert prov["parts"][0]["imported_from"] == str(pub) and len(prov["parts"]) == 2
+    # A longer sparse budget: the sparse cells no longer match and are trained again.
+    longer = _spec_with(tmp_path, "synthetic", SPEC.replace(
+        "timesteps = 1000\n", "timesteps = 1000\n[scales.smoke.sparse]\ntimesteps = 100000\n", 1))
+    got = ex.import_published(longer, "smoke", pub, tmp_path / "longer", log=logged.append)
+    assert sorted(got) == sorted(ex.cell_name(c) for c in longer.cells() if c["reward"] == "sa")
+    assert any("not imported: published 2 seeds" in line for line in logged)
+    ex.run_experiment(longer, "smoke", tmp_path / "longer", train_cell=seeded_trainer(calls),
+                      log=lambda s: None)
+    assert sorted(c[0] for c in calls) == sorted(ex.cell_name(c) for c in longer.cells()
+                                                 if c["reward"] == "sparse")
+    with pytest.raises(FileNotFoundError, match="holds no curves.csv"):
+        ex.import_published(spec, "smoke", tmp_path / "nothing", tmp_path / "x")
+
+
+def test_a_converges_claim_is_judged_within_the_cells_budget():
+    claim = ex.Claim(text="sparse converges", metric="converges", value=0, reward="sparse")
+    # 10 seeds, none converged: P = 0.5^10 <= 0.025 -> contradicted within 1,000 steps.
+    (r,) = ex.judge_claims([claim], [_stats("sparse", [[0.0] * 11] * 10)], [])
+    assert r.verdict == "contradicted" and "0/10 seeds converged by 1 k" in r.ours[0]
+    # 4 seeds, none: P = 1/16 > 0.025, too few to say.
+    (r,) = ex.judge_claims([claim], [_stats("sparse", [[0.0] * 11] * 4)], [])
+    assert r.verdict == "inconclusive" and "too few seeds" in r.ours[0]
+    # Every seed converged at 300: the median and its interval lie within the budget.
+    (r,) = ex.judge_claims([claim], [_stats("sparse", [[0.0] * 3 + [1.0] * 8] * 6)], [])
+    assert r.verdict == "reproduced in size" and "median 300" in r.ours[0]

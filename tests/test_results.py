@@ -46,3 +46,18 @@ def test_report_rebuilds_from_its_curves(table, tmp_path):
     after = json.loads((tmp_path / "provenance.json").read_text())
     assert after["parts"] == prov["parts"] and len(after["rebuilds"]) == len(prov.get("rebuilds", [])) + 1
     assert after["rebuilds"][-1]["command"] == "mjxreward experiment --rebuild"
+
+
+def test_sizing_rule_reproduces_the_declared_table5_baseline_budget():
+    # train/experiments/table5.toml declares [scales.default.sparse] timesteps = 2,304,000:
+    # 1.25 x 3 x c_hi, c_hi = the SA scene-A median's upper end at 98.75% (614,400 steps).
+    from mjxreward.experiments import sizing
+
+    spec = ex.load_spec("table5")
+    rows, _ = ex.read_curves(RESULTS / "table5" / "curves.csv", spec.cells())
+    cell = {"scene": "A", "reward": "sa", "algorithm": "ppo"}
+    z = sizing.size_baseline(ex.cell_stats(cell, rows[ex.cell_name(cell)]).survival, 3.0, cells=2,
+                             grid=51_200)
+    assert (z.c_hi, z.budget, z.seeds) == (614_400.0, 2_304_000, 10)
+    sparse = spec.cell_settings("default", {**cell, "reward": "sparse"})
+    assert sparse["timesteps"] == z.budget and sparse["seeds"] >= z.seeds

@@ -5,13 +5,16 @@ Modules: ``spec`` (the TOML specs of ``train/experiments/``: grid, scales, claim
 (``curves.csv``, ``report.md`` and figures, rebuilt from ``curves.csv``), ``analysis``
 (per-cell statistics, comparisons, claim verdicts), ``stats`` (survival statistics with
 lifelines, aggregate RL statistics with rliable), ``status`` (where a running or stopped
-experiment stands, and the time it has left). The names of these six are re-exported;
+experiment stands, and the time it has left), ``cells`` (cells imported from a published
+table, and finished cells extended by new seeds) and ``sizing`` (the rule that sizes a
+baseline's budget and seeds from published cells). Their names are re-exported;
 ``landscape`` (what the dense terms pay where) and ``exploration`` (how often an untrained
 policy reaches the goal, the sparse reward's only signal), the evidence of the results'
 discussion, are reached as ``experiments.landscape`` and ``experiments.exploration``.
 """
 
-from mjxreward.experiments import exploration, landscape, stats
+from mjxreward.experiments import exploration, landscape, sizing, stats
+from mjxreward.experiments.cells import import_published, merge_extensions, plan_extension
 from mjxreward.experiments.analysis import (VERDICT_RULE, CellStats, ClaimResult, Comparison,
                                             baseline_for, cell_stats, claim_matches, compare,
                                             comparisons, fmt_ratio, fmt_steps, judge_claims,
@@ -31,7 +34,7 @@ __all__ = [
     "CellInterrupted", "CellProgress", "CellRun", "CellStats", "Claim", "ClaimResult", "Comparison",
     "ExperimentSpec", "available_algorithms", "baseline_for", "cell_config", "cell_name",
     "cell_stats", "claim_matches", "compare", "comparisons", "default_train_cell",
-    "experiment_progress", "exploration", "fmt_ratio", "fmt_steps", "format_progress", "judge_claims",
+    "experiment_progress", "exploration", "import_published", "merge_extensions", "plan_extension", "fmt_ratio", "fmt_steps", "format_progress", "judge_claims",
     "list_specs", "load_spec", "publish", "read_cell_run", "read_curves", "read_rows", "rebuild", "rebuild_report",
-    "landscape", "run_experiment", "stats", "sweep_ranking", "sweep_ranks", "write_provenance", "write_report",
+    "landscape", "run_experiment", "sizing", "stats", "sweep_ranking", "sweep_ranks", "write_provenance", "write_report",
 ]

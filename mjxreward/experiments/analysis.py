@@ -43,7 +43,10 @@ VERDICT_RULE = (
     "best-n claims test the paper's n against every other n (exact Mann-Whitney test of "
     "per-seed success AUC, Holm-adjusted): contradicted when some n beats it, reproduced "
     "in size when it beats every other n. Log-rank p-values are exact permutation tests "
-    "(Monte Carlo above 200,000 labellings), Holm-adjusted over a claim's cells."
+    "(Monte Carlo above 200,000 labellings), Holm-adjusted over a claim's cells. A claim "
+    "that a cell converges at all is judged within that cell's budget: reproduced in size "
+    "when its median interval ends within it, contradicted (within that budget) when the "
+    "exact binomial places the median beyond it."
 )
 
 
@@ -455,6 +458,25 @@ def _judge_best_n(claim, ranked: list[CellStats]) -> tuple[str, str]:
                f"{adj[i]:.2g} (n = {others[i].cell['sequence_length']}, raw {tests[i]})")
 
 
+def _judge_converges(claim, c: CellStats, cells: int) -> tuple[str, str]:
+    """"The cell converges": its median is reached within its budget (reproduced in size
+    when the median interval's upper end lies within it too), or is shown beyond it by the
+    exact binomial at one-sided ``(1 - LEVEL) / (2 k)`` (contradicted within that budget:
+    a claim of convergence at some unstated budget cannot be excluded beyond it)."""
+    alpha = (1 - stats.LEVEL) / (2 * cells)
+    s, budget = c.survival, max(c.budgets)
+    km = stats.kaplan_meier(s.durations, s.observed, 1 - alpha)
+    head = f"{c.converged}/{c.seeds} seeds converged by {fmt_steps(budget)}"
+    if math.isfinite(s.median):
+        v = "reproduced in size" if km.median_ci[1] <= budget else "inconclusive"
+        return v, f"{head}; median {fmt_steps(s.median)} [{fmt_steps(km.median_ci[0])}, {fmt_steps(km.median_ci[1])}]"
+    p = s.beyond_budget_p()
+    if p <= alpha:
+        return "contradicted", (f"{head}: within that budget it does not converge (its "
+                                f"median lies beyond it: exact binomial P = {p:.2g} ≤ {alpha:.3g})")
+    return "inconclusive", f"{head}: too few seeds to place the median (P = {p:.2g} > {alpha:.3g})"
+
+
 def judge_claims(claims: Sequence, table: Sequence[CellStats], comps: Sequence[Comparison],
                  baseline_reward: str = "sparse") -> list[ClaimResult]:
     """A :class:`ClaimResult` per claim, by :data:`VERDICT_RULE`."""
@@ -462,7 +484,15 @@ def judge_claims(claims: Sequence, table: Sequence[CellStats], comps: Sequence[C
     ranking = sweep_ranking(table)
     for cl in claims:
         verdicts, ours, cells = [], [], []
-        if cl.metric == "best_n":
+        if cl.metric == "converges":
+            matching = [c for c in table if claim_matches(cl, c.cell)]
+            paper = "converges (budget not stated)"
+            for c in matching:
+                v, text = _judge_converges(cl, c, len(matching))
+                verdicts.append(v)
+                ours.append(f"{_where(c, cl)}: {text}")
+                cells.append(c.cell)
+        elif cl.metric == "best_n":
             paper = f"n = {int(cl.value)}"
             for g, ranked in ranking.items():
                 if claim_matches(cl, dict(g)):

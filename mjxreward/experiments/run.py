@@ -16,6 +16,7 @@ import threading
 import time
 from typing import Callable, Mapping, Sequence
 
+from mjxreward.experiments.cells import merge_extensions, plan_extension
 from mjxreward.experiments.report import rebuild_report, write_report
 from mjxreward.experiments.spec import (DONE, ExperimentSpec, available_algorithms, cell_config,
                                         cell_name, load_spec, read_cell_run)
@@ -107,10 +108,17 @@ def run_experiment(
             log(f"{tag}: not run, algorithm {cell['algorithm']!r} is not available "
                 f"(have {sorted(algos)})")
             continue
-        if (run_dir / DONE).exists():
-            log(f"{tag}: done earlier, skipped")
-            continue
         settings = spec.cell_settings(scale, cell)
+        if (run_dir / DONE).exists():
+            plan = plan_extension(cell, settings, run_dir)
+            if plan is None:
+                log(f"{tag}: done earlier, skipped")
+                continue
+            # A finished cell the scale now gives more seeds: train only the new ones.
+            settings, run_dir = plan
+            tag = f"{tag} (new seeds: {run_dir.name})"
+            if (run_dir / DONE).exists():
+                continue  # trained, merged below
         if train_cell is default_train_cell:
             cell_config(cell, settings)  # a bad cell fails now, not hours in
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -132,6 +140,10 @@ def run_experiment(
         write_provenance(out, spec, scale, cells, trained, started, time.time(),
                          workers, command, revision, status="stopped")
         raise
+    for cell in cells:
+        added = merge_extensions(out / "cells" / cell_name(cell))
+        if added:
+            log(f"{cell_name(cell)}: {added} new seed(s) merged")
     write_provenance(out, spec, scale, cells, trained, started, time.time(),
                      workers, command, revision)
     report = write_report(spec, scale, out, cells)

@@ -28,7 +28,9 @@ An experiment spec is a TOML file in ``train/experiments/`` (``table2.toml`` ...
     value = 9
 
 Claims with ``metric`` "convergence", "mean" or "std" compare % changes against the
-baseline reward (``sparse``); "best_n" compares the first of :func:`sweep_ranking`.
+baseline reward (``sparse``); "best_n" compares the first of :func:`sweep_ranking`;
+"converges" (with ``value`` 0) is a claim that the named cells converge at all, judged
+within each cell's own budget.
 Grid keys other than ``scene``/``reward``/``algorithm`` that name a ``RewardParams``
 field (e.g. ``sequence_length``) become reward overrides. ``run_experiment`` trains each
 cell (seeds vmapped in one program) into ``OUT/cells/<cell>/``, skips cells already marked
@@ -68,7 +70,7 @@ SCALES = ("smoke", "default", "paper")
 DONE = "DONE"
 _BASE_KEYS = ("scene", "reward", "algorithm")
 # % changes against the baseline reward, and the best sequence length of an n sweep.
-CLAIM_METRICS = ("convergence", "mean", "std", "best_n")
+CLAIM_METRICS = ("convergence", "mean", "std", "best_n", "converges")
 
 
 @dataclasses.dataclass(frozen=True)

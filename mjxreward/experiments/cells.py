@@ -1,0 +1,146 @@
+"""Cells beyond one training run: imported from a published table, or extended by seeds.
+
+* **Import** (:func:`import_published`). A published folder (``results/table5``) keeps
+  every evaluation of every cell (``curves.csv``) and what each cell trained
+  (``provenance.json``), not the checkpoints. A cell whose recorded seeds, envs and budget
+  equal what the spec's scale now asks is written into an experiment folder as a finished
+  cell (its ``metrics.jsonl``, a ``config.json`` that says where it came from, ``DONE``),
+  so a rerun trains only the cells the spec changed. The spec's other fields are trusted
+  to be those the table was published with (``tests/test_results.py`` holds the two
+  together).
+* **Extension by seeds** (:func:`plan_extension`, :func:`merge_extensions`). A finished
+  cell with N seeds whose scale now asks for M > N, all else equal, trains only seeds
+  N..M-1, in a folder of its own inside the cell (``extend-seeds-N-M``, resumable like any
+  cell). Seed ``i`` of a run uses ``PRNGKey(seed + i)``, and each seed's training is its
+  own, so the new seeds are those an M-seed run would have: independent of the first N.
+  Once they finish, their rows join the cell's ``metrics.jsonl`` and the cell records M
+  seeds. A longer budget resumes the cell itself from its checkpoint (an imported cell
+  has none, so it is trained again).
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+from typing import Callable, Mapping, Sequence
+
+from mjxreward.experiments.spec import DONE, ExperimentSpec, cell_config, cell_name, read_rows
+
+#: Marks an extension folder whose rows were merged into its cell.
+MERGED = "MERGED"
+
+
+def _config_json(run_dir: pathlib.Path) -> dict | None:
+    try:
+        return json.loads((run_dir / "config.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def import_published(spec: ExperimentSpec, scale: str, src: str | pathlib.Path,
+                     out: str | pathlib.Path, log: Callable[[str], None] = print) -> list[str]:
+    """Writes the cells of the published folder ``src`` that still match ``spec`` at
+    ``scale`` into ``out/cells`` as finished cells, and ``src``'s provenance parts into
+    ``out/provenance.json`` (each marked ``imported_from``). Cells already in ``out`` and
+    cells the spec now trains differently are left alone.
+
+    Returns:
+      The names of the cells imported.
+
+    Raises:
+      FileNotFoundError: ``src`` lacks ``curves.csv`` or ``provenance.json``.
+    """
+    from mjxreward.experiments.report import read_curves
+
+    src, out = pathlib.Path(src), pathlib.Path(out)
+    for name in ("curves.csv", "provenance.json"):
+        if not (src / name).is_file():
+            raise FileNotFoundError(f"{str(src)!r} holds no {name} to import cells from")
+    prov = json.loads((src / "provenance.json").read_text())
+    rows, _ = read_curves(src / "curves.csv", spec.cells())
+    done = []
+    for cell in spec.cells():
+        name, run_dir = cell_name(cell), out / "cells" / cell_name(cell)
+        got = prov.get("cells", {}).get(name)
+        if got is None or not rows[name] or (run_dir / "config.json").exists():
+            continue
+        cfg = cell_config(cell, spec.cell_settings(scale, cell))
+        budget = cfg.iterations * cfg.steps_per_iteration
+        if (got["seeds"], got["num_envs"], got["env_steps_per_seed"]) != (cfg.seeds, cfg.num_envs, budget):
+            log(f"{name}: not imported: published {got['seeds']} seeds x "
+                f"{got['env_steps_per_seed']:,} steps, the spec now asks {cfg.seeds} x {budget:,}")
+            continue
+        run_dir.mkdir(parents=True, exist_ok=True)
+        cell_rows = [dict(r) for r in rows[name]]
+        if got.get("train_seconds") is not None:  # the cell's own clock, at its last evaluation
+            last = max(range(len(cell_rows)), key=lambda i: cell_rows[i]["env_steps"])
+            cell_rows[last]["wall_time"] = got["train_seconds"]
+        (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in cell_rows))
+        (run_dir / "config.json").write_text(json.dumps({
+            "config": cfg.to_dict(), "iterations": cfg.iterations,
+            "steps_per_iteration": cfg.steps_per_iteration, "git": got.get("git"),
+            "imported_from": str(src)}, indent=2) + "\n")
+        (run_dir / DONE).write_text("ok\n")
+        done.append(name)
+        log(f"{name}: imported from {src} ({cfg.seeds} seeds, no checkpoint)")
+    _merge_parts(out / "provenance.json", prov.get("parts", []), str(src))
+    return done
+
+
+def _merge_parts(path: pathlib.Path, parts: Sequence[Mapping], src: str) -> None:
+    """Puts ``parts`` (another folder's provenance) before ``path``'s own, once."""
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError):
+        doc = {"parts": []}
+    have = {p.get("id") for p in doc.get("parts", [])}
+    new = [{**p, "imported_from": src} for p in parts if p.get("id") not in have]
+    doc["parts"] = new + list(doc.get("parts", []))
+    path.write_text(json.dumps(doc, indent=2) + "\n")
+
+
+def plan_extension(cell: Mapping, settings: Mapping,
+                   run_dir: pathlib.Path) -> tuple[dict, pathlib.Path] | None:
+    """For a finished cell that has fewer seeds than ``settings`` ask and is otherwise
+    trained the same: ``(settings of the new seeds, their folder)``; else ``None``.
+
+    >>> import tempfile
+    >>> plan_extension({"scene": "A", "reward": "sa", "algorithm": "ppo"}, {"seeds": 4},
+    ...                pathlib.Path(tempfile.mkdtemp())) is None   # not a finished cell
+    True
+    """
+    conf = _config_json(run_dir)
+    if conf is None or not (run_dir / DONE).exists():
+        return None
+    want = cell_config(cell, settings).to_dict()
+    have = dict(conf.get("config", {}))
+    n, m = int(have.get("seeds", 0)), int(want["seeds"])
+    others = lambda d: {k: v for k, v in d.items() if k not in ("seeds", "seed")}  # noqa: E731
+    if m <= n or json.dumps(others(have), sort_keys=True) != json.dumps(others(want), sort_keys=True):
+        return None
+    ext = dict(settings, seeds=m - n, seed=int(want["seed"]) + n)
+    return ext, run_dir / f"extend-seeds-{n}-{m}"
+
+
+def merge_extensions(run_dir: pathlib.Path) -> int:
+    """Merges each finished, unmerged extension folder of a cell into it: its rows join
+    the cell's ``metrics.jsonl`` (in seed order) and ``config.json`` records the seeds.
+
+    Returns:
+      The seeds added.
+    """
+    added = 0
+    for ext in sorted(run_dir.glob("extend-seeds-*")):
+        if not (ext / DONE).exists() or (ext / MERGED).exists():
+            continue
+        conf = _config_json(run_dir)
+        rows = read_rows(run_dir) + read_rows(ext)
+        rows.sort(key=lambda r: (r["seed"], r["env_steps"]))
+        (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+        new = int(_config_json(ext)["config"]["seeds"])
+        conf["config"]["seeds"] = int(conf["config"]["seeds"]) + new
+        conf.setdefault("extended_by", []).append(ext.name)
+        (run_dir / "config.json").write_text(json.dumps(conf, indent=2) + "\n")
+        (ext / MERGED).write_text("ok\n")
+        added += new
+    return added

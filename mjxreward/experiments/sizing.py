@@ -1,0 +1,112 @@
+"""The sizing rule: the baseline budget and seed count at which a convergence claim's
+bound can reach the claimed speed-up, computed from published cells before the runs that
+decide (docs/statistics.md, "Sizing a baseline").
+
+When the baseline never converges, the speed-up is only bounded below, by
+``baseline budget / c_hi`` (:func:`mjxreward.experiments.stats.speedup`), where ``c_hi`` is
+the upper end of the claimed cell's median interval at the claim's level. The bound
+reaches a claimed speed-up T once the budget is at least ``T * c_hi``; the rule asks for a
+margin on top, and for enough baseline seeds that "its median lies beyond the budget"
+holds by the exact binomial. Nothing here looks at a verdict: the inputs are the claimed
+cell's interval, the claim's figure and its number of cells.
+
+    python -m mjxreward.experiments.sizing table5 results/table5
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+import sys
+
+from mjxreward.experiments import stats
+
+#: Head-room over the bare ``T * c_hi`` (a fresh set of seeds moves ``c_hi``).
+MARGIN = 1.25
+
+
+@dataclasses.dataclass(frozen=True)
+class Sizing:
+    """The rule's answer for one claimed cell: ``budget`` (env steps per seed, or ``None``
+    when the cell's median interval is open above: no budget decides it, more seeds of the
+    cell are needed first) and ``seeds`` of the baseline, with the inputs."""
+
+    c_hi: float
+    level: float
+    budget: int | None
+    seeds: int
+
+
+def baseline_seeds(alpha: float, converged: int = 0) -> int:
+    """The fewest baseline seeds N for which ``converged`` of N converging still shows
+    its median beyond the budget: ``P(X <= converged | N, 1/2) <= alpha``.
+
+    >>> baseline_seeds(0.025), baseline_seeds(0.0125), baseline_seeds(0.0125, converged=1)
+    (6, 7, 10)
+    """
+    n = converged + 1
+    while sum(math.comb(n, k) for k in range(converged + 1)) / 2 ** n > alpha:
+        n += 1
+    return n
+
+
+def size_baseline(cell: stats.Survival, claimed: float, cells: int = 1, margin: float = MARGIN,
+                  grid: int = 1, converged: int = 1) -> Sizing:
+    """The baseline budget and seeds for a claimed speed-up ``claimed`` (e.g. 3.0).
+
+    Args:
+      cell: the claimed cell's published fit.
+      claimed: the claimed speed-up (the paper's +X% is 1 + X/100).
+      cells: how many cells the claim covers (Bonferroni: level 1 - 0.05 / cells).
+      margin: head-room factor over ``claimed * c_hi``.
+      grid: round the budget up to a multiple of this many steps (the evaluation
+        interval, so the budget ends on an evaluation).
+      converged: baseline seeds allowed to converge while the bound still holds.
+
+    >>> fast = stats.kaplan_meier([100.0] * 8, [True] * 8)
+    >>> size_baseline(fast, 3.0, grid=64)   # 1.25 * 3 * 100 = 375 -> 384
+    Sizing(c_hi=100.0, level=0.95, budget=384, seeds=9)
+    """
+    level = 1 - (1 - stats.LEVEL) / cells
+    alpha = (1 - level) / 2
+    km = stats.kaplan_meier(cell.durations, cell.observed, 1 - alpha)
+    c_hi = km.median_ci[1]
+    budget = None
+    if math.isfinite(c_hi):
+        budget = int(math.ceil(margin * claimed * c_hi / grid - 1e-9) * grid)
+    return Sizing(c_hi=c_hi, level=level, budget=budget, seeds=baseline_seeds(alpha, converged))
+
+
+def main(argv=None) -> None:
+    """Prints the rule's answer for every convergence claim of a published table."""
+    from mjxreward.experiments.analysis import cell_stats, claim_matches
+    from mjxreward.experiments.report import read_curves
+    from mjxreward.experiments.spec import cell_config, cell_name, load_spec
+
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) != 2:
+        raise SystemExit("usage: python -m mjxreward.experiments.sizing SPEC PUBLISHED_DIR")
+    spec = load_spec(argv[0])
+    rows, _ = read_curves(pathlib.Path(argv[1]) / "curves.csv", spec.cells())
+    for claim in spec.claims:
+        if claim.metric != "convergence":
+            continue
+        matching = [c for c in spec.cells() if c["reward"] != spec.baseline_reward
+                    and claim_matches(claim, c) and rows[cell_name(c)]]
+        target = 1 + claim.value / 100
+        print(f"{claim.text} ({target:.3g}x, {len(matching)} cells):")
+        for c in matching:
+            s = cell_stats(c, rows[cell_name(c)], spec.threshold)
+            cfg = cell_config(c, spec.scale("default", c["algorithm"]))
+            z = size_baseline(s.survival, target, len(matching),
+                              grid=cfg.eval_interval * cfg.steps_per_iteration)
+            need = "no budget: the cell's median interval is open above" if z.budget is None \
+                else f"baseline budget {z.budget:,} steps"
+            print(f"  {cell_name(c)}: {s.converged}/{s.seeds} converged, c_hi {z.c_hi:,.0f} at "
+                  f"{100 * (1 - (1 - z.level) / 2):.4g}%; {need}; baseline seeds {z.seeds} "
+                  f"(one may converge)")
+
+
+if __name__ == "__main__":
+    main()
