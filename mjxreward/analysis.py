@@ -8,6 +8,6 @@ from mjxreward._deprecated import alias
 
 __getattr__, __dir__ = alias(
     __name__,
-    ['mjxreward.experiments.analysis'],
+    ['mjxreward.experiments.analysis', 'mjxreward.experiments.claims'],
     {},
 )

@@ -123,3 +123,24 @@ def test_cli_status_reads_a_folder_and_refuses_a_non_experiment(spec, tmp_path):
     assert p.returncode == 2
     assert p.stderr.strip() == (f"mjxreward: error: --out {str(tmp_path)!r} holds no experiment (no "
                                 "cells/ folder); give the --out of an earlier mjxreward experiment")
+
+
+def test_status_reader_skips_a_line_being_written(tmp_path):
+    # A writer in another process appends half a row and pauses: the reader sees the
+    # whole rows and not the partial one (it used to raise JSONDecodeError).
+    import subprocess
+    import sys
+
+    from mjxreward.experiments import read_rows
+
+    (tmp_path / "metrics.jsonl").write_text('{"seed": 0, "env_steps": 0, "success_rate": 0.0}\n')
+    code = ("import sys, time; f = open(sys.argv[1], 'a'); f.write('{\"seed\": 0, \"env_st'); "
+            "f.flush(); print('written', flush=True); time.sleep(30)")
+    p = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "metrics.jsonl")],
+                         stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "written"
+        assert read_rows(tmp_path) == [{"seed": 0, "env_steps": 0, "success_rate": 0.0}]
+    finally:
+        p.kill()
+        p.wait()

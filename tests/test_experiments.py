@@ -426,7 +426,7 @@ def test_sweep_ranking_and_best_n_claims(tmp_path):
 
 def test_best_n_claim_validation(tmp_path):
     (tmp_path / "a.toml").write_text(SWEEP_SPEC.replace('metric = "best_n"\nvalue = 9', 'metric = "speed"\nvalue = 9'))
-    with pytest.raises(ValueError, match=r"unknown metric 'speed'; choose one of \['convergence', 'mean', 'std', 'best_n'\]"):
+    with pytest.raises(ValueError, match=r"unknown metric 'speed'; choose one of \['convergence', 'mean', 'std', 'best_n', 'converges'\]"):
         ex.load_spec("a", spec_dir=tmp_path)
     (tmp_path / "b.toml").write_text(SWEEP_SPEC.replace("sequence_length = [3, 5, 7, 9]\n", ""))
     with pytest.raises(ValueError, match="does not vary 'sequence_length'"):

@@ -158,7 +158,7 @@ def test_public_api_is_unchanged():
     ("train_toy", "make_toy", "mjxreward.envs.toy"),
     ("checkpoint", "Checkpointer", "mjxreward.runner.checkpoint"),
     ("stats", "speedup", "mjxreward.experiments.stats"),
-    ("analysis", "judge_claims", "mjxreward.experiments.analysis"),
+    ("analysis", "judge_claims", "mjxreward.experiments.claims"),
     ("plots", "learning_curve_png", "mjxreward.viz.plots"),
     ("rendering", "render_run", "mjxreward.viz.rendering"),
 ])

@@ -7,7 +7,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from mjxreward.experiments import stats
+from mjxreward.experiments import permutation, stats
 
 
 def test_convergence_step_first_crossing():
@@ -108,8 +108,8 @@ def test_logrank_exact_permutation_enumerated_by_hand():
     assert _logrank_chi2_by_hand([(1, True), (2, True)], [(5, False), (5, False)]) == pytest.approx(49 / 17)
     t = stats.logrank_test(a, b)
     assert (t.p, t.method, t.permutations) == (pytest.approx(1 / 3), "exact", 6)
-    stat = stats._logrank_chi2(np.r_[a.durations, b.durations], np.r_[a.observed, b.observed])
-    masks, exact = stats._label_assignments(4, 2)
+    stat = permutation._logrank_chi2(np.r_[a.durations, b.durations], np.r_[a.observed, b.observed])
+    masks, exact = permutation._label_assignments(4, 2)
     assert exact and sorted(np.round(stat(masks) * 17, 9)) == [1, 1, 1, 1, 49, 49]
 
 
@@ -120,7 +120,7 @@ def test_logrank_statistic_matches_lifelines_and_the_p_floor():
     da, db = rng.integers(1, 9, 6).astype(float), rng.integers(3, 12, 6).astype(float)
     ea, eb = da < 8, db < 10
     da[~ea], db[~eb] = 10.0, 10.0  # censored at the common budget
-    stat = stats._logrank_chi2(np.r_[da, db], np.r_[ea, eb])
+    stat = permutation._logrank_chi2(np.r_[da, db], np.r_[ea, eb])
     obs = np.zeros((1, 12), bool)
     obs[0, :6] = True
     ref = logrank_test(da, db, ea, eb).test_statistic
@@ -185,7 +185,7 @@ def test_logrank_by_hand():
     chi2 = (4 - e_a) ** 2 / var
     a = stats.kaplan_meier([1, 2, 3, 4], [True] * 4)
     b = stats.kaplan_meier([10] * 4, [False] * 4)
-    stat = stats._logrank_chi2(np.r_[a.durations, b.durations], np.r_[a.observed, b.observed])
+    stat = permutation._logrank_chi2(np.r_[a.durations, b.durations], np.r_[a.observed, b.observed])
     assert stat(np.array([[True] * 4 + [False] * 4]))[0] == pytest.approx(chi2, rel=1e-12)
     assert stats.logrank_p(a, b) == pytest.approx(2 / 70)
     assert math.erfc(math.sqrt(chi2 / 2)) < 2 / 70  # the approximation overstates

@@ -3,8 +3,9 @@
 Modules: ``spec`` (the TOML specs of ``train/experiments/``: grid, scales, claims),
 ``run`` (training every cell, in worker processes, resumable; provenance), ``report``
 (``curves.csv``, ``report.md`` and figures, rebuilt from ``curves.csv``), ``analysis``
-(per-cell statistics, comparisons, claim verdicts), ``stats`` (survival statistics with
-lifelines, aggregate RL statistics with rliable), ``status`` (where a running or stopped
+(per-cell statistics, comparisons, the n sweep), ``claims`` (the verdict on each claim),
+``stats`` (survival statistics with lifelines; with ``aggregates``, rliable's aggregate
+statistics, and ``permutation``, the exact tests), ``status`` (where a running or stopped
 experiment stands, and the time it has left), ``cells`` (cells imported from a published
 table, and finished cells extended by new seeds) and ``sizing`` (the rule that sizes a
 baseline's budget and seeds from published cells). Their names are re-exported;
@@ -15,10 +16,10 @@ discussion, are reached as ``experiments.landscape`` and ``experiments.explorati
 
 from mjxreward.experiments import exploration, landscape, sizing, stats
 from mjxreward.experiments.cells import import_published, merge_extensions, plan_extension
-from mjxreward.experiments.analysis import (VERDICT_RULE, CellStats, ClaimResult, Comparison,
-                                            baseline_for, cell_stats, claim_matches, compare,
-                                            comparisons, fmt_ratio, fmt_steps, judge_claims,
-                                            sweep_ranking, sweep_ranks)
+from mjxreward.experiments.analysis import (CellStats, Comparison, baseline_for, cell_stats,
+                                            compare, comparisons, sweep_ranking, sweep_ranks)
+from mjxreward.experiments.claims import (VERDICT_RULE, ClaimResult, claim_matches, fmt_ratio,
+                                          fmt_steps, judge_claims)
 from mjxreward.experiments.report import (CURVE_COLUMNS, read_curves, rebuild_report,
                                           write_report)
 from mjxreward.experiments.run import (PUBLISHED, CellInterrupted, default_train_cell, publish,

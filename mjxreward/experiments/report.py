@@ -13,9 +13,9 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from mjxreward.experiments.analysis import (VERDICT_RULE, CellStats, cell_stats, comparisons,
-                                            fmt_ratio, fmt_steps, judge_claims, sweep_ranking,
+from mjxreward.experiments.analysis import (CellStats, cell_stats, comparisons, sweep_ranking,
                                             sweep_ranks)
+from mjxreward.experiments.claims import VERDICT_RULE, fmt_ratio, fmt_steps, judge_claims
 from mjxreward.experiments.spec import ExperimentSpec, available_algorithms, cell_name, read_rows
 
 

@@ -80,7 +80,8 @@ def size_baseline(cell: stats.Survival, claimed: float, cells: int = 1, margin: 
 
 def main(argv=None) -> None:
     """Prints the rule's answer for every convergence claim of a published table."""
-    from mjxreward.experiments.analysis import cell_stats, claim_matches
+    from mjxreward.experiments.analysis import cell_stats
+    from mjxreward.experiments.claims import claim_matches
     from mjxreward.experiments.report import read_curves
     from mjxreward.experiments.spec import cell_config, cell_name, load_spec
 

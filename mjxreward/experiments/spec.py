@@ -226,11 +226,14 @@ def cell_name(cell: Mapping[str, Any]) -> str:
 
 
 def read_rows(run_dir: pathlib.Path) -> list[dict]:
-    """The ``metrics.jsonl`` rows of a cell's run directory (``[]`` before it has any)."""
-    path = run_dir / "metrics.jsonl"
-    if not path.exists():
-        return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    """The ``metrics.jsonl`` rows of a cell's run directory (``[]`` before it has any).
+
+    The run's own reader (:func:`mjxreward.runner.rundir.read_jsonl`): a line still being
+    written (or cut by a kill) is skipped, so ``--status`` is safe beside a running cell.
+    """
+    from mjxreward.runner.rundir import read_jsonl
+
+    return read_jsonl(run_dir / "metrics.jsonl")
 
 
 class CellRun(NamedTuple):

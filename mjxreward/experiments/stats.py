@@ -22,30 +22,22 @@ Everything here is host-side NumPy; nothing traces.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import itertools
 import math
 import warnings
 from fractions import Fraction
-from typing import Callable, Sequence
+from typing import Sequence
 
 import numpy as np
 
-#: Coverage of every interval in the reports.
-LEVEL = 0.95
-#: Bootstrap replications (rliable's default is 50 000; 2 000 keeps a report in seconds
-#: and moves a 95% percentile bound by well under its own width).
-REPS = 2000
-#: Permutation tests enumerate every assignment of the group labels up to this many
-#: (C(12, 6) = 924 for 6 against 6, C(20, 10) = 184 756 for 10 against 10); above it
-#: they draw :data:`PERMUTATIONS` random assignments (p = (hits + 1) / (draws + 1)).
-EXACT_LIMIT = 200_000
-PERMUTATIONS = 100_000
-#: Two floating-point statistics this close (relative) are equal: a permutation's
-#: statistic "as extreme as" the observed one, or a confidence band "at" 0.5, must not
-#: hinge on the last bits of a sum of logarithms.
-_REL_TIE = 1e-9
+# The aggregates and the permutation tests live in their own modules; their names are
+# this module's too (``stats.iqm``, ``stats.logrank_test``, ...).
+from mjxreward.experiments.aggregates import (LEVEL, REPS, exact_iqm, iqm,  # noqa: F401
+                                              mean_interval, probability_of_improvement,
+                                              two_sample_interval)
+from mjxreward.experiments.permutation import (_REL_TIE, EXACT_LIMIT,  # noqa: F401
+                                               PERMUTATIONS, PValue, holm, logrank_p,
+                                               logrank_test, mann_whitney_test)
 
 #: The graded verdicts, strongest first (docs/statistics.md states the rule).
 VERDICTS = ("reproduced in size", "direction only", "contradicted", "inconclusive")
@@ -294,155 +286,6 @@ def kaplan_meier(durations: Sequence[float], observed: Sequence[bool],
     )
 
 
-# ------------------------------------------------------------ permutation tests
-
-
-@dataclasses.dataclass(frozen=True)
-class PValue:
-    """A two-sided test's p-value and how it was computed.
-
-    ``method`` is ``"exact"`` (every assignment of the group labels enumerated),
-    ``"Monte Carlo"`` (:data:`PERMUTATIONS` random assignments), ``"chi-square"`` (the
-    large-sample approximation) or ``"none"`` (nothing to compare: p = 1).
-    """
-
-    p: float
-    method: str
-    permutations: int = 0
-
-    def __str__(self) -> str:
-        return f"{self.p:.2g} ({self.method})"
-
-
-def _label_assignments(n: int, k: int, seed: int = 0) -> tuple[np.ndarray, bool]:
-    """``(masks, exact)``: (P, n) bool rows, each marking ``k`` of ``n`` seeds as group a;
-    all C(n, k) of them when that is at most :data:`EXACT_LIMIT`, else random draws."""
-    if math.comb(n, k) <= EXACT_LIMIT:
-        masks = np.zeros((math.comb(n, k), n), bool)
-        for row, idx in enumerate(itertools.combinations(range(n), k)):
-            masks[row, list(idx)] = True
-        return masks, True
-    rng = np.random.default_rng(seed)
-    order = np.argsort(rng.random((PERMUTATIONS, n)), axis=1)
-    masks = np.zeros((PERMUTATIONS, n), bool)
-    np.put_along_axis(masks, order[:, :k], True, axis=1)
-    return masks, False
-
-
-def _permutation_test(stat: Callable[[np.ndarray], np.ndarray], n: int, k: int,
-                      seed: int = 0) -> PValue:
-    """Two-sided permutation test: ``stat`` maps (P, n) label masks to (P,) statistics,
-    large meaning extreme; row 0 of the call is the observed labelling (the first ``k``
-    seeds are group a)."""
-    observed = np.zeros((1, n), bool)
-    observed[0, :k] = True
-    obs = float(stat(observed)[0])
-    masks, exact = _label_assignments(n, k, seed)
-    vals = stat(masks)
-    hits = int(np.sum(vals >= obs - _REL_TIE * max(abs(obs), 1e-300)))
-    if exact:
-        return PValue(hits / len(masks), "exact", len(masks))
-    return PValue((hits + 1) / (len(masks) + 1), "Monte Carlo", len(masks))
-
-
-def _logrank_chi2(d: np.ndarray, e: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
-    """The log-rank chi-square statistic ``(O_a - E_a)^2 / V`` as a function of the
-    group masks, over the pooled seeds' ``(durations, observed)``."""
-    times = np.unique(d[e])
-    at_risk = (d[:, None] >= times[None, :]).astype(float)             # (n, J)
-    event = ((d[:, None] == times[None, :]) & e[:, None]).astype(float)  # (n, J)
-    n_j, d_j = at_risk.sum(0), event.sum(0)
-    shrink = np.where(n_j > 1, (n_j - d_j) / np.maximum(n_j - 1, 1), 0.0)
-
-    def stat(masks: np.ndarray) -> np.ndarray:
-        m = masks.astype(float)
-        n_a, d_a = m @ at_risk, m @ event
-        frac = n_a / n_j
-        o_e = (d_a - d_j * frac).sum(1)
-        v = (d_j * frac * (1 - frac) * shrink).sum(1)
-        return np.where(v > 0, o_e ** 2 / np.where(v > 0, v, 1.0), 0.0)
-
-    return stat
-
-
-def logrank_test(a: Survival, b: Survival, seed: int = 0) -> PValue:
-    """Two-sided log-rank test of "a and b converge at the same rate".
-
-    A permutation test of the log-rank chi-square statistic (exact when the label
-    assignments number at most :data:`EXACT_LIMIT`, else Monte Carlo): under the null
-    the group labels are exchangeable, because every seed is followed to the same fixed
-    budget. When the two budgets differ, both sides are censored at the shorter one
-    first, so that the censoring is common. A seed censored before that horizon (a run
-    cut short) breaks exchangeability: then lifelines' chi-square approximation is used.
-    The chi-square approximation overstates small samples: at 6 against 6 no
-    permutation p can be below 2/924.
-
-    >>> fast = kaplan_meier([1, 2, 3, 4], [1, 1, 1, 1])
-    >>> never = kaplan_meier([10, 10, 10, 10], [0, 0, 0, 0])
-    >>> t = logrank_test(fast, never)
-    >>> t.p, t.method, t.permutations   # 2 of the 70 labellings are as extreme
-    (0.02857142857142857, 'exact', 70)
-    """
-    if a.events + b.events == 0:
-        return PValue(1.0, "none")
-    horizon = min(a.follow_up, b.follow_up)
-    d = np.minimum(np.r_[a.durations, b.durations], horizon)
-    e = np.r_[a.observed, b.observed] & (np.r_[a.durations, b.durations] <= horizon)
-    if not e.any():
-        return PValue(1.0, "none")
-    if np.any(~e & (d < horizon)):
-        from lifelines.statistics import logrank_test as chi2_test
-
-        return PValue(float(chi2_test(a.durations, b.durations, a.observed, b.observed).p_value),
-                    "chi-square")
-    return _permutation_test(_logrank_chi2(d, e), len(d), a.n, seed)
-
-
-def logrank_p(a: Survival, b: Survival) -> float:
-    """The p-value of :func:`logrank_test`.
-
-    >>> logrank_p(kaplan_meier([5, 5], [0, 0]), kaplan_meier([5, 5], [0, 0]))
-    1.0
-    """
-    return logrank_test(a, b).p
-
-
-def mann_whitney_test(x: Sequence[float], y: Sequence[float], seed: int = 0) -> PValue:
-    """Two-sided Mann-Whitney (Wilcoxon rank-sum) permutation test of "a seed of ``x``
-    and a seed of ``y`` are equally likely to score higher", on midranks (ties share
-    their rank), exact up to :data:`EXACT_LIMIT` labellings.
-
-    >>> mann_whitney_test([3.0, 4.0, 5.0], [0.0, 1.0, 2.0]).p   # 2 of 20 as extreme
-    0.1
-    """
-    from scipy.stats import rankdata
-
-    pooled = np.r_[np.asarray(x, float), np.asarray(y, float)]
-    k, n = len(x), len(pooled)
-    if k == 0 or k == n:
-        raise ValueError(f"mann_whitney_test needs seeds on both sides, got {k} and {n - k}")
-    ranks = rankdata(pooled)
-    centre = k * (n + 1) / 2
-    return _permutation_test(lambda m: np.abs(m.astype(float) @ ranks - centre), n, k, seed)
-
-
-def holm(pvalues: Sequence[float]) -> list[float]:
-    """Holm's step-down adjustment of several p-values (one claim over several cells, or
-    one n against every other n): the family-wise error stays at most the level.
-
-    >>> [round(v, 9) for v in holm([0.01, 0.04, 0.03])]  # 3 x 0.01, 2 x 0.03, max(.06, .04)
-    [0.03, 0.06, 0.06]
-    """
-    p = np.asarray(pvalues, float)
-    m = p.size
-    out = np.empty(m)
-    running = 0.0
-    for rank, i in enumerate(np.argsort(p, kind="stable")):
-        running = max(running, min(1.0, (m - rank) * p[i]))
-        out[i] = running
-    return [float(v) for v in out]
-
-
 def hazard_ratio(a: Survival, b: Survival, level: float = LEVEL):
     """Cox proportional-hazards ratio (lifelines) of converging, ``a`` against ``b``, with
     its interval: ``(hr, low, high)``; > 1 means ``a`` converges sooner. ``None`` when a
@@ -544,162 +387,6 @@ def speedup(cell: Survival, base: Survival, level: float | None = None) -> Speed
     if b_reached:
         return Speedup("upper bound", 0.0, 0.0, high, why(c, "the cell"))
     return Speedup("none", math.nan, 0.0, math.inf)
-
-
-# ------------------------------------------------------------ aggregates (rliable)
-
-
-def _rs(seed: int):
-    return np.random.RandomState(seed)
-
-
-@contextlib.contextmanager
-def _seeded(seed: int):
-    """rliable's stratified bootstraps draw their indices from NumPy's *global* RNG
-    (``np.random.choice``) and ignore ``random_state``; seed it for the call, then put
-    the caller's state back, so every interval in a report is reproducible."""
-    state = np.random.get_state()
-    np.random.seed(seed)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # arch's notice that RandomState is old
-            yield
-    finally:
-        np.random.set_state(state)
-
-
-def iqm(scores: Sequence[float], level: float = LEVEL, seed: int = 0):
-    """Interquartile mean of per-seed scores with rliable's stratified bootstrap
-    interval: ``(iqm, low, high)``.
-
-    >>> v, lo, hi = iqm([0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.0, 1.0])
-    >>> round(v, 4), bool(lo <= v <= hi)
-    (0.7, True)
-    """
-    from rliable import library as rly
-    from rliable import metrics
-
-    x = np.asarray(scores, float).reshape(-1, 1)
-    if not x.size:
-        raise ValueError("iqm needs at least one score")
-    with _seeded(seed):
-        point, ci = rly.get_interval_estimates(
-            {"x": x}, lambda s: np.array([metrics.aggregate_iqm(s)]), reps=REPS,
-            confidence_interval_size=level, random_state=_rs(seed))
-    return float(point["x"][0]), float(ci["x"][0, 0]), float(ci["x"][1, 0])
-
-
-def exact_iqm(scores: Sequence[float | Fraction]) -> Fraction:
-    """The interquartile mean in exact rational arithmetic: rliable's definition
-    (scipy's ``trim_mean(x, 0.25)``: ``floor(N / 4)`` scores cut from each end), over the
-    scores' exact values. Two cells whose IQMs are equal are then equal, not apart in the
-    last floating-point digit, so a ranking's stated tie-break decides them.
-
-    >>> exact_iqm([Fraction(1, 3), Fraction(2, 3), 0, 1])   # floor(4/4) = 1 cut each end
-    Fraction(1, 2)
-    """
-    x = sorted(Fraction(v) for v in scores)
-    if not x:
-        raise ValueError("exact_iqm needs at least one score")
-    cut = int(0.25 * len(x))
-    kept = x[cut:len(x) - cut]
-    return sum(kept, Fraction(0)) / len(kept)
-
-
-def _newcombe_interval(theta: float, m: int, n: int, level: float) -> tuple[float, float]:
-    """Newcombe's score-type interval for P(X > Y) (method 5 of Newcombe, Stat. Med. 25,
-    2006): the roots of ``(theta_hat - t)^2 = z^2 V(t)``, with the Hanley-McNeil variance
-    ``V(t) = t (1 - t) / (m n) [1 + (N* - 1)(1 - t) / (2 - t) + (N* - 1) t / (1 + t)]``
-    and ``N* = (m + n) / 2``. Unlike a bootstrap it is not of zero width when every seed
-    of one side beats every seed of the other."""
-    from scipy.optimize import brentq
-    from scipy.stats import norm
-
-    z = float(norm.ppf(1 - (1 - level) / 2))
-    k = (m + n) / 2 - 1
-
-    def f(t):
-        v = t * (1 - t) / (m * n) * (1 + k * (1 - t) / (2 - t) + k * t / (1 + t))
-        return (theta - t) ** 2 - z * z * v
-
-    # f < 0 strictly inside (0, 1) at theta_hat; nudge an end estimate off the root at 0
-    # or 1 (V vanishes there) so that each bracket holds the other root.
-    eps = 1e-12
-    lo = 0.0 if theta <= 0 else brentq(f, 0.0, min(theta, 1 - eps))
-    hi = 1.0 if theta >= 1 else brentq(f, max(theta, eps), 1.0)
-    return float(lo), float(hi)
-
-
-def probability_of_improvement(x: Sequence[float], y: Sequence[float], level: float = LEVEL):
-    """P(a seed of ``x`` scores higher than a seed of ``y``), ties counting half
-    (rliable's estimate), with Newcombe's score interval: ``(p, low, high)``.
-
-    A percentile bootstrap of this statistic has zero width when the two sides do not
-    overlap ("1.00 [1.00, 1.00]" against an all-zero baseline), which is no 95%
-    interval; Newcombe's interval keeps near-nominal coverage there. The exact test of
-    "no difference" is :func:`mann_whitney_test`.
-
-    >>> p, lo, hi = probability_of_improvement([1.0, 1.0, 0.9], [0.0, 0.1, 0.2])
-    >>> p, hi, bool(0.3 < lo < 0.9)
-    (1.0, 1.0, True)
-    """
-    from rliable import metrics
-
-    a = np.asarray(x, float).reshape(-1, 1)
-    b = np.asarray(y, float).reshape(-1, 1)
-    if not a.size or not b.size:
-        raise ValueError(f"probability_of_improvement needs seeds on both sides, got "
-                         f"{a.size} and {b.size}")
-    p = float(metrics.probability_of_improvement(a, b))
-    return (p, *_newcombe_interval(p, a.size, b.size, level))
-
-
-def two_sample_interval(x: Sequence[float], y: Sequence[float],
-                        func: Callable[[np.ndarray, np.ndarray], float],
-                        level: float = LEVEL, seed: int = 0):
-    """``func(x, y)`` (e.g. a % change of means) with a bootstrap interval resampling the
-    seeds of ``x`` and ``y`` independently (rliable's ``StratifiedIndependentBootstrap``):
-    ``(value, low, high)``. Replicates where ``func`` is undefined (NaN) are dropped.
-
-    >>> v, lo, hi = two_sample_interval([2.0, 2.0], [1.0, 1.0], lambda a, b: a.mean() - b.mean())
-    >>> v, lo, hi
-    (1.0, 1.0, 1.0)
-    """
-    from rliable import library as rly
-
-    a = np.asarray(x, float).reshape(-1, 1)
-    b = np.asarray(y, float).reshape(-1, 1)
-    value = float(func(a[:, 0], b[:, 0]))
-    with _seeded(seed):
-        boot = rly.StratifiedIndependentBootstrap(a, b, random_state=_rs(seed))
-        reps = np.array([func(s[:, 0], t[:, 0]) for (s, t), _ in boot.bootstrap(REPS)], float)
-    reps = reps[~np.isnan(reps)]
-    if not reps.size:
-        return value, math.nan, math.nan
-    alpha = (1 - level) / 2
-    return value, float(np.quantile(reps, alpha)), float(np.quantile(reps, 1 - alpha))
-
-
-def mean_interval(samples: Sequence[float], level: float = LEVEL, seed: int = 0):
-    """Mean over seeds with rliable's stratified bootstrap interval: ``(mean, low, high)``
-    (all equal for one seed).
-
-    >>> mean_interval([3.0])
-    (3.0, 3.0, 3.0)
-    """
-    from rliable import library as rly
-
-    x = np.asarray(samples, float).reshape(-1, 1)
-    if x.size == 0:
-        raise ValueError("mean_interval needs at least one sample")
-    if x.size == 1:
-        v = float(x[0, 0])
-        return v, v, v
-    with _seeded(seed):
-        point, ci = rly.get_interval_estimates(
-            {"x": x}, lambda s: np.array([np.mean(s)]), reps=REPS,
-            confidence_interval_size=level, random_state=_rs(seed))
-    return float(point["x"][0]), float(ci["x"][0, 0]), float(ci["x"][1, 0])
 
 
 # ------------------------------------------------------------------ the verdict rule

@@ -1,0 +1,172 @@
+"""Aggregates over a cell's seeds (rliable): the interquartile mean (also exact, for
+ranking), the probability of improvement with Newcombe's score interval, and stratified
+bootstrap intervals. Re-exported by :mod:`mjxreward.experiments.stats`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import warnings
+from fractions import Fraction
+from typing import Callable, Sequence
+
+import numpy as np
+
+#: Coverage of every interval in the reports.
+LEVEL = 0.95
+#: Bootstrap replications (rliable's default is 50 000; 2 000 keeps a report in seconds
+#: and moves a 95% percentile bound by well under its own width).
+REPS = 2000
+
+def _rs(seed: int):
+    return np.random.RandomState(seed)
+
+
+@contextlib.contextmanager
+def _seeded(seed: int):
+    """rliable's stratified bootstraps draw their indices from NumPy's *global* RNG
+    (``np.random.choice``) and ignore ``random_state``; seed it for the call, then put
+    the caller's state back, so every interval in a report is reproducible."""
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # arch's notice that RandomState is old
+            yield
+    finally:
+        np.random.set_state(state)
+
+
+def iqm(scores: Sequence[float], level: float = LEVEL, seed: int = 0):
+    """Interquartile mean of per-seed scores with rliable's stratified bootstrap
+    interval: ``(iqm, low, high)``.
+
+    >>> v, lo, hi = iqm([0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.0, 1.0])
+    >>> round(v, 4), bool(lo <= v <= hi)
+    (0.7, True)
+    """
+    from rliable import library as rly
+    from rliable import metrics
+
+    x = np.asarray(scores, float).reshape(-1, 1)
+    if not x.size:
+        raise ValueError("iqm needs at least one score")
+    with _seeded(seed):
+        point, ci = rly.get_interval_estimates(
+            {"x": x}, lambda s: np.array([metrics.aggregate_iqm(s)]), reps=REPS,
+            confidence_interval_size=level, random_state=_rs(seed))
+    return float(point["x"][0]), float(ci["x"][0, 0]), float(ci["x"][1, 0])
+
+
+def exact_iqm(scores: Sequence[float | Fraction]) -> Fraction:
+    """The interquartile mean in exact rational arithmetic: rliable's definition
+    (scipy's ``trim_mean(x, 0.25)``: ``floor(N / 4)`` scores cut from each end), over the
+    scores' exact values. Two cells whose IQMs are equal are then equal, not apart in the
+    last floating-point digit, so a ranking's stated tie-break decides them.
+
+    >>> exact_iqm([Fraction(1, 3), Fraction(2, 3), 0, 1])   # floor(4/4) = 1 cut each end
+    Fraction(1, 2)
+    """
+    x = sorted(Fraction(v) for v in scores)
+    if not x:
+        raise ValueError("exact_iqm needs at least one score")
+    cut = int(0.25 * len(x))
+    kept = x[cut:len(x) - cut]
+    return sum(kept, Fraction(0)) / len(kept)
+
+
+def _newcombe_interval(theta: float, m: int, n: int, level: float) -> tuple[float, float]:
+    """Newcombe's score-type interval for P(X > Y) (method 5 of Newcombe, Stat. Med. 25,
+    2006): the roots of ``(theta_hat - t)^2 = z^2 V(t)``, with the Hanley-McNeil variance
+    ``V(t) = t (1 - t) / (m n) [1 + (N* - 1)(1 - t) / (2 - t) + (N* - 1) t / (1 + t)]``
+    and ``N* = (m + n) / 2``. Unlike a bootstrap it is not of zero width when every seed
+    of one side beats every seed of the other."""
+    from scipy.optimize import brentq
+    from scipy.stats import norm
+
+    z = float(norm.ppf(1 - (1 - level) / 2))
+    k = (m + n) / 2 - 1
+
+    def f(t):
+        v = t * (1 - t) / (m * n) * (1 + k * (1 - t) / (2 - t) + k * t / (1 + t))
+        return (theta - t) ** 2 - z * z * v
+
+    # f < 0 strictly inside (0, 1) at theta_hat; nudge an end estimate off the root at 0
+    # or 1 (V vanishes there) so that each bracket holds the other root.
+    eps = 1e-12
+    lo = 0.0 if theta <= 0 else brentq(f, 0.0, min(theta, 1 - eps))
+    hi = 1.0 if theta >= 1 else brentq(f, max(theta, eps), 1.0)
+    return float(lo), float(hi)
+
+
+def probability_of_improvement(x: Sequence[float], y: Sequence[float], level: float = LEVEL):
+    """P(a seed of ``x`` scores higher than a seed of ``y``), ties counting half
+    (rliable's estimate), with Newcombe's score interval: ``(p, low, high)``.
+
+    A percentile bootstrap of this statistic has zero width when the two sides do not
+    overlap ("1.00 [1.00, 1.00]" against an all-zero baseline), which is no 95%
+    interval; Newcombe's interval keeps near-nominal coverage there. The exact test of
+    "no difference" is :func:`mann_whitney_test`.
+
+    >>> p, lo, hi = probability_of_improvement([1.0, 1.0, 0.9], [0.0, 0.1, 0.2])
+    >>> p, hi, bool(0.3 < lo < 0.9)
+    (1.0, 1.0, True)
+    """
+    from rliable import metrics
+
+    a = np.asarray(x, float).reshape(-1, 1)
+    b = np.asarray(y, float).reshape(-1, 1)
+    if not a.size or not b.size:
+        raise ValueError(f"probability_of_improvement needs seeds on both sides, got "
+                         f"{a.size} and {b.size}")
+    p = float(metrics.probability_of_improvement(a, b))
+    return (p, *_newcombe_interval(p, a.size, b.size, level))
+
+
+def two_sample_interval(x: Sequence[float], y: Sequence[float],
+                        func: Callable[[np.ndarray, np.ndarray], float],
+                        level: float = LEVEL, seed: int = 0):
+    """``func(x, y)`` (e.g. a % change of means) with a bootstrap interval resampling the
+    seeds of ``x`` and ``y`` independently (rliable's ``StratifiedIndependentBootstrap``):
+    ``(value, low, high)``. Replicates where ``func`` is undefined (NaN) are dropped.
+
+    >>> v, lo, hi = two_sample_interval([2.0, 2.0], [1.0, 1.0], lambda a, b: a.mean() - b.mean())
+    >>> v, lo, hi
+    (1.0, 1.0, 1.0)
+    """
+    from rliable import library as rly
+
+    a = np.asarray(x, float).reshape(-1, 1)
+    b = np.asarray(y, float).reshape(-1, 1)
+    value = float(func(a[:, 0], b[:, 0]))
+    with _seeded(seed):
+        boot = rly.StratifiedIndependentBootstrap(a, b, random_state=_rs(seed))
+        reps = np.array([func(s[:, 0], t[:, 0]) for (s, t), _ in boot.bootstrap(REPS)], float)
+    reps = reps[~np.isnan(reps)]
+    if not reps.size:
+        return value, math.nan, math.nan
+    alpha = (1 - level) / 2
+    return value, float(np.quantile(reps, alpha)), float(np.quantile(reps, 1 - alpha))
+
+
+def mean_interval(samples: Sequence[float], level: float = LEVEL, seed: int = 0):
+    """Mean over seeds with rliable's stratified bootstrap interval: ``(mean, low, high)``
+    (all equal for one seed).
+
+    >>> mean_interval([3.0])
+    (3.0, 3.0, 3.0)
+    """
+    from rliable import library as rly
+
+    x = np.asarray(samples, float).reshape(-1, 1)
+    if x.size == 0:
+        raise ValueError("mean_interval needs at least one sample")
+    if x.size == 1:
+        v = float(x[0, 0])
+        return v, v, v
+    with _seeded(seed):
+        point, ci = rly.get_interval_estimates(
+            {"x": x}, lambda s: np.array([np.mean(s)]), reps=REPS,
+            confidence_interval_size=level, random_state=_rs(seed))
+    return float(point["x"][0]), float(ci["x"][0, 0]), float(ci["x"][1, 0])
