@@ -76,7 +76,7 @@ def summarize(rows: list[dict], threshold: float) -> dict:
 
 
 def _km_text(s: dict) -> str:
-    from mjxreward.experiments.analysis import fmt_steps
+    from mjxreward.experiments.claims import fmt_steps
 
     if s["km_median"] == float("inf"):
         return f"> {fmt_steps(s['budget'])}"
