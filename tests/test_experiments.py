@@ -640,3 +640,29 @@ def test_a_converges_claim_is_judged_within_the_cells_budget():
     # Every seed converged at 300: the median and its interval lie within the budget.
     (r,) = ex.judge_claims([claim], [_stats("sparse", [[0.0] * 3 + [1.0] * 8] * 6)], [])
     assert r.verdict == "reproduced in size" and "median 300" in r.ours[0]
+
+
+def test_a_longer_budget_resumes_a_trained_cell_and_not_an_imported_one(tmp_path):
+    def with_checkpoint(calls):
+        inner = seeded_trainer(calls)
+
+        def train_cell(cell, settings, run_dir):
+            inner(cell, settings, run_dir)
+            (run_dir / "checkpoints").mkdir(exist_ok=True)
+            (run_dir / "checkpoints" / "1").write_text("")
+        return train_cell
+
+    spec = _spec_with(tmp_path, "synthetic", SPEC)
+    longer = _spec_with(tmp_path, "synthetic", SPEC.replace("timesteps = 1000", "timesteps = 100000"))
+    out, calls, logged = tmp_path / "out", [], []
+    ex.run_experiment(spec, "smoke", out, train_cell=with_checkpoint(calls), log=lambda s: None)
+    calls.clear()
+    ex.run_experiment(longer, "smoke", out, train_cell=with_checkpoint(calls), log=logged.append)
+    # Every cell goes back to its own folder (not an extension) with the longer budget.
+    assert sorted(c[1] for c in calls) == sorted(ex.cell_name(c) for c in spec.cells())
+    assert sum("resumes to a longer budget" in line for line in logged) == 4
+    assert all((out / "cells" / ex.cell_name(c) / "DONE").exists() for c in spec.cells())
+    # Without a checkpoint (an imported cell) there is nothing to resume: left alone.
+    cell = spec.cells()[0]
+    assert not ex.plan_longer_budget(cell, longer.cell_settings("smoke", cell),
+                                     tmp_path / "nowhere")

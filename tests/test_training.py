@@ -524,3 +524,16 @@ def test_all_seed_iteration_equals_each_seed_iterated_alone(algorithm):
                                    atol=1e-6, err_msg=jax.tree_util.keystr(path[0]))
     new, metrics = got
     assert not np.array_equal(np.asarray(new.env_state.obs[0]), np.asarray(new.env_state.obs[1]))
+
+
+def test_resume_to_a_longer_budget_continues_from_the_checkpoint(tmp_path):
+    # A finished run asked for more steps resumes at its last iteration (the fingerprint
+    # leaves the budget out) and equals a run trained to that budget in one go.
+    short = runner.TrainConfig(**BASE, timesteps=256 * 10)
+    runner.train(short, run_dir=tmp_path / "r", verbose=False)
+    longer = short.replace(timesteps=256 * 20)
+    resumed = runner.train(longer, run_dir=tmp_path / "r", resume=True, verbose=False)
+    whole = runner.train(longer, verbose=False)
+    assert resumed.iterations == whole.iterations == 20
+    for a, b in zip(jax.tree.leaves(resumed.params), jax.tree.leaves(whole.params)):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)

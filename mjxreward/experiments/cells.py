@@ -14,8 +14,11 @@
   cell). Seed ``i`` of a run uses ``PRNGKey(seed + i)``, and each seed's training is its
   own, so the new seeds are those an M-seed run would have: independent of the first N.
   Once they finish, their rows join the cell's ``metrics.jsonl`` and the cell records M
-  seeds. A longer budget resumes the cell itself from its checkpoint (an imported cell
-  has none, so it is trained again).
+  seeds.
+* **A longer budget** (:func:`plan_longer_budget`): a finished cell whose scale now asks
+  more steps, all else equal, resumes from its last checkpoint to the new budget (an
+  imported cell has no checkpoint: it does not match the spec, so it is not imported, and
+  is trained afresh).
 """
 
 from __future__ import annotations
@@ -120,6 +123,27 @@ def plan_extension(cell: Mapping, settings: Mapping,
         return None
     ext = dict(settings, seeds=m - n, seed=int(want["seed"]) + n)
     return ext, run_dir / f"extend-seeds-{n}-{m}"
+
+
+def plan_longer_budget(cell: Mapping, settings: Mapping, run_dir: pathlib.Path) -> bool:
+    """Whether a finished cell is to resume to the longer budget ``settings`` now ask,
+    all else equal: only a cell with a checkpoint to resume from (a trained one, not an
+    imported one), since training resumes where the checkpoint left off.
+
+    >>> import tempfile
+    >>> plan_longer_budget({"scene": "A", "reward": "sa", "algorithm": "ppo"},
+    ...                    {"timesteps": 10_000}, pathlib.Path(tempfile.mkdtemp()))
+    False
+    """
+    conf = _config_json(run_dir)
+    ckpt = run_dir / "checkpoints"
+    if conf is None or not (run_dir / DONE).exists() or not ckpt.is_dir() or not any(ckpt.iterdir()):
+        return False
+    want = cell_config(cell, settings).to_dict()
+    have = dict(conf.get("config", {}))
+    others = lambda d: {k: v for k, v in d.items() if k != "timesteps"}  # noqa: E731
+    return (int(want["timesteps"]) > int(have.get("timesteps", want["timesteps"]))
+            and json.dumps(others(have), sort_keys=True) == json.dumps(others(want), sort_keys=True))
 
 
 def merge_extensions(run_dir: pathlib.Path) -> int:

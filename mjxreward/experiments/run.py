@@ -16,7 +16,7 @@ import threading
 import time
 from typing import Callable, Mapping, Sequence
 
-from mjxreward.experiments.cells import merge_extensions, plan_extension
+from mjxreward.experiments.cells import merge_extensions, plan_extension, plan_longer_budget
 from mjxreward.experiments.report import rebuild_report, write_report
 from mjxreward.experiments.spec import (DONE, ExperimentSpec, available_algorithms, cell_config,
                                         cell_name, load_spec, read_cell_run)
@@ -109,6 +109,9 @@ def run_experiment(
                 f"(have {sorted(algos)})")
             continue
         settings = spec.cell_settings(scale, cell)
+        if (run_dir / DONE).exists() and plan_longer_budget(cell, settings, run_dir):
+            (run_dir / DONE).unlink()  # resumes from its checkpoint to the new budget
+            log(f"{tag}: resumes to a longer budget")
         if (run_dir / DONE).exists():
             plan = plan_extension(cell, settings, run_dir)
             if plan is None:
