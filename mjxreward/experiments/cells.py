@@ -40,6 +40,13 @@ def _config_json(run_dir: pathlib.Path) -> dict | None:
         return None
 
 
+def _same_but(have: Mapping, want: Mapping, keys: Sequence[str]) -> bool:
+    """Whether two configs (``config.json``'s ``config``) agree on all fields but ``keys``."""
+    def rest(d):
+        return json.dumps({k: v for k, v in d.items() if k not in keys}, sort_keys=True)
+    return rest(have) == rest(want)
+
+
 def import_published(spec: ExperimentSpec, scale: str, src: str | pathlib.Path,
                      out: str | pathlib.Path, log: Callable[[str], None] = print) -> list[str]:
     """Writes the cells of the published folder ``src`` that still match ``spec`` at
@@ -118,8 +125,7 @@ def plan_extension(cell: Mapping, settings: Mapping,
     want = cell_config(cell, settings).to_dict()
     have = dict(conf.get("config", {}))
     n, m = int(have.get("seeds", 0)), int(want["seeds"])
-    others = lambda d: {k: v for k, v in d.items() if k not in ("seeds", "seed")}  # noqa: E731
-    if m <= n or json.dumps(others(have), sort_keys=True) != json.dumps(others(want), sort_keys=True):
+    if m <= n or not _same_but(have, want, ("seeds", "seed")):
         return None
     ext = dict(settings, seeds=m - n, seed=int(want["seed"]) + n)
     return ext, run_dir / f"extend-seeds-{n}-{m}"
@@ -141,9 +147,8 @@ def plan_longer_budget(cell: Mapping, settings: Mapping, run_dir: pathlib.Path) 
         return False
     want = cell_config(cell, settings).to_dict()
     have = dict(conf.get("config", {}))
-    others = lambda d: {k: v for k, v in d.items() if k != "timesteps"}  # noqa: E731
     return (int(want["timesteps"]) > int(have.get("timesteps", want["timesteps"]))
-            and json.dumps(others(have), sort_keys=True) == json.dumps(others(want), sort_keys=True))
+            and _same_but(have, want, ("timesteps",)))
 
 
 def merge_extensions(run_dir: pathlib.Path) -> int:
