@@ -86,7 +86,8 @@ def _judge_convergence(claim, comp: Comparison, baseline: str, level: float,
                        p_adj: float) -> tuple[str, str]:
     target = 1 + claim.value / 100
     c, b = comp.this, comp.base
-    s = stats.speedup(c.survival, b.survival, level)
+    # At the report's own level the comparison already holds these figures.
+    s = comp.speedup if level == stats.LEVEL else stats.speedup(c.survival, b.survival, level)
     counts = (f"{c.converged}/{c.seeds} seeds by {fmt_steps(max(c.budgets))}; {baseline} "
               f"{b.converged}/{b.seeds} by {fmt_steps(max(b.budgets))}")
     extra = f"log-rank p = {comp.logrank}"
@@ -118,7 +119,8 @@ def _judge_convergence(claim, comp: Comparison, baseline: str, level: float,
 
 def _judge_after_convergence(claim, comp: Comparison, baseline: str, level: float,
                              p_adj: float) -> tuple[str, str]:
-    fig = after_convergence_interval(comp.this, comp.base, claim.metric, level)
+    fig = (getattr(comp, claim.metric) if level == stats.LEVEL else
+           after_convergence_interval(comp.this, comp.base, claim.metric, level))
     what = "mean success" if claim.metric == "mean" else "success std reduction"
     if fig is None:
         who = baseline if not comp.base.seed_success_mean else "this cell"
@@ -177,7 +179,7 @@ def _judge_converges(claim, c: CellStats, cells: int) -> tuple[str, str]:
     a claim of convergence at some unstated budget cannot be excluded beyond it)."""
     alpha = (1 - stats.LEVEL) / (2 * cells)
     s, budget = c.survival, max(c.budgets)
-    km = stats.kaplan_meier(s.durations, s.observed, 1 - alpha)
+    km = s.at_level(1 - alpha)
     head = f"{c.converged}/{c.seeds} seeds converged by {fmt_steps(budget)}"
     if math.isfinite(s.median):
         v = "reproduced in size" if km.median_ci[1] <= budget else "inconclusive"

@@ -46,7 +46,7 @@ def baseline_seeds(alpha: float, converged: int = 0) -> int:
     (6, 7, 10)
     """
     n = converged + 1
-    while sum(math.comb(n, k) for k in range(converged + 1)) / 2 ** n > alpha:
+    while stats.half_binomial_cdf(converged, n) > alpha:
         n += 1
     return n
 
@@ -70,8 +70,7 @@ def size_baseline(cell: stats.Survival, claimed: float, cells: int = 1, margin: 
     """
     level = 1 - (1 - stats.LEVEL) / cells
     alpha = (1 - level) / 2
-    km = stats.kaplan_meier(cell.durations, cell.observed, 1 - alpha)
-    c_hi = km.median_ci[1]
+    c_hi = cell.at_level(1 - alpha).median_ci[1]
     budget = None
     if math.isfinite(c_hi):
         budget = int(math.ceil(margin * claimed * c_hi / grid - 1e-9) * grid)

@@ -215,7 +215,11 @@ class Survival:
         """
         if math.isfinite(self.median) or np.any(~self.observed & (self.durations < self.follow_up)):
             return 1.0
-        return sum(math.comb(self.n, k) for k in range(self.events + 1)) / 2 ** self.n
+        return half_binomial_cdf(self.events, self.n)
+
+    def at_level(self, level: float) -> "Survival":
+        """The same seeds' fit with the median interval at ``level``."""
+        return self if level == self.level else kaplan_meier(self.durations, self.observed, level)
 
     def median_low(self, alpha: float) -> float:
         """A lower end for the median: its interval's, where finite; else the budget, when
@@ -223,6 +227,15 @@ class Survival:
         if math.isfinite(self.median_ci[0]):
             return self.median_ci[0]
         return self.follow_up if self.beyond_budget_p() <= alpha else 0.0
+
+
+def half_binomial_cdf(k: int, n: int) -> float:
+    """``P(X <= k)`` for ``X ~ Binomial(n, 1/2)``, exactly: ``sum C(n, i), i <= k`` over 2^n.
+
+    >>> half_binomial_cdf(0, 6), half_binomial_cdf(1, 10)
+    (0.015625, 0.0107421875)
+    """
+    return sum(math.comb(n, i) for i in range(k + 1)) / 2 ** n
 
 
 def censor(conv_steps: Sequence[float | None], budgets: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
@@ -363,8 +376,7 @@ def speedup(cell: Survival, base: Survival, level: float | None = None) -> Speed
     """
     level = cell.level if level is None else level
     alpha = (1 - level) / 2
-    c = kaplan_meier(cell.durations, cell.observed, 1 - alpha)
-    b = kaplan_meier(base.durations, base.observed, 1 - alpha)
+    c, b = cell.at_level(1 - alpha), base.at_level(1 - alpha)
     c_reached, b_reached = math.isfinite(c.median), math.isfinite(b.median)
     if c_reached and c.median == 0:
         # Converged at the first evaluation, before any training: no ratio to speak of.
