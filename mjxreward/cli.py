@@ -213,6 +213,7 @@ def experiment(
     status: bool = False,
     rebuild: bool = False,
     import_from: Optional[pathlib.Path] = None,
+    share_from: tuple[pathlib.Path, ...] = (),
 ) -> None:
     """Run one of the paper's experiments (train/experiments/NAME.toml) and write report.md.
 
@@ -236,6 +237,11 @@ def experiment(
         still trains the same way (seeds, envs, budget) are written into --out as finished
         cells first, so only the cells the spec changed are trained (a finished cell the
         scale gives more seeds trains only the new seeds).
+      share_from: another experiment's folder (runs/table5-default), repeatable: each of
+        its finished cells whose training configuration equals one this spec asks for (all
+        but the seed count) is copied in, checkpoints and all, so a cell two tables name
+        is trained once; its provenance says where it came from. Taken before
+        --import-from.
     """
     from mjxreward import experiments
 
@@ -258,10 +264,17 @@ def experiment(
                              "give the --out of an earlier mjxreward experiment")
         print(experiments.format_progress(experiments.experiment_progress(spec, scale, out), workers))
         return
+    for src in share_from:
+        if not (src / "cells").is_dir():
+            raise UsageError(f"--share-from {str(src)!r} is not an experiment folder (no "
+                             "cells/ in it), e.g. runs/table5-default")
     if import_from is not None:
         if not (import_from / "curves.csv").is_file() or not (import_from / "provenance.json").is_file():
             raise UsageError(f"--import-from {str(import_from)!r} is not a published folder "
                              "(it needs curves.csv and provenance.json), e.g. results/table5")
+    if share_from:
+        experiments.share_cells(spec, scale, share_from, out)
+    if import_from is not None:
         experiments.import_published(spec, scale, import_from, out)
     try:
         report = experiments.run_experiment(spec, scale, out, workers=workers)

@@ -54,7 +54,8 @@ def test_read_cell_run_by_hand(tmp_path):
     d = _cell(out, "sa", "ppo", checkpoint=4, last=(400, 90.0))
     assert ex.read_cell_run(d) == ex.CellRun(
         seeds=2, num_envs=10, steps_per_iteration=100, budget=1000, train_seconds=90.0,
-        timed_steps=400, done=False, git={"commit": "abc1234"})
+        timed_steps=400, done=False, git={"commit": "abc1234"},
+        config=json.loads((d / "config.json").read_text())["config"])
     started = _cell(out, "sa", "a2c", checkpoint=0)  # config written, no evaluation yet
     run = ex.read_cell_run(started)
     assert (run.train_seconds, run.timed_steps, run.done) == (None, 0, False)

@@ -289,6 +289,18 @@ def test_per_algorithm_scale_overrides(tmp_path):
     cell = {"scene": "A", "reward": "sparse", "algorithm": "ddpg", "sequence_length": 3}
     assert long.cell_settings("smoke", cell) == {"seeds": 1, "timesteps": 5000}
     assert long.cell_settings("smoke", dict(cell, reward="sa"))["timesteps"] == 300
+    # An override entry sets fields on any slice of the grid, after the sub-tables.
+    (tmp_path / "slice.toml").write_text(spec_text + "[scales.smoke.sparse]\ntimesteps = 5000\n"
+        "[[scales.smoke.override]]\nwhere = {reward = \"sparse\", sequence_length = [9]}\n"
+        "seeds = 7\ntimesteps = 6000\n")
+    sliced = ex.load_spec("slice", spec_dir=tmp_path)
+    assert sliced.scale("smoke") == {"seeds": 2, "timesteps": 1000}
+    assert sliced.cell_settings("smoke", dict(cell, sequence_length=9)) == {"seeds": 7, "timesteps": 6000}
+    assert sliced.cell_settings("smoke", cell) == {"seeds": 1, "timesteps": 5000}
+    (tmp_path / "badslice.toml").write_text(spec_text + "[[scales.smoke.override]]\n"
+                                            "where = {sequence_length = 5}\nseeds = 7\n")
+    with pytest.raises(ValueError, match=r"where sequence_length = 5 names \[5\]"):
+        ex.load_spec("badslice", spec_dir=tmp_path)
 
 
 def test_parallel_workers_train_every_cell_and_report_failures(spec, tmp_path):
@@ -625,6 +637,13 @@ def test_importing_a_published_table_trains_only_the_cells_the_spec_changed(tmp_
                       log=lambda s: None)
     assert sorted(c[0] for c in calls) == sorted(ex.cell_name(c) for c in longer.cells()
                                                  if c["reward"] == "sparse")
+    # More seeds than published: imported, and only the new seeds are trained.
+    more = _spec_with(tmp_path, "synthetic", SPEC.replace("seeds = 2", "seeds = 3"))
+    assert len(ex.import_published(more, "smoke", pub, tmp_path / "more", log=logged.append)) == 4
+    calls.clear()
+    ex.run_experiment(more, "smoke", tmp_path / "more", train_cell=seeded_trainer(calls),
+                      log=lambda s: None)
+    assert sorted(c[1:] for c in calls) == [("extend-seeds-2-3", 1, 2)] * 4
     with pytest.raises(FileNotFoundError, match="holds no curves.csv"):
         ex.import_published(spec, "smoke", tmp_path / "nothing", tmp_path / "x")
 
@@ -666,3 +685,35 @@ def test_a_longer_budget_resumes_a_trained_cell_and_not_an_imported_one(tmp_path
     cell = spec.cells()[0]
     assert not ex.plan_longer_budget(cell, longer.cell_settings("smoke", cell),
                                      tmp_path / "nowhere")
+
+
+def test_a_cell_two_tables_name_is_trained_once_and_shared_by_its_config(tmp_path):
+    # "other" trains sparse and sa at 4 seeds; "this" asks the same sa cells at 2 seeds
+    # and 6 seeds of sparse, and sa with another eval interval at n = 9.
+    other = _spec_with(tmp_path, "other", SPEC.replace("seeds = 2", "seeds = 4"))
+    this = _spec_with(tmp_path, "this", SPEC.replace(
+        "timesteps = 1000\n", "timesteps = 1000\n[scales.smoke.sparse]\nseeds = 6\n"
+        "[[scales.smoke.override]]\nwhere = {reward = \"sa\", sequence_length = 9}\n"
+        "eval_interval = 3\n", 1))
+    calls = []
+    ex.run_experiment(other, "smoke", tmp_path / "other", train_cell=seeded_trainer(calls),
+                      log=lambda s: None)
+    calls.clear()
+    got = ex.share_cells(this, "smoke", [tmp_path / "other"], tmp_path / "this", log=lambda s: None)
+    assert sorted(got) == sorted(ex.cell_name(c) for c in this.cells()
+                                 if not (c["reward"] == "sa" and c["sequence_length"] == 9))
+    report = ex.run_experiment(this, "smoke", tmp_path / "this", train_cell=seeded_trainer(calls),
+                               log=lambda s: None)
+    # Trained: the sa cell whose config differs, and the 2 seeds sparse lacked.
+    sa9 = ex.cell_name({"scene": "A", "reward": "sa", "algorithm": "ppo", "sequence_length": 9})
+    assert sorted(c[1:] for c in calls) == sorted([(sa9, 2, 0)] + [("extend-seeds-4-6", 2, 4)] * 2)
+    prov = json.loads((tmp_path / "this" / "provenance.json").read_text())["cells"]
+    sa3 = ex.cell_name({"scene": "A", "reward": "sa", "algorithm": "ppo", "sequence_length": 3})
+    assert prov[sa3]["source"]["seeds"] == 4 and prov[sa3]["seeds"] == 2
+    assert prov[sa3]["source"]["dir"].endswith(sa3) and "source" not in prov[sa9]
+    # The report equals one trained from scratch: the shared seeds are those a run trains.
+    fresh = ex.run_experiment(this, "smoke", tmp_path / "fresh", train_cell=seeded_trainer([]),
+                              log=lambda s: None)
+    assert report.read_text() == fresh.read_text()
+    with pytest.raises(FileNotFoundError, match="not an experiment folder"):
+        ex.share_cells(this, "smoke", [tmp_path / "nowhere"], tmp_path / "x")

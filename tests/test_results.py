@@ -15,6 +15,14 @@ from mjxreward import experiments as ex
 
 RESULTS = pathlib.Path(__file__).resolve().parent.parent / "results"
 PUBLISHED = sorted(p for p in RESULTS.glob("*") if (p / "report.md").exists())
+#: Tables whose spec now asks for cells the published folder does not yet have, each with
+#: the reason; the published report still rebuilds from its curves.
+RERUNNING = {
+    "table3": "the deciding n cells re-sized to 16 seeds (2026-12-16); the extension runs in "
+              "runs/table3-default, resumed across stops, and is republished when it ends",
+    "table4": "the deciding cells re-sized by the sizing rule (2026-12-16); the extension runs "
+              "in runs/table4-default, resumed across stops, and is republished when it ends",
+}
 
 
 def test_published_tables_are_found():
@@ -33,11 +41,16 @@ def test_report_rebuilds_from_its_curves(table, tmp_path):
     spec = ex.load_spec(prov["experiment"])
     assert set(prov["cells"]) == {ex.cell_name(c) for c in spec.cells()}
     assert all(c["done"] for c in prov["cells"].values())
+    differ = []
     for cell in spec.cells():  # each cell trained what its spec's scale says, to the end
         cfg = ex.cell_config(cell, spec.cell_settings(prov["scale"], cell))
         got = prov["cells"][ex.cell_name(cell)]
-        assert (got["seeds"], got["num_envs"], got["env_steps_per_seed"]) == (
-            cfg.seeds, cfg.num_envs, cfg.iterations * cfg.steps_per_iteration), ex.cell_name(cell)
+        if (got["seeds"], got["num_envs"], got["env_steps_per_seed"]) != (
+                cfg.seeds, cfg.num_envs, cfg.iterations * cfg.steps_per_iteration):
+            differ.append(ex.cell_name(cell))
+    # A table whose spec was re-sized for a rerun still under way is the only exception,
+    # and only while it is one: the entry must go when the table is republished.
+    assert differ == [] if table.name not in RERUNNING else differ, (table.name, differ)
     for name in ("curves.csv", "provenance.json"):
         shutil.copy(table / name, tmp_path / name)
     rebuilt = ex.rebuild(spec, tmp_path, command="mjxreward experiment --rebuild").read_text()

@@ -15,7 +15,7 @@ discussion, are reached as ``experiments.landscape`` and ``experiments.explorati
 """
 
 from mjxreward.experiments import exploration, landscape, sizing, stats
-from mjxreward.experiments.cells import (import_published, merge_extensions, plan_extension,
+from mjxreward.experiments.cells import (import_published, merge_extensions, plan_extension, share_cells,
                                          plan_longer_budget)
 from mjxreward.experiments.analysis import (CellStats, Comparison, baseline_for, cell_stats,
                                             compare, comparisons, sweep_ranking, sweep_ranks)
@@ -36,7 +36,7 @@ __all__ = [
     "CellInterrupted", "CellProgress", "CellRun", "CellStats", "Claim", "ClaimResult", "Comparison",
     "ExperimentSpec", "available_algorithms", "baseline_for", "cell_config", "cell_name",
     "cell_stats", "claim_matches", "compare", "comparisons", "default_train_cell",
-    "experiment_progress", "exploration", "import_published", "merge_extensions", "plan_extension", "plan_longer_budget", "fmt_ratio", "fmt_steps", "format_progress", "judge_claims",
+    "experiment_progress", "exploration", "import_published", "share_cells", "merge_extensions", "plan_extension", "plan_longer_budget", "fmt_ratio", "fmt_steps", "format_progress", "judge_claims",
     "list_specs", "load_spec", "publish", "read_cell_run", "read_curves", "read_rows", "rebuild", "rebuild_report",
     "landscape", "run_experiment", "sizing", "stats", "sweep_ranking", "sweep_ranks", "write_provenance", "write_report",
 ]

@@ -5,9 +5,18 @@
   (``provenance.json``), not the checkpoints. A cell whose recorded seeds, envs and budget
   equal what the spec's scale now asks is written into an experiment folder as a finished
   cell (its ``metrics.jsonl``, a ``config.json`` that says where it came from, ``DONE``),
-  so a rerun trains only the cells the spec changed. The spec's other fields are trusted
-  to be those the table was published with (``tests/test_results.py`` holds the two
-  together).
+  so a rerun trains only the cells the spec changed. A cell published with fewer seeds
+  is imported too, and extended. Where the provenance records each cell's full
+  configuration, it must equal the spec's but for the seeds; older provenance records only
+  seeds, envs and budget, and the spec's other fields are trusted to be those the table
+  was published with (``tests/test_results.py`` holds the two together).
+* **Sharing** (:func:`share_cells`). A cell is addressed by its full training
+  configuration, not by the table that names it: Table 4's sparse/PPO cell is Table 5's
+  when every ``TrainConfig`` field is equal. A finished cell of another experiment folder
+  with that configuration is copied in (its rows, checkpoints and ``config.json``, which
+  records ``shared_from``), so it is trained once. One with more seeds gives its first
+  ones (seed ``i`` is ``PRNGKey(seed + i)``, so they are what a run with fewer seeds
+  trains); one with fewer is copied whole and extended.
 * **Extension by seeds** (:func:`plan_extension`, :func:`merge_extensions`). A finished
   cell with N seeds whose scale now asks for M > N, all else equal, trains only seeds
   N..M-1, in a folder of its own inside the cell (``extend-seeds-N-M``, resumable like any
@@ -23,8 +32,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import pathlib
+import shutil
 from typing import Callable, Mapping, Sequence
 
 from mjxreward.experiments.spec import DONE, ExperimentSpec, cell_config, cell_name, read_rows
@@ -76,10 +87,17 @@ def import_published(spec: ExperimentSpec, scale: str, src: str | pathlib.Path,
             continue
         cfg = cell_config(cell, spec.cell_settings(scale, cell))
         budget = cfg.iterations * cfg.steps_per_iteration
-        if (got["seeds"], got["num_envs"], got["env_steps_per_seed"]) != (cfg.seeds, cfg.num_envs, budget):
+        # Fewer published seeds than asked, all else equal: imported, and the seed
+        # extension trains only the rest.
+        if ((got["num_envs"], got["env_steps_per_seed"]) != (cfg.num_envs, budget)
+                or got["seeds"] > cfg.seeds):
             log(f"{name}: not imported: published {got['seeds']} seeds x "
                 f"{got['env_steps_per_seed']:,} steps, the spec now asks {cfg.seeds} x {budget:,}")
             continue
+        if "config" in got and not _same_but(got["config"], cfg.to_dict(), ("seeds",)):
+            log(f"{name}: not imported: published with another training configuration")
+            continue
+        cfg = dataclasses.replace(cfg, seeds=int(got["seeds"]))
         run_dir.mkdir(parents=True, exist_ok=True)
         cell_rows = [dict(r) for r in rows[name]]
         if got.get("train_seconds") is not None:  # the cell's own clock, at its last evaluation
@@ -173,3 +191,54 @@ def merge_extensions(run_dir: pathlib.Path) -> int:
         (ext / MERGED).write_text("ok\n")
         added += new
     return added
+
+
+def share_cells(spec: ExperimentSpec, scale: str, sources: Sequence[str | pathlib.Path],
+                out: str | pathlib.Path, log: Callable[[str], None] = print) -> list[str]:
+    """Copies into ``out/cells`` every finished cell of the experiment folders ``sources``
+    whose training configuration equals the one ``spec`` at ``scale`` asks for a cell
+    of its own, but for the number of seeds. Cells ``out`` already has are left alone.
+
+    A source with at least the seeds asked gives their rows (checkpoints only when the
+    seed counts are equal: a checkpoint holds every seed's state); one with fewer gives
+    all of its own, and :func:`plan_extension` trains the rest. The copy's
+    ``config.json`` records ``shared_from`` (the source folder and its seeds).
+
+    Returns:
+      The names of the cells copied.
+
+    Raises:
+      FileNotFoundError: a source is not an experiment folder (no ``cells/``).
+    """
+    out = pathlib.Path(out)
+    found = []
+    for src in map(pathlib.Path, sources):
+        if not (src / "cells").is_dir():
+            raise FileNotFoundError(f"{str(src)!r} is not an experiment folder (no cells/ in it)")
+        found += [d for d in sorted((src / "cells").iterdir()) if (d / DONE).exists()]
+    copied = []
+    for cell in spec.cells():
+        run_dir = out / "cells" / cell_name(cell)
+        if (run_dir / "config.json").exists():
+            continue
+        want = cell_config(cell, spec.cell_settings(scale, cell))
+        wanted = want.to_dict()
+        for d in found:
+            conf = _config_json(d)
+            if conf is None or not _same_but(conf.get("config", {}), wanted, ("seeds",)):
+                continue
+            have = int(conf["config"]["seeds"])
+            take = min(have, want.seeds)
+            rows = [r for r in read_rows(d) if r["seed"] < want.seed + take]
+            run_dir.mkdir(parents=True, exist_ok=True)
+            if take == have and (d / "checkpoints").is_dir():
+                shutil.copytree(d / "checkpoints", run_dir / "checkpoints", dirs_exist_ok=True)
+            (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+            conf["config"]["seeds"] = take
+            conf["shared_from"] = {"dir": str(d), "seeds": have, "git": conf.get("git")}
+            (run_dir / "config.json").write_text(json.dumps(conf, indent=2) + "\n")
+            (run_dir / DONE).write_text("ok\n")
+            copied.append(cell_name(cell))
+            log(f"{cell_name(cell)}: shared from {d} ({take} of its {have} seeds)")
+            break
+    return copied

@@ -271,7 +271,9 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
         if run is not None:
             budgets[cell_name(c)] = {
                 "seeds": run.seeds, "num_envs": run.num_envs, "env_steps_per_seed": run.budget,
-                "train_seconds": run.train_seconds, "done": run.done, "git": run.git}
+                "train_seconds": run.train_seconds, "done": run.done, "git": run.git,
+                **({"source": run.source} if run.source is not None else {}),
+                **({"config": run.config} if run.config is not None else {})}
     ended = [p for p in parts if p["wall_seconds"] is not None]
     doc = {"experiment": spec.name, "scale": scale, "parts": parts,
            "wall_seconds_total": round(sum(p["wall_seconds"] for p in ended), 1),

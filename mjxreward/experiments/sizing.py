@@ -10,6 +10,11 @@ margin on top, and for enough baseline seeds that "its median lies beyond the bu
 holds by the exact binomial. Nothing here looks at a verdict: the inputs are the claimed
 cell's interval, the claim's figure and its number of cells.
 
+Where the claimed cell's interval is open above (too few of its seeds converged), the
+rule first sizes the cell itself (:func:`cell_seeds`): the fewest seeds at which a cell
+like the published one closes its interval in at least :data:`POWER` of resampled
+replicates, and the budget then comes from the replicates' median ``c_hi``.
+
     python -m mjxreward.experiments.sizing table5 results/table5
 """
 
@@ -20,10 +25,17 @@ import math
 import pathlib
 import sys
 
+import numpy as np
+
 from mjxreward.experiments import stats
 
 #: Head-room over the bare ``T * c_hi`` (a fresh set of seeds moves ``c_hi``).
 MARGIN = 1.25
+#: The share of resampled replicates in which the cell's interval must close.
+POWER = 0.8
+#: Replicates per seed count, the most seeds the rule will ask of a cell, and the step
+#: between the seed counts it tries (the cell's own, then multiples of STEP).
+RESAMPLES, MAX_SEEDS, STEP = 200, 32, 4
 
 
 @dataclasses.dataclass(frozen=True)
@@ -36,6 +48,7 @@ class Sizing:
     level: float
     budget: int | None
     seeds: int
+    cell_seeds: int | None = None
 
 
 def baseline_seeds(alpha: float, converged: int = 0) -> int:
@@ -51,8 +64,34 @@ def baseline_seeds(alpha: float, converged: int = 0) -> int:
     return n
 
 
+def cell_seeds(cell: stats.Survival, level: float, power: float = POWER,
+               resamples: int = RESAMPLES, max_seeds: int = MAX_SEEDS,
+               seed: int = 0) -> tuple[int | None, float]:
+    """The fewest seeds ``n`` (the cell's own count, then multiples of :data:`STEP` up to
+    ``max_seeds``) at which the
+    median interval at ``level`` is finite above in at least ``power`` of ``resamples``
+    replicates of ``n`` seeds drawn with replacement from the cell's (duration, converged)
+    pairs, and the replicates' median ``c_hi`` there; ``(None, inf)`` when none does.
+
+    >>> fast = stats.kaplan_meier([100.0, 200.0, 300.0, 400.0], [True] * 4)
+    >>> cell_seeds(fast, 0.95, resamples=50)
+    (4, 400.0)
+    >>> cell_seeds(stats.kaplan_meier([9.0] * 4, [False] * 4), 0.95, resamples=10)
+    (None, inf)
+    """
+    rng = np.random.default_rng(seed)
+    for n in [cell.n] + list(range(STEP * (cell.n // STEP + 1), max_seeds + 1, STEP)):
+        highs = []
+        for _ in range(resamples):
+            i = rng.integers(0, cell.n, n)
+            highs.append(stats.kaplan_meier(cell.durations[i], cell.observed[i], level).median_ci[1])
+        if np.mean(np.isfinite(highs)) >= power:
+            return n, float(np.median(highs))
+    return None, math.inf
+
+
 def size_baseline(cell: stats.Survival, claimed: float, cells: int = 1, margin: float = MARGIN,
-                  grid: int = 1, converged: int = 1) -> Sizing:
+                  grid: int = 1, converged: int = 1, resample: bool = True) -> Sizing:
     """The baseline budget and seeds for a claimed speed-up ``claimed`` (e.g. 3.0).
 
     Args:
@@ -63,18 +102,23 @@ def size_baseline(cell: stats.Survival, claimed: float, cells: int = 1, margin: 
       grid: round the budget up to a multiple of this many steps (the evaluation
         interval, so the budget ends on an evaluation).
       converged: baseline seeds allowed to converge while the bound still holds.
+      resample: when the cell's interval is open above, size the cell by
+        :func:`cell_seeds` and take ``c_hi`` from its replicates.
 
     >>> fast = stats.kaplan_meier([100.0] * 8, [True] * 8)
     >>> size_baseline(fast, 3.0, grid=64)   # 1.25 * 3 * 100 = 375 -> 384
-    Sizing(c_hi=100.0, level=0.95, budget=384, seeds=9)
+    Sizing(c_hi=100.0, level=0.95, budget=384, seeds=9, cell_seeds=8)
     """
     level = 1 - (1 - stats.LEVEL) / cells
     alpha = (1 - level) / 2
-    c_hi = cell.at_level(1 - alpha).median_ci[1]
+    c_hi, n = cell.at_level(1 - alpha).median_ci[1], cell.n
+    if not math.isfinite(c_hi) and resample:
+        n, c_hi = cell_seeds(cell, 1 - alpha)
     budget = None
     if math.isfinite(c_hi):
         budget = int(math.ceil(margin * claimed * c_hi / grid - 1e-9) * grid)
-    return Sizing(c_hi=c_hi, level=level, budget=budget, seeds=baseline_seeds(alpha, converged))
+    return Sizing(c_hi=c_hi, level=level, budget=budget, seeds=baseline_seeds(alpha, converged),
+                  cell_seeds=n)
 
 
 def main(argv=None) -> None:
@@ -101,8 +145,12 @@ def main(argv=None) -> None:
             cfg = cell_config(c, spec.scale("default", c["algorithm"]))
             z = size_baseline(s.survival, target, len(matching),
                               grid=cfg.eval_interval * cfg.steps_per_iteration)
-            need = "no budget: the cell's median interval is open above" if z.budget is None \
-                else f"baseline budget {z.budget:,} steps"
+            if z.budget is None:
+                need = f"no budget: no cell of up to {MAX_SEEDS} seeds like this one closes its interval"
+            else:
+                more = "" if z.cell_seeds == s.seeds else \
+                    f"the cell needs {z.cell_seeds} seeds (replicates' median c_hi); "
+                need = f"{more}baseline budget {z.budget:,} steps"
             print(f"  {cell_name(c)}: {s.converged}/{s.seeds} converged, c_hi {z.c_hi:,.0f} at "
                   f"{100 * (1 - (1 - z.level) / 2):.4g}%; {need}; baseline seeds {z.seeds} "
                   f"(one may converge)")

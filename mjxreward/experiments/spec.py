@@ -43,6 +43,14 @@ scale's fields for that algorithm's cells only: off-policy training costs many m
 seconds per environment step, so its cells get their own budget (the report states each
 cell's budget). ``env_overrides`` and ``reward_overrides`` are TrainConfig fields, not
 sub-tables (``env_overrides = {randomize = "workspace"}`` sets the env of every cell).
+A sub-table named after a reward (``[scales.default.sparse]``) applies over the
+algorithm's. Any other slice of the grid gets its own fields from an ``[[scales.NAME.override]]``
+entry, applied last, in file order: ``where`` names grid keys and a value or a list of
+values, and the entry's other keys are TrainConfig fields::
+
+    [[scales.default.override]]     # the cells that decide a claim get more seeds
+    where = {scene = "B", reward = "subtask", algorithm = "a2c"}
+    seeds = 24
 """
 
 from __future__ import annotations
@@ -149,7 +157,19 @@ class ExperimentSpec:
         the bound on a speed-up when the baseline never converges) applied over them."""
         out = self.scale(name, cell["algorithm"])
         out.update(self.scales[name].get(cell["reward"], {}))
+        for entry in self.scales[name].get(OVERRIDE, ()):
+            if _matches(entry["where"], cell):
+                out.update({k: v for k, v in entry.items() if k != "where"})
         return out
+
+
+#: The list of per-slice entries of a scale (``[[scales.NAME.override]]``).
+OVERRIDE = "override"
+
+
+def _matches(where: Mapping[str, Any], cell: Mapping[str, Any]) -> bool:
+    """Whether ``cell`` lies in the slice ``where`` (grid key -> value or list of values)."""
+    return all(cell.get(k) in (v if isinstance(v, list) else [v]) for k, v in where.items())
 
 
 #: TrainConfig fields that are tables themselves (``env_overrides = {randomize = "workspace"}``
@@ -158,7 +178,7 @@ CONFIG_TABLES = ("env_overrides", "reward_overrides")
 
 
 def _is_sub_table(key: str, value) -> bool:
-    return isinstance(value, Mapping) and key not in CONFIG_TABLES
+    return (isinstance(value, Mapping) and key not in CONFIG_TABLES) or key == OVERRIDE
 
 
 def list_specs(spec_dir: pathlib.Path = SPEC_DIR) -> list[str]:
@@ -187,7 +207,10 @@ def load_spec(name_or_path: str | pathlib.Path, spec_dir: pathlib.Path = SPEC_DI
                 raise ValueError(f"{path.name}: claim {cl.text!r} is about the best n, but "
                                  f"[grid] does not vary 'sequence_length'")
         for scale_name, fields in raw.get("scales", {}).items():
+            _check_overrides(path.name, scale_name, grid, fields.get(OVERRIDE, []))
             for k, v in fields.items():
+                if k == OVERRIDE:
+                    continue
                 if _is_sub_table(k, v) and k not in grid["algorithm"] + grid["reward"]:
                     raise ValueError(
                         f"{path.name}: [scales.{scale_name}.{k}] overrides an algorithm or "
@@ -205,6 +228,18 @@ def load_spec(name_or_path: str | pathlib.Path, spec_dir: pathlib.Path = SPEC_DI
         )
     except (KeyError, TypeError) as e:
         raise ValueError(f"malformed experiment spec {path}: {e}") from e
+
+
+def _check_overrides(where: str, scale: str, grid: Mapping, entries) -> None:
+    for e in entries:
+        if not isinstance(e, Mapping) or not isinstance(e.get("where"), Mapping) or len(e) < 2:
+            raise ValueError(f"{where}: each [[scales.{scale}.override]] needs a 'where' table "
+                             f"and at least one field to set, got {e!r}")
+        for k, v in e["where"].items():
+            bad = [x for x in (v if isinstance(v, list) else [v]) if k not in grid or x not in grid[k]]
+            if bad:
+                raise ValueError(f"{where}: [[scales.{scale}.override]] where {k} = {v!r} names "
+                                 f"{bad}, which the grid does not have; grid: {dict(grid)}")
 
 
 def _check_exclude(where: str, grid: Mapping, entries) -> list[dict]:
@@ -250,6 +285,9 @@ class CellRun(NamedTuple):
       timed_steps: env steps per seed at that evaluation (0 before the first).
       done: whether the cell is marked finished (:data:`DONE`).
       git: the git revision the cell was started with (``None`` when unknown).
+      source: where a cell not trained in this folder came from (``config.json``'s
+        ``shared_from`` or ``imported_from``), else ``None``.
+      config: the cell's ``TrainConfig`` as a dict (``None`` when not recorded).
     """
 
     seeds: int
@@ -260,6 +298,8 @@ class CellRun(NamedTuple):
     timed_steps: int
     done: bool
     git: dict | None
+    source: Any = None
+    config: dict | None = None
 
 
 def read_cell_run(run_dir: pathlib.Path) -> CellRun | None:
@@ -282,7 +322,9 @@ def read_cell_run(run_dir: pathlib.Path) -> CellRun | None:
     return CellRun(seeds=seeds, num_envs=num_envs, steps_per_iteration=per_iteration,
                    budget=budget, train_seconds=None if last is None else float(last["wall_time"]),
                    timed_steps=0 if last is None else int(last["env_steps"]),
-                   done=(run_dir / DONE).exists(), git=conf.get("git"))
+                   done=(run_dir / DONE).exists(), git=conf.get("git"),
+                   source=conf.get("shared_from") or conf.get("imported_from"),
+                   config=conf["config"] if isinstance(conf["config"], dict) else None)
 
 
 def cell_config(cell: Mapping, settings: Mapping):
