@@ -2,91 +2,54 @@
 
 The package follows the pipeline, each layer importing only those before it:
 ``rewards`` (the paper's equations, pure ``jnp``) -> ``envs`` (scenes on MJX, the scene
-registry) -> ``runner`` (config, the compiled program base, the training loop, run
-directories, checkpoints) <- ``agents`` (PPO/A2C, DDPG/SAC: programs registered with the
-runner) -> ``experiments`` (the paper's tables: specs, runs, statistics, reports), with
-``viz`` (plots, videos), ``bench`` and ``cli`` on top.
+registry) -> ``runner`` (config, the agent registry, the compiled program base, the
+training loop, run directories, checkpoints) <- ``agents`` (PPO/A2C, DDPG, SAC: each
+registers itself) -> ``experiments`` (the paper's tables: specs, runs, statistics,
+reports), with ``viz`` (plots, videos), ``bench`` and ``cli`` on top.
+
+The names below are the user's API. They load on first use, so ``import
+mjxreward.rewards`` stays pure ``jnp``: no Brax, no MuJoCo, no change to ``XLA_FLAGS``
+(``mjxreward.envs`` sets the CPU flags, before JAX starts a backend). The equations'
+parts (``position_reward``, ``reward_terms`` ...) are in :mod:`mjxreward.rewards`.
+
+>>> import mjxreward
+>>> mjxreward.TrainConfig(scene="A", reward="sa").algorithm
+'ppo'
 """
 
-from mjxreward._xla import configure_xla_flags as _configure_xla_flags
+import importlib as _importlib
 
-_configure_xla_flags()  # before JAX starts; see mjxreward/_xla.py
+from mjxreward._version import __version__
+
+#: Each public name and the module it lives in (``(module, name there)`` when renamed).
+_FACE = {
+    # environments
+    "make": "mjxreward.envs", "ArmEnv": "mjxreward.envs", "ArmScene": "mjxreward.envs",
+    "Layout": "mjxreward.envs", "SCENES": "mjxreward.envs", "ENV_DEFAULTS": "mjxreward.envs",
+    "load_scene": "mjxreward.envs", "register_scene": "mjxreward.envs",
+    # training and its results
+    "TrainConfig": "mjxreward.runner", "TrainResult": "mjxreward.runner",
+    "train": "mjxreward.runner", "evaluate": "mjxreward.runner",
+    "load_policy": "mjxreward.runner", "render": ("mjxreward.viz.rendering", "render_run"),
+    # the rewards a user picks
+    "REWARDS": "mjxreward.rewards", "RewardParams": "mjxreward.rewards",
+    "get_reward": "mjxreward.rewards", "sparse_reward": "mjxreward.rewards",
+    "azimuth_reward": "mjxreward.rewards", "subtask_reward": "mjxreward.rewards",
+    "discipline_update": "mjxreward.rewards",
+}
+
+__all__ = sorted(_FACE)
 
 
-def _import_mjx_quietly():
-    # mujoco.mjx prints "Failed to import warp" to stdout when the optional GPU backend is
-    # absent (always, on CPU); keep that out of our CLI's JSON output.
-    import contextlib
-    import io
+def __getattr__(name: str):
+    where = _FACE.get(name)
+    if where is None:
+        raise AttributeError(f"module 'mjxreward' has no attribute {name!r}")
+    module, attr = where if isinstance(where, tuple) else (where, name)
+    value = getattr(_importlib.import_module(module), attr)
+    globals()[name] = value  # later lookups skip this function
+    return value
 
-    with contextlib.redirect_stdout(io.StringIO()):
-        import mujoco.mjx  # noqa: F401
 
-
-_import_mjx_quietly()
-
-from mjxreward.rewards import (  # noqa: E402
-    REWARDS,
-    DisciplineSequence,
-    RewardCarry,
-    RewardInput,
-    RewardParams,
-    azimuth_reward,
-    azimuth_weights,
-    discipline_init,
-    discipline_update,
-    get_reward,
-    obstacle_avoidance_reward,
-    orientation_reward,
-    position_reward,
-    reward_carry_init,
-    reward_terms,
-    sparse_reward,
-    subtask_reward,
-    subtask_update,
-    target_approaching_reward,
-)
-
-from mjxreward.envs import ENV_DEFAULTS, SCENES, ArmEnv, ArmScene, Layout, load_scene, make  # noqa: E402
-from mjxreward.envs import register_scene  # noqa: E402
-from mjxreward import agents  # noqa: E402,F401  (registers ppo, a2c, ddpg, sac with the runner)
-from mjxreward.runner import TrainConfig, TrainResult, evaluate, load_policy, train  # noqa: E402
-from mjxreward.viz.rendering import render_run as render  # noqa: E402
-
-from mjxreward._version import __version__  # noqa: E402
-
-__all__ = [
-    "ENV_DEFAULTS",
-    "SCENES",
-    "ArmEnv",
-    "ArmScene",
-    "Layout",
-    "TrainConfig",
-    "TrainResult",
-    "evaluate",
-    "load_policy",
-    "load_scene",
-    "make",
-    "register_scene",
-    "render",
-    "train",
-    "REWARDS",
-    "DisciplineSequence",
-    "RewardCarry",
-    "RewardInput",
-    "RewardParams",
-    "azimuth_reward",
-    "azimuth_weights",
-    "discipline_init",
-    "discipline_update",
-    "get_reward",
-    "obstacle_avoidance_reward",
-    "orientation_reward",
-    "position_reward",
-    "reward_carry_init",
-    "reward_terms",
-    "sparse_reward",
-    "subtask_reward",
-    "subtask_update",
-    "target_approaching_reward",
-]
+def __dir__():
+    return sorted(set(globals()) | set(_FACE))

@@ -30,7 +30,7 @@ def with_host_devices(n: int, environ: dict | None = None) -> dict:
 def configure_xla_flags(environ: dict | None = None) -> str:
     """Appends the CPU flags to ``XLA_FLAGS`` unless the user set them.
 
-    Must run before the first JAX computation (the package does it at import).
+    Must run before the first JAX computation (``mjxreward.envs`` does it at import).
 
     Args:
       environ: the environment mapping to edit (default ``os.environ``).

@@ -17,7 +17,7 @@ _CACHE = os.environ.setdefault(
 if os.environ.get("MJXREWARD_TEST_XLA_OPT") != "1" and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
 
-import mjxreward  # noqa: E402,F401  (sets the CPU XLA flags before JAX starts)
+import mjxreward.envs  # noqa: E402,F401  (sets the CPU XLA flags before JAX starts)
 import jax  # noqa: E402
 
 jax.config.update("jax_compilation_cache_dir", _CACHE)

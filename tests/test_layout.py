@@ -1,5 +1,5 @@
-"""The package layout: no import cycle, dependencies one way, small modules, the old import
-paths kept (with a warning) and a checkpoint written before the move still restoring."""
+"""The package layout: no import cycle, dependencies one way, small modules, the 0.1 import
+paths gone (0.3) and a checkpoint written before the move still restoring."""
 
 from __future__ import annotations
 
@@ -17,7 +17,6 @@ import pytest
 import mjxreward
 
 PKG = Path(mjxreward.__file__).resolve().parent
-from mjxreward._deprecated import STUBS  # noqa: E402
 MAX_LINES = 500
 
 
@@ -106,7 +105,7 @@ def _imports_of(prefix: str) -> set[str]:
 
 
 #: Modules that import nothing of the package, so any layer may read them.
-LEAVES = ("mjxreward._version",)
+LEAVES = ("mjxreward._version", "mjxreward._xla")
 
 
 def test_leaves_import_nothing_of_the_package():
@@ -147,39 +146,17 @@ def test_public_api_is_unchanged():
     assert set(mjxreward.__all__) <= set(dir(mjxreward))
 
 
-@pytest.mark.parametrize("old, name, new", [
-    ("training", "TrainConfig", "mjxreward.runner.config"),
-    ("training", "train", "mjxreward.runner.loop"),
-    ("training", "register_scene", "mjxreward.envs.registry"),
-    ("training", "make_program", "mjxreward.runner.program"),
-    ("offpolicy", "OffPolicyProgram", "mjxreward.agents.offpolicy"),
-    ("env", "ArmEnv", "mjxreward.envs.arm"),
-    ("scene", "load_scene", "mjxreward.envs.scene"),
-    ("train_toy", "make_toy", "mjxreward.envs.toy"),
-    ("checkpoint", "Checkpointer", "mjxreward.runner.checkpoint"),
-    ("stats", "speedup", "mjxreward.experiments.stats"),
-    ("analysis", "judge_claims", "mjxreward.experiments.claims"),
-    ("plots", "learning_curve_png", "mjxreward.viz.plots"),
-    ("rendering", "render_run", "mjxreward.viz.rendering"),
-])
-def test_old_import_paths_warn_and_give_the_same_object(old, name, new):
-    stub = importlib.import_module(f"mjxreward.{old}")
-    with pytest.warns(DeprecationWarning, match=rf"mjxreward\.{old}\.{name} is deprecated .* use {new}\.{name}"):
-        got = getattr(stub, name)
-    assert got is getattr(importlib.import_module(new), name)
-    assert name in dir(stub)
+#: The 0.1 modules at the package root, removed in 0.3 (their names live in the subpackages).
+OLD_MODULES = ("training", "offpolicy", "env", "scene", "train_toy", "checkpoint", "stats",
+               "analysis", "plots", "rendering")
 
 
-def test_every_old_module_is_a_stub_and_unknown_names_fail_clearly():
+def test_the_package_root_holds_only_the_face_and_the_old_paths_are_gone():
     top = {f.stem for f in PKG.glob("*.py")}
-    assert top - set(STUBS) == {"__init__", "_deprecated", "_version", "_xla", "cli"}
-    stub = importlib.import_module("mjxreward.training")
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        with pytest.raises(AttributeError, match="has no attribute 'nope'"):
-            stub.nope  # noqa: B018
-    with pytest.warns(DeprecationWarning, match="use mjxreward.agents.ppo.PPOProgram"):
-        assert stub.Program is importlib.import_module("mjxreward.agents.ppo").PPOProgram
+    assert top == {"__init__", "_version", "_xla", "cli"}
+    for old in OLD_MODULES:
+        with pytest.raises(ModuleNotFoundError):
+            importlib.import_module(f"mjxreward.{old}")
 
 
 _RESUME_OLD = """

@@ -15,7 +15,7 @@ import pytest
 
 from mjxreward.runner import checkpoint as ckpt_lib
 from mjxreward import runner
-from mjxreward.agents import offpolicy
+from mjxreward.agents import replay
 from mjxreward.envs import register_scene
 from mjxreward._xla import with_host_devices
 from mjxreward.envs.toy import make_toy
@@ -83,7 +83,7 @@ def test_presets_and_on_policy_fingerprints_unchanged():
     ddpg = runner.TrainConfig(scene="toy", algorithm="ddpg")
     sac = runner.TrainConfig(scene="toy", algorithm="sac")
     for c in (ddpg, sac):
-        for k in runner.OFF_POLICY_FIELDS:
+        for k in runner.LATE_FIELDS:
             if not (c.algorithm == "sac" and k == "exploration_noise"):
                 assert getattr(c, k) is not None, (c.algorithm, k)
         assert c.num_minibatches is None  # on-policy-only fields stay unset
@@ -93,8 +93,11 @@ def test_presets_and_on_policy_fingerprints_unchanged():
     # checkpoints written before they existed still match.
     for algo in ("ppo", "a2c"):
         fp = runner.TrainConfig(scene="toy", algorithm=algo).fingerprint()
-        assert not set(runner.OFF_POLICY_FIELDS) & set(fp)
-    assert set(runner.OFF_POLICY) == set(offpolicy.OFF_POLICY) <= set(runner.ALGORITHMS)
+        assert not set(runner.LATE_FIELDS) & set(fp)
+    assert set(runner.OFF_POLICY) == {n for n, a in runner.agents().items() if a.replay} == {"ddpg", "sac"}
+    # A field another agent owns is refused, naming its owners.
+    with pytest.raises(ValueError, match=r"batch_size is not read by algorithm 'ppo' \(it is a field of ddpg, sac\)"):
+        runner.TrainConfig(scene="toy", algorithm="ppo", batch_size=64)
     with pytest.warns(UserWarning, match="never learns"):
         runner.TrainConfig(**{**BASE, "algorithm": "ddpg", "timesteps": 100})
 
@@ -124,7 +127,7 @@ def test_ddpg_improves_and_writes_run_dir(ddpg_run):
     # the two seeds are independent initialisations, trained in one vmapped program
     p = jax.tree.leaves(run.params.policy)[0]
     assert p.shape[0] == 2 and not np.array_equal(p[0], p[1])
-    assert isinstance(run.params, offpolicy.OffPolicyParams)
+    assert isinstance(run.params, replay.OffPolicyParams)
 
 
 def test_ddpg_policy_load_and_evaluate(ddpg_run):

@@ -855,7 +855,7 @@ def test_registry_matches_reference(name, seed, p):
 
 
 def test_reward_terms_and_lookup():
-    assert set(R.REWARDS) == set(NAMES)
+    assert set(R.REWARDS) == set(NAMES) | set(R.PBRS_REWARDS)
     expected_terms = {
         "sparse": {"sparse"},
         "position": {"sparse", "position"},
@@ -1058,3 +1058,66 @@ def test_packed_ring_across_word_boundaries(n):
     idx = int(final.index)
     newest_first = [bits[(idx - 1 - j) % n] for j in range(n)]
     assert newest_first == list(all_bits[::-1][:n])
+
+
+# ------------------------------------------------------------ potential-based forms
+
+
+def _pbrs_episode(name, seed, steps, end_terminal, params):
+    """Discounted shaping summed over a random 2-obstacle episode, and its two ends."""
+    rng = np.random.default_rng(seed)
+    target = jnp.asarray(rng.uniform(-0.5, 0.5, 3), jnp.float32)
+    centres = jnp.asarray(rng.uniform(-0.5, 0.5, (2, 3)), jnp.float32)
+    ee = jnp.asarray(rng.uniform(-0.5, 0.5, 3), jnp.float32)
+
+    def dists(e):
+        return jnp.linalg.norm(e - centres, axis=-1) - 0.05
+
+    d0 = dists(ee)
+    carry = R.reward_carry_init(jnp.linalg.norm(target - ee), jnp.min(d0), params)
+    phi0 = (R.azimuth_potential(jnp.linalg.norm(target - ee), jnp.maximum(jnp.min(d0), 0.0), params)
+            * (name != "subtask_pbrs") + R.subtask_potential(carry, params) * (name != "azimuth_pbrs"))
+    step = jax.jit(R.get_reward(name))
+    total = 0.0
+    for t in range(steps):
+        new = ee + jnp.asarray(rng.normal(0, 0.03, 3), jnp.float32)
+        terminal = end_terminal and t == steps - 1
+        x = R.RewardInput(new, target, centres, dists(new), new - ee, jnp.array(terminal),
+                          jnp.array(False), carry)
+        _, carry, terms = step(x, params)
+        total += params.shaping_discount ** t * float(terms["shaping"])
+        ee = new
+    phi_t = 0.0 if end_terminal else float(terms["potential"])
+    return total, float(phi0), phi_t
+
+
+@settings(max_examples=20, deadline=None)
+@given(name=st.sampled_from(R.PBRS_REWARDS), seed=st.integers(0, 2**31 - 1),
+       steps=st.integers(1, 12), end_terminal=st.booleans(),
+       gamma=st.sampled_from([0.9, 0.97, 1.0]))
+def test_potential_based_shaping_telescopes_over_any_episode(name, seed, steps, end_terminal, gamma):
+    p = R.RewardParams(shaping_discount=gamma, sequence_length=3, length_scale=0.4)
+    total, phi0, phi_t = _pbrs_episode(name, seed, steps, end_terminal, p)
+    want = gamma ** steps * phi_t - phi0
+    assert total == pytest.approx(want, rel=1e-4, abs=1e-3 * (1 + abs(phi0)))
+
+
+def test_potential_based_variants_pay_the_sparse_terms_and_no_more_on_a_constant_state():
+    # Standing still at a fixed state with gamma = 1: the shaping is exactly 0 each step
+    # (the sequences' payment still moves as they fill, so use the azimuth form).
+    p = R.RewardParams(shaping_discount=1.0)
+    e = jnp.array([0.1, 0.0, 0.3])
+    t, o = jnp.array([0.4, 0.1, 0.3]), jnp.array([[0.2, 0.3, 0.3]])
+    d = jnp.linalg.norm(e - o, axis=-1) - 0.05
+    carry = R.reward_carry_init(jnp.linalg.norm(t - e), jnp.min(d), p)
+    x = R.RewardInput(e, t, o, d, jnp.zeros(3), jnp.array(False), jnp.array(False), carry)
+    total, _, terms = R.get_reward("azimuth_pbrs")(x, p)
+    assert float(terms["shaping"]) == pytest.approx(0.0, abs=1e-6) and float(total) == pytest.approx(0.0, abs=1e-6)
+    # Reaching pays the goal bonus, plus F with Phi(terminal) = 0: -Phi(s).
+    reached = x._replace(reached=jnp.array(True))
+    total, _, terms = R.get_reward("azimuth_pbrs")(reached, p)
+    phi = R.azimuth_potential(jnp.linalg.norm(t - e), jnp.min(d), p)
+    assert float(total) == pytest.approx(p.goal_bonus - float(phi), rel=1e-6)
+    assert R.reward_terms("sa_pbrs") == ("sparse", "potential", "shaping")
+    with pytest.raises(ValueError, match=r"shaping_discount must be in \(0, 1\]"):
+        R.RewardParams(shaping_discount=1.5)

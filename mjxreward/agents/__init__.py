@@ -1,11 +1,16 @@
-"""Agents: each builds a program (per-seed ``init_one`` / ``train_iteration``) from
-Brax parts and registers it with the runner (:func:`mjxreward.runner.program.register_agent`).
+"""Agents: each module builds a program (per-seed ``init_one`` / ``train_iteration``) from
+Brax parts and registers its :class:`~mjxreward.runner.registry.Agent` (program, preset,
+fields, checks).
 
-Modules: ``ppo`` (PPO and its A2C preset: the paper's DPPO and A3C rows), ``offpolicy``
-(DDPG, the paper's third row, and Brax's SAC; they share the replay program).
-Importing this package registers all four algorithms.
+Modules: ``ppo`` (PPO and its A2C preset: the paper's DPPO and A3C rows), ``replay`` (the
+replay-buffer program off-policy agents share), ``ddpg`` (the paper's third row) and
+``sac`` (Brax's SAC). Importing this package registers all four algorithms; the runner's
+registry finds them through the ``mjxreward.agents`` entry points of ``pyproject.toml``. A
+new one is one module like these and one entry-point line (or ``MJXREWARD_AGENTS``).
 """
 
-from mjxreward.agents import offpolicy, ppo
+# ppo first: the registry lists the algorithms in the order they register.
+from mjxreward.agents import ppo  # noqa: I001
+from mjxreward.agents import replay, ddpg, sac
 
-__all__ = ["offpolicy", "ppo"]
+__all__ = ["ddpg", "ppo", "replay", "sac"]

@@ -5,7 +5,17 @@ Brax's own parts (``ppo_networks.make_ppo_networks``/``make_inference_fn``,
 ``running_statistics`` and optax) are composed into a pure per-seed
 ``train_iteration(state) -> (state, metrics)`` and its all-seed form ``train_seeds`` (one
 env batch for every seed's unroll), which :class:`CompiledProgram` shards and compiles.
-The two algorithms differ only in their presets (:data:`mjxreward.runner.config.ALGORITHMS`).
+The two algorithms differ only in their presets, registered at the end of this module:
+
+* ``"ppo"`` serves the paper's **DPPO** row (distributed PPO): many parallel envs feed one
+  learner, clipped surrogate objective, several epochs of minibatch SGD per batch.
+  DPPO's "distributed" part is exactly what the env batch (and devices) give here.
+* ``"a2c"`` serves the paper's **A3C** row. A3C's asynchronous workers are replaced by the
+  synchronous advantage actor-critic (A2C), which the A3C literature found to match it: one
+  gradient step per batch (1 epoch, 1 minibatch), no clipping (epsilon 1e9, so the ratio
+  is never clipped; with one on-policy step the surrogate's gradient is the policy
+  gradient), n-step returns bootstrapped by the critic (GAE lambda = 1), no advantage
+  normalisation, and a larger learning rate.
 """
 
 from __future__ import annotations
@@ -23,9 +33,9 @@ from brax.training.agents.ppo import losses as ppo_losses
 from brax.training.agents.ppo import networks as ppo_networks
 from flax import struct
 
-from mjxreward.runner.config import TrainConfig
-from mjxreward.runner.program import (Agent, CompiledProgram, flat_layout, register_agent,
-                                      seed_batched_policy)
+from mjxreward.runner.config import TrainConfig, check_bool, check_int, check_number, need
+from mjxreward.runner.program import CompiledProgram, flat_layout, seed_batched_policy
+from mjxreward.runner.registry import Agent, register_agent
 
 #: The env info fields every unroll keeps (truncation for GAE; episode ends and metrics).
 _UNROLL_FIELDS = ("truncation", "episode_metrics", "episode_done")
@@ -224,6 +234,31 @@ class PPOProgram(CompiledProgram):
         return new_state, metrics
 
 
-for _name in ("ppo", "a2c"):
-    register_agent(_name, Agent(program=PPOProgram, make_networks=make_networks,
-                                make_inference_fn=ppo_networks.make_inference_fn))
+#: The TrainConfig fields only the on-policy agents read.
+FIELDS = ("num_minibatches", "num_epochs", "gae_lambda", "clipping_epsilon", "normalize_advantage")
+
+
+def validate(config: TrainConfig) -> None:
+    """The on-policy fields' checks (``ValueError`` naming the bad value)."""
+    check_int(config, "num_minibatches", 1)
+    check_int(config, "num_epochs", 1)
+    need(config.num_envs % config.num_minibatches == 0,
+         f"num_envs ({config.num_envs}) must be divisible by num_minibatches "
+         f"({config.num_minibatches})")
+    check_number(config, "gae_lambda", allow_zero=True, upper=1.0)
+    check_number(config, "clipping_epsilon")
+    check_bool(config, "normalize_advantage")
+
+
+_COMMON = dict(program=PPOProgram, make_networks=make_networks,
+               make_inference_fn=ppo_networks.make_inference_fn, fields=FIELDS, validate=validate)
+# Paper row "DPPO": clipped surrogate, several epochs of minibatches per batch. Four
+# minibatches, not eight: the same passes over the data in half the SGD steps (on CPU,
+# 20% instead of 33% training overhead at 512 envs; both seeds of `make train` converged).
+register_agent(Agent(name="ppo", **_COMMON, summary="PPO, the paper's DPPO row", preset=dict(
+    num_minibatches=4, num_epochs=4, clipping_epsilon=0.2, gae_lambda=0.95,
+    normalize_advantage=True, learning_rate=3e-4)))
+# Paper row "A3C", as synchronous A2C: one step per batch, no clipping, n-step returns.
+register_agent(Agent(name="a2c", **_COMMON, summary="synchronous A2C, the paper's A3C row",
+                     preset=dict(num_minibatches=1, num_epochs=1, clipping_epsilon=1e9,
+                                 gae_lambda=1.0, normalize_advantage=False, learning_rate=1e-3)))

@@ -14,8 +14,9 @@ Two carries travel through an episode:
 * :class:`RewardCarry` -- the active subtask ``L`` and one sequence per subtask.
 
 Modules: ``params`` (RewardParams, validation), ``azimuth`` (eqs. 1-9), ``subtask``
-(eqs. 10-13, the discipline sequence), ``variants`` (the sparse baseline, the six named
-variants and :func:`get_reward`). Everything is re-exported here.
+(eqs. 10-13, the discipline sequence), ``shaping`` (potential-based forms of the dense
+terms), ``variants`` (the sparse baseline, the six named variants, their potential-based
+forms and :func:`get_reward`). Everything is re-exported here.
 """
 
 from mjxreward.rewards.params import (APPROACH, AVOID, Array, RewardParams,
@@ -28,7 +29,9 @@ from mjxreward.rewards.subtask import (DisciplineSequence, RewardCarry,
                                        obstacle_avoidance_reward, reward_carry_init,
                                        subtask_reward, subtask_update,
                                        target_approaching_reward)
-from mjxreward.rewards.variants import (REWARDS, RewardFn, RewardInput,
+from mjxreward.rewards.shaping import (azimuth_potential, coulomb_potential, location_potential,
+                                       shaping, subtask_potential)
+from mjxreward.rewards.variants import (PBRS_REWARDS, REWARDS, RewardFn, RewardInput,
                                         get_reward, reward_terms, sparse_reward)
 
 __all__ = [
@@ -52,6 +55,12 @@ __all__ = [
     "subtask_reward",
     "subtask_update",
     "target_approaching_reward",
+    "azimuth_potential",
+    "coulomb_potential",
+    "location_potential",
+    "shaping",
+    "subtask_potential",
+    "PBRS_REWARDS",
     "REWARDS",
     "RewardFn",
     "RewardInput",

@@ -70,6 +70,9 @@ class RewardParams:
       eps: floor on |b||c| in eq. 6, and the motion below which the arm counts as still.
       sequence_length: n, the discipline-sequence length (static, >= 1; paper: 9 in
         scene A, 7 in scene B).
+      shaping_discount: gamma of the potential-based variants (``*_pbrs``), in (0, 1]:
+        it must be the learner's discount for their guarantee, so ``TrainConfig`` sets
+        it to ``discounting`` (0.97 by default) and refuses another value.
     """
 
     triplet_margin: Any = 0.095
@@ -89,6 +92,7 @@ class RewardParams:
     collision_penalty: Any = 500.0
     eps_distance: Any = 1e-3
     eps: Any = 1e-6
+    shaping_discount: Any = 0.97
     sequence_length: int = struct.field(pytree_node=False, default=9)
 
     def __post_init__(self):
@@ -145,6 +149,7 @@ def validate_params(p: RewardParams) -> None:
         check(name, lambda a: a > 0, "> 0")
     for name in _NON_NEGATIVE:
         check(name, lambda a: a >= 0, ">= 0")
+    check("shaping_discount", lambda a: (a > 0) & (a <= 1), "in (0, 1]")
     for name in ("orientation_tau",):
         check(name, lambda a: np.ones_like(a, bool), "a finite number")
     if p.switch_radius is not None:

@@ -1,4 +1,5 @@
-"""The sparse baseline and the six named reward variants (:data:`REWARDS`).
+"""The sparse baseline, the paper's six reward variants and their potential-based forms
+(:data:`REWARDS`).
 
 Each variant is ``fn(RewardInput, RewardParams) -> (total, new_carry, terms)``.
 """
@@ -11,6 +12,7 @@ import jax.numpy as jnp
 
 from mjxreward.rewards.azimuth import azimuth_weights, orientation_reward, position_reward
 from mjxreward.rewards.params import AVOID, Array, RewardParams, _safe_norm
+from mjxreward.rewards.shaping import azimuth_potential, shaping, subtask_potential
 from mjxreward.rewards.subtask import (RewardCarry, discipline_update, obstacle_avoidance_reward,
                                        subtask_update, target_approaching_reward)
 
@@ -130,10 +132,42 @@ def _make_variant(name: str, position=False, orientation=False, azimuth=False, s
     return reward_fn
 
 
+def _make_pbrs_variant(name: str, azimuth=False, subtask=False):
+    """``sparse + F``, F the potential-based form (:mod:`mjxreward.rewards.shaping`) of the
+    azimuth and/or subtask terms; the sequences always advance (they hold the previous
+    step's distances)."""
+
+    def reward_fn(x: RewardInput, params: RewardParams):
+        terms = _sparse_terms(x, params)
+        carry = _advance_subtask(x, params, update_sequences=True)
+        d_et = _safe_norm(x.target_pos - x.ee_pos)
+        d_eo = jnp.maximum(jnp.min(x.obstacle_distances, axis=-1), 0.0)
+        terminal = jnp.logical_or(x.reached, x.collided)
+        phi = phi_next = jnp.zeros_like(d_et)
+        if azimuth:
+            phi = phi + azimuth_potential(x.carry.approach.prev_distance,
+                                          x.carry.avoid.prev_distance, params)
+            phi_next = phi_next + azimuth_potential(d_et, d_eo, params)
+        if subtask:
+            phi = phi + subtask_potential(x.carry, params)
+            phi_next = phi_next + subtask_potential(carry, params)
+        terms["potential"] = phi_next
+        terms["shaping"] = shaping(phi, phi_next, terminal, params.shaping_discount)
+        return terms["sparse"] + terms["shaping"], carry, terms
+
+    reward_fn.terms = ("sparse", "potential", "shaping")
+    reward_fn.__name__ = f"{name}_reward_step"
+    reward_fn.__doc__ = (
+        f"The {name!r} variant: ``(RewardInput, RewardParams) -> (total, carry, terms)``."
+    )
+    return reward_fn
+
+
 RewardFn = Callable[[RewardInput, RewardParams], tuple]
 
-#: The six named variants; each is ``fn(inputs, params) -> (total, new_carry, terms)``.
-#: Every dense variant adds the sparse terminal terms, so all solve the same task.
+#: The paper's six named variants and three potential-based forms; each is
+#: ``fn(inputs, params) -> (total, new_carry, terms)``. Every dense variant adds the
+#: sparse terminal terms, so all solve the same task.
 REWARDS: dict[str, RewardFn] = {
     "sparse": _make_variant("sparse"),
     "position": _make_variant("position", position=True),
@@ -141,7 +175,15 @@ REWARDS: dict[str, RewardFn] = {
     "azimuth": _make_variant("azimuth", azimuth=True),
     "subtask": _make_variant("subtask", subtask=True),
     "sa": _make_variant("sa", azimuth=True, subtask=True),
+    # Potential-based forms (not the paper's): the same terms as potentials, so the
+    # shaping telescopes and the sparse task's optimal policy is kept.
+    "azimuth_pbrs": _make_pbrs_variant("azimuth_pbrs", azimuth=True),
+    "subtask_pbrs": _make_pbrs_variant("subtask_pbrs", subtask=True),
+    "sa_pbrs": _make_pbrs_variant("sa_pbrs", azimuth=True, subtask=True),
 }
+
+#: The potential-based variants: their ``shaping_discount`` must be the learner's gamma.
+PBRS_REWARDS = ("azimuth_pbrs", "subtask_pbrs", "sa_pbrs")
 
 
 def get_reward(name: str) -> RewardFn:

@@ -1,18 +1,10 @@
-"""What a training run is: :class:`TrainConfig` and the per-algorithm presets.
+"""What a training run is: :class:`TrainConfig`.
 
-Algorithms (``TrainConfig.algorithm``), the paper's rows:
-
-* ``"ppo"`` serves the paper's **DPPO** row (distributed PPO): many parallel envs feed one
-  learner, clipped surrogate objective, several epochs of minibatch SGD per batch.
-  DPPO's "distributed" part is exactly what the env batch (and devices) give here.
-* ``"a2c"`` serves the paper's **A3C** row. A3C's asynchronous workers are replaced by the
-  synchronous advantage actor-critic (A2C), which the A3C literature found to match it: one
-  gradient step per batch (1 epoch, 1 minibatch), no clipping (epsilon 1e9, so the ratio
-  is never clipped; with one on-policy step the surrogate's gradient is the policy
-  gradient), n-step returns bootstrapped by the critic (GAE lambda = 1), no advantage
-  normalisation, and a larger learning rate.
-* ``"ddpg"`` (the paper's **DDPG** row) and ``"sac"`` (Brax's SAC): off-policy, replay
-  buffer per seed, target networks (:mod:`mjxreward.agents.offpolicy`).
+``TrainConfig.algorithm`` names an agent of the registry (:mod:`mjxreward.runner.registry`):
+each agent's own module gives its preset (the values of the fields left ``None``), the
+fields only it reads and its checks on them. The built-in agents, the paper's rows:
+``"ppo"`` (DPPO), ``"a2c"`` (A3C, as synchronous A2C), ``"ddpg"`` (DDPG) and ``"sac"``
+(Brax's SAC, not a paper row); see :mod:`mjxreward.agents`.
 
 Validation happens on construction, before anything is traced, and names the bad value
 and what is allowed.
@@ -28,63 +20,59 @@ from typing import Any, Mapping
 import numpy as np
 
 from mjxreward.envs.registry import scenes
-from mjxreward.rewards import REWARDS, RewardParams
+from mjxreward.rewards import PBRS_REWARDS, REWARDS, RewardParams
+from mjxreward.runner import registry
+
+#: ``TrainConfig`` fields added after the first checkpoints were written; ``None`` (their
+#: default, kept by the presets that do not read them) leaves them out of
+#: ``fingerprint()``, so checkpoints written before these fields existed still match.
+LATE_FIELDS = ("critic_learning_rate", "batch_size", "max_replay_size",
+               "min_replay_size", "tau", "exploration_noise", "grad_updates_per_step")
 
 
-#: Per-algorithm values of the ``TrainConfig`` fields left as ``None``.
-ALGORITHMS: dict[str, dict[str, Any]] = {
-    # Paper row "DPPO": clipped surrogate, several epochs of minibatches per batch. Four
-    # minibatches, not eight: the same passes over the data in half the SGD steps (on CPU,
-    # 20% instead of 33% training overhead at 512 envs; both seeds of `make train` converged).
-    "ppo": dict(
-        num_minibatches=4,
-        num_epochs=4,
-        clipping_epsilon=0.2,
-        gae_lambda=0.95,
-        normalize_advantage=True,
-        learning_rate=3e-4,
-    ),
-    # Paper row "A3C", as synchronous A2C: one step per batch, no clipping, n-step returns.
-    "a2c": dict(
-        num_minibatches=1,
-        num_epochs=1,
-        clipping_epsilon=1e9,
-        gae_lambda=1.0,
-        normalize_advantage=False,
-        learning_rate=1e-3,
-    ),
-    # Paper row "DDPG" (mjxreward.agents.offpolicy): replay buffer, Polyak targets, Gaussian noise.
-    # learning_rate is the actor's Adam step, critic_learning_rate the critic's.
-    "ddpg": dict(
-        learning_rate=1e-4,
-        critic_learning_rate=1e-3,
-        batch_size=256,
-        max_replay_size=2**18,
-        min_replay_size=8192,
-        tau=0.005,
-        exploration_noise=0.1,
-        grad_updates_per_step=32,
-    ),
-    # Brax's SAC (mjxreward.agents.offpolicy): not a paper row, the stochastic modern variant.
-    "sac": dict(
-        learning_rate=3e-4,
-        critic_learning_rate=3e-4,
-        batch_size=256,
-        max_replay_size=2**18,
-        min_replay_size=8192,
-        tau=0.005,
-        grad_updates_per_step=32,
-    ),
-}
+def __getattr__(name: str):
+    # Derived from the registry on use, so importing this module loads no agent.
+    if name == "ALGORITHMS":  # algorithm -> its preset
+        return {n: dict(a.preset) for n, a in registry.agents().items()}
+    if name == "OFF_POLICY":  # the replay-buffer algorithms
+        return tuple(n for n, a in registry.agents().items() if a.replay)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
-#: Algorithms trained by :mod:`mjxreward.agents.offpolicy` (replay buffer, target networks).
-OFF_POLICY = ("ddpg", "sac")
 
-#: ``TrainConfig`` fields only the off-policy algorithms use; ``None`` (their default, kept
-#: by the on-policy presets) leaves them out of ``fingerprint()``, so on-policy checkpoints
-#: written before these fields existed still match.
-OFF_POLICY_FIELDS = ("critic_learning_rate", "batch_size", "max_replay_size",
-                     "min_replay_size", "tau", "exploration_noise", "grad_updates_per_step")
+# ----------------------------------------------------------------------------- checks
+
+
+def need(ok: bool, msg: str) -> None:
+    """Raises ``ValueError(msg)`` unless ``ok``."""
+    if not ok:
+        raise ValueError(msg)
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, bool)
+
+
+def check_int(config, name: str, lo: int) -> None:
+    """``config.<name>`` is an integer >= ``lo``, else a ``ValueError`` naming it."""
+    v = getattr(config, name)
+    need(_is_int(v) and v >= lo, f"{name} must be an integer >= {lo}, got {v!r}")
+
+
+def check_number(config, name: str, allow_zero: bool = False, upper: float | None = None) -> None:
+    """``config.<name>`` is a finite number > 0 (>= 0 with ``allow_zero``), at most
+    ``upper`` when given, else a ``ValueError`` naming it."""
+    v = getattr(config, name)
+    ok = isinstance(v, (int, float, np.number)) and not isinstance(v, bool) and math.isfinite(v)
+    ok = ok and (v >= 0 if allow_zero else v > 0) and (upper is None or v <= upper)
+    rng = f"{'>= 0' if allow_zero else '> 0'}" + (f" and <= {upper}" if upper else "")
+    need(ok, f"{name} must be a finite number {rng}, got {v!r}")
+
+
+def check_bool(config, name: str) -> None:
+    """``config.<name>`` is a bool, else a ``ValueError`` naming it."""
+    v = getattr(config, name)
+    need(isinstance(v, bool), f"{name} must be a bool, got {v!r}")
+
 
 # ----------------------------------------------------------------------------- config
 
@@ -101,9 +89,9 @@ class TrainConfig:
         register_scene.
       reward: a reward variant of mjxreward.REWARDS ("sparse",
         "position", "orientation", "azimuth", "subtask", "sa").
-      algorithm: "ppo" (paper's DPPO row), "a2c" (paper's A3C row), "ddpg"
-        (paper's DDPG row) or "sac" (Brax's SAC); the last two are off-policy
-        (mjxreward.agents.offpolicy).
+      algorithm: a registered agent (mjxreward.runner.registry): "ppo" (paper's DPPO
+        row), "a2c" (paper's A3C row), "ddpg" (paper's DDPG row) or "sac" (Brax's SAC);
+        the last two learn off-policy from a replay buffer.
       seeds: number of independent initialisations, trained together (paper: 30).
       seed: the first seed; seed i of the run uses PRNGKey(seed + i).
       timesteps: environment steps per seed (rounded up to whole iterations).
@@ -171,7 +159,7 @@ class TrainConfig:
     checkpoint_keep: int = 3
     reward_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
     env_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
-    # -- off-policy (ddpg, sac) only; None for ppo/a2c (see OFF_POLICY_FIELDS)
+    # -- off-policy (ddpg, sac) only; None for ppo/a2c (see LATE_FIELDS)
     critic_learning_rate: float | None = None
     batch_size: int | None = None
     max_replay_size: int | None = None
@@ -182,11 +170,8 @@ class TrainConfig:
 
     def __post_init__(self):
         set_ = functools.partial(object.__setattr__, self)
-        if self.algorithm not in ALGORITHMS:
-            raise ValueError(
-                f"unknown algorithm {self.algorithm!r}; choose one of {sorted(ALGORITHMS)}"
-            )
-        for k, v in ALGORITHMS[self.algorithm].items():
+        agent = registry.get_agent(self.algorithm)  # unknown: the error lists the known
+        for k, v in agent.preset.items():
             if getattr(self, k) is None:
                 set_(k, v)
         set_("policy_hidden", tuple(self.policy_hidden))
@@ -195,93 +180,47 @@ class TrainConfig:
         set_("env_overrides", dict(self.env_overrides or {}))
         if isinstance(self.reward, str):
             set_("reward", self.reward.lower())
+        if self.reward in PBRS_REWARDS and "shaping_discount" not in self.reward_overrides:
+            # The shaping keeps the optimal policy only at the learner's own gamma.
+            self.reward_overrides["shaping_discount"] = self.discounting
         self.validate()
 
     def validate(self) -> None:
-        """Raises ``ValueError`` naming the bad value and what is allowed (no compiling)."""
-
-        def need(ok: bool, msg: str):
-            if not ok:
-                raise ValueError(msg)
-
-        def is_int(x):
-            return isinstance(x, (int, np.integer)) and not isinstance(x, bool)
-
+        """Raises ``ValueError`` naming the bad value and what is allowed (no compiling):
+        the fields every agent reads here, then the algorithm's own checks."""
+        agent = registry.get_agent(self.algorithm)
         need(self.scene in scenes(), f"unknown scene {self.scene!r}; choose one of {sorted(scenes())}")
         need(self.reward in REWARDS, f"unknown reward {self.reward!r}; choose one of {sorted(REWARDS)}")
-        off = self.algorithm in OFF_POLICY
-        ints = [("seeds", 1), ("timesteps", 1), ("num_envs", 1), ("unroll_length", 1)]
-        ints += ([("batch_size", 1), ("max_replay_size", 1), ("min_replay_size", 0),
-                  ("grad_updates_per_step", 1)] if off else
-                 [("num_minibatches", 1), ("num_epochs", 1)])
-        ints += [("eval_interval", 1), ("eval_episodes", 1), ("checkpoint_interval", 1),
-                 ("checkpoint_keep", 1)]
-        for name, lo in ints:
-            v = getattr(self, name)
-            need(is_int(v) and v >= lo, f"{name} must be an integer >= {lo}, got {v!r}")
-        need(self.episode_length is None or (is_int(self.episode_length) and self.episode_length >= 1),
+        if self.reward in PBRS_REWARDS:
+            got = self.reward_overrides.get("shaping_discount")
+            need(got == self.discounting,
+                 f"reward_overrides shaping_discount ({got!r}) must equal discounting "
+                 f"({self.discounting!r}) for the potential-based reward {self.reward!r}")
+        for name in ("seeds", "timesteps", "num_envs", "unroll_length", "eval_interval",
+                     "eval_episodes", "checkpoint_interval", "checkpoint_keep"):
+            check_int(self, name, 1)
+        need(self.episode_length is None or (_is_int(self.episode_length) and self.episode_length >= 1),
              f"episode_length must be None or an integer >= 1, got {self.episode_length!r}")
-        need(is_int(self.seed) and self.seed >= 0, f"seed must be an integer >= 0, got {self.seed!r}")
-        if off:
-            if self.min_replay_size >= self.timesteps:
-                import warnings
-
-                warnings.warn(
-                    f"min_replay_size ({self.min_replay_size}) >= timesteps ({self.timesteps}):"
-                    f" this {self.algorithm} run only fills its replay buffer and never learns",
-                    stacklevel=3,
-                )
-            need(self.batch_size <= self.max_replay_size,
-                 f"batch_size ({self.batch_size}) must be <= max_replay_size "
-                 f"({self.max_replay_size})")
-            need(self.num_envs <= self.max_replay_size,
-                 f"num_envs ({self.num_envs}) must be <= max_replay_size "
-                 f"({self.max_replay_size}): one actor step inserts num_envs transitions")
-            need(self.min_replay_size <= self.max_replay_size,
-                 f"min_replay_size ({self.min_replay_size}) must be <= max_replay_size "
-                 f"({self.max_replay_size})")
-        else:
-            need(
-                self.num_envs % self.num_minibatches == 0,
-                f"num_envs ({self.num_envs}) must be divisible by num_minibatches "
-                f"({self.num_minibatches})",
-            )
+        need(_is_int(self.seed) and self.seed >= 0, f"seed must be an integer >= 0, got {self.seed!r}")
         for name in ("policy_hidden", "value_hidden"):
             v = getattr(self, name)
             need(
-                len(v) >= 1 and all(is_int(h) and h >= 1 for h in v),
+                len(v) >= 1 and all(_is_int(h) and h >= 1 for h in v),
                 f"{name} must be a non-empty tuple of positive integers, got {v!r}",
             )
-
-        def pos(name, allow_zero=False, upper=None):
-            v = getattr(self, name)
-            ok = isinstance(v, (int, float, np.number)) and not isinstance(v, bool) and math.isfinite(v)
-            ok = ok and (v >= 0 if allow_zero else v > 0) and (upper is None or v <= upper)
-            rng = f"{'>= 0' if allow_zero else '> 0'}" + (f" and <= {upper}" if upper else "")
-            need(ok, f"{name} must be a finite number {rng}, got {v!r}")
-
-        pos("learning_rate")
-        pos("entropy_cost", allow_zero=True)
-        pos("discounting", upper=1.0)
-        pos("reward_scaling")
+        check_number(self, "learning_rate")
+        check_number(self, "entropy_cost", allow_zero=True)
+        check_number(self, "discounting", upper=1.0)
+        check_number(self, "reward_scaling")
         if self.max_grad_norm is not None:
-            pos("max_grad_norm")
-        if off:
-            pos("critic_learning_rate")
-            pos("tau", upper=1.0)
-            if self.algorithm == "ddpg":
-                pos("exploration_noise", allow_zero=True)
-        else:
-            pos("gae_lambda", allow_zero=True, upper=1.0)
-            pos("clipping_epsilon")
-            need(
-                isinstance(self.normalize_advantage, bool),
-                f"normalize_advantage must be a bool, got {self.normalize_advantage!r}",
-            )
-        need(
-            isinstance(self.normalize_observations, bool),
-            f"normalize_observations must be a bool, got {self.normalize_observations!r}",
-        )
+            check_number(self, "max_grad_norm")
+        check_bool(self, "normalize_observations")
+        for name, owners in registry.agent_fields().items():
+            need(name in agent.fields or getattr(self, name) is None,
+                 f"{name} is not read by algorithm {self.algorithm!r} (it is a field of "
+                 f"{', '.join(owners)}); leave it unset, got {getattr(self, name)!r}")
+        if agent.validate is not None:
+            agent.validate(self)
         fields = {f.name for f in dataclasses.fields(RewardParams)}
         unknown = sorted(set(self.reward_overrides) - fields)
         need(
@@ -329,10 +268,13 @@ class TrainConfig:
         for k in ("timesteps", "eval_interval", "eval_episodes", "checkpoint_interval",
                   "checkpoint_keep"):
             d.pop(k)
-        for k in OFF_POLICY_FIELDS:  # unset (on-policy): as before these fields existed
+        for k in LATE_FIELDS:  # unset: as before these fields existed
             if d[k] is None:
                 d.pop(k)
         return d
 
     def replace(self, **kw) -> "TrainConfig":
         return dataclasses.replace(self, **kw)
+
+
+registry.declare_config_fields(f.name for f in dataclasses.fields(TrainConfig))

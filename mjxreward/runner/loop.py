@@ -50,7 +50,7 @@ class TrainResult:
       metrics: the last evaluation of each seed (list, one dict per seed).
       history: every evaluation row (as in ``metrics.jsonl``).
       params: host copy of the stacked (leading seed axis) network parameters
-        (``PPONetworkParams``, or ``mjxreward.agents.offpolicy.OffPolicyParams``).
+        (``PPONetworkParams``, or ``mjxreward.agents.replay.OffPolicyParams``).
       normalizer: host copy of the stacked normaliser state.
       interrupted: stopped by SIGINT/SIGTERM (a checkpoint was saved).
       compile_seconds, wall_seconds: timings of this call.

@@ -1,4 +1,4 @@
-"""The compiled, vmapped, sharded program every algorithm builds, and the agent registry.
+"""The compiled, vmapped, sharded program every algorithm builds.
 
 All seeds of a configuration train in **one** XLA program: an agent supplies pure per-seed
 ``init_one(key)`` and ``train_iteration(state) -> (state, metrics)``, and a state with
@@ -11,12 +11,13 @@ when the seeds do not fill the devices, the env axis -- is sharded over a
 the work.
 
 The runner never names an algorithm: each agent module registers itself
-(:func:`register_agent`) and :func:`make_program` looks the config's algorithm up.
+(:func:`mjxreward.runner.registry.register_agent`) and :func:`make_program` looks the
+config's algorithm up.
 """
 
 from __future__ import annotations
 
-import dataclasses
+import abc
 import json
 import math
 import time
@@ -32,6 +33,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 from mjxreward.envs.registry import make_env, scene_factory
 from mjxreward.runner.checkpoint import stable_json
 from mjxreward.runner.config import TrainConfig
+from mjxreward.runner.registry import get_agent
 from mjxreward.runner.rollout import episodes_to_play, eval_rollout, summarize_eval
 
 # ----------------------------------------------------------------------------- devices
@@ -165,12 +167,26 @@ def seed_batched_policy(policy_of: Callable, params: Any, seeds: int, n: int,
 # ----------------------------------------------------------------------------- program base
 
 
-class CompiledProgram:
+#: Fields every agent's per-seed state has: the runner evaluates ``params.policy`` with
+#: ``normalizer``, counts ``iteration``, folds ``eval_key`` for the evaluation episodes.
+STATE_FIELDS = ("params", "normalizer", "key", "eval_key", "iteration")
+
+
+class CompiledProgram(abc.ABC):
     """Compiles an agent's per-seed ``init_one``/``train_iteration`` (vmapped over seeds) and
     the evaluation of every seed (:meth:`eval_seeds`): sharded, jitted ahead of time, once.
 
-    An agent's ``__init__`` calls :meth:`_set_env` first (wrapped envs, sizes), builds its
-    networks and optimisers, then :meth:`_set_layout` (mesh, shardings, abstract state).
+    The contract of a subclass (checked by :meth:`_set_layout`, which names what is
+    missing):
+
+    * ``__init__(config, env, devices=None)`` calls :meth:`_set_env` first (wrapped envs,
+      sizes), builds its networks and optimisers and sets ``make_policy`` (Brax's policy
+      factory, ``make_policy((normalizer, policy_params), deterministic)``), then calls
+      :meth:`_set_layout` (mesh, shardings, abstract state).
+    * :meth:`init_one` and :meth:`train_iteration` are pure per-seed functions; the state
+      is a pytree (a ``flax.struct`` dataclass) with the fields of :data:`STATE_FIELDS`,
+      ``params.policy`` among its parameters and the env batch in ``env_state``.
+    * :meth:`train_seeds` may be overridden when an agent batches its seeds itself.
 
     Attributes:
       config, raw_env, env, eval_env, episode_length, obs_size, action_size: the run.
@@ -198,14 +214,38 @@ class CompiledProgram:
         self.obs_size, self.action_size = int(obs_size), int(env.action_size)
         return config
 
+    @abc.abstractmethod
+    def init_one(self, key: jax.Array) -> Any:
+        """The initial training state of one seed (pure; traced under ``vmap``)."""
+
+    @abc.abstractmethod
+    def train_iteration(self, state) -> tuple[Any, dict]:
+        """One training iteration of one seed: ``state -> (state, {metric: scalar})``."""
+
     def _set_layout(self, devices=None) -> None:
-        """The mesh over ``devices`` and the shardings of the stacked state."""
+        """The mesh over ``devices`` and the shardings of the stacked state.
+
+        Raises:
+          TypeError: the subclass broke the contract (no :meth:`_set_env` first, no
+            ``make_policy``, or a state without the fields of :data:`STATE_FIELDS`).
+        """
+        name = type(self).__name__
+        if not hasattr(self, "config") or not hasattr(self, "eval_env"):
+            raise TypeError(f"{name}.__init__ must call _set_env(config, env) before _set_layout()")
+        if not callable(getattr(self, "make_policy", None)):
+            raise TypeError(f"{name}.__init__ must set make_policy (Brax's policy factory) "
+                            "before _set_layout()")
         c = self.config
         self.mesh = make_mesh(c.seeds, c.num_envs, devices)
         # One vmapped function object for the shapes and the compiled init, so JAX's trace
         # cache serves the second use (the reset's MJX kinematics are traced once).
         self._init_all = jax.vmap(self.init_one)
         abstract = jax.eval_shape(self._init_all, seed_keys(c))
+        missing = [f for f in STATE_FIELDS if not hasattr(abstract, f)]
+        if missing or not hasattr(abstract.params, "policy"):
+            raise TypeError(f"{name}.init_one must return a state with fields "
+                            f"{list(STATE_FIELDS)} and params.policy; missing "
+                            f"{missing or ['params.policy']}")
         self.state_sharding = state_shardings(self.mesh, abstract, c.num_envs)
         self.seed_sharding = NamedSharding(self.mesh, P("seed"))
         self.abstract_state = jax.tree.map(
@@ -295,46 +335,7 @@ class CompiledProgram:
         return self._eval(state)
 
 
-# ----------------------------------------------------------------------------- registry
-
-
-@dataclasses.dataclass(frozen=True)
-class Agent:
-    """How one algorithm is built.
-
-    Attributes:
-      program: ``program(config, env, devices)`` -> a :class:`CompiledProgram`.
-      make_networks: ``(config, obs_size, action_size)`` -> networks with a
-        ``policy_network``.
-      make_inference_fn: ``networks -> make_policy``, where
-        ``make_policy((normalizer, policy_params), deterministic)`` is Brax's policy
-        factory (``policy(obs, key) -> (action, extras)``).
-    """
-
-    program: Callable[..., CompiledProgram]
-    make_networks: Callable[[TrainConfig, int, int], Any]
-    make_inference_fn: Callable[[Any], Callable]
-
-
-_AGENTS: dict[str, Agent] = {}
-
-
-def register_agent(name: str, agent: Agent) -> None:
-    """Makes ``TrainConfig(algorithm=name)`` train with ``agent`` (the agents register
-    themselves when :mod:`mjxreward.agents` is imported, which ``import mjxreward`` does)."""
-    _AGENTS[name] = agent
-
-
-def get_agent(name: str) -> Agent:
-    """The agent registered for algorithm ``name``.
-
-    >>> get_agent("ppo").program.__name__
-    'PPOProgram'
-    """
-    if name not in _AGENTS:
-        raise ValueError(f"no agent registered for algorithm {name!r}; registered: "
-                         f"{sorted(_AGENTS)}")
-    return _AGENTS[name]
+# ----------------------------------------------------------------------------- building
 
 
 def make_network(config: TrainConfig, obs_size: int, action_size: int):

@@ -1,13 +1,14 @@
-"""Off-policy actor-critic training (DDPG, SAC) in the same run loop as PPO/A2C.
+"""The replay-buffer program DDPG and SAC share, in the same run loop as PPO/A2C.
 
 The paper's third row is **DDPG**. ``TrainConfig(algorithm="ddpg")`` and
 ``TrainConfig(algorithm="sac")`` are trained by :func:`mjxreward.train` exactly
 like the on-policy rows -- same run directory (``config.json``, ``metrics.jsonl``,
 TensorBoard, ``checkpoints/``, ``learning_curve.png``), same deterministic evaluation,
 same resume / SIGTERM / non-finite handling, same CLI (``mjxreward train --algorithm
-ddpg``) -- because :class:`OffPolicyProgram` offers the interface of
-:class:`mjxreward.agents.ppo.PPOProgram` (``init``/``step``/``evaluate``, ``abstract_state``,
-``mesh``...) and the agent registry (``mjxreward.runner.program``) hands these algorithms to it.
+ddpg``) -- because :class:`ReplayProgram` is a :class:`~mjxreward.runner.program.CompiledProgram` like
+:class:`mjxreward.agents.ppo.PPOProgram`; each algorithm is a subclass in a module of its
+own (:mod:`mjxreward.agents.ddpg`, :mod:`mjxreward.agents.sac`) that supplies its
+networks, its parameters and its gradient step, and registers itself.
 
 Both algorithms are assembled from Brax's training parts in one pure per-seed
 ``train_iteration(state) -> (state, metrics)``, ``jax.vmap``-ed over the seeds and compiled
@@ -61,114 +62,26 @@ buffers.
 
 from __future__ import annotations
 
-import dataclasses
-from typing import Any
+import abc
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
 import optax
 from brax import envs as brax_envs
-from brax.training import acting, distribution, gradients, networks, replay_buffers, types
+from brax.training import acting, replay_buffers, types
 from brax.training.acme import running_statistics, specs
-from brax.training.agents.sac import losses as sac_losses
-from brax.training.agents.sac import networks as sac_networks
 from flax import struct
 
-from mjxreward.runner.program import Agent, CompiledProgram, register_agent
+from mjxreward.runner.config import check_int, check_number, need
+from mjxreward.runner.program import CompiledProgram
 
-__all__ = [
-    "OFF_POLICY",
-    "ALPHA_LEARNING_RATE",
-    "DDPGNetworks",
-    "OffPolicyParams",
-    "OffPolicyProgram",
-    "OffPolicyState",
-    "make_inference_fn",
-    "make_networks",
-]
+__all__ = ["FIELDS", "OffPolicyOptState", "OffPolicyParams", "OffPolicyState", "ReplayProgram",
+           "validate"]
 
-#: The algorithms this module trains.
-OFF_POLICY = ("ddpg", "sac")
-
-#: Adam step of SAC's entropy temperature (Brax's ``sac.train`` value).
-ALPHA_LEARNING_RATE = 3e-4
-
-
-# ----------------------------------------------------------------------------- networks
-
-
-@dataclasses.dataclass(frozen=True)
-class DDPGNetworks:
-    """Deterministic actor (``apply`` gives pre-tanh actions) and a single Q critic."""
-
-    policy_network: networks.FeedForwardNetwork
-    q_network: networks.FeedForwardNetwork
-
-
-def make_networks(config, obs_size: int, action_size: int):
-    """The networks of ``config`` (``DDPGNetworks`` or Brax's ``SACNetworks``)."""
-    normalize = (
-        running_statistics.normalize if config.normalize_observations else (lambda x, y: x)
-    )
-    if config.algorithm == "ddpg":
-        # Brax's policy MLP with ``param_size = action_size``: with the (default)
-        # tanh_normal type it is a plain MLP; the tanh is applied by the callers.
-        policy = networks.make_policy_network(
-            action_size, obs_size, preprocess_observations_fn=normalize,
-            hidden_layer_sizes=config.policy_hidden,
-        )
-        q = networks.make_q_network(
-            obs_size, action_size, preprocess_observations_fn=normalize,
-            hidden_layer_sizes=config.value_hidden, n_critics=1,
-        )
-        return DDPGNetworks(policy_network=policy, q_network=q)
-    if config.algorithm == "sac":
-        dist = distribution.NormalTanhDistribution(event_size=action_size)
-        policy = networks.make_policy_network(
-            dist.param_size, obs_size, preprocess_observations_fn=normalize,
-            hidden_layer_sizes=config.policy_hidden,
-        )
-        q = networks.make_q_network(
-            obs_size, action_size, preprocess_observations_fn=normalize,
-            hidden_layer_sizes=config.value_hidden, n_critics=2,
-        )
-        return sac_networks.SACNetworks(policy_network=policy, q_network=q,
-                                        parametric_action_distribution=dist)
-    raise ValueError(f"not an off-policy algorithm: {config.algorithm!r}")
-
-
-def make_inference_fn(nets):
-    """``make_policy((normalizer, policy_params), deterministic=False, noise=0.0)``:
-    a Brax-style ``policy(obs, key) -> (action, {})``.
-
-    DDPG: ``tanh(actor(obs))``, plus ``N(0, noise^2)`` clipped to [-1, 1] unless
-    deterministic. SAC: Brax's ``sac.networks.make_inference_fn`` (mode when deterministic).
-    """
-    if isinstance(nets, sac_networks.SACNetworks):
-        make_sac = sac_networks.make_inference_fn(nets)
-
-        def make_policy(params, deterministic: bool = False, noise: float = 0.0):
-            del noise
-            return make_sac(params, deterministic=deterministic)
-
-        return make_policy
-
-    def make_policy(params, deterministic: bool = False, noise: float = 0.0):
-        def policy(obs, key):
-            action = jnp.tanh(nets.policy_network.apply(*params, obs))
-            if not deterministic:
-                action = jnp.clip(
-                    action + noise * jax.random.normal(key, action.shape, action.dtype),
-                    -1.0, 1.0,
-                )
-            return action, {}
-
-        return policy
-
-    return make_policy
-
-
-# ----------------------------------------------------------------------------- state
+#: The TrainConfig fields the replay agents read (``exploration_noise``: DDPG's only).
+FIELDS = ("critic_learning_rate", "batch_size", "max_replay_size", "min_replay_size", "tau",
+          "grad_updates_per_step")
 
 
 @struct.dataclass
@@ -219,8 +132,13 @@ def _all_finite(tree) -> jax.Array:
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
 
 
-class OffPolicyProgram(CompiledProgram):
+class ReplayProgram(CompiledProgram):
     """The compiled pieces of an off-policy run (interface of ``PPOProgram``).
+
+    A subclass gives ``make_networks(config, obs_size, action_size)`` and
+    ``make_inference_fn(networks)`` (as static methods), :meth:`init_params` and
+    :meth:`update`; :meth:`setup` builds anything else it needs (SAC's losses) before the
+    layout is traced.
 
     Attributes:
       init, step, evaluate: compiled ``() -> state``, ``state -> (state, metrics)``,
@@ -233,11 +151,10 @@ class OffPolicyProgram(CompiledProgram):
 
     def __init__(self, config, env: brax_envs.Env, devices=None):
         c = self._set_env(config, env)
-        self.network = make_networks(c, self.obs_size, self.action_size)
-        self.make_policy = make_inference_fn(self.network)
+        self.network = self.make_networks(c, self.obs_size, self.action_size)
+        self.make_policy = self.make_inference_fn(self.network)
         self.policy_optimizer = _optimizer(c.learning_rate, c.max_grad_norm)
         self.q_optimizer = _optimizer(c.critic_learning_rate, c.max_grad_norm)
-        self.alpha_optimizer = optax.adam(ALPHA_LEARNING_RATE)
         dummy_obs = jnp.zeros((self.obs_size,))
         dummy = types.Transition(
             observation=dummy_obs,
@@ -252,12 +169,22 @@ class OffPolicyProgram(CompiledProgram):
             dummy_data_sample=dummy,
             sample_batch_size=c.batch_size * c.grad_updates_per_step,
         )
-        if c.algorithm == "sac":
-            self._sac_losses = sac_losses.make_losses(
-                sac_network=self.network, reward_scaling=c.reward_scaling,
-                discounting=c.discounting, action_size=self.action_size,
-            )
+        self.setup()
         self._set_layout(devices)
+
+    make_networks: Callable = None  # staticmethod(config, obs_size, action_size) -> networks
+    make_inference_fn: Callable = None  # staticmethod(networks) -> make_policy
+
+    def setup(self) -> None:
+        """Builds what a subclass needs beyond the shared parts (called before the layout)."""
+
+    @abc.abstractmethod
+    def init_params(self, policy, q) -> tuple[OffPolicyParams, OffPolicyOptState]:
+        """One seed's parameters and optimiser states from freshly initialised networks."""
+
+    @abc.abstractmethod
+    def update(self, params, opt, normalizer, tr, key):
+        """One gradient step on a minibatch ``tr``: ``-> (params, opt, {loss: scalar})``."""
 
     # -- per-seed pure functions
     def init_one(self, key: jax.Array) -> OffPolicyState:
@@ -265,16 +192,7 @@ class OffPolicyProgram(CompiledProgram):
         k_pol, k_q, k_env, k_eval, k_train, k_buf = jax.random.split(key, 6)
         policy = self.network.policy_network.init(k_pol)
         q = self.network.q_network.init(k_q)
-        if c.algorithm == "ddpg":
-            params = OffPolicyParams(policy=policy, q=q, target_q=q, target_policy=policy)
-            opt = OffPolicyOptState(policy=self.policy_optimizer.init(policy),
-                                    q=self.q_optimizer.init(q))
-        else:
-            log_alpha = jnp.zeros((), jnp.float32)
-            params = OffPolicyParams(policy=policy, q=q, target_q=q, log_alpha=log_alpha)
-            opt = OffPolicyOptState(policy=self.policy_optimizer.init(policy),
-                                    q=self.q_optimizer.init(q),
-                                    alpha=self.alpha_optimizer.init(log_alpha))
+        params, opt = self.init_params(policy, q)
         return OffPolicyState(
             params=params,
             opt_state=opt,
@@ -288,63 +206,6 @@ class OffPolicyProgram(CompiledProgram):
         )
 
     # gradient steps ---------------------------------------------------------------
-    def _ddpg_update(self, params, opt, normalizer, tr, key):
-        del key
-        c, pi, qn = self.config, self.network.policy_network, self.network.q_network
-        truncation = tr.extras["state_extras"]["truncation"]
-
-        def critic_loss(q_params, target_policy, target_q):
-            q = qn.apply(normalizer, q_params, tr.observation, tr.action)[..., 0]
-            next_a = jnp.tanh(pi.apply(normalizer, target_policy, tr.next_observation))
-            next_q = qn.apply(normalizer, target_q, tr.next_observation, next_a)[..., 0]
-            target = jax.lax.stop_gradient(
-                tr.reward * c.reward_scaling + tr.discount * c.discounting * next_q)
-            err = (q - target) * (1.0 - truncation)
-            return 0.5 * jnp.mean(jnp.square(err))
-
-        def actor_loss(policy_params, q_params):
-            a = jnp.tanh(pi.apply(normalizer, policy_params, tr.observation))
-            return -jnp.mean(qn.apply(normalizer, q_params, tr.observation, a)[..., 0])
-
-        q_loss, q_params, q_opt = gradients.gradient_update_fn(
-            critic_loss, self.q_optimizer, pmap_axis_name=None
-        )(params.q, params.target_policy, params.target_q, optimizer_state=opt.q)
-        pi_loss, pol_params, pi_opt = gradients.gradient_update_fn(
-            actor_loss, self.policy_optimizer, pmap_axis_name=None
-        )(params.policy, q_params, optimizer_state=opt.policy)
-        polyak = lambda t, x: t * (1.0 - c.tau) + x * c.tau  # noqa: E731
-        new = params.replace(
-            policy=pol_params, q=q_params,
-            target_q=jax.tree.map(polyak, params.target_q, q_params),
-            target_policy=jax.tree.map(polyak, params.target_policy, pol_params),
-        )
-        return new, opt.replace(policy=pi_opt, q=q_opt), {
-            "critic_loss": q_loss, "actor_loss": pi_loss}
-
-    def _sac_update(self, params, opt, normalizer, tr, key):
-        c = self.config
-        alpha_loss_fn, critic_loss_fn, actor_loss_fn = self._sac_losses
-        k_alpha, k_critic, k_actor = jax.random.split(key, 3)
-        a_loss, log_alpha, a_opt = gradients.gradient_update_fn(
-            alpha_loss_fn, self.alpha_optimizer, pmap_axis_name=None
-        )(params.log_alpha, params.policy, normalizer, tr, k_alpha, optimizer_state=opt.alpha)
-        alpha = jnp.exp(params.log_alpha)
-        q_loss, q_params, q_opt = gradients.gradient_update_fn(
-            critic_loss_fn, self.q_optimizer, pmap_axis_name=None
-        )(params.q, params.policy, normalizer, params.target_q, alpha, tr, k_critic,
-          optimizer_state=opt.q)
-        pi_loss, pol_params, pi_opt = gradients.gradient_update_fn(
-            actor_loss_fn, self.policy_optimizer, pmap_axis_name=None
-        )(params.policy, normalizer, q_params, alpha, tr, k_actor, optimizer_state=opt.policy)
-        new = params.replace(
-            policy=pol_params, q=q_params, log_alpha=log_alpha,
-            target_q=jax.tree.map(lambda t, x: t * (1.0 - c.tau) + x * c.tau,
-                                  params.target_q, q_params),
-        )
-        return new, opt.replace(policy=pi_opt, q=q_opt, alpha=a_opt), {
-            "critic_loss": q_loss, "actor_loss": pi_loss, "alpha_loss": a_loss,
-            "alpha": jnp.exp(log_alpha)}
-
     def _training_step(self, carry, _):
         c = self.config
         params, opt, normalizer, env_state, buffer, key = carry
@@ -370,7 +231,7 @@ class OffPolicyProgram(CompiledProgram):
         buffer, batch = self.replay_buffer.sample(buffer)
         batch = jax.tree.map(
             lambda x: jnp.reshape(x, (c.grad_updates_per_step, -1) + x.shape[1:]), batch)
-        update = self._ddpg_update if c.algorithm == "ddpg" else self._sac_update
+        update = self.update
 
         def sgd(carry, tr):
             params, opt, key = carry
@@ -426,6 +287,28 @@ class OffPolicyProgram(CompiledProgram):
     # compile / init / step / evaluate (eval_seeds): inherited from CompiledProgram
 
 
-for _name in OFF_POLICY:
-    register_agent(_name, Agent(program=OffPolicyProgram, make_networks=make_networks,
-                                make_inference_fn=make_inference_fn))
+def validate(config) -> None:
+    """The replay fields' checks (``ValueError`` naming the bad value)."""
+    check_int(config, "batch_size", 1)
+    check_int(config, "max_replay_size", 1)
+    check_int(config, "min_replay_size", 0)
+    check_int(config, "grad_updates_per_step", 1)
+    if config.min_replay_size >= config.timesteps:
+        import warnings
+
+        warnings.warn(
+            f"min_replay_size ({config.min_replay_size}) >= timesteps ({config.timesteps}):"
+            f" this {config.algorithm} run only fills its replay buffer and never learns",
+            stacklevel=4,
+        )
+    need(config.batch_size <= config.max_replay_size,
+         f"batch_size ({config.batch_size}) must be <= max_replay_size "
+         f"({config.max_replay_size})")
+    need(config.num_envs <= config.max_replay_size,
+         f"num_envs ({config.num_envs}) must be <= max_replay_size "
+         f"({config.max_replay_size}): one actor step inserts num_envs transitions")
+    need(config.min_replay_size <= config.max_replay_size,
+         f"min_replay_size ({config.min_replay_size}) must be <= max_replay_size "
+         f"({config.max_replay_size})")
+    check_number(config, "critic_learning_rate")
+    check_number(config, "tau", upper=1.0)

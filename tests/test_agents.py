@@ -1,0 +1,167 @@
+"""The agent contract: a new algorithm is one module and one import.
+
+``HILL`` below is a whole algorithm -- a (1+1) evolution strategy on PPO's policy network
+-- in one file that registers itself. Nothing else in the package changes: it trains
+through ``TrainConfig`` and through the CLI (imported by ``MJXREWARD_AGENTS``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from mjxreward import runner
+from mjxreward.runner import registry
+
+HILL = '''
+"""A (1+1) evolution strategy: perturb the policy, keep whichever scores more reward."""
+import jax
+import jax.numpy as jnp
+from brax.training import acting
+from brax.training.acme import running_statistics, specs
+from brax.training.agents.ppo import networks as ppo_networks
+from flax import struct
+
+from mjxreward.agents.ppo import make_networks
+from mjxreward.envs import register_scene
+from mjxreward.envs.toy import make_toy
+from mjxreward.runner.config import check_number
+from mjxreward.runner.program import CompiledProgram
+from mjxreward.runner.registry import Agent, register_agent
+
+register_scene("toy", make_toy)  # for the test's CLI run: no physics to compile
+
+
+@struct.dataclass
+class Params:
+    policy: object
+
+
+@struct.dataclass
+class State:
+    params: Params
+    normalizer: object
+    env_state: object
+    key: jax.Array
+    eval_key: jax.Array
+    iteration: jax.Array
+
+
+class HillProgram(CompiledProgram):
+    def __init__(self, config, env, devices=None):
+        c = self._set_env(config, env)
+        self.network = make_networks(c, self.obs_size, self.action_size)
+        self.make_policy = ppo_networks.make_inference_fn(self.network)
+        self._set_layout(devices)
+
+    def init_one(self, key):
+        k_pol, k_env, k_eval, k_train = jax.random.split(key, 4)
+        norm = running_statistics.init_state(specs.Array((self.obs_size,), jnp.dtype("float32")))
+        return State(params=Params(self.network.policy_network.init(k_pol)), normalizer=norm,
+                     env_state=self.env.reset(jax.random.split(k_env, self.config.num_envs)),
+                     key=k_train, eval_key=k_eval, iteration=jnp.zeros((), jnp.int32))
+
+    def train_iteration(self, state):
+        key, k_noise, k_roll = jax.random.split(state.key, 3)
+        leaves, tree = jax.tree.flatten(state.params.policy)
+        noise = jax.random.split(k_noise, len(leaves))
+        trial = jax.tree.unflatten(tree, [x + self.config.learning_rate * jax.random.normal(k, x.shape)
+                                          for x, k in zip(leaves, noise)])
+
+        def score(p):  # the same start states and keys for both: a paired comparison
+            pol = self.make_policy((state.normalizer, p), deterministic=True)
+            env_state, tr = acting.generate_unroll(self.env, state.env_state, pol, k_roll,
+                                                   self.config.unroll_length)
+            return env_state, jnp.mean(jnp.sum(tr.reward, axis=0))
+
+        (s_old, r_old), (s_new, r_new) = score(state.params.policy), score(trial)
+        pick = lambda a, b: jax.tree.map(lambda x, y: jnp.where(r_new > r_old, x, y), a, b)
+        policy = pick(trial, state.params.policy)
+        finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(policy)]))
+        return state.replace(params=Params(policy), env_state=pick(s_new, s_old), key=key,
+                             iteration=state.iteration + 1), {
+            "train/episode_return": jnp.maximum(r_new, r_old), "finite/loss": jnp.isfinite(r_new),
+            "finite/params": finite}
+
+
+def validate(config):
+    check_number(config, "learning_rate", upper=1.0)  # the perturbation's std
+
+
+register_agent(Agent(name="hill", program=HillProgram, make_networks=make_networks,
+                     make_inference_fn=ppo_networks.make_inference_fn, validate=validate,
+                     preset=dict(learning_rate=0.05), summary="a (1+1) evolution strategy"))
+'''
+
+TINY = dict(scene="toy", reward="position", seeds=2, num_envs=16, unroll_length=8,
+            timesteps=16 * 8 * 6, episode_length=30, eval_interval=3, eval_episodes=8,
+            policy_hidden=(16,), value_hidden=(16,))
+
+
+@pytest.fixture
+def hill(tmp_path, monkeypatch):
+    (tmp_path / "hill_agent.py").write_text(HILL)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import importlib
+
+    importlib.import_module("hill_agent")
+    yield tmp_path
+    registry._AGENTS.pop("hill", None)
+    sys.modules.pop("hill_agent", None)
+
+
+def test_an_algorithm_in_one_file_trains_through_trainconfig_and_the_cli(hill, tmp_path):
+    cfg = runner.TrainConfig(algorithm="hill", **TINY)
+    assert cfg.learning_rate == 0.05 and cfg.num_minibatches is None  # its preset, no PPO's
+    with pytest.raises(ValueError, match="learning_rate must be a finite number > 0 and <= 1.0"):
+        runner.TrainConfig(algorithm="hill", **{**TINY, "learning_rate": 2.0})
+    with pytest.raises(ValueError, match="num_epochs is not read by algorithm 'hill'"):
+        runner.TrainConfig(algorithm="hill", num_epochs=2, **TINY)
+    result = runner.train(cfg, run_dir=tmp_path / "py", verbose=False)
+    assert result.iterations == 6 and {r["seed"] for r in result.history} == {0, 1}
+    assert [r["iteration"] for r in result.history if r["seed"] == 0] == [0, 3, 6]
+    # The CLI sees it too, from the environment variable alone.
+    env = dict(os.environ, MJXREWARD_AGENTS="hill_agent",
+               PYTHONPATH=os.pathsep.join([str(hill), os.environ.get("PYTHONPATH", "")]))
+    out = tmp_path / "cli"
+    p = subprocess.run([sys.executable, "-m", "mjxreward.cli", "train", "--scene", "toy",
+                        "--reward", "position", "--algorithm", "hill", "--seeds", "1",
+                        "--num-envs", "16", "--unroll-length", "8", "--timesteps", "256",
+                        "--episode-length", "30", "--eval-episodes", "4", "--out", str(out)],
+                       capture_output=True, text=True, timeout=600, env=env)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert json.loads((out / "config.json").read_text())["config"]["algorithm"] == "hill"
+
+
+def test_the_registry_refuses_a_broken_agent_and_a_taken_name():
+    ppo = registry.get_agent("ppo")
+    with pytest.raises(ValueError, match="'ppo' is already registered"):
+        registry.register_agent(registry.Agent(name="ppo", program=object,
+                                               make_networks=ppo.make_networks,
+                                               make_inference_fn=ppo.make_inference_fn))
+    with pytest.raises(ValueError, match=r"names fields TrainConfig does not have: \['nope'\]"):
+        registry.register_agent(registry.Agent(name="x", program=object, make_networks=None,
+                                               make_inference_fn=None, fields=("nope",)))
+    with pytest.raises(ValueError, match="unknown algorithm 'td3'; choose one of"):
+        runner.TrainConfig(algorithm="td3")
+
+    class NoPolicy(runner.CompiledProgram):  # forgets make_policy
+        def __init__(self, config, env):
+            self._set_env(config, env)
+            self._set_layout()
+
+        def init_one(self, key):
+            return key
+
+        def train_iteration(self, state):
+            return state, {}
+
+    from mjxreward.envs import make_env
+
+    cfg = runner.TrainConfig(scene="A", seeds=1, num_envs=8)
+    with pytest.raises(TypeError, match="must set make_policy"):
+        NoPolicy(cfg, make_env(cfg))
