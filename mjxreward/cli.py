@@ -150,6 +150,7 @@ def eval(  # noqa: A001 - the subcommand's name
     layouts: Literal["run", "heldout"] = "run",
     heldout_n: Optional[int] = None,
     figure: Optional[pathlib.Path] = None,
+    diagnose: bool = False,
 ) -> None:
     """Evaluate a trained run's policy deterministically and print the metrics as JSON.
 
@@ -164,8 +165,22 @@ def eval(  # noqa: A001 - the subcommand's name
       heldout_n: how many held-out layouts (layouts=heldout; default 1000, or for a
         workspace-level run 3000: 1000 per obstacle count).
       figure: layouts=heldout: write a top view of the failures here (default
-        RUN_DIR/heldout.png).
+        RUN_DIR/heldout.png); with --diagnose, the diagnosis figure (default
+        RUN_DIR/diagnosis.png).
+      diagnose: instead, classify every seed (converged, parked near the target,
+        collided, stalled far away; docs/results.md) from its evaluations, play one
+        episode of each seed's last policy and draw its distance to the target and where
+        the hand ends.
     """
+    if diagnose:
+        from mjxreward.experiments import anatomy
+
+        _need_run_dir(run_dir)
+        outcomes, path = anatomy.diagnose_run(run_dir, figure)
+        print(anatomy.format_outcomes(outcomes))
+        if path is not None:
+            print(f"figure: {path}")
+        return
     if layouts == "heldout":
         _need_run_dir(run_dir, "")
         return _eval_heldout(run_dir, heldout_n, seed_index, seed, figure or run_dir / "heldout.png")

@@ -114,6 +114,14 @@ def test_tiny_train_then_eval(tiny_run, tmp_path):
     assert held["layouts"] == 5 and held["obstacles"] == 1
     assert 0.0 <= held["success_rate"] <= 1.0 and 0.0 <= held["collision_rate"] <= 1.0
     assert (tmp_path / "heldout.png").read_bytes()[:4] == b"\x89PNG"
+    # The failure anatomy: one outcome per seed (by the rule of experiments.anatomy) and
+    # the figure of one episode per seed, played from the last checkpoint.
+    p = run("eval", str(out), "--diagnose", "--figure", str(tmp_path / "diag.png"))
+    assert p.returncode == 0, p.stderr[-3000:]
+    lines = p.stdout.strip().splitlines()
+    assert sum(line.split()[0] in ("0", "1") for line in lines if line[:4].strip().isdigit()) == 2
+    assert lines[-2].startswith("converged: ") and lines[-1] == f"figure: {tmp_path / 'diag.png'}"
+    assert (tmp_path / "diag.png").read_bytes()[:4] == b"\x89PNG"
 
 
 @pytest.mark.slow

@@ -717,3 +717,25 @@ def test_a_cell_two_tables_name_is_trained_once_and_shared_by_its_config(tmp_pat
     assert report.read_text() == fresh.read_text()
     with pytest.raises(FileNotFoundError, match="not an experiment folder"):
         ex.share_cells(this, "smoke", [tmp_path / "nowhere"], tmp_path / "x")
+
+
+def test_failure_anatomy_classifies_each_seed_by_its_stated_rule():
+    from mjxreward.experiments import anatomy
+
+    def rows(seed, success, collision, distance):
+        return [{"seed": seed, "env_steps": 100 * i, "success_rate": s, "collision_rate": c,
+                 "final_distance": d} for i, (s, c, d) in enumerate(zip(success, collision, distance))]
+
+    cell = (rows(0, [0.0, 0.95, 0.5], [0, 0, 0], [0.5, 0.02, 0.2])       # converged at 100
+            + rows(1, [0.0, 0.1], [0.0, 0.5], [0.5, 0.1])                # half the episodes hit
+            + rows(2, [0.0, 0.0], [0.0, 0.49], [0.5, 0.2])               # 0.2 <= 0.4 / 2
+            + rows(3, [0.0, 0.0], [0.0, 0.0], [0.5, 0.21]))              # 0.21 > 0.4 / 2
+    got = anatomy.classify_seeds(cell, start_distance=0.4)
+    assert [o.outcome for o in got] == ["converged", "collided", "parked", "stalled"]
+    assert got[0].converged_at == 100 and got[0].final_success == 0.5
+    assert anatomy.tally(got) == {"converged": 1, "parked": 1, "collided": 1, "stalled": 1}
+    assert "parked: 1" in anatomy.format_outcomes(got)
+    # The threshold is the report's: 0.95 does not converge at 0.96 (and ends 0.2 m away).
+    assert anatomy.classify(cell[:3], 0.4, threshold=0.96).outcome == "parked"
+    with pytest.raises(ValueError, match="at least one evaluation row"):
+        anatomy.classify([], 0.4)

@@ -14,7 +14,7 @@ policy reaches the goal, the sparse reward's only signal), the evidence of the r
 discussion, are reached as ``experiments.landscape`` and ``experiments.exploration``.
 """
 
-from mjxreward.experiments import exploration, landscape, sizing, stats
+from mjxreward.experiments import anatomy, exploration, landscape, sizing, stats
 from mjxreward.experiments.cells import (import_published, merge_extensions, plan_extension, share_cells,
                                          plan_longer_budget)
 from mjxreward.experiments.analysis import (CellStats, Comparison, baseline_for, cell_stats,

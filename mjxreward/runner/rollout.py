@@ -9,6 +9,7 @@ from typing import Any, Mapping, Sequence
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 #: Env metrics evaluated as "did it ever happen in the episode" (rate over episodes).
 FLAG_METRICS = ("success", "collision")
@@ -145,3 +146,37 @@ def summarize_eval(per_episode: Mapping[str, Any], axis: int = -1) -> dict[str, 
     if dk is not None:
         out["final_distance"] = out[dk]
     return out
+
+
+def record_episode(env, policy, key, steps: int) -> dict:
+    """Runs ``policy`` (``obs -> action``) in the raw arm env for ``steps`` control steps
+    (one episode; the state holds once done) and returns host arrays: what a video and a
+    failure diagnosis draw.
+
+    Returns:
+      dict with ``qpos`` (T+1, nq), ``mocap_pos`` (T+1, nmocap, 3), ``userdata``
+        (T+1, nuserdata; the workspace level's obstacle radii), ``ee`` (T+1, 3),
+      ``done`` (T+1,) and ``metrics`` {name: (T+1,)}.
+    """
+    def body(state, _):
+        nxt = env.step(state, policy(state.obs))
+        # Hold the final frame once the episode has ended (success or collision).
+        nxt = jax.tree.map(lambda a, b: jnp.where(state.done > 0, a, b), state, nxt)
+        return nxt, nxt
+
+    @jax.jit
+    def run(key):
+        s0 = env.reset(key)
+        _, traj = jax.lax.scan(body, s0, None, length=steps)
+        return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), s0, traj)
+
+    traj = jax.device_get(run(key))
+    ps = traj.pipeline_state
+    return {
+        "qpos": np.asarray(ps.qpos),
+        "mocap_pos": np.asarray(ps.mocap_pos),
+        "userdata": np.asarray(ps.userdata),
+        "ee": np.asarray(ps.site_xpos[:, env.scene.ee_site]),
+        "done": np.asarray(traj.done),
+        "metrics": {k: np.asarray(v) for k, v in traj.metrics.items()},
+    }

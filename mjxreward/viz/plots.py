@@ -319,3 +319,34 @@ def heldout_failures_png(targets: np.ndarray, obstacles: np.ndarray, success: np
     fig.tight_layout()
     return _save(fig, path)
 
+
+def diagnosis_png(traces: Sequence[Mapping], outcomes: Sequence[str], path: str | os.PathLike,
+                  title: str = "") -> str:
+    """Per seed: the distance to the target over one episode, and a top view of the hand's
+    path and where it ends, coloured by the seed's outcome.
+
+    Args:
+      traces: one dict per seed: ``distance`` (T,), m; ``ee`` (T, 3), m; ``target`` (3,);
+        ``obstacles`` (K, 3) centres.
+      outcomes: the seeds' outcomes (``mjxreward.experiments.anatomy.OUTCOMES``).
+      path: the PNG to write.
+      title: the figure's title.
+    """
+    colors = {"converged": "C2", "parked": "C1", "collided": "C3", "stalled": "C7"}
+    fig, (ax_d, ax_xy) = plt.subplots(1, 2, figsize=(11, 4.5))
+    for i, (tr, outcome) in enumerate(zip(traces, outcomes)):
+        c = colors.get(outcome, "C0")
+        ax_d.plot(np.asarray(tr["distance"]), color=c, lw=1.2, label=f"seed {i}: {outcome}")
+        ee = np.asarray(tr["ee"])
+        ax_xy.plot(ee[:, 0], ee[:, 1], color=c, lw=0.8, alpha=0.7)
+        ax_xy.plot(ee[-1, 0], ee[-1, 1], "o", color=c, ms=6)
+    t = np.asarray(traces[0]["target"]) if traces else np.zeros(3)
+    ax_xy.plot(t[0], t[1], "*", color="k", ms=14, label="target")
+    for o in (np.asarray(traces[0]["obstacles"]).reshape(-1, 3) if traces else []):
+        ax_xy.plot(o[0], o[1], "s", color="0.3", ms=9)
+    ax_d.set(xlabel="control step", ylabel="distance to target (m)", title="one episode per seed")
+    ax_xy.set(xlabel="x (m)", ylabel="y (m)", title="top view: path and end (o), obstacles (■)")
+    ax_xy.set_aspect("equal", adjustable="datalim")
+    ax_d.legend(fontsize=7)
+    fig.suptitle(title)
+    return _save(fig, path)

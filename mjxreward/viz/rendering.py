@@ -15,6 +15,8 @@ from typing import Sequence
 
 import numpy as np
 
+from mjxreward.runner.rollout import record_episode as rollout  # noqa: F401  (public here too)
+
 _BACKENDS = ("egl", "osmesa")
 _SELECTED: str | None = None
 _PACKAGES = {"egl": "libegl1 and libgl1-mesa-dri (Debian)", "osmesa": "libosmesa6 (Debian)"}
@@ -197,42 +199,6 @@ def write_video(frames: np.ndarray, path: str | os.PathLike, fps: float = 25.0) 
     else:
         raise ValueError(f"unknown video format {path.suffix!r}; choose one of ['.gif', '.mp4']")
     return str(path)
-
-
-def rollout(env, policy, key, steps: int):
-    """Runs ``policy`` in the raw arm env for ``steps`` control steps (one episode, stops
-    moving once done) and returns host arrays for rendering.
-
-    Returns:
-      dict with ``qpos`` (T+1, nq), ``mocap_pos`` (T+1, nmocap, 3), ``userdata``
-        (T+1, nuserdata; the workspace level's obstacle radii), ``ee`` (T+1, 3),
-      ``done`` (T+1,) and ``metrics`` {name: (T+1,)}.
-    """
-    import jax
-    import jax.numpy as jnp
-
-    def body(state, _):
-        nxt = env.step(state, policy(state.obs))
-        # Hold the final frame once the episode has ended (success or collision).
-        nxt = jax.tree.map(lambda a, b: jnp.where(state.done > 0, a, b), state, nxt)
-        return nxt, nxt
-
-    @jax.jit
-    def run(key):
-        s0 = env.reset(key)
-        _, traj = jax.lax.scan(body, s0, None, length=steps)
-        return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), s0, traj)
-
-    traj = jax.device_get(run(key))
-    ps = traj.pipeline_state
-    return {
-        "qpos": np.asarray(ps.qpos),
-        "mocap_pos": np.asarray(ps.mocap_pos),
-        "userdata": np.asarray(ps.userdata),
-        "ee": np.asarray(ps.site_xpos[:, env.scene.ee_site]),
-        "done": np.asarray(traj.done),
-        "metrics": {k: np.asarray(v) for k, v in traj.metrics.items()},
-    }
 
 
 def render_run(run_dir, out, episodes: int = 1, seed_index: int = 0, width: int = 480,

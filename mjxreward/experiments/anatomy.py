@@ -1,0 +1,215 @@
+"""Failure anatomy: what each seed of a run ended up doing, and why it did not converge.
+
+Every seed gets one outcome, by a rule fixed before it was applied to any cell:
+
+* **converged**: some evaluation reached the convergence threshold (the reports' rule:
+  success rate >= 0.9);
+* **collided**: not converged, and at least half of the last evaluation's episodes ended
+  in a contact;
+* **parked**: not converged, not collided, and the hand ends at most half the start
+  distance from the target: it covered most of the way and stopped short (the per-step
+  dense terms pay for staying there; docs/rewards.md, "Potential-based forms");
+* **stalled**: the rest, far from the target.
+
+The start distance is the mean target distance at the env's reset (over the evaluation
+starts of a randomised layout). From a run directory with checkpoints,
+:func:`diagnose_run` also plays one deterministic episode per seed from its last
+checkpoint and draws the distance to the target over the episode and a top view of where
+the hand ends (``mjxreward eval RUN --diagnose``).
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+from typing import Mapping, NamedTuple, Sequence
+
+import numpy as np
+
+#: The outcomes, in the order reports list them.
+OUTCOMES = ("converged", "parked", "collided", "stalled")
+#: "Parked": the hand ends within this fraction of the start distance from the target.
+PARK_FRACTION = 0.5
+#: "Collided": at least this share of the last evaluation's episodes ended in contact.
+COLLIDED_SHARE = 0.5
+
+
+class SeedOutcome(NamedTuple):
+    """One seed's outcome.
+
+    Attributes:
+      seed: the seed (as in ``metrics.jsonl``).
+      outcome: one of :data:`OUTCOMES`.
+      converged_at: env steps of the converging evaluation (``None`` when none).
+      final_success, final_collision: the last evaluation's success and contact rates.
+      final_distance: the last evaluation's mean final target distance, m.
+      start_distance: the mean target distance at reset, m.
+    """
+
+    seed: int
+    outcome: str
+    converged_at: int | None
+    final_success: float
+    final_collision: float
+    final_distance: float
+    start_distance: float
+
+
+def classify(rows: Sequence[Mapping], start_distance: float, threshold: float = 0.9) -> SeedOutcome:
+    """The outcome of one seed from its evaluation rows (``metrics.jsonl`` /
+    ``curves.csv``: ``env_steps``, ``success_rate``, ``collision_rate``, ``final_distance``).
+
+    >>> rows = [{"seed": 0, "env_steps": t, "success_rate": 0.0, "collision_rate": 0.0,
+    ...          "final_distance": d} for t, d in ((0, 0.6), (100, 0.25))]
+    >>> classify(rows, start_distance=0.6).outcome
+    'parked'
+    >>> classify(rows, start_distance=0.4).outcome   # 0.25 > 0.4 / 2
+    'stalled'
+    """
+    if not rows:
+        raise ValueError("a seed needs at least one evaluation row to be classified")
+    rows = sorted(rows, key=lambda r: r["env_steps"])
+    last = rows[-1]
+    conv = next((int(r["env_steps"]) for r in rows if r["success_rate"] >= threshold), None)
+    collision = float(last.get("collision_rate", 0.0))
+    distance = float(last["final_distance"])
+    if conv is not None:
+        outcome = "converged"
+    elif collision >= COLLIDED_SHARE:
+        outcome = "collided"
+    elif distance <= PARK_FRACTION * start_distance:
+        outcome = "parked"
+    else:
+        outcome = "stalled"
+    return SeedOutcome(int(last["seed"]), outcome, conv, float(last["success_rate"]),
+                       collision, distance, float(start_distance))
+
+
+def classify_seeds(rows: Sequence[Mapping], start_distance: float,
+                   threshold: float = 0.9) -> list[SeedOutcome]:
+    """:func:`classify` for every seed of a cell's rows, in seed order."""
+    by_seed: dict[int, list] = {}
+    for r in rows:
+        by_seed.setdefault(int(r["seed"]), []).append(r)
+    return [classify(by_seed[s], start_distance, threshold) for s in sorted(by_seed)]
+
+
+def start_distance(scene: str, env_overrides: Mapping | None = None, episodes: int = 64) -> float:
+    """Mean target distance at the reset of ``scene`` (m), over ``episodes`` reset keys."""
+    import jax
+
+    from mjxreward.envs import make_env
+    from mjxreward.runner import TrainConfig
+
+    env = make_env(TrainConfig(scene=scene, reward="sparse", env_overrides=dict(env_overrides or {})))
+    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), episodes))
+    return float(np.mean(np.asarray(states.metrics["distance"])))
+
+
+def tally(outcomes: Sequence[SeedOutcome]) -> dict[str, int]:
+    """How many seeds had each outcome (every outcome listed, zeros included)."""
+    return {k: sum(o.outcome == k for o in outcomes) for k in OUTCOMES}
+
+
+def format_outcomes(outcomes: Sequence[SeedOutcome]) -> str:
+    """A table, one line per seed, and the tally."""
+    lines = ["seed  outcome    converged at   final success  contact  distance (m)  start (m)"]
+    for o in outcomes:
+        at = "-" if o.converged_at is None else f"{o.converged_at:,}"
+        lines.append(f"{o.seed:>4}  {o.outcome:<9}  {at:>12}   {o.final_success:>13.3f}  "
+                     f"{o.final_collision:>7.3f}  {o.final_distance:>12.3f}  {o.start_distance:>9.3f}")
+    lines.append("  ".join(f"{k}: {v}" for k, v in tally(outcomes).items()))
+    return "\n".join(lines)
+
+
+def diagnose_run(run_dir: str | pathlib.Path, out: str | pathlib.Path | None = None,
+                 threshold: float = 0.9) -> tuple[list[SeedOutcome], str | None]:
+    """The outcome of every seed of a training run, and (with checkpoints) a figure.
+
+    Args:
+      run_dir: a ``mjxreward train`` run directory (``config.json``, ``metrics.jsonl``).
+      out: the PNG to write (default ``RUN_DIR/diagnosis.png``); written only when the
+        run has checkpoints to play the seeds' policies from.
+      threshold: the convergence threshold.
+
+    Returns:
+      ``(outcomes, figure path or None)``.
+    """
+    from mjxreward.runner.rundir import read_jsonl
+
+    run_dir = pathlib.Path(run_dir)
+    conf = json.loads((run_dir / "config.json").read_text())["config"]
+    rows = read_jsonl(run_dir / "metrics.jsonl")
+    d0 = start_distance(conf["scene"], conf.get("env_overrides"))
+    outcomes = classify_seeds(rows, d0, threshold)
+    ckpt = run_dir / "checkpoints"
+    if not ckpt.is_dir() or not any(ckpt.iterdir()):
+        return outcomes, None
+    traces = [_episode(run_dir, i) for i in range(len(outcomes))]
+    from mjxreward.viz.plots import diagnosis_png
+
+    path = diagnosis_png(traces, [o.outcome for o in outcomes],
+                         out or run_dir / "diagnosis.png", title=run_dir.name)
+    return outcomes, path
+
+
+def _episode(run_dir: pathlib.Path, seed_index: int) -> dict:
+    """One deterministic episode of a seed's last policy: distance per step, hand path,
+    target and obstacles (host arrays)."""
+    import jax
+
+    from mjxreward.envs import make_env
+    from mjxreward.runner.policy import load_policy
+    from mjxreward.runner.rollout import record_episode
+    from mjxreward.runner.rundir import read_run_config
+
+    config, raw = read_run_config(run_dir)
+    policy = load_policy(run_dir, seed_index=seed_index)
+    env = make_env(config)
+    length = int(raw["episode_length"])
+    r = record_episode(env, policy, jax.random.PRNGKey(seed_index), length)
+    mocap = r["mocap_pos"][0]
+    return {"distance": r["metrics"]["distance"], "ee": r["ee"],
+            "target": mocap[int(env.scene.target_mocap)],
+            "obstacles": mocap[np.asarray(env.scene.obstacle_mocap)]}
+
+
+def diagnose_published(folder: str | pathlib.Path) -> dict[str, list[SeedOutcome]]:
+    """The outcome of every seed of every cell of a published (or experiment) folder,
+    from its ``curves.csv``; start distances from each cell's scene and env settings.
+
+        python -m mjxreward.experiments.anatomy results/table5
+    """
+    from mjxreward.experiments.report import read_curves
+    from mjxreward.experiments.spec import cell_config, cell_name, load_spec
+
+    folder = pathlib.Path(folder)
+    prov = json.loads((folder / "provenance.json").read_text())
+    spec = load_spec(prov["experiment"])
+    rows, _ = read_curves(folder / "curves.csv", spec.cells())
+    starts: dict[str, float] = {}
+    out = {}
+    for cell in spec.cells():
+        cfg = cell_config(cell, spec.cell_settings(prov["scale"], cell))
+        key = json.dumps([cfg.scene, cfg.env_overrides], sort_keys=True)
+        if key not in starts:
+            starts[key] = start_distance(cfg.scene, cfg.env_overrides)
+        out[cell_name(cell)] = classify_seeds(rows[cell_name(cell)], starts[key], spec.threshold)
+    return out
+
+
+def main(argv=None) -> None:
+    """Prints each cell's outcomes for the folders named on the command line."""
+    import sys
+
+    for folder in (sys.argv[1:] if argv is None else argv):
+        for name, outcomes in diagnose_published(folder).items():
+            print(f"{folder}: {name}: " + ", ".join(f"{k} {v}" for k, v in tally(outcomes).items()))
+            for o in outcomes:
+                if o.outcome != "converged":
+                    print(f"    seed {o.seed}: {o.outcome}, ends {o.final_distance:.3f} m "
+                          f"of {o.start_distance:.3f} m, contact {o.final_collision:.2f}")
+
+
+if __name__ == "__main__":
+    main()
