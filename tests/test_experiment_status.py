@@ -145,3 +145,33 @@ def test_status_reader_skips_a_line_being_written(tmp_path):
     finally:
         p.kill()
         p.wait()
+
+
+def test_the_run_reader_never_fails_on_a_line_being_written(tmp_path):
+    # A writer process appends rows a few characters at a time while this one reads:
+    # every read returns complete rows only, in order, and in the end all of them.
+    import subprocess
+    import sys
+    import time
+
+    from mjxreward.runner.rundir import read_run
+
+    d = tmp_path / "run"
+    d.mkdir()
+    writer = subprocess.Popen([sys.executable, "-c", (
+        "import json, sys, time\n"
+        "f = open(sys.argv[1], 'a')\n"
+        "for i in range(40):\n"
+        "    line = json.dumps({'seed': 0, 'env_steps': i, 'wall_time': i / 10, 'pad': 'x' * 50}) + '\\n'\n"
+        "    for k in range(0, len(line), 7):\n"
+        "        f.write(line[k:k + 7]); f.flush(); time.sleep(0.0005)\n"), str(d / "metrics.jsonl")])
+    seen = []
+    while writer.poll() is None:
+        run = read_run(d)
+        steps = [r["env_steps"] for r in run.rows]
+        assert steps == list(range(len(steps)))
+        assert run.timed_steps == (steps[-1] if steps else 0)
+        seen.append(len(steps))
+        time.sleep(0.001)
+    assert writer.returncode == 0 and len(read_run(d).rows) == 40
+    assert len(set(seen)) > 5  # the reads really overlapped the writes

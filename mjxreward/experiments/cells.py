@@ -45,10 +45,9 @@ MERGED = "MERGED"
 
 
 def _config_json(run_dir: pathlib.Path) -> dict | None:
-    try:
-        return json.loads((run_dir / "config.json").read_text())
-    except (OSError, ValueError):
-        return None
+    from mjxreward.runner.rundir import read_config_json
+
+    return read_config_json(run_dir)
 
 
 def _same_but(have: Mapping, want: Mapping, keys: Sequence[str]) -> bool:

@@ -23,6 +23,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjxreward.runner.rollout import masked_episodes
+
 #: The policies :func:`exploration_probe` can play.
 POLICIES = ("ppo-init", "uniform")
 #: Episodes stepped at once (MJX on CPU deadlocked intermittently on larger batches).
@@ -112,17 +114,15 @@ def exploration_probe(scene: str = "A", policy: str = "ppo-init", episodes: int 
         start = state.metrics["distance"]
         zeros = jnp.zeros(size, bool)
 
-        def body(carry, k):
-            s, alive, closest, reached, collided, length = carry
-            ns = jax.vmap(env.step)(s, sample(s.obs, k))
-            closest = jnp.where(alive, jnp.minimum(closest, ns.metrics["distance"]), closest)
-            reached = reached | (alive & (ns.metrics["success"] > 0))
-            collided = collided | (alive & (ns.metrics["collision"] > 0))
-            return (ns, alive & (ns.done == 0), closest, reached, collided, length + alive), None
+        def fold(acc, ns, alive, _):
+            closest, reached, collided, length = acc
+            return (jnp.where(alive, jnp.minimum(closest, ns.metrics["distance"]), closest),
+                    reached | (alive & (ns.metrics["success"] > 0)),
+                    collided | (alive & (ns.metrics["collision"] > 0)), length + alive)
 
-        keys = jax.random.split(act_key, env.episode_length)
-        (_, _, closest, reached, collided, length), _ = jax.lax.scan(
-            body, (state, ~zeros, start, zeros, zeros, jnp.zeros(size, jnp.int32)), keys)
+        _, (closest, reached, collided, length) = masked_episodes(
+            jax.vmap(env.step), state, sample, fold, (start, zeros, zeros, jnp.zeros(size, jnp.int32)),
+            jax.random.split(act_key, env.episode_length))
         return start, closest, reached, collided, length
 
     # Batches of at most BATCH episodes, one compiled program; batch i > 0 folds i into the

@@ -6,7 +6,6 @@ checked by rebuilding it.
 from __future__ import annotations
 
 import csv
-import json
 import math
 import pathlib
 from typing import Mapping, Sequence
@@ -231,11 +230,10 @@ def _sweep_section(table: Sequence[CellStats]) -> list[str]:
 
 def _cell_budget(run_dir: pathlib.Path) -> float | None:
     """Environment steps per seed the cell was configured for (its ``config.json``)."""
-    try:
-        d = json.loads((run_dir / "config.json").read_text())
-        return float(d["iterations"] * d["steps_per_iteration"])
-    except (OSError, KeyError, TypeError, ValueError):
-        return None
+    from mjxreward.runner.rundir import read_run
+
+    budget = read_run(run_dir).budget
+    return None if budget is None else float(budget)
 
 
 def _safe_algorithms() -> set[str]:

@@ -57,7 +57,6 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import json
 import pathlib
 import tomllib
 from typing import Any, Mapping, NamedTuple, Sequence
@@ -310,18 +309,18 @@ def read_cell_run(run_dir: pathlib.Path) -> CellRun | None:
     >>> read_cell_run(pathlib.Path(tempfile.mkdtemp())) is None
     True
     """
+    from mjxreward.runner.rundir import read_run
+
+    run = read_run(run_dir)
+    conf = run.conf
     try:
-        conf = json.loads((run_dir / "config.json").read_text())
         seeds, num_envs = int(conf["config"]["seeds"]), int(conf["config"]["num_envs"])
         per_iteration = int(conf["steps_per_iteration"])
         budget = int(conf["iterations"]) * per_iteration
-    except (OSError, ValueError, KeyError, TypeError):
+    except (ValueError, KeyError, TypeError):
         return None
-    timed = [r for r in read_rows(run_dir) if "wall_time" in r]
-    last = max(timed, key=lambda r: r["env_steps"], default=None)
     return CellRun(seeds=seeds, num_envs=num_envs, steps_per_iteration=per_iteration,
-                   budget=budget, train_seconds=None if last is None else float(last["wall_time"]),
-                   timed_steps=0 if last is None else int(last["env_steps"]),
+                   budget=budget, train_seconds=run.train_seconds, timed_steps=run.timed_steps,
                    done=(run_dir / DONE).exists(), git=conf.get("git"),
                    source=conf.get("shared_from") or conf.get("imported_from"),
                    config=conf["config"] if isinstance(conf["config"], dict) else None)

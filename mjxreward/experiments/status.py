@@ -43,8 +43,9 @@ class CellProgress(NamedTuple):
 
 
 def _latest_checkpoint(run_dir: pathlib.Path) -> int:
-    steps = [int(d.name) for d in (run_dir / "checkpoints").glob("*") if d.name.isdigit()]
-    return max(steps, default=0)
+    from mjxreward.runner.rundir import checkpoint_steps
+
+    return max(checkpoint_steps(run_dir), default=0)
 
 
 def _measure(cell: Mapping, settings: Mapping, run_dir: pathlib.Path) -> dict:

@@ -273,6 +273,12 @@ class TrainConfig:
                 d.pop(k)
         return d
 
+    def checkpoint_fingerprint(self, obs_size: int, action_size: int, episode_length: int) -> dict:
+        """What a checkpoint of this run is stamped with and must match on restore: the
+        :meth:`fingerprint` and the env's sizes (one definition for saving and loading)."""
+        return {**self.fingerprint(), "obs_size": int(obs_size), "action_size": int(action_size),
+                "episode_length": int(episode_length)}
+
     def replace(self, **kw) -> "TrainConfig":
         return dataclasses.replace(self, **kw)
 

@@ -257,8 +257,8 @@ def _open_checkpointer(cfg: TrainConfig, program, out: Path | None, resume: bool
     holds checkpoints unless resuming."""
     if out is None:
         return None
-    fingerprint = {**cfg.fingerprint(), "obs_size": program.obs_size,
-                   "action_size": program.action_size, "episode_length": program.episode_length}
+    fingerprint = cfg.checkpoint_fingerprint(program.obs_size, program.action_size,
+                                             program.episode_length)
     out.mkdir(parents=True, exist_ok=True)
     checkpointer = ckpt_lib.Checkpointer(out / "checkpoints", fingerprint, cfg.checkpoint_keep)
     if not resume and checkpointer.latest_step() is not None:

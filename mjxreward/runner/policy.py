@@ -17,7 +17,7 @@ from mjxreward.envs.registry import make_env
 from mjxreward.runner import checkpoint as ckpt_lib
 from mjxreward.runner.config import TrainConfig
 from mjxreward.runner.program import make_network, policy_fn, resolve_episode_length, seed_keys
-from mjxreward.runner.rollout import eval_rollout, summarize_eval, tied_to_key
+from mjxreward.runner.rollout import eval_rollout, masked_episodes, summarize_eval
 from mjxreward.runner.rundir import read_run_config
 
 
@@ -30,8 +30,7 @@ def load_policy(run_dir: str | os.PathLike, seed_index: int = 0, step: int | Non
         raise ValueError(f"seed_index must be in [0, {cfg.seeds}), got {seed_index}")
     obs_size, action_size = int(raw["obs_size"]), int(raw["action_size"])
     network = make_network(cfg, obs_size, action_size)
-    fp = {**cfg.fingerprint(), "obs_size": obs_size, "action_size": action_size,
-          "episode_length": int(raw["episode_length"])}
+    fp = cfg.checkpoint_fingerprint(obs_size, action_size, raw["episode_length"])
     dev = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
 
     def abstract_policy():
@@ -144,24 +143,18 @@ def evaluate_layouts(
                           layouts)
 
     def one(key, layout):
-        s0 = env.reset_to(key, layout)
         zero = jnp.zeros(())
 
-        def body(carry, t):
-            s, done, succ, coll, path, t_hit = carry
-            nxt = env.step(s, policy(s.obs))
-            on = done == 0
+        def fold(acc, nxt, on, t):
+            succ, coll, path, t_hit = acc
             m = nxt.metrics
             t_hit = jnp.where(on & (m["success"] > 0), (t + 1) * env.dt, t_hit)
-            succ = jnp.where(on, m["success"], succ)
-            coll = jnp.where(on, m["collision"], coll)
-            path = jnp.where(on, m["path_length"], path)
-            done = jnp.where(on, nxt.done, done)
-            s = jax.tree.map(lambda a, b: jnp.where(on, b, a), s, nxt)
-            return (s, done, succ, coll, path, t_hit), None
+            return (jnp.where(on, m["success"], succ), jnp.where(on, m["collision"], coll),
+                    jnp.where(on, m["path_length"], path), t_hit)
 
-        init = tied_to_key(key, (s0, zero, zero, zero, zero, jnp.full((), jnp.nan)))
-        (_, _, succ, coll, path, t_hit), _ = jax.lax.scan(body, init, jnp.arange(steps))
+        _, (succ, coll, path, t_hit) = masked_episodes(
+            env.step, env.reset_to(key, layout), lambda obs, _: policy(obs), fold,
+            (zero, zero, zero, jnp.full((), jnp.nan)), jnp.arange(steps), hold=True, tie=key)
         return {"success": succ, "collision": coll, "path_length": path, "time_to_target": t_hit}
 
     keys = jax.random.split(jax.random.PRNGKey(seed), n + pad)

@@ -107,13 +107,8 @@ def eval_rollout(eval_env, policy_fn, key, episodes: int, episode_length: int, s
         "episode_length": jnp.zeros(episodes),
         **{n: (state.metrics[n] if k == "final" else jnp.zeros(episodes)) for n, k in kinds.items()},
     }
-    active = jnp.ones(episodes)
 
-    def body(carry, _):
-        s, active, acc = carry
-        action = policy_fn(s.obs)
-        ns = eval_env.step(s, action)
-        on = active > 0
+    def fold(acc, ns, on, _):
         new = dict(acc)
         new["return"] = acc["return"] + jnp.where(on, ns.reward, 0.0)
         new["episode_length"] = acc["episode_length"] + on
@@ -125,12 +120,50 @@ def eval_rollout(eval_env, policy_fn, key, episodes: int, episode_length: int, s
                 new[n] = jnp.where(on, v, acc[n])
             else:
                 new[n] = acc[n] + jnp.where(on, v, 0.0)
-        active = active * (1.0 - ns.done)
-        return (ns, active, new), None
+        return new
 
-    init = tied_to_key(key, (state, active, acc))
-    (_, _, acc), _ = jax.lax.scan(body, init, None, length=episode_length)
+    _, acc = masked_episodes(eval_env.step, state, lambda obs, _: policy_fn(obs), fold, acc,
+                             jnp.arange(episode_length), tie=key)
     return acc
+
+
+def masked_episodes(step, state, act, fold, acc, xs, hold: bool = False, tie=None):
+    """The masked-episode loop every rollout of the package shares (traceable): the
+    training evaluation, the held-out layout evaluation and the exploration probe.
+
+    Steps ``state`` once per element of ``xs``: ``ns = step(state, act(state.obs, x))``,
+    then ``acc = fold(acc, ns, on, x)``, where ``on`` marks the episodes not yet done
+    before this step (an episode's first ``done`` turns it off for good; its later steps
+    only run, masked, because a batch steps together).
+
+    Args:
+      step: ``(state, action) -> state`` (a batched env's, or one env's).
+      state: the start state; ``state.done`` has the episodes' shape.
+      act: ``(obs, x) -> action``.
+      fold: ``(acc, next_state, on, x) -> acc``.
+      acc: the accumulators' start values.
+      xs: the per-step inputs (``jnp.arange(T)`` for the step index, or per-step keys).
+      hold: keep a finished episode's state as it ended (one episode: ``on`` a scalar).
+      tie: a PRNG key the carry is tied to (:func:`tied_to_key`), or ``None``.
+
+    Returns:
+      ``(final state, acc)``.
+    """
+
+    def body(carry, x):
+        s, alive, acc = carry
+        ns = step(s, act(s.obs, x))
+        acc = fold(acc, ns, alive, x)
+        nxt_alive = alive & (ns.done == 0)
+        if hold:
+            ns = jax.tree.map(lambda a, b: jnp.where(alive, b, a), s, ns)
+        return (ns, nxt_alive, acc), None
+
+    init = (state, jnp.ones(jnp.shape(state.done), bool), acc)
+    if tie is not None:
+        init = tied_to_key(tie, init)
+    (state, _, acc), _ = jax.lax.scan(body, init, xs)
+    return state, acc
 
 
 def summarize_eval(per_episode: Mapping[str, Any], axis: int = -1) -> dict[str, Any]:

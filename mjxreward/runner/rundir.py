@@ -15,7 +15,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import jax
 import numpy as np
@@ -115,6 +115,71 @@ def read_jsonl(path: Path) -> list[dict]:
             except json.JSONDecodeError:
                 pass  # a line cut by a kill
     return rows
+
+
+def read_config_json(run_dir: Path) -> dict | None:
+    """A run directory's ``config.json`` as written, or ``None`` when it is absent or
+    cannot be read yet (a torn write is retried by the next read, never raised).
+
+    >>> import tempfile, pathlib
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = (d / "config.json").write_text('{"config": {"seeds"')
+    >>> read_config_json(d) is None
+    True
+    """
+    try:
+        raw = json.loads((Path(run_dir) / "config.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return raw if isinstance(raw, dict) else None
+
+
+def checkpoint_steps(run_dir: Path) -> list[int]:
+    """The iterations of the checkpoints in ``run_dir/checkpoints``, ascending."""
+    return sorted(int(d.name) for d in (Path(run_dir) / "checkpoints").glob("*") if d.name.isdigit())
+
+
+class RunRecord(NamedTuple):
+    """What a run directory holds, read once by every consumer (reports, status, the
+    experiment cells, benchmarks): safe beside a run that is writing it.
+
+    Attributes:
+      conf: the raw ``config.json`` (``None`` before it exists or while it is torn).
+      rows: the complete ``metrics.jsonl`` rows (a half-written last line is left out).
+      checkpoints: the checkpoint iterations, ascending.
+      train_seconds: the run's own clock at its last timed evaluation (s), or ``None``.
+      timed_steps: env steps per seed at that evaluation (0 before the first).
+    """
+
+    conf: dict | None
+    rows: list
+    checkpoints: list
+    train_seconds: float | None
+    timed_steps: int
+
+    @property
+    def budget(self) -> int | None:
+        """Env steps per seed the run trains to (whole iterations), when known."""
+        try:
+            return int(self.conf["iterations"]) * int(self.conf["steps_per_iteration"])
+        except (TypeError, KeyError, ValueError):
+            return None
+
+
+def read_run(run_dir: Path) -> RunRecord:
+    """The :class:`RunRecord` of ``run_dir`` (empty fields where nothing is written yet).
+
+    >>> import tempfile, pathlib
+    >>> read_run(pathlib.Path(tempfile.mkdtemp())).rows
+    []
+    """
+    run_dir = Path(run_dir)
+    rows = read_jsonl(run_dir / "metrics.jsonl")
+    timed = [r for r in rows if "wall_time" in r]
+    last = max(timed, key=lambda r: r["env_steps"], default=None)
+    return RunRecord(conf=read_config_json(run_dir), rows=rows, checkpoints=checkpoint_steps(run_dir),
+                     train_seconds=None if last is None else float(last["wall_time"]),
+                     timed_steps=0 if last is None else int(last["env_steps"]))
 
 
 def read_run_config(run_dir: Path) -> tuple[TrainConfig, dict]:
