@@ -30,7 +30,7 @@ _FACE = {
     # training and its results
     "TrainConfig": "mjxreward.runner", "TrainResult": "mjxreward.runner",
     "train": "mjxreward.runner", "evaluate": "mjxreward.runner",
-    "load_policy": "mjxreward.runner", "render": ("mjxreward.viz.rendering", "render_run"),
+    "load_policy": "mjxreward.runner", "render": ("mjxreward.video.rendering", "render_run"),
     # the rewards a user picks
     "REWARDS": "mjxreward.rewards", "RewardParams": "mjxreward.rewards",
     "get_reward": "mjxreward.rewards", "sparse_reward": "mjxreward.rewards",

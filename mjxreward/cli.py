@@ -56,6 +56,8 @@ class CliTrainConfig(TrainConfig):
     scene: _literal(scenes()) = "A"  # type: ignore[valid-type]
     reward: _literal(sorted(REWARDS)) = "sa"  # type: ignore[valid-type]
     algorithm: _literal(sorted(ALGORITHMS)) = "ppo"  # type: ignore[valid-type]
+    # Given as --population NAME=[values] (train's own option), not as a tyro table.
+    population: tyro.conf.Suppress[Optional[dict]] = None
 
 
 def parse_value(text: str):
@@ -98,6 +100,7 @@ def train(
     resume: Optional[pathlib.Path] = None,
     reward_param: tuple[str, ...] = (),
     env_param: tuple[str, ...] = (),
+    population: tuple[str, ...] = (),
     quiet: bool = False,
 ) -> None:
     """Train a policy; seeds are vmapped into one compiled program.
@@ -110,6 +113,10 @@ def train(
         was started with (other options are ignored).
       reward_param: reward-parameter overrides, NAME=VALUE (e.g. sequence_length=7).
       env_param: environment overrides, NAME=VALUE (e.g. control_dt=0.04).
+      population: PPO/A2C settings to train side by side in the same program,
+        NAME=[values], repeatable (e.g. learning_rate=[3e-4,1e-3] entropy_cost=[0,0.01]:
+        4 members, each on --seeds seeds); NAME is learning_rate, entropy_cost,
+        clipping_epsilon, discounting or gae_lambda.
       quiet: no progress output.
     """
     from mjxreward import runner
@@ -121,11 +128,13 @@ def train(
         run_dir = resume
     else:
         cfg = config
-        if reward_param or env_param:
+        if reward_param or env_param or population:
+            pop = dict(_parse_pairs(population, "--population", "learning_rate=[3e-4,1e-3]"))
             cfg = cfg.replace(
                 reward_overrides={**cfg.reward_overrides,
                                   **_parse_overrides(reward_param, "--reward-param")},
                 env_overrides={**cfg.env_overrides, **_parse_overrides(env_param, "--env-param")},
+                population=pop or cfg.population,
             )
         result = runner.train(cfg, run_dir=out, verbose=not quiet)
         run_dir = out
@@ -320,7 +329,7 @@ def render(
       width: frame width in pixels.
       height: frame height in pixels.
     """
-    from mjxreward.viz import rendering as render_lib
+    from mjxreward.video import rendering as render_lib
 
     _need_run_dir(run_dir)
 

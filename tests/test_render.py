@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjxreward.viz import rendering as render
+from mjxreward.video import rendering as render
 
 XML = """
 <mujoco>

@@ -34,7 +34,7 @@ from brax.training.agents.ppo import networks as ppo_networks
 from flax import struct
 
 from mjxreward.runner.config import TrainConfig, check_bool, check_int, check_number, need
-from mjxreward.runner.program import CompiledProgram, flat_layout, seed_batched_policy
+from mjxreward.runner.program import CompiledProgram, flat_layout, seed_batched_policy, seed_keys
 from mjxreward.runner.registry import Agent, register_agent
 
 #: The env info fields every unroll keeps (truncation for GAE; episode ends and metrics).
@@ -52,6 +52,14 @@ class TrainState:
     key: jax.Array
     eval_key: jax.Array
     iteration: jax.Array  # completed iterations (int32)
+    # A population member's settings, {field: scalar}; None without a population (so the
+    # state, and checkpoints, are as before populations existed).
+    hparams: Any = None
+
+
+#: The settings a population may vary (traced per run; the others stay static).
+POPULATION_FIELDS = ("learning_rate", "entropy_cost", "clipping_epsilon", "discounting",
+                     "gae_lambda")
 
 
 def make_networks(config: TrainConfig, obs_size: int, action_size: int):
@@ -85,7 +93,11 @@ class PPOProgram(CompiledProgram):
         c = self._set_env(config, env)
         self.network = make_networks(c, self.obs_size, self.action_size)
         self.make_policy = ppo_networks.make_inference_fn(self.network)
-        tx = [optax.adam(c.learning_rate)]
+        self.population = dict(c.population or {})
+        # A learning rate that varies per run scales Adam's direction by the run's own
+        # step size (optax.adam(lr) is scale_by_adam then a scale by -lr).
+        tx = [optax.scale_by_adam() if "learning_rate" in self.population
+              else optax.adam(c.learning_rate)]
         if c.max_grad_norm is not None:
             tx.insert(0, optax.clip_by_global_norm(c.max_grad_norm))
         self.optimizer = optax.chain(*tx)
@@ -101,8 +113,24 @@ class PPOProgram(CompiledProgram):
         )
         self._set_layout(devices)
 
+    def init_inputs(self) -> tuple:
+        """The seeds' keys and, with a population, each run's settings ``{field: (runs,)}``."""
+        keys = seed_keys(self.config)
+        if not self.population:
+            return (keys,)
+        c, members = self.config, self.config.members()
+        table = {k: jnp.asarray([float(members[r // c.seeds][k]) for r in range(c.runs)],
+                                jnp.float32) for k in self.population}
+        return keys, table
+
+    def _hp(self, state: TrainState, name: str):
+        """The run's value of setting ``name``: its member's, else the config's."""
+        if state.hparams is not None and name in state.hparams:
+            return state.hparams[name]
+        return getattr(self.config, name)
+
     # -- per-seed pure functions
-    def init_one(self, key: jax.Array) -> TrainState:
+    def init_one(self, key: jax.Array, hparams=None) -> TrainState:
         c = self.config
         k_pol, k_val, k_env, k_eval, k_train = jax.random.split(key, 5)
         params = ppo_losses.PPONetworkParams(
@@ -121,6 +149,7 @@ class PPOProgram(CompiledProgram):
             key=k_train,
             eval_key=k_eval,
             iteration=jnp.zeros((), jnp.int32),
+            hparams=hparams,
         )
 
     def train_iteration(self, state: TrainState) -> tuple[TrainState, dict]:
@@ -146,7 +175,7 @@ class PPOProgram(CompiledProgram):
         (``python -m mjxreward.bench trace`` prints the cost).
         """
         c = self.config
-        seeds, envs = c.seeds, c.num_envs
+        seeds, envs = c.runs, c.num_envs
         keys = jax.vmap(lambda k: jax.random.split(k, 3))(state.key)
         lay = flat_layout(self.mesh, seeds, envs)  # each device's envs stay one block
         policy = seed_batched_policy(self.make_policy, (state.normalizer, state.params.policy),
@@ -187,13 +216,26 @@ class PPOProgram(CompiledProgram):
         if c.normalize_observations:
             normalizer = running_statistics.update(normalizer, data.observation)
 
+        loss_fn = self.loss_fn
+        if self.population:  # this run's settings, traced
+            loss_fn = functools.partial(
+                ppo_losses.compute_ppo_loss, ppo_network=self.network,
+                entropy_cost=self._hp(state, "entropy_cost"),
+                discounting=self._hp(state, "discounting"), reward_scaling=c.reward_scaling,
+                gae_lambda=self._hp(state, "gae_lambda"),
+                clipping_epsilon=self._hp(state, "clipping_epsilon"),
+                normalize_advantage=c.normalize_advantage)
+
         def minibatch_step(carry, mb):
             opt_state, params, key = carry
             key, k_loss = jax.random.split(key)
-            (_, m), grads = jax.value_and_grad(self.loss_fn, has_aux=True)(
+            (_, m), grads = jax.value_and_grad(loss_fn, has_aux=True)(
                 params, normalizer, mb, k_loss
             )
             updates, opt_state = self.optimizer.update(grads, opt_state, params)
+            if "learning_rate" in self.population:
+                lr = state.hparams["learning_rate"]
+                updates = jax.tree.map(lambda u: -lr * u, updates)
             params = optax.apply_updates(params, updates)
             m["grad_norm"] = optax.tree.norm(grads)
             return (opt_state, params, key), m
@@ -230,12 +272,14 @@ class PPOProgram(CompiledProgram):
             key=key,
             eval_key=state.eval_key,
             iteration=state.iteration + 1,
+            hparams=state.hparams,
         )
         return new_state, metrics
 
 
 #: The TrainConfig fields only the on-policy agents read.
-FIELDS = ("num_minibatches", "num_epochs", "gae_lambda", "clipping_epsilon", "normalize_advantage")
+FIELDS = ("num_minibatches", "num_epochs", "gae_lambda", "clipping_epsilon", "normalize_advantage",
+          "population")
 
 
 def validate(config: TrainConfig) -> None:
@@ -248,6 +292,32 @@ def validate(config: TrainConfig) -> None:
     check_number(config, "gae_lambda", allow_zero=True, upper=1.0)
     check_number(config, "clipping_epsilon")
     check_bool(config, "normalize_advantage")
+    if config.population is not None:
+        _check_population(config)
+
+
+def _check_population(config: TrainConfig) -> None:
+    pop = config.population
+    need(isinstance(pop, dict) and len(pop) > 0,
+         f"population must be a non-empty {{field: [values]}} table, got {pop!r}")
+    for name, values in pop.items():
+        need(name in POPULATION_FIELDS, f"population field {name!r} cannot vary per run; "
+             f"choose from {list(POPULATION_FIELDS)}")
+        need(isinstance(values, list) and len(values) > 0,
+             f"population {name} must be a non-empty list of values, got {values!r}")
+        for v in values:  # each value must pass the field's own check
+            check_number(_Field(name, v), name, allow_zero=name in ("entropy_cost", "gae_lambda"),
+                         upper=1.0 if name in ("discounting", "gae_lambda") else None)
+    if "discounting" in pop and config.reward.endswith("_pbrs"):
+        need(False, "population cannot vary discounting with a potential-based reward "
+             f"({config.reward!r}): its shaping_discount must equal the learner's gamma")
+
+
+class _Field:
+    """One value dressed as a config, for the field checks."""
+
+    def __init__(self, name, value):
+        setattr(self, name, value)
 
 
 _COMMON = dict(program=PPOProgram, make_networks=make_networks,

@@ -84,8 +84,8 @@ from mjxreward.rewards import (
 )
 from mjxreward.envs.scene import (SCENES, ArmScene, Layout, point_segment_distance, load_scene,
                                   resolve_scene)
-from mjxreward.envs.workspace import (WORKSPACE_XML, WorkspaceLayout, default_workspace_layout,
-                                      sample_workspace_layout)
+from mjxreward.envs.layouts import LAYOUT_MODES, layout_mode
+from mjxreward.envs.workspace import WORKSPACE_XML
 
 #: Env overrides accepted by :func:`make`, with their defaults.
 ENV_DEFAULTS: dict[str, Any] = {
@@ -100,7 +100,7 @@ ENV_DEFAULTS: dict[str, Any] = {
 }
 
 #: ``randomize`` levels: fixed layout, draws around the default, workspace-wide draws.
-RANDOMIZE_LEVELS = ("none", "local", "workspace")
+RANDOMIZE_LEVELS = tuple(LAYOUT_MODES)
 
 #: The paper's best discipline-sequence length per scene (spec section 5).
 SCENE_SEQUENCE_LENGTH = {"A": 9, "B": 7}
@@ -141,12 +141,10 @@ class ArmEnv(Env):
         self.physics_dt = float(physics_dt)
         self.n_substeps = int(round(control_dt / physics_dt))
         self.episode_length = int(episode_length)
-        if randomize not in RANDOMIZE_LEVELS:
-            raise ValueError(f"randomize must be one of {RANDOMIZE_LEVELS}, got {randomize!r}")
+        self.layout_mode = layout_mode(randomize)  # the layout's draws, radii, observation
         self.randomize_level = randomize
-        self.randomize, self.workspace = randomize != "none", randomize == "workspace"
         self.init_noise = float(init_noise)
-        self.identical_episodes = not self.randomize and self.init_noise == 0.0
+        self.identical_episodes = not self.layout_mode.draws and self.init_noise == 0.0
         self.layout = Layout(np.asarray(layout.target, np.float32), np.asarray(layout.obstacles, np.float32))
 
         model = scene.model
@@ -168,10 +166,8 @@ class ArmEnv(Env):
         self._arm_half, self._arm_radius = scene.arm_half, scene.arm_radius
         self._has_floor = scene.floor_z is not None
         self._floor_z = scene.floor_z if self._has_floor else 0.0
-        self._obs_size = 21 + (5 if self.workspace else 4) * self.num_obstacles
-        if self.workspace and model.nuserdata < self.num_obstacles:
-            raise ValueError(f"randomize='workspace' needs a model with nuserdata >= "
-                             f"{self.num_obstacles} (the per-episode radii), got {model.nuserdata}")
+        self._obs_size = 21 + self.layout_mode.per_obstacle_obs * self.num_obstacles
+        self.layout_mode.check_model(model, self.num_obstacles)
 
     # ------------------------------------------------------------ Brax interface
 
@@ -200,9 +196,8 @@ class ArmEnv(Env):
     # ------------------------------------------------------------ geometry
 
     def _radii(self, d):
-        """(K,) obstacle radii of the episode, m: the model's, or (workspace level) the
-        episode's from ``userdata`` (0 for an unused, parked slot)."""
-        return d.userdata[: self.num_obstacles] if self.workspace else self._obstacle_radii
+        """(K,) obstacle radii of the episode, m (the layout mode's)."""
+        return self.layout_mode.radii(self, d)
 
     def _geometry(self, d):
         ee = d.site_xpos[self._ee]
@@ -230,15 +225,7 @@ class ArmEnv(Env):
 
     def _obs(self, d, active):
         _, _, _, to_target, d_et, to_obstacles, d_eo = self._geometry(d)
-        if self.workspace:
-            # A parked slot reads as absent: zero vector, "far" distance, radius 0.
-            radii = self._radii(d)
-            on = (radii > 0)[:, None]
-            per_obstacle = jnp.concatenate(
-                [jnp.where(on, to_obstacles, 0.0), jnp.where(on, d_eo[:, None], 1.0), radii[:, None]],
-                axis=-1).reshape(-1)
-        else:
-            per_obstacle = jnp.concatenate([to_obstacles, d_eo[:, None]], axis=-1).reshape(-1)
+        per_obstacle = self.layout_mode.obstacle_obs(to_obstacles, d_eo, self._radii(d))
         return jnp.concatenate(
             [
                 d.qpos,
@@ -257,29 +244,10 @@ class ArmEnv(Env):
 
     # ------------------------------------------------------------ reset / step
 
-    def _workspace_draw(self, key):
-        """A workspace layout; the default one (obstacle 0 only) when no draw is valid."""
-        lay = sample_workspace_layout(self.scene, key)
-        default = default_workspace_layout(self.scene)
-        return jax.tree.map(lambda a, b: jnp.where(lay.found, a, b), lay, default)
-
     def _fresh_data(self, rng, layout=None):
         k_layout, k_q = jax.random.split(rng)
-        radii = None
-        if layout is None and self.workspace:
-            layout = self._workspace_draw(k_layout)
-        if layout is not None:
-            if self.workspace:
-                if not isinstance(layout, WorkspaceLayout):
-                    raise ValueError("randomize='workspace' needs a WorkspaceLayout (radii and "
-                                     f"active slots), got {type(layout).__name__}")
-                radii = jnp.where(layout.active, jnp.asarray(layout.radii, jnp.float32), 0.0)
-            layout = Layout(jnp.asarray(layout.target, jnp.float32),
-                            jnp.asarray(layout.obstacles, jnp.float32))
-        elif self.randomize:
-            layout = self.scene.sample_layout(k_layout, self.layout)
-        else:
-            layout = Layout(jnp.asarray(self.layout.target), jnp.asarray(self.layout.obstacles))
+        mode = self.layout_mode
+        layout, radii = mode.draw(self, k_layout) if layout is None else mode.given(layout)
         qpos = jnp.asarray(self._home_qpos)
         if self.init_noise > 0:
             qpos = qpos + self.init_noise * jax.random.uniform(k_q, qpos.shape, minval=-1.0, maxval=1.0)
@@ -327,7 +295,7 @@ class ArmEnv(Env):
         def body(d, _):
             d = mjx.step(self.mjx_model, d)
             hit = jnp.any(d._impl.contact.dist < 0)
-            if self.workspace:
+            if self.layout_mode.exact_contacts:
                 # The obstacles take no part in MJX contacts here (per-episode radii): the
                 # exact distances at each substep's positions stand in for them.
                 hit = hit | self._penetration(d)
@@ -373,7 +341,7 @@ class ArmEnv(Env):
         metrics.update({f"reward_{t}": jnp.asarray(terms[t], jnp.float32) for t in self.reward_terms})
         info = dict(state.info)
         info.update(reward_carry=carry, path_length=path)
-        if self.randomize and "first_pipeline_state" in info:
+        if self.layout_mode.draws and "first_pipeline_state" in info:
             # Under Brax's AutoResetWrapper: the next episode starts from a new layout.
             rng, key = jax.random.split(info["rng"])
             new = self._fresh_data(key)

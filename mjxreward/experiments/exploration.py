@@ -23,12 +23,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxreward.runner.rollout import masked_episodes
+from mjxreward.runner.rollout import EPISODE_BATCH, in_batches, masked_episodes
 
 #: The policies :func:`exploration_probe` can play.
 POLICIES = ("ppo-init", "uniform")
 #: Episodes stepped at once (MJX on CPU deadlocked intermittently on larger batches).
-BATCH = 1024
+BATCH = EPISODE_BATCH
 
 
 class Exploration(NamedTuple):
@@ -127,9 +127,8 @@ def exploration_probe(scene: str = "A", policy: str = "ppo-init", episodes: int 
 
     # Batches of at most BATCH episodes, one compiled program; batch i > 0 folds i into the
     # keys, so the first BATCH episodes are the same whatever the total.
-    chunks = [jax.device_get(run(*(k if i == 0 else jax.random.fold_in(k, i) for k in (reset_key, act_key))))
-              for i in range(-(-episodes // size))]
-    start, closest, reached, collided, length = (np.concatenate(c)[:episodes] for c in zip(*chunks))
+    start, closest, reached, collided, length = in_batches(episodes, size, lambda i: jax.device_get(
+        run(*(k if i == 0 else jax.random.fold_in(k, i) for k in (reset_key, act_key)))))
     return Exploration(scene=str(scene), policy=policy, episodes=episodes,
                        reached=float(np.mean(reached)), collided=float(np.mean(collided)),
                        min_distance=np.asarray(closest), length=np.asarray(length),

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import itertools
 import math
 from typing import Any, Mapping
 
@@ -27,7 +28,8 @@ from mjxreward.runner import registry
 #: default, kept by the presets that do not read them) leaves them out of
 #: ``fingerprint()``, so checkpoints written before these fields existed still match.
 LATE_FIELDS = ("critic_learning_rate", "batch_size", "max_replay_size",
-               "min_replay_size", "tau", "exploration_noise", "grad_updates_per_step")
+               "min_replay_size", "tau", "exploration_noise", "grad_updates_per_step",
+               "population")
 
 
 def __getattr__(name: str):
@@ -129,6 +131,12 @@ class TrainConfig:
       tau: off-policy: Polyak rate of the target networks, in (0, 1].
       exploration_noise: DDPG: std of the Gaussian added to the action (then clipped).
       grad_updates_per_step: off-policy: gradient steps per actor step of num_envs.
+      population: PPO/A2C: settings trained side by side in the same compiled program,
+        ``{field: [values]}`` over ``learning_rate``, ``entropy_cost``,
+        ``clipping_epsilon``, ``discounting``, ``gae_lambda``; the members are the
+        Cartesian product (in the order given), each trained on the run's ``seeds``
+        seeds (the same keys for every member). ``None``: one member, the fields' own
+        values. ``runs`` = members x seeds is the program's leading axis.
     """
 
     scene: str = "A"
@@ -167,6 +175,7 @@ class TrainConfig:
     tau: float | None = None
     exploration_noise: float | None = None
     grad_updates_per_step: int | None = None
+    population: dict[str, Any] | None = None
 
     def __post_init__(self):
         set_ = functools.partial(object.__setattr__, self)
@@ -178,6 +187,9 @@ class TrainConfig:
         set_("value_hidden", tuple(self.value_hidden))
         set_("reward_overrides", dict(self.reward_overrides or {}))
         set_("env_overrides", dict(self.env_overrides or {}))
+        if self.population is not None:
+            set_("population", {str(k): list(v) if isinstance(v, (list, tuple)) else v
+                                for k, v in dict(self.population).items()})
         if isinstance(self.reward, str):
             set_("reward", self.reward.lower())
         if self.reward in PBRS_REWARDS and "shaping_discount" not in self.reward_overrides:
@@ -241,6 +253,19 @@ class TrainConfig:
                 raise ValueError(f"invalid reward_overrides {self.reward_overrides!r}: {e}") from e
 
     # -- derived
+    def members(self) -> list[dict[str, Any]]:
+        """The population's members, each ``{field: value}`` (``[{}]`` without one)."""
+        if not self.population:
+            return [{}]
+        names = list(self.population)
+        return [dict(zip(names, vals)) for vals in itertools.product(*self.population.values())]
+
+    @property
+    def runs(self) -> int:
+        """Trainings in the program: population members x seeds (run r is member
+        ``r // seeds`` on seed ``seed + r % seeds``)."""
+        return len(self.members()) * self.seeds
+
     @property
     def steps_per_iteration(self) -> int:
         """Env steps per seed per iteration."""

@@ -88,7 +88,7 @@ def _non_finite_error(cfg: TrainConfig, m: dict, iteration: int, checkpointer) -
     bad = ~(m["finite/loss"] & m["finite/params"])
     if not bad.any():
         return None
-    seeds_bad = [cfg.seed + int(i) for i in np.flatnonzero(bad)]
+    seeds_bad = [cfg.seed + int(i) % cfg.seeds for i in np.flatnonzero(bad)]
     what = "loss" if not m["finite/loss"].all() else "parameters"
     last = checkpointer.latest_step() if checkpointer else None
     where = (f"the last good checkpoint (iteration {last}) is kept in "
@@ -232,7 +232,7 @@ def train(
             checkpointer.close()
 
     if not last_eval:
-        last_eval = [r for r in history if r.get("iteration") == iteration][-cfg.seeds:]
+        last_eval = [r for r in history if r.get("iteration") == iteration][-cfg.runs:]
     rundir.write_curve(history, f"{cfg.scene}/{cfg.reward}/{cfg.algorithm}", progress.log)
     host = to_host({"params": state.params, "normalizer": state.normalizer})
     return TrainResult(

@@ -17,7 +17,8 @@ from mjxreward.envs.registry import make_env
 from mjxreward.runner import checkpoint as ckpt_lib
 from mjxreward.runner.config import TrainConfig
 from mjxreward.runner.program import make_network, policy_fn, resolve_episode_length, seed_keys
-from mjxreward.runner.rollout import eval_rollout, masked_episodes, summarize_eval
+from mjxreward.runner.rollout import (EPISODE_BATCH, eval_rollout, in_batches, masked_episodes,
+                                      summarize_eval)
 from mjxreward.runner.rundir import read_run_config
 
 
@@ -26,8 +27,8 @@ def load_policy(run_dir: str | os.PathLike, seed_index: int = 0, step: int | Non
     from the latest (or ``step``) checkpoint of ``run_dir``."""
     run_dir = Path(run_dir)
     cfg, raw = read_run_config(run_dir)
-    if not 0 <= seed_index < cfg.seeds:
-        raise ValueError(f"seed_index must be in [0, {cfg.seeds}), got {seed_index}")
+    if not 0 <= seed_index < cfg.runs:
+        raise ValueError(f"seed_index must be in [0, {cfg.runs}), got {seed_index}")
     obs_size, action_size = int(raw["obs_size"]), int(raw["action_size"])
     network = make_network(cfg, obs_size, action_size)
     fp = cfg.checkpoint_fingerprint(obs_size, action_size, raw["episode_length"])
@@ -104,7 +105,7 @@ def evaluate(
 
 
 #: Layouts rolled out at once by :func:`evaluate_layouts`.
-LAYOUT_BATCH = 1024
+LAYOUT_BATCH = EPISODE_BATCH
 
 
 def evaluate_layouts(
@@ -160,14 +161,16 @@ def evaluate_layouts(
     keys = jax.random.split(jax.random.PRNGKey(seed), n + pad)
     chunk = lambda tree, i: jax.tree.map(lambda a: jnp.asarray(a[i:i + size]), tree)  # noqa: E731
     run = jax.jit(jax.vmap(one)).lower(chunk(keys, 0), chunk(padded, 0)).compile()  # not timed
-    outs, seconds = [], 0.0
-    for i in range(0, n + pad, size):
-        k, lay = jax.block_until_ready((chunk(keys, i), chunk(padded, i)))
+    seconds = [0.0]
+
+    def batch(i):
+        k, lay = jax.block_until_ready((chunk(keys, i * size), chunk(padded, i * size)))
         t0 = time.perf_counter()
-        outs.append(jax.device_get(jax.block_until_ready(run(k, lay))))
-        seconds += time.perf_counter() - t0
-    out = {k: np.concatenate([o[k] for o in outs])[:n] for k in outs[0]}
-    return {**out, "seconds": seconds}
+        out = jax.device_get(jax.block_until_ready(run(k, lay)))
+        seconds[0] += time.perf_counter() - t0
+        return out
+
+    return {**in_batches(n, size, batch), "seconds": seconds[0]}
 
 
 def summarize_layouts(result: dict, layouts) -> dict:

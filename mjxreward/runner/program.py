@@ -40,8 +40,9 @@ from mjxreward.runner.rollout import episodes_to_play, eval_rollout, summarize_e
 
 
 def seed_keys(config: TrainConfig) -> jax.Array:
-    """``(seeds, 2)`` PRNG keys; seed ``i`` of the run uses ``PRNGKey(config.seed + i)``."""
-    return jnp.stack([jax.random.PRNGKey(config.seed + i) for i in range(config.seeds)])
+    """``(runs, 2)`` PRNG keys; seed ``i`` of the run uses ``PRNGKey(config.seed + i)``, the
+    same for every member of a population (run ``r`` is seed ``r % seeds``)."""
+    return jnp.stack([jax.random.PRNGKey(config.seed + r % config.seeds) for r in range(config.runs)])
 
 
 def mesh_shape(seeds: int, num_envs: int, num_devices: int) -> tuple[int, int]:
@@ -218,6 +219,11 @@ class CompiledProgram(abc.ABC):
     def init_one(self, key: jax.Array) -> Any:
         """The initial training state of one seed (pure; traced under ``vmap``)."""
 
+    def init_inputs(self) -> tuple:
+        """What :meth:`init_one` is vmapped over, one leading entry per run: the seeds'
+        keys (:func:`seed_keys`); an agent may add per-run values (PPO's population)."""
+        return (seed_keys(self.config),)
+
     @abc.abstractmethod
     def train_iteration(self, state) -> tuple[Any, dict]:
         """One training iteration of one seed: ``state -> (state, {metric: scalar})``."""
@@ -236,11 +242,11 @@ class CompiledProgram(abc.ABC):
             raise TypeError(f"{name}.__init__ must set make_policy (Brax's policy factory) "
                             "before _set_layout()")
         c = self.config
-        self.mesh = make_mesh(c.seeds, c.num_envs, devices)
+        self.mesh = make_mesh(c.runs, c.num_envs, devices)
         # One vmapped function object for the shapes and the compiled init, so JAX's trace
         # cache serves the second use (the reset's MJX kinematics are traced once).
         self._init_all = jax.vmap(self.init_one)
-        abstract = jax.eval_shape(self._init_all, seed_keys(c))
+        abstract = jax.eval_shape(self._init_all, *self.init_inputs())
         missing = [f for f in STATE_FIELDS if not hasattr(abstract, f)]
         if missing or not hasattr(abstract.params, "policy"):
             raise TypeError(f"{name}.init_one must return a state with fields "
@@ -259,9 +265,9 @@ class CompiledProgram(abc.ABC):
         if self._step is not None:
             return self
         t0 = time.perf_counter()
-        keys = seed_keys(self.config)
+        inputs = self.init_inputs()
         init = jax.jit(self._init_all, out_shardings=self.state_sharding)
-        self._init = lambda: init(keys)
+        self._init = lambda: init(*inputs)
         self._step = (
             jax.jit(
                 self.train_seeds,
@@ -310,7 +316,7 @@ class CompiledProgram(abc.ABC):
         Returns:
           ``{metric: (S,) array}``, the names of :func:`~mjxreward.runner.rollout.summarize_eval`.
         """
-        seeds, episodes = self.config.seeds, self.eval_episodes
+        seeds, episodes = self.config.runs, self.eval_episodes
         keys = jax.vmap(jax.random.fold_in)(state.eval_key, state.iteration)
         lay = flat_layout(self.mesh, seeds, episodes)
         starts = lay.flat(jax.vmap(lambda k: jax.random.split(k, episodes))(keys))  # (S * E, 2)

@@ -127,6 +127,24 @@ def eval_rollout(eval_env, policy_fn, key, episodes: int, episode_length: int, s
     return acc
 
 
+#: Episodes (or layouts) stepped at once by the batched rollouts: MJX on CPU deadlocked
+#: intermittently on larger batches.
+EPISODE_BATCH = 1024
+
+
+def in_batches(n: int, size: int, run_batch) -> Any:
+    """``run_batch(i)`` for batches ``i = 0 .. ceil(n / size) - 1`` of one compiled size,
+    each output a pytree of host arrays with ``size`` rows; their rows joined in order and
+    cut to the first ``n``.
+
+    >>> import numpy as np
+    >>> in_batches(5, 2, lambda i: {"x": np.arange(2) + 2 * i})["x"].tolist()
+    [0, 1, 2, 3, 4]
+    """
+    outs = [run_batch(i) for i in range(-(-n // size))]
+    return jax.tree.map(lambda *xs: np.concatenate(xs)[:n], *outs)
+
+
 def masked_episodes(step, state, act, fold, acc, xs, hold: bool = False, tie=None):
     """The masked-episode loop every rollout of the package shares (traceable): the
     training evaluation, the held-out layout evaluation and the exploration probe.

@@ -215,13 +215,17 @@ def eval_rows(cfg: TrainConfig, ev: dict, iteration: int, wall: float) -> list[d
     {'seed': 1, 'seed_index': 1, 'iteration': 3, 'env_steps': 60, 'success_rate': 1.0, 'wall_time': 1.235}
     """
     rows = []
-    for i in range(cfg.seeds):
+    members = cfg.members()
+    for i in range(cfg.runs):
         row = {
-            "seed": cfg.seed + i,
+            "seed": cfg.seed + i % cfg.seeds,
             "seed_index": i,
             "iteration": int(iteration),
             "env_steps": int(iteration) * cfg.steps_per_iteration,
         }
+        if cfg.population:  # which member, and its settings
+            row["member"] = i // cfg.seeds
+            row.update({f"hp/{k}": float(v) for k, v in members[i // cfg.seeds].items()})
         for k in LEADING_METRICS:
             if k in ev:
                 row[k] = float(ev[k][i])

@@ -1,0 +1,123 @@
+"""Layout modes of :class:`~mjxreward.envs.arm.ArmEnv`, one small object per mode.
+
+``randomize`` picks one (:data:`LAYOUT_MODES`): ``"none"`` (the env's fixed layout),
+``"local"`` (a new draw around it at every reset) and ``"workspace"`` (workspace-wide
+draws with per-episode obstacle radii and a varying obstacle count). The env asks its mode
+for the episode's layout and radii, the radii of a state, the observation of the
+obstacles, and whether the physics must check penetration itself; it never branches on the
+mode's name.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from mjxreward.envs.scene import Layout
+from mjxreward.envs.workspace import (WorkspaceLayout, default_workspace_layout,
+                                      sample_workspace_layout)
+
+
+class FixedLayout:
+    """``randomize="none"``: every episode on the env's own layout.
+
+    Attributes:
+      name: the ``randomize`` value.
+      draws: whether a reset draws a new layout (so episodes differ).
+      per_obstacle_obs: observation entries per obstacle.
+      exact_contacts: whether the obstacles are checked by exact distances at every
+        substep (they take no part in MJX contacts).
+    """
+
+    name = "none"
+    draws = False
+    per_obstacle_obs = 4
+    exact_contacts = False
+
+    def check_model(self, model, num_obstacles: int) -> None:
+        """Raises ``ValueError`` when the MuJoCo model cannot hold this mode's state."""
+
+    def radii(self, env, d):
+        """(K,) obstacle radii of the episode in ``d``, m."""
+        return env._obstacle_radii
+
+    def draw(self, env, key) -> tuple[Layout, jax.Array | None]:
+        """The episode's layout (and per-episode radii, or ``None``) for a reset."""
+        del key
+        return Layout(jnp.asarray(env.layout.target), jnp.asarray(env.layout.obstacles)), None
+
+    def given(self, layout) -> tuple[Layout, jax.Array | None]:
+        """A caller's layout (``reset_to``) as the episode's layout and radii."""
+        return Layout(jnp.asarray(layout.target, jnp.float32),
+                      jnp.asarray(layout.obstacles, jnp.float32)), None
+
+    def obstacle_obs(self, to_obstacles, d_eo, radii):
+        """(K * per_obstacle_obs,) the obstacles' part of the observation."""
+        del radii
+        return jnp.concatenate([to_obstacles, d_eo[:, None]], axis=-1).reshape(-1)
+
+
+class LocalLayouts(FixedLayout):
+    """``randomize="local"``: a new draw around the env's layout at every reset."""
+
+    name = "local"
+    draws = True
+
+    def draw(self, env, key):
+        return env.scene.sample_layout(key, env.layout), None
+
+
+class WorkspaceLayouts(FixedLayout):
+    """``randomize="workspace"``: workspace-wide draws, radii per episode (in the model's
+    ``userdata``; 0 for an unused, parked slot), exact penetration checks."""
+
+    name = "workspace"
+    draws = True
+    per_obstacle_obs = 5
+    exact_contacts = True
+
+    def check_model(self, model, num_obstacles: int) -> None:
+        if model.nuserdata < num_obstacles:
+            raise ValueError(f"randomize='workspace' needs a model with nuserdata >= "
+                             f"{num_obstacles} (the per-episode radii), got {model.nuserdata}")
+
+    def radii(self, env, d):
+        return d.userdata[: env.num_obstacles]
+
+    def draw(self, env, key):
+        """A workspace layout; the default one (obstacle 0 only) when no draw is valid."""
+        lay = sample_workspace_layout(env.scene, key)
+        default = default_workspace_layout(env.scene)
+        return self.given(jax.tree.map(lambda a, b: jnp.where(lay.found, a, b), lay, default))
+
+    def given(self, layout):
+        if not isinstance(layout, WorkspaceLayout):
+            raise ValueError("randomize='workspace' needs a WorkspaceLayout (radii and "
+                             f"active slots), got {type(layout).__name__}")
+        radii = jnp.where(layout.active, jnp.asarray(layout.radii, jnp.float32), 0.0)
+        return super().given(layout)[0], radii
+
+    def obstacle_obs(self, to_obstacles, d_eo, radii):
+        # A parked slot reads as absent: zero vector, "far" distance, radius 0.
+        on = (radii > 0)[:, None]
+        return jnp.concatenate(
+            [jnp.where(on, to_obstacles, 0.0), jnp.where(on, d_eo[:, None], 1.0), radii[:, None]],
+            axis=-1).reshape(-1)
+
+
+#: The modes by their ``randomize`` name.
+LAYOUT_MODES = {m.name: m for m in (FixedLayout(), LocalLayouts(), WorkspaceLayouts())}
+
+
+def layout_mode(name: str) -> FixedLayout:
+    """The mode called ``name``.
+
+    >>> layout_mode("workspace").per_obstacle_obs
+    5
+    """
+    if name not in LAYOUT_MODES:
+        raise ValueError(f"randomize must be one of {tuple(LAYOUT_MODES)}, got {name!r}")
+    return LAYOUT_MODES[name]
+
+
+__all__ = ["FixedLayout", "LAYOUT_MODES", "LocalLayouts", "WorkspaceLayouts", "layout_mode"]
