@@ -739,3 +739,59 @@ def test_failure_anatomy_classifies_each_seed_by_its_stated_rule():
     assert anatomy.classify(cell[:3], 0.4, threshold=0.96).outcome == "parked"
     with pytest.raises(ValueError, match="at least one evaluation row"):
         anatomy.classify([], 0.4)
+
+
+POP_SPEC = SPEC.replace("sequence_length = [3, 9]", "entropy_cost = [0.001, 0.01]")
+
+
+def population_trainer(calls):
+    """Writes what a real run writes: per member (population runs) and per seed, a curve
+    that depends on the reward, the entropy cost and the seed alone."""
+
+    def train_cell(cell, settings, run_dir):
+        cfg = ex.cell_config(cell, settings)
+        calls.append((ex.cell_name(cell), run_dir.parent.name, cfg.population))
+        rows = []
+        for m, member in enumerate(cfg.members()):
+            ent = member.get("entropy_cost", cfg.entropy_cost)
+            for i in range(cfg.seeds):
+                r = m * cfg.seeds + i
+                conv = (300 if cell["reward"] == "sa" else 700) + (100 if ent > 0.005 else 0) + 100 * i
+                extra = {"member": m, "hp/entropy_cost": ent} if cfg.population else {}
+                rows += [{"seed": cfg.seed + i, "seed_index": r, "env_steps": t, **extra,
+                          "success_rate": float(t >= conv), "return": float(t >= conv)}
+                         for t in range(0, 1001, 100)]
+        (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+        (run_dir / "config.json").write_text(json.dumps(
+            {"config": cfg.to_dict(), "iterations": cfg.iterations,
+             "steps_per_iteration": cfg.steps_per_iteration}))
+
+    return train_cell
+
+
+def test_cells_named_as_a_population_train_as_one_program_and_report_as_cells(tmp_path):
+    pop = _spec_with(tmp_path, "pop", 'population = ["entropy_cost"]\n' + POP_SPEC)
+    alone = _spec_with(tmp_path, "pop", POP_SPEC)
+    assert pop.population == ("entropy_cost",) and alone.population == ()
+    calls = []
+    report = ex.run_experiment(pop, "smoke", tmp_path / "p", train_cell=population_trainer(calls),
+                               log=lambda s: None)
+    # One training per reward, over both entropy costs; none per cell.
+    assert sorted((c[0], c[1], c[2]["entropy_cost"]) for c in calls) == [
+        ("scene-A_reward-sa_algorithm-ppo", "populations", [0.001, 0.01]),
+        ("scene-A_reward-sparse_algorithm-ppo", "populations", [0.001, 0.01])]
+    fresh = ex.run_experiment(alone, "smoke", tmp_path / "a", train_cell=population_trainer([]),
+                              log=lambda s: None)
+    assert report.read_text() == fresh.read_text()
+    assert (tmp_path / "p" / "curves.csv").read_text() == (tmp_path / "a" / "curves.csv").read_text()
+    cell = {"scene": "A", "reward": "sa", "algorithm": "ppo", "entropy_cost": 0.01}
+    conf = json.loads((tmp_path / "p" / "cells" / ex.cell_name(cell) / "config.json").read_text())
+    assert conf["config"]["entropy_cost"] == 0.01 and conf["config"]["population"] is None
+    assert conf["member"] == 1 and conf["population_of"].endswith("scene-A_reward-sa_algorithm-ppo")
+    calls.clear()  # a rerun trains nothing
+    ex.run_experiment(pop, "smoke", tmp_path / "p", train_cell=population_trainer(calls), log=lambda s: None)
+    assert calls == []
+    (tmp_path / "bad.toml").write_text('population = ["sequence_length"]\n' + SPEC)
+    with pytest.raises(ValueError, match="population key 'sequence_length' must be a \\[grid\\] key "
+                                         "that names a TrainConfig field"):
+        ex.load_spec("bad", spec_dir=tmp_path)

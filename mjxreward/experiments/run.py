@@ -17,6 +17,7 @@ import time
 from typing import Callable, Mapping, Sequence
 
 from mjxreward.experiments.cells import merge_extensions, plan_extension, plan_longer_budget
+from mjxreward.experiments.populations import group_populations, split_populations
 from mjxreward.experiments.report import rebuild_report, write_report
 from mjxreward.experiments.spec import (DONE, ExperimentSpec, available_algorithms, cell_config,
                                         cell_name, load_spec, read_cell_run)
@@ -126,6 +127,7 @@ def run_experiment(
             cell_config(cell, settings)  # a bad cell fails now, not hours in
         run_dir.mkdir(parents=True, exist_ok=True)
         todo.append((tag, cell, settings, run_dir))
+    todo = group_populations(spec, todo, out, log)
     failed = []
     started = time.time()
 
@@ -143,6 +145,8 @@ def run_experiment(
         write_provenance(out, spec, scale, cells, trained, started, time.time(),
                          workers, command, revision, status="stopped")
         raise
+    for name in split_populations(spec, scale, out):
+        log(f"{name}: written from its population's run")
     for cell in cells:
         added = merge_extensions(out / "cells" / cell_name(cell))
         if added:

@@ -27,6 +27,10 @@ An experiment spec is a TOML file in ``train/experiments/`` (``table2.toml`` ...
     metric = "best_n"
     value = 9
 
+A top-level ``population = ["entropy_cost", ...]`` names grid keys (TrainConfig fields)
+whose cells train side by side as one PPO/A2C population program
+(:mod:`mjxreward.experiments.populations`); each cell is then reported as any other.
+
 Claims with ``metric`` "convergence", "mean" or "std" compare % changes against the
 baseline reward (``sparse``); "best_n" compares the first of :func:`sweep_ranking`;
 "converges" (with ``value`` 0) is a claim that the named cells converge at all, judged
@@ -105,6 +109,7 @@ class ExperimentSpec:
     baseline_reward: str = "sparse"
     threshold: float = 0.9
     exclude: tuple[Mapping[str, Any], ...] = ()
+    population: tuple[str, ...] = ()
 
     def cells(self) -> list[dict]:
         """Every cell of the grid, as a dict of grid key -> value, in a stable order, less
@@ -173,7 +178,7 @@ def _matches(where: Mapping[str, Any], cell: Mapping[str, Any]) -> bool:
 
 #: TrainConfig fields that are tables themselves (``env_overrides = {randomize = "workspace"}``
 #: in a scale), not per-algorithm or per-reward sub-tables.
-CONFIG_TABLES = ("env_overrides", "reward_overrides")
+CONFIG_TABLES = ("env_overrides", "reward_overrides", "population")
 
 
 def _is_sub_table(key: str, value) -> bool:
@@ -224,6 +229,7 @@ def load_spec(name_or_path: str | pathlib.Path, spec_dir: pathlib.Path = SPEC_DI
             baseline_reward=raw.get("baseline_reward", "sparse"),
             threshold=float(raw.get("threshold", 0.9)),
             exclude=tuple(_check_exclude(path.name, grid, raw.get("exclude", []))),
+            population=tuple(_check_population(path.name, grid, raw.get("population", []))),
         )
     except (KeyError, TypeError) as e:
         raise ValueError(f"malformed experiment spec {path}: {e}") from e
@@ -239,6 +245,15 @@ def _check_overrides(where: str, scale: str, grid: Mapping, entries) -> None:
             if bad:
                 raise ValueError(f"{where}: [[scales.{scale}.override]] where {k} = {v!r} names "
                                  f"{bad}, which the grid does not have; grid: {dict(grid)}")
+
+
+def _check_population(where: str, grid: Mapping, keys) -> list[str]:
+    fields = {f.name for f in dataclasses.fields(TrainConfig)}
+    for k in keys:
+        if k not in grid or k not in fields:
+            raise ValueError(f"{where}: population key {k!r} must be a [grid] key that names a "
+                             f"TrainConfig field (e.g. entropy_cost); grid: {list(grid)}")
+    return list(keys)
 
 
 def _check_exclude(where: str, grid: Mapping, entries) -> list[dict]:
