@@ -48,7 +48,8 @@ class CliTrainConfig(TrainConfig):
       scene: the scene: A (one obstacle) or B (two interfering obstacles).
       reward: the reward: sparse (the paper's baseline), position (eqs. 1-3),
         orientation (eqs. 4-7), azimuth (eqs. 8-9), subtask (eqs. 10-11) or sa
-        (azimuth + subtask); see docs/rewards.md.
+        (azimuth + subtask); azimuth_pbrs, subtask_pbrs and sa_pbrs are their
+        potential-based forms (not the paper's); see docs/rewards.md.
       algorithm: ppo (the paper's DPPO row), a2c (its A3C row), ddpg (its DDPG row) or
         sac (Brax's SAC).
     """

@@ -90,7 +90,7 @@ def _rows(run_dir: pathlib.Path) -> list[dict]:
 
 @pytest.mark.slow
 @pytest.mark.xdist_group("cli")
-def test_tiny_train_then_eval(tiny_run, tmp_path):
+def test_tiny_train_then_eval(tiny_run, tmp_path, capsys):
     out, p = tiny_run
     summary = json.loads(p.stdout.strip().splitlines()[-1])
     assert len(summary["final"]) == 2 and summary["env_steps"] >= 400
@@ -116,9 +116,10 @@ def test_tiny_train_then_eval(tiny_run, tmp_path):
     assert (tmp_path / "heldout.png").read_bytes()[:4] == b"\x89PNG"
     # The failure anatomy: one outcome per seed (by the rule of experiments.anatomy) and
     # the figure of one episode per seed, played from the last checkpoint.
-    p = run("eval", str(out), "--diagnose", "--figure", str(tmp_path / "diag.png"))
-    assert p.returncode == 0, p.stderr[-3000:]
-    lines = p.stdout.strip().splitlines()
+    from mjxreward import cli  # in this process: no second start-up of JAX
+
+    cli.eval(out, diagnose=True, figure=tmp_path / "diag.png")
+    lines = capsys.readouterr().out.strip().splitlines()
     assert sum(line.split()[0] in ("0", "1") for line in lines if line[:4].strip().isdigit()) == 2
     assert lines[-2].startswith("converged: ") and lines[-1] == f"figure: {tmp_path / 'diag.png'}"
     assert (tmp_path / "diag.png").read_bytes()[:4] == b"\x89PNG"
@@ -294,7 +295,8 @@ def test_help_is_plain_prose_with_choices():
     for raw in ("``", ":func:", ":data:", ":mod:", "__tyro"):
         assert raw not in p.stdout, raw
     assert "--scene {A,B}" in p.stdout and "{a2c,ddpg,ppo,sac}" in p.stdout
-    assert "{azimuth,orientation,position,sa,sparse,subtask}" in p.stdout
+    flat = " ".join(line.strip("│ ") for line in p.stdout.splitlines())  # the box wraps lines
+    assert "{azimuth,azimuth_pbrs,orientation,position,sa,sa_pbrs,sparse, subtask,subtask_pbrs}" in flat
 
 
 @pytest.mark.slow

@@ -162,9 +162,10 @@ def test_scripted_path_over_the_obstacle_reaches_the_target(env_a):
 # ------------------------------------------------------------------ rewards
 
 
-# The paper's six, and sa_pbrs (both potentials): each variant costs one MJX compile.
+# The paper's six: each variant costs one MJX compile. The potential-based forms take the
+# same path through the env (RewardInput in, total out); tests/test_rewards.py checks them.
 @pytest.mark.xdist_group("env")
-@pytest.mark.parametrize("reward", sorted(set(R.REWARDS) - {"azimuth_pbrs", "subtask_pbrs"}))
+@pytest.mark.parametrize("reward", sorted(set(R.REWARDS) - set(R.PBRS_REWARDS)))
 def test_env_reward_equals_library(reward, env_a):
     env = env_a[0] if reward == "sa" else make("A", reward)
     step = env_a[1] if reward == "sa" else jax.jit(env.step)

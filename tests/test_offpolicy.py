@@ -83,9 +83,8 @@ def test_presets_and_on_policy_fingerprints_unchanged():
     ddpg = runner.TrainConfig(scene="toy", algorithm="ddpg")
     sac = runner.TrainConfig(scene="toy", algorithm="sac")
     for c in (ddpg, sac):
-        for k in runner.LATE_FIELDS:
-            if not (c.algorithm == "sac" and k == "exploration_noise"):
-                assert getattr(c, k) is not None, (c.algorithm, k)
+        for k in runner.get_agent(c.algorithm).fields:  # its own fields: all set by its preset
+            assert getattr(c, k) is not None, (c.algorithm, k)
         assert c.num_minibatches is None  # on-policy-only fields stay unset
     assert (ddpg.tau, ddpg.exploration_noise, ddpg.batch_size) == (0.005, 0.1, 256)
     assert runner.TrainConfig(scene="toy", algorithm="ddpg", tau=0.1).tau == 0.1

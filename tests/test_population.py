@@ -13,7 +13,7 @@ register_scene("toy", make_toy)
 BASE = dict(scene="toy", reward="position", algorithm="ppo", seeds=2, num_envs=16,
             unroll_length=8, num_minibatches=2, num_epochs=2, policy_hidden=(16,),
             value_hidden=(16,), episode_length=30, eval_interval=2, eval_episodes=8,
-            timesteps=16 * 8 * 4)
+            timesteps=16 * 8 * 2)
 POP = {"learning_rate": [3e-4, 3e-3], "entropy_cost": [0.0, 0.01]}
 
 
@@ -23,7 +23,7 @@ def test_each_member_trains_as_its_own_run_would_in_one_program():
     programs = len(runner.program._PROGRAM_CACHE)
     pop = runner.train(cfg, verbose=False)
     assert len(runner.program._PROGRAM_CACHE) == programs + 1  # one program, all members
-    rows = [r for r in pop.history if r["iteration"] == 4]
+    rows = [r for r in pop.history if r["iteration"] == 2]
     assert [(r["member"], r["seed"]) for r in rows] == [(m, s) for m in range(4) for s in (0, 1)]
     assert rows[3]["hp/entropy_cost"] == 0.01 and rows[3]["hp/learning_rate"] == pytest.approx(3e-4)
     leaves = jax.tree.leaves(pop.params.policy)

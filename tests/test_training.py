@@ -489,7 +489,9 @@ def test_all_seed_evaluation_equals_each_seed_evaluated_alone(algorithm):
 
     extra = {"batch_size": 32, "max_replay_size": 2048, "min_replay_size": 64,
              "grad_updates_per_step": 2} if algorithm == "ddpg" else {}
-    cfg = runner.TrainConfig(**{**BASE, "seeds": 3, "eval_episodes": 5, "algorithm": algorithm,
+    base = {k: v for k, v in BASE.items()  # DDPG reads neither (and refuses them)
+            if algorithm != "ddpg" or k not in ("num_minibatches", "num_epochs")}
+    cfg = runner.TrainConfig(**{**base, "seeds": 3, "eval_episodes": 5, "algorithm": algorithm,
                                 **extra})
     program = runner.make_program(cfg)
     state, _ = program.step(program.init())

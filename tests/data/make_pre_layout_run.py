@@ -2,14 +2,12 @@
 by mjxreward before the package layout moved to subpackages (commit addf44d, through the
 then-current ``mjxreward.training``). tests/test_layout.py resumes it with the current code.
 
-Run from the repository root: ``python tests/data/make_pre_layout_run.py``.
+Run from the repository root of a checkout of that commit (its ``mjxreward.training`` and
+``mjxreward.train_toy`` were removed in 0.3): ``python tests/data/make_pre_layout_run.py``.
 """
 
 import shutil
 from pathlib import Path
-
-from mjxreward import training
-from mjxreward.train_toy import make_toy
 
 OUT = Path(__file__).resolve().parent / "pre_layout_run"
 CONFIG = dict(scene="toy", reward="position", seeds=2, num_envs=16, unroll_length=4,
@@ -18,6 +16,9 @@ CONFIG = dict(scene="toy", reward="position", seeds=2, num_envs=16, unroll_lengt
               checkpoint_keep=1, timesteps=16 * 4 * 2)
 
 if __name__ == "__main__":
+    from mjxreward import training  # the 0.1 layout's modules (see above)
+    from mjxreward.train_toy import make_toy
+
     training.register_scene("toy", make_toy)
     shutil.rmtree(OUT, ignore_errors=True)
     training.train(training.TrainConfig(**CONFIG), run_dir=OUT, verbose=False)
