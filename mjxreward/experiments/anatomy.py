@@ -135,17 +135,18 @@ def diagnose_run(run_dir: str | pathlib.Path, out: str | pathlib.Path | None = N
     Returns:
       ``(outcomes, figure path or None)``.
     """
-    from mjxreward.runner.rundir import read_jsonl
+    from mjxreward.runner.rundir import checkpoint_steps, read_jsonl
 
     run_dir = pathlib.Path(run_dir)
     conf = json.loads((run_dir / "config.json").read_text())["config"]
     rows = read_jsonl(run_dir / "metrics.jsonl")
-    d0 = start_distance(conf["scene"], conf.get("env_overrides"))
+    traces, identical = (_episodes(run_dir) if checkpoint_steps(run_dir) else (None, False))
+    # A fixed layout without start noise: every episode starts where the recorded ones did.
+    d0 = (float(np.mean([t["distance"][0] for t in traces])) if identical
+          else start_distance(conf["scene"], conf.get("env_overrides")))
     outcomes = classify_seeds(rows, d0, threshold)
-    ckpt = run_dir / "checkpoints"
-    if not ckpt.is_dir() or not any(ckpt.iterdir()):
+    if traces is None:
         return outcomes, None
-    traces = [_episode(run_dir, i) for i in range(len(outcomes))]
     from mjxreward.viz.plots import diagnosis_png
 
     path = diagnosis_png(traces, [o.outcome for o in outcomes],
@@ -153,25 +154,36 @@ def diagnose_run(run_dir: str | pathlib.Path, out: str | pathlib.Path | None = N
     return outcomes, path
 
 
-def _episode(run_dir: pathlib.Path, seed_index: int) -> dict:
-    """One deterministic episode of a seed's last policy: distance per step, hand path,
-    target and obstacles (host arrays)."""
+def _episodes(run_dir: pathlib.Path) -> tuple[list[dict], bool]:
+    """One deterministic episode of every seed's last policy, in one compiled program:
+    per seed the distance per step, the hand's path, the target and the obstacles (host
+    arrays); and whether the env's episodes are all alike (a fixed layout)."""
     import jax
 
     from mjxreward.envs import make_env
-    from mjxreward.runner.policy import load_policy
-    from mjxreward.runner.rollout import record_episode
+    from mjxreward.runner.policy import load_policy_params
+    from mjxreward.runner.registry import get_agent
+    from mjxreward.runner.rollout import record_episodes
     from mjxreward.runner.rundir import read_run_config
 
     config, raw = read_run_config(run_dir)
-    policy = load_policy(run_dir, seed_index=seed_index)
+    config, network, normalizer, params = load_policy_params(run_dir)
+    make_policy = get_agent(config.algorithm).make_inference_fn(network)
+    key = jax.random.PRNGKey(0)
+
+    def act(obs, p):
+        return make_policy(p, deterministic=True)(obs, key)[0]
+
     env = make_env(config)
-    length = int(raw["episode_length"])
-    r = record_episode(env, policy, jax.random.PRNGKey(seed_index), length)
-    mocap = r["mocap_pos"][0]
-    return {"distance": r["metrics"]["distance"], "ee": r["ee"],
-            "target": mocap[int(env.scene.target_mocap)],
-            "obstacles": mocap[np.asarray(env.scene.obstacle_mocap)]}
+    keys = jax.random.split(jax.random.PRNGKey(0), config.runs)
+    r = record_episodes(env, act, (normalizer, params), keys, int(raw["episode_length"]))
+    traces = []
+    for i in range(config.runs):
+        mocap = r["mocap_pos"][i, 0]
+        traces.append({"distance": r["metrics"]["distance"][i], "ee": r["ee"][i],
+                       "target": mocap[int(env.scene.target_mocap)],
+                       "obstacles": mocap[np.asarray(env.scene.obstacle_mocap)]})
+    return traces, bool(getattr(env, "identical_episodes", False))
 
 
 def diagnose_published(folder: str | pathlib.Path) -> dict[str, list[SeedOutcome]]:

@@ -25,10 +25,20 @@ from mjxreward.runner.rundir import read_run_config
 def load_policy(run_dir: str | os.PathLike, seed_index: int = 0, step: int | None = None):
     """Jitted deterministic ``obs -> action`` (normaliser applied) of seed ``seed_index``
     from the latest (or ``step``) checkpoint of ``run_dir``."""
-    run_dir = Path(run_dir)
-    cfg, raw = read_run_config(run_dir)
+    cfg, _ = read_run_config(Path(run_dir))
     if not 0 <= seed_index < cfg.runs:
         raise ValueError(f"seed_index must be in [0, {cfg.runs}), got {seed_index}")
+    cfg, network, normalizer, params = load_policy_params(run_dir, step)
+    pick = lambda x: x[seed_index]  # noqa: E731
+    return policy_fn(cfg, network, jax.tree.map(pick, normalizer), jax.tree.map(pick, params))
+
+
+def load_policy_params(run_dir: str | os.PathLike, step: int | None = None):
+    """Every run's policy from the latest (or ``step``) checkpoint of ``run_dir``:
+    ``(config, networks, normalizer, policy params)``, the last two stacked on a leading
+    run axis (for one program over all seeds, e.g. ``vmap`` of a rollout)."""
+    run_dir = Path(run_dir)
+    cfg, raw = read_run_config(run_dir)
     obs_size, action_size = int(raw["obs_size"]), int(raw["action_size"])
     network = make_network(cfg, obs_size, action_size)
     fp = cfg.checkpoint_fingerprint(obs_size, action_size, raw["episode_length"])
@@ -51,9 +61,7 @@ def load_policy(run_dir: str | os.PathLike, seed_index: int = 0, step: int | Non
         pol, _ = checkpointer.restore_policy(abstract, step)
     finally:
         checkpointer.close()
-    pick = lambda x: x[seed_index]  # noqa: E731
-    return policy_fn(cfg, network, jax.tree.map(pick, pol["normalizer"]),
-                     jax.tree.map(pick, pol["policy"]))
+    return cfg, network, pol["normalizer"], pol["policy"]
 
 
 def _policy_and_config(run_dir_or_policy, config: TrainConfig | None, seed_index: int,
