@@ -99,25 +99,24 @@ def test_tiny_train_then_eval(tiny_run, tmp_path, capsys):
     rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
     assert {r["seed"] for r in rows} == {0, 1}
     assert (out / "learning_curve.png").exists()
-    p = run("eval", str(out), "--episodes", "3")
-    assert p.returncode == 0, p.stderr[-3000:]
-    metrics = json.loads(p.stdout[p.stdout.index("{"):])
+    from mjxreward import cli  # the eval subcommands in this process: no second JAX start-up
+
+    cli.eval(out, episodes=3)
+    text = capsys.readouterr().out
+    metrics = json.loads(text[text.index("{"):])
     assert 0.0 <= metrics["success_rate"] <= 1.0 and "collision_rate" in metrics
     p = run("render", str(out), "--out", str(tmp_path / "rollout.gif"), "--width", "64",
             "--height", "48")
     assert p.returncode == 0, p.stderr[-3000:]
     assert (tmp_path / "rollout.gif").read_bytes()[:6] in (b"GIF89a", b"GIF87a")
-    p = run("eval", str(out), "--layouts", "heldout", "--heldout-n", "5", "--figure",
-            str(tmp_path / "heldout.png"))
-    assert p.returncode == 0, p.stderr[-3000:]
-    held = json.loads(p.stdout[p.stdout.index("{"):])
+    cli.eval(out, layouts="heldout", heldout_n=5, figure=tmp_path / "heldout.png")
+    text = capsys.readouterr().out
+    held = json.loads(text[text.index("{"):])
     assert held["layouts"] == 5 and held["obstacles"] == 1
     assert 0.0 <= held["success_rate"] <= 1.0 and 0.0 <= held["collision_rate"] <= 1.0
     assert (tmp_path / "heldout.png").read_bytes()[:4] == b"\x89PNG"
     # The failure anatomy: one outcome per seed (by the rule of experiments.anatomy) and
     # the figure of one episode per seed, played from the last checkpoint.
-    from mjxreward import cli  # in this process: no second start-up of JAX
-
     cli.eval(out, diagnose=True, figure=tmp_path / "diag.png")
     lines = capsys.readouterr().out.strip().splitlines()
     assert sum(line.split()[0] in ("0", "1") for line in lines if line[:4].strip().isdigit()) == 2
@@ -247,7 +246,7 @@ def test_sigterm_stops_an_experiment_worker_on_scene_a(tmp_path):
     (["train", "--resume", "/"], "--resume '/' is not a run directory (it has no config.json)"),
     (["eval", "/"], "'/' is not a run directory (it has no config.json)"),
     (["render", "/"], "'/' is not a run directory"),
-    (["experiment", "table9"], "unknown experiment 'table9'; choose one of ['table2', 'table3', 'table4', 'table5', 'workspace']"),
+    (["experiment", "table9"], "unknown experiment 'table9'; choose one of ['table2', 'table3', 'table4', 'table5', 'tuning_b', 'workspace']"),
     (["experiment", "table5", "--only", "scene=C"], "table5 has no scene='C'; its grid lists scene = ['A', 'B']"),
     (["experiment", "table5", "--only", "scene"], "bad --only 'scene': write NAME=VALUE, e.g. scene=A"),
     (["eval", "/", "--layouts", "heldout"], "'/' is not a run directory (it has no config.json)"),
