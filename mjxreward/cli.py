@@ -33,6 +33,11 @@ class UsageError(ValueError):
     """A bad command line (printed as one line, exit status 2)."""
 
 
+class ConfigError(Exception):
+    """A TrainConfig refusal raised while tyro parses: not a ValueError, so that it reaches
+    :func:`main` (one line, exit status 2) instead of tyro's boxed parse error."""
+
+
 def _literal(names) -> object:
     return Literal[tuple(names)]  # type: ignore[valid-type]
 
@@ -59,6 +64,12 @@ class CliTrainConfig(TrainConfig):
     algorithm: _literal(sorted(ALGORITHMS)) = "ppo"  # type: ignore[valid-type]
     # Given as --population NAME=[values] (train's own option), not as a tyro table.
     population: tyro.conf.Suppress[Optional[dict]] = None
+
+    def __post_init__(self):
+        try:
+            super().__post_init__()
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
 
 
 def parse_value(text: str):
@@ -102,6 +113,7 @@ def train(
     reward_param: tuple[str, ...] = (),
     env_param: tuple[str, ...] = (),
     population: tuple[str, ...] = (),
+    preset: Optional[str] = None,
     quiet: bool = False,
 ) -> None:
     """Train a policy; seeds are vmapped into one compiled program.
@@ -118,8 +130,11 @@ def train(
         NAME=[values], repeatable (e.g. learning_rate=[3e-4,1e-3] entropy_cost=[0,0.01]:
         4 members, each on --seeds seeds); NAME is learning_rate, entropy_cost,
         clipping_epsilon, discounting or gae_lambda.
+      preset: start from a named configuration (mjxreward.runner.presets, e.g.
+        dependable-B); the other options given override its values.
       quiet: no progress output.
     """
+    del preset  # expanded into the options above before parsing (presets.expand_preset)
     from mjxreward import runner
 
     if resume is not None:
@@ -368,7 +383,40 @@ ALIASES = {"--algo": "--algorithm"}
 #: Errors that come from what the user typed or pointed at: one line, exit status 2.
 #: (The package raises ValueError, with a message naming the bad value, for bad input;
 #: checkpoint refusals are ValueErrors too.)
-USER_ERRORS = (ValueError, FileNotFoundError, NotADirectoryError)
+USER_ERRORS = (ValueError, ConfigError, FileNotFoundError, NotADirectoryError)
+
+
+#: train's NAME=VALUE options: given more than once, their values add up (argparse alone
+#: would keep the last occurrence only).
+MULTI_FLAGS = ("--reward-param", "--env-param", "--population")
+
+
+def merge_repeated(args: list[str], flags=MULTI_FLAGS) -> list[str]:
+    """``args`` with each of ``flags`` given once, followed by the values of all its
+    occurrences (``--flag=value`` forms included), at its first position.
+
+    >>> merge_repeated(["train", "--env-param", "a=1", "--seeds", "2", "--env-param=b=2"])
+    ['train', '--env-param', 'a=1', 'b=2', '--seeds', '2']
+    """
+    values: dict[str, list[str]] = {}
+    kept: list[str] = []  # the other arguments, and each flag once, in their order
+    current = None
+    for a in args:
+        flag, eq, value = a.partition("=")
+        if a.startswith("--") and flag in flags:
+            if flag not in values:
+                values[flag] = []
+                kept.append(flag)
+            values[flag].extend([value] if eq else [])
+            current = None if eq else flag
+        elif a.startswith("-"):
+            current = None
+            kept.append(a)
+        elif current is not None:
+            values[current].append(a)
+        else:
+            kept.append(a)
+    return [x for a in kept for x in ([a, *values[a]] if a in values else [a])]
 
 
 def _check_choices(args: list[str]) -> None:
@@ -405,6 +453,10 @@ def main(argv: list[str] | None = None) -> None:
             from mjxreward import bench as bench_lib
 
             return bench_lib.main(args[1:])
+        if args and args[0] == "train":
+            from mjxreward.runner.presets import expand_preset
+
+            args = merge_repeated(expand_preset(args))
         _check_choices(args)
         tyro.extras.subcommand_cli_from_dict(
             COMMANDS, args=args,

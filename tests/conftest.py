@@ -22,3 +22,35 @@ import jax  # noqa: E402
 
 jax.config.update("jax_compilation_cache_dir", _CACHE)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture
+def killed_after_checkpoint(tmp_path):
+    """``run(step, cli_args)``: runs ``mjxreward <cli_args>`` in a child process that
+    SIGKILLs itself right after writing checkpoint ``step``; returns the finished process
+    (``returncode`` -9 when it was killed there)."""
+
+    def run(step: int, args):
+        child = tmp_path / f"kill_after_checkpoint_{step}.py"
+        child.write_text(
+            "import os, signal, sys\n"
+            "from mjxreward import cli\n"
+            "from mjxreward.runner import checkpoint\n"
+            "save = checkpoint.Checkpointer.save\n"
+            "def save_then_die(self, step, *a, **k):\n"
+            "    save(self, step, *a, **k)\n"
+            f"    if step == {int(step)}:\n"
+            "        os.kill(os.getpid(), signal.SIGKILL)\n"
+            "checkpoint.Checkpointer.save = save_then_die\n"
+            "cli.main(sys.argv[1:])\n"
+            "print('NOT KILLED')\n")
+        return subprocess.run([sys.executable, str(child), *map(str, args)], capture_output=True,
+                              text=True, timeout=900)
+
+    return run

@@ -105,9 +105,9 @@ def test_tiny_train_then_eval(tiny_run, tmp_path, capsys):
     text = capsys.readouterr().out
     metrics = json.loads(text[text.index("{"):])
     assert 0.0 <= metrics["success_rate"] <= 1.0 and "collision_rate" in metrics
-    p = run("render", str(out), "--out", str(tmp_path / "rollout.gif"), "--width", "64",
-            "--height", "48")
-    assert p.returncode == 0, p.stderr[-3000:]
+    cli.main(["render", str(out), "--out", str(tmp_path / "rollout.gif"), "--width", "64",
+              "--height", "48"])
+    assert capsys.readouterr().out.strip() == f"video: {tmp_path / 'rollout.gif'}"
     assert (tmp_path / "rollout.gif").read_bytes()[:6] in (b"GIF89a", b"GIF87a")
     cli.eval(out, layouts="heldout", heldout_n=5, figure=tmp_path / "heldout.png")
     text = capsys.readouterr().out
@@ -126,27 +126,14 @@ def test_tiny_train_then_eval(tiny_run, tmp_path, capsys):
 
 @pytest.mark.slow
 @pytest.mark.xdist_group("cli")
-def test_resume_after_sigkill_on_scene_a_equals_uninterrupted_run(tiny_run, tmp_path):
+def test_resume_after_sigkill_on_scene_a_equals_uninterrupted_run(tiny_run, tmp_path,
+                                                                 killed_after_checkpoint):
     """Scene A (MJX state, whose treedef repr holds memory addresses): a CLI run SIGKILLed
     right after checkpoint 4, resumed in a fresh process with ``--resume``, ends with the
     bit-identical state and the same evaluation rows as the uninterrupted run."""
     ref, _ = tiny_run
     killed = tmp_path / "killed"
-    child = tmp_path / "kill_after_checkpoint_4.py"
-    child.write_text(
-        "import os, signal, sys\n"
-        "from mjxreward import cli\n"
-        "from mjxreward.runner import checkpoint\n"
-        "save = checkpoint.Checkpointer.save\n"
-        "def save_then_die(self, step, *a, **k):\n"
-        "    save(self, step, *a, **k)\n"
-        "    if step == 4:\n"
-        "        os.kill(os.getpid(), signal.SIGKILL)\n"
-        "checkpoint.Checkpointer.save = save_then_die\n"
-        "cli.main(sys.argv[1:])\n"
-        "print('NOT KILLED')\n")
-    p = subprocess.run([sys.executable, str(child), "train", *TINY, "--out", str(killed)],
-                       capture_output=True, text=True, timeout=900)
+    p = killed_after_checkpoint(4, ["train", *TINY, "--out", str(killed)])
     assert p.returncode == -9 and "NOT KILLED" not in p.stdout, p.stderr[-3000:]
     assert sorted(int(d.name) for d in (killed / "checkpoints").iterdir() if d.name.isdigit()) == [2, 4]
     p = run("train", "--resume", str(killed), "--quiet")

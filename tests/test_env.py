@@ -25,7 +25,7 @@ def env_a():
 @pytest.fixture(scope="module", params=["A", "B"])
 def batched(request):
     env = make(request.param, "sa")
-    return env, jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+    return env, jax.jit(jax.vmap(env.reset))
 
 
 def _ik(env, point):
@@ -81,19 +81,12 @@ def test_make_every_scene_and_reward(scene, reward):
 
 @pytest.mark.xdist_group("env")
 def test_reset_step_and_scanned_episode_batched(batched):
-    env, reset, step = batched
+    """A batch through reset, then through steps scanned in one jitted program (the MJX step
+    compiled once per scene: the single step and the episode are the same program)."""
+    env, reset = batched
     keys = jax.random.split(jax.random.PRNGKey(0), BATCH)
     state = reset(keys)
     assert state.obs.shape == (BATCH, env.observation_size)
-    action = jax.random.uniform(jax.random.PRNGKey(1), (BATCH, 6), minval=-1, maxval=1)
-    nxt = step(state, action)
-    for leaf in jax.tree.leaves((nxt.obs, nxt.reward, nxt.done, nxt.metrics)):
-        assert np.all(np.isfinite(np.asarray(leaf)))
-    assert set(nxt.metrics) == set(state.metrics)
-    assert jax.tree.structure(nxt.info) == jax.tree.structure(state.info)
-    # second call, new values: no recompilation
-    step(nxt, -action)
-    assert step._cache_size() == 1
 
     def episode(state, actions):
         def body(s, a):
@@ -102,10 +95,16 @@ def test_reset_step_and_scanned_episode_batched(batched):
 
         return jax.lax.scan(body, state, actions)
 
-    actions = 0.05 * jax.random.normal(jax.random.PRNGKey(2), (200, BATCH, 6))
-    final, (rew, done, obs) = jax.jit(episode)(state, actions)
-    assert rew.shape == (200, BATCH) and obs.shape == (200, BATCH, env.observation_size)
-    assert np.all(np.isfinite(np.asarray(rew))) and np.all(np.isfinite(np.asarray(obs)))
+    run = jax.jit(episode)
+    wild = jax.random.uniform(jax.random.PRNGKey(1), (200, BATCH, 6), minval=-1, maxval=1)
+    for actions in (wild, 0.05 * jax.random.normal(jax.random.PRNGKey(2), (200, BATCH, 6))):
+        final, (rew, done, obs) = run(state, actions)
+        assert rew.shape == (200, BATCH) and obs.shape == (200, BATCH, env.observation_size)
+        for leaf in jax.tree.leaves((final.obs, final.metrics, rew, done, obs)):
+            assert np.all(np.isfinite(np.asarray(leaf)))
+        assert set(final.metrics) == set(state.metrics)
+        assert jax.tree.structure(final.info) == jax.tree.structure(state.info)
+    assert run._cache_size() == 1  # new values, same shapes: no recompilation
 
 
 @pytest.mark.xdist_group("env")

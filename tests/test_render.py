@@ -74,3 +74,22 @@ def test_missing_backend_names_package(monkeypatch):
     monkeypatch.setattr(render, "_try_backend", lambda name: "cannot open display")
     with pytest.raises(render.RenderingUnavailable, match="libosmesa6"):
         render.select_gl_backend()
+
+
+def test_episode_frames_end_at_done_and_draw_the_workspace_radii():
+    """A recorded workspace episode is drawn up to its first ``done``, with each frame's
+    obstacle radii (userdata), not the model's."""
+    from mjxreward.envs import make
+
+    env = make("A", "sa", randomize="workspace")
+    T = 4
+    mocap = np.repeat(np.asarray(env._data0.mocap_pos)[None], T, 0)
+    userdata = np.zeros((T, env.mj_model.nuserdata))
+    userdata[:, 0] = [0.03, 0.03, 0.12, 0.12]  # obstacle 0 grows at frame 2
+    ep = {"qpos": np.repeat(env.scene.home_qpos[None], T, 0), "mocap_pos": mocap,
+          "userdata": userdata, "ee": np.repeat(np.asarray(env.scene.home_ee)[None], T, 0),
+          "done": np.array([0.0, 0.0, 1.0, 1.0])}
+    f = render.episode_frames(env, ep, width=96, height=72)
+    assert f.shape == (3, 72, 96, 3)  # up to the first done
+    np.testing.assert_array_equal(f[0], f[1])
+    assert np.abs(f[2].astype(int) - f[1].astype(int)).sum() > 0

@@ -159,21 +159,38 @@ def test_ompl_adapter_solves_an_easy_workspace_layout():
 
 
 @pytest.mark.slow
-def test_workspace_level_trains_from_the_cli_and_is_judged_per_obstacle_count(tmp_path, capsys):
-    """`mjxreward train --env-param randomize=workspace` (tiny), then `mjxreward eval RUN
-    --layouts heldout` on the workspace set: figures overall and per obstacle count."""
+def test_workspace_curriculum_trains_from_the_cli_resumes_after_sigkill_and_is_judged_per_count(
+        tmp_path, capsys, killed_after_checkpoint):
+    """`mjxreward train --env-param randomize=workspace --env-param curriculum=...` (tiny),
+    SIGKILLed after checkpoint 4 and resumed in this (fresh) process; then `mjxreward eval
+    RUN --layouts heldout` on the workspace set: figures overall and per obstacle count.
+
+    The curriculum's rule with threshold 0 raises the level at every decision. Every env's
+    episode is truncated at 10 steps (2 iterations of 5), so each of iterations 3, 5, 7 and
+    9 counts 8 ended episodes: a decision each (min_episodes 8), and the level is 1.0 by
+    iteration 10. A resume that lost the checkpointed level would restart it at 0 after
+    iteration 4 and end at 0.75."""
     import json
 
     from mjxreward import cli
 
     out = tmp_path / "ws"
-    cli.main(["train", "--scene", "A", "--reward", "sa", "--seeds", "1", "--num-envs", "8",
-              "--num-minibatches", "2", "--unroll-length", "5", "--timesteps", "80",
-              "--policy-hidden", "8", "--value-hidden", "8", "--eval-interval", "2",
-              "--eval-episodes", "2", "--episode-length", "10", "--quiet",
-              "--env-param", "randomize=workspace", "--out", str(out)])
+    curriculum = {"threshold": 0.0, "step": 0.25, "min_episodes": 8}
+    args = ["train", "--scene", "A", "--reward", "sa", "--seeds", "1", "--num-envs", "8",
+            "--num-minibatches", "2", "--unroll-length", "5", "--timesteps", "400",
+            "--policy-hidden", "8", "--value-hidden", "8", "--eval-interval", "2",
+            "--eval-episodes", "2", "--episode-length", "10", "--checkpoint-interval", "2",
+            "--quiet", "--env-param", "randomize=workspace",
+            "--env-param", f"curriculum={curriculum!r}", "--out", str(out)]
+    p = killed_after_checkpoint(4, args)
+    assert p.returncode == -9, p.stderr[-3000:]
+    cli.main(["train", "--resume", str(out), "--quiet"])
     cfg = json.loads((out / "config.json").read_text())
-    assert cfg["config"]["env_overrides"] == {"randomize": "workspace"} and cfg["obs_size"] == 36
+    assert cfg["config"]["env_overrides"] == {"randomize": "workspace", "curriculum": curriculum}
+    assert cfg["obs_size"] == 36
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [(r["iteration"], r["curriculum_level"]) for r in rows] == [
+        (0, 0.0), (2, 0.0), (4, 0.25), (6, 0.5), (8, 0.75), (10, 1.0)]
     capsys.readouterr()
     cli.main(["eval", str(out), "--layouts", "heldout", "--heldout-n", "6"])
     held = json.loads(capsys.readouterr().out)

@@ -84,6 +84,7 @@ from mjxreward.rewards import (
 )
 from mjxreward.envs.scene import (SCENES, ArmScene, Layout, point_segment_distance, load_scene,
                                   resolve_scene)
+from mjxreward.envs.curriculum import Curriculum, parse_curriculum
 from mjxreward.envs.layouts import LAYOUT_MODES, layout_mode
 from mjxreward.envs.workspace import WORKSPACE_XML
 
@@ -97,6 +98,7 @@ ENV_DEFAULTS: dict[str, Any] = {
     "target": None,
     "obstacles": None,
     "xml_path": None,
+    "curriculum": False,
 }
 
 #: ``randomize`` levels: fixed layout, draws around the default, workspace-wide draws.
@@ -131,6 +133,7 @@ class ArmEnv(Env):
         randomize: str,
         init_noise: float,
         layout: Layout,
+        curriculum: Curriculum | None = None,
     ):
         self.scene = scene
         self.reward_name = str(reward).lower()
@@ -146,6 +149,7 @@ class ArmEnv(Env):
         self.init_noise = float(init_noise)
         self.identical_episodes = not self.layout_mode.draws and self.init_noise == 0.0
         self.layout = Layout(np.asarray(layout.target, np.float32), np.asarray(layout.obstacles, np.float32))
+        self.curriculum = curriculum  # training draws widen with success (envs.curriculum)
 
         model = scene.model
         model.opt.timestep = self.physics_dt
@@ -244,10 +248,10 @@ class ArmEnv(Env):
 
     # ------------------------------------------------------------ reset / step
 
-    def _fresh_data(self, rng, layout=None):
+    def _fresh_data(self, rng, layout=None, level=None):
         k_layout, k_q = jax.random.split(rng)
         mode = self.layout_mode
-        layout, radii = mode.draw(self, k_layout) if layout is None else mode.given(layout)
+        layout, radii = mode.draw(self, k_layout, level) if layout is None else mode.given(layout)
         qpos = jnp.asarray(self._home_qpos)
         if self.init_noise > 0:
             qpos = qpos + self.init_noise * jax.random.uniform(k_q, qpos.shape, minval=-1.0, maxval=1.0)
@@ -287,6 +291,8 @@ class ArmEnv(Env):
         }
         metrics.update({f"reward_{t}": zero for t in self.reward_terms})
         info = {"reward_carry": carry, "path_length": zero, "rng": rng}
+        if self.curriculum is not None:
+            info.update(self.curriculum.init_info())
         return State(d, obs, zero, zero, metrics, info)
 
     def _substeps(self, d):
@@ -344,7 +350,11 @@ class ArmEnv(Env):
         if self.layout_mode.draws and "first_pipeline_state" in info:
             # Under Brax's AutoResetWrapper: the next episode starts from a new layout.
             rng, key = jax.random.split(info["rng"])
-            new = self._fresh_data(key)
+            level = None
+            if self.curriculum is not None:  # metrics still hold the ended episode's last step
+                info = self.curriculum.count(info, fresh, state.metrics["success"])
+                level = info["curriculum_level"]
+            new = self._fresh_data(key, level=level)
             new_obs = self._obs(new, self._carry_init(new).active)
             # Refreshed at the first step of each episode (``fresh``): Brax's EpisodeWrapper
             # sets ``done`` for time limits only after this step returns.
@@ -388,7 +398,9 @@ def make(scene="A", reward="sa", **overrides) -> ArmEnv:
       reward: a key of :data:`mjxreward.rewards.REWARDS`, case-insensitive.
       **overrides: env settings (``control_dt``, ``physics_dt``, ``episode_length``,
         ``randomize`` (:data:`RANDOMIZE_LEVELS`: "none" = False, "local" = True,
-        "workspace"), ``init_noise`` (uniform start-pose noise, rad), ``target`` (3,),
+        "workspace"), ``curriculum`` (workspace level: True or a mapping of
+        :class:`~mjxreward.envs.curriculum.Curriculum` fields; training layouts widen
+        with success), ``init_noise`` (uniform start-pose noise, rad), ``target`` (3,),
         ``obstacles`` (K, 3), ``xml_path`` (a user MJCF replacing the scene's file)), a
         ``params`` RewardParams, and/or fields of RewardParams (e.g.
         ``sequence_length=7``).
@@ -452,6 +464,7 @@ def make(scene="A", reward="sa", **overrides) -> ArmEnv:
     if level == "workspace":
         arm_scene = load_scene(spec.name, WORKSPACE_XML)
     layout = arm_scene.check_layout(env_kw["target"], env_kw["obstacles"])
+    curriculum = parse_curriculum(env_kw["curriculum"], level)
     return ArmEnv(
         arm_scene,
         reward.lower(),
@@ -462,6 +475,7 @@ def make(scene="A", reward="sa", **overrides) -> ArmEnv:
         randomize=level,
         init_noise=float(noise),
         layout=layout,
+        curriculum=curriculum,
     )
 
 

@@ -41,9 +41,10 @@ class FixedLayout:
         """(K,) obstacle radii of the episode in ``d``, m."""
         return env._obstacle_radii
 
-    def draw(self, env, key) -> tuple[Layout, jax.Array | None]:
-        """The episode's layout (and per-episode radii, or ``None``) for a reset."""
-        del key
+    def draw(self, env, key, level=None) -> tuple[Layout, jax.Array | None]:
+        """The episode's layout (and per-episode radii, or ``None``) for a reset; ``level``:
+        the curriculum level of a training draw (the workspace mode's; others ignore it)."""
+        del key, level
         return Layout(jnp.asarray(env.layout.target), jnp.asarray(env.layout.obstacles)), None
 
     def given(self, layout) -> tuple[Layout, jax.Array | None]:
@@ -63,7 +64,7 @@ class LocalLayouts(FixedLayout):
     name = "local"
     draws = True
 
-    def draw(self, env, key):
+    def draw(self, env, key, level=None):
         return env.scene.sample_layout(key, env.layout), None
 
 
@@ -84,9 +85,10 @@ class WorkspaceLayouts(FixedLayout):
     def radii(self, env, d):
         return d.userdata[: env.num_obstacles]
 
-    def draw(self, env, key):
-        """A workspace layout; the default one (obstacle 0 only) when no draw is valid."""
-        lay = sample_workspace_layout(env.scene, key)
+    def draw(self, env, key, level=None):
+        """A workspace layout (at a curriculum ``level``: narrowed ranges); the default one
+        (obstacle 0 only) when no draw is valid."""
+        lay = sample_workspace_layout(env.scene, key, level=level)
         default = default_workspace_layout(env.scene)
         return self.given(jax.tree.map(lambda a, b: jnp.where(lay.found, a, b), lay, default))
 

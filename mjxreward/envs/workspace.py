@@ -33,7 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxreward.envs.scene import MIN_TARGET_HEIGHT, ArmScene, Layout
+from mjxreward.envs.scene import MIN_TARGET_HEIGHT, TARGET_HALF_RANGE, ArmScene, Layout
 
 MAX_OBSTACLES = 3
 SHELL = (0.35, 0.75)
@@ -91,13 +91,41 @@ def default_workspace_layout(scene: ArmScene) -> WorkspaceLayout:
                            jnp.asarray(scene.obstacle_radii), jnp.asarray(active), jnp.asarray(True))
 
 
-def sample_workspace_layout(scene: ArmScene, rng: jax.Array, count=None) -> WorkspaceLayout:
+def level_ranges(scene: ArmScene, level) -> tuple:
+    """The target ranges ``(shell, azimuth, height)`` (each ``(lo, hi)``: m, rad, m) and
+    the largest obstacle count at curriculum ``level`` in [0, 1]
+    (:mod:`mjxreward.envs.curriculum`): each range widens linearly from the local
+    half-range (:data:`~mjxreward.envs.scene.TARGET_HALF_RANGE`) around the default
+    layout's target at 0 to the full range at 1; the count from 1 to 3.
+
+    >>> from mjxreward.envs import load_scene
+    >>> (r, _, _), most = level_ranges(load_scene("A", WORKSPACE_XML), 1.0)
+    >>> [round(float(x), 2) for x in r], int(most)
+    ([0.35, 0.75], 3)
+    """
+    level = jnp.clip(jnp.asarray(level, jnp.float32), 0.0, 1.0)
+    sh, t = np.asarray(scene.shoulder_pos, np.float64), np.asarray(scene.default_layout.target, np.float64)
+    rho0 = float(np.hypot(*(t - sh)[:2]))
+    centre = (float(np.linalg.norm(t - sh)), float(np.arctan2(*(t - sh)[1::-1])), float(t[2]))
+    half = (TARGET_HALF_RANGE[0], TARGET_HALF_RANGE[1] / rho0, TARGET_HALF_RANGE[2])
+    ranges = []
+    for (lo, hi), c, h in zip((SHELL, AZIMUTH, HEIGHT), centre, half):
+        c = min(max(c, lo), hi)
+        below, above = min(h, c - lo), min(h, hi - c)  # the local half-ranges, inside the full
+        ranges.append((c - (below + level * (c - lo - below)), c + (above + level * (hi - c - above))))
+    most = 1 + jnp.round(level * (MAX_OBSTACLES - 1)).astype(jnp.int32)
+    return tuple(ranges), most
+
+
+def sample_workspace_layout(scene: ArmScene, rng: jax.Array, count=None, level=None) -> WorkspaceLayout:
     """One workspace layout (jit- and vmap-safe); see the module docstring.
 
     Args:
       scene: any arm scene (its start pose, shoulder and reach rules are used).
       rng: a PRNG key.
       count: the number of obstacles, 1-3 (an int or int array); ``None`` draws it.
+      level: a curriculum level in [0, 1] (a float or traced scalar) narrowing the target
+        ranges and the obstacle count (:func:`level_ranges`); ``None``: the full ranges.
 
     >>> from mjxreward.envs import load_scene
     >>> lay = sample_workspace_layout(load_scene("A"), jax.random.PRNGKey(0))
@@ -108,14 +136,17 @@ def sample_workspace_layout(scene: ArmScene, rng: jax.Array, count=None) -> Work
     ks = jax.random.split(rng, 9)
     u = lambda key, shape, lo, hi: jax.random.uniform(key, shape, minval=lo, maxval=hi)  # noqa: E731
     sh = jnp.asarray(scene.shoulder_pos)
-    r, phi, z = u(ks[0], (n,), *SHELL), u(ks[1], (n,), *AZIMUTH), u(ks[2], (n,), *HEIGHT)
+    shell, azimuth, height, most = SHELL, AZIMUTH, HEIGHT, k
+    if level is not None:
+        (shell, azimuth, height), most = level_ranges(scene, level)
+    r, phi, z = u(ks[0], (n,), *shell), u(ks[1], (n,), *azimuth), u(ks[2], (n,), *height)
     rho = jnp.sqrt(jnp.maximum(r**2 - (z - sh[2]) ** 2, 0.0))
     target = jnp.stack([sh[0] + rho * jnp.cos(phi), sh[1] + rho * jnp.sin(phi), z], -1)
     start = jnp.asarray(scene.home_ee)
     seg = target - start
     radii = u(ks[3], (n, k), *RADIUS)
     # One count for all candidates: rejection would otherwise favour fewer obstacles.
-    count = jax.random.randint(ks[4], (), 1, k + 1) if count is None else jnp.asarray(count)
+    count = jax.random.randint(ks[4], (), 1, most + 1) if count is None else jnp.asarray(count)
     active = jnp.broadcast_to(jnp.arange(k)[None, :] < count, (n, k))
     frac = jnp.concatenate([u(ks[5], (n, 1), 0.35, 0.65), u(ks[6], (n, k - 1), 0.2, 0.8)], -1)
     on_seg = start + frac[..., None] * seg[:, None, :]

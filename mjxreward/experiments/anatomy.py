@@ -111,6 +111,21 @@ def tally(outcomes: Sequence[SeedOutcome]) -> dict[str, int]:
     return {k: sum(o.outcome == k for o in outcomes) for k in OUTCOMES}
 
 
+def convergence_profile(outcomes: Sequence[SeedOutcome], budgets: Sequence[float]) -> dict:
+    """How far the converging seeds go: their convergence steps, sorted, and how many
+    seeds had converged by each budget (env steps), out of all seeds.
+
+    >>> o = [SeedOutcome(0, "converged", 410_000, 1, 0, 0.01, 0.5),
+    ...      SeedOutcome(1, "parked", None, 0, 0, 0.12, 0.5),
+    ...      SeedOutcome(2, "converged", 1_740_000, 1, 0, 0.01, 0.5)]
+    >>> convergence_profile(o, [1e6, 2e6])
+    {'seeds': 3, 'converged_at': [410000, 1740000], 'by_budget': {1000000.0: 1, 2000000.0: 2}}
+    """
+    at = sorted(o.converged_at for o in outcomes if o.converged_at is not None)
+    return {"seeds": len(outcomes), "converged_at": at,
+            "by_budget": {float(b): sum(a <= b for a in at) for b in budgets}}
+
+
 def format_outcomes(outcomes: Sequence[SeedOutcome]) -> str:
     """A table, one line per seed, and the tally."""
     lines = ["seed  outcome    converged at   final success  contact  distance (m)  start (m)"]
@@ -217,6 +232,11 @@ def main(argv=None) -> None:
     for folder in (sys.argv[1:] if argv is None else argv):
         for name, outcomes in diagnose_published(folder).items():
             print(f"{folder}: {name}: " + ", ".join(f"{k} {v}" for k, v in tally(outcomes).items()))
+            prof = convergence_profile(outcomes, [1e6, 2e6, 3e6])
+            if prof["converged_at"]:
+                print("    converged at " + ", ".join(f"{a / 1e6:.2f} M" for a in prof["converged_at"])
+                      + "; by 1/2/3 M steps: " + "/".join(str(v) for v in prof["by_budget"].values())
+                      + f" of {prof['seeds']}")
             for o in outcomes:
                 if o.outcome != "converged":
                     print(f"    seed {o.seed}: {o.outcome}, ends {o.final_distance:.3f} m "

@@ -270,7 +270,7 @@ class CompiledProgram(abc.ABC):
         self._init = lambda: init(*inputs)
         self._step = (
             jax.jit(
-                self.train_seeds,
+                self._train_and_pace,
                 in_shardings=(self.state_sharding,),
                 out_shardings=(self.state_sharding, self.seed_sharding),
                 donate_argnums=0,
@@ -289,6 +289,20 @@ class CompiledProgram(abc.ABC):
         )
         self.compile_seconds = time.perf_counter() - t0
         return self
+
+    def _train_and_pace(self, state):
+        """:meth:`train_seeds`, then the env's layout curriculum, when it has one
+        (:mod:`mjxreward.envs.curriculum`): one decision per seed over its envs, its level
+        logged as the metric ``curriculum_level``."""
+        state, metrics = self.train_seeds(state)
+        curriculum = getattr(self.raw_env, "curriculum", None)
+        if curriculum is None:
+            return state, metrics
+        env_state = state.env_state
+        info = dict(env_state.info)
+        info.update(jax.vmap(curriculum.pace)({k: info[k] for k in curriculum.init_info()}))
+        metrics = {**metrics, "curriculum_level": info["curriculum_level"][:, 0]}
+        return state.replace(env_state=env_state.replace(info=info)), metrics
 
     def train_seeds(self, state):
         """One iteration of every seed of a stacked state: ``vmap(train_iteration)`` unless
@@ -323,7 +337,10 @@ class CompiledProgram(abc.ABC):
         act = seed_batched_policy(self.eval_policy, state, seeds, episodes, lay)
         per_ep = eval_rollout(self.eval_env, lambda obs: act(obs, keys), keys[0],
                               seeds * episodes, self.episode_length, starts=starts)
-        return summarize_eval({k: lay.per_seed(v) for k, v in per_ep.items()})
+        out = summarize_eval({k: lay.per_seed(v) for k, v in per_ep.items()})
+        if getattr(self.raw_env, "curriculum", None) is not None:  # the training draws' level
+            out["curriculum_level"] = state.env_state.info["curriculum_level"][:, 0]
+        return out
 
     def init(self) -> Any:
         """The stacked initial state of every seed (compiled)."""

@@ -228,16 +228,28 @@ def render_run(run_dir, out, episodes: int = 1, seed_index: int = 0, width: int 
     if not hasattr(env, "mj_model"):
         raise ValueError(f"scene {cfg.scene!r} has no MuJoCo model to render")
     policy = load_policy(run_dir, seed_index=seed_index)
-    frames = []
-    for k in jax.random.split(jax.random.PRNGKey(seed), episodes):
-        r = rollout(env, policy, k, env.episode_length)
-        last = int(np.argmax(r["done"] > 0)) if np.any(r["done"] > 0) else len(r["done"]) - 1
-        sl = slice(0, last + 1)
-        radii = {}
-        if getattr(env, "workspace", False):
-            radii = {"obstacle_radii": r["userdata"][sl, : env.num_obstacles],
-                     "obstacle_geoms": env.scene.obstacle_geoms}
-        frames.append(render_frames(env.mj_model, r["qpos"][sl], ee_path=r["ee"][sl],
-                                    mocap_pos=r["mocap_pos"][sl], width=width, height=height,
-                                    **radii))
+    frames = [episode_frames(env, rollout(env, policy, k, env.episode_length), width, height)
+              for k in jax.random.split(jax.random.PRNGKey(seed), episodes)]
     return write_video(np.concatenate(frames), out, fps=fps or 1.0 / env.dt)
+
+
+def episode_frames(env, episode: dict, width: int = 480, height: int = 360) -> np.ndarray:
+    """The frames of one recorded episode up to its end (its first ``done``).
+
+    Args:
+      env: the env that played it (an ``ArmEnv``: its MuJoCo model is drawn).
+      episode: a record of :func:`mjxreward.runner.rollout.record_episode` (``qpos``,
+        ``ee``, ``mocap_pos``, ``done``; ``userdata`` at the workspace level).
+      width, height: frame size in pixels.
+
+    Returns:
+      (T, height, width, 3) uint8 frames; write them with :func:`write_video`.
+    """
+    done = np.asarray(episode["done"]) > 0
+    sl = slice(0, (int(np.argmax(done)) if done.any() else len(done) - 1) + 1)
+    radii = {}
+    if env.layout_mode.name == "workspace":  # per-episode radii, parked slots hidden
+        radii = {"obstacle_radii": episode["userdata"][sl, : env.num_obstacles],
+                 "obstacle_geoms": env.scene.obstacle_geoms}
+    return render_frames(env.mj_model, episode["qpos"][sl], ee_path=episode["ee"][sl],
+                         mocap_pos=episode["mocap_pos"][sl], width=width, height=height, **radii)

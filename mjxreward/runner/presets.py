@@ -1,0 +1,137 @@
+"""Named training presets: complete :class:`~mjxreward.runner.config.TrainConfig` values
+for a task, each chosen by the protocol of docs/protocol.md (on tuning seeds) and shown on
+fresh seeds that played no part in the choice; the figures are in the preset's
+``evidence``.
+
+Use one from Python (``preset("dependable-B", seeds=10)``) or the command line
+(``mjxreward train --preset dependable-B --seeds 10``; any option given after or before
+``--preset`` overrides the preset's value).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+from mjxreward.rewards import PBRS_REWARDS
+from mjxreward.runner.config import TrainConfig
+
+
+class Preset(NamedTuple):
+    """A named configuration and where its evidence is.
+
+    Attributes:
+      name: the preset's name (``--preset NAME``).
+      config: the complete configuration (one seed; set ``seeds`` yourself).
+      summary: one line: what it is for and what it reached.
+      evidence: the published cell with its figures (a path in the repository).
+    """
+
+    name: str
+    config: TrainConfig
+    summary: str
+    evidence: str
+
+
+_PRESETS: dict[str, Preset] = {}
+
+
+def register_preset(p: Preset) -> Preset:
+    """Adds ``p`` to the presets (a name given twice is refused)."""
+    if p.name in _PRESETS:
+        raise ValueError(f"preset {p.name!r} exists already")
+    _PRESETS[p.name] = p
+    return p
+
+
+def presets() -> dict[str, Preset]:
+    """The presets by name."""
+    return dict(_PRESETS)
+
+
+def preset(name: str, **overrides: Any) -> TrainConfig:
+    """The configuration of preset ``name``, with ``overrides`` (TrainConfig fields).
+
+    Raises:
+      ValueError: an unknown name (the message lists the known ones) or a bad override.
+
+    >>> cfg = preset("dependable-B", seeds=10, seed=1000)
+    >>> cfg.scene, cfg.seeds, cfg.seed
+    ('B', 10, 1000)
+    """
+    if name not in _PRESETS:
+        raise ValueError(f"unknown preset {name!r}; choose one of {sorted(_PRESETS)}")
+    fields = {f.name for f in dataclasses.fields(TrainConfig)}
+    unknown = sorted(set(overrides) - fields)
+    if unknown:
+        raise ValueError(f"unknown TrainConfig field(s) {unknown} for preset {name!r}")
+    return _PRESETS[name].config.replace(**overrides)
+
+
+def cli_args(config: TrainConfig) -> list[str]:
+    """The ``mjxreward train`` options that rebuild ``config`` from the defaults (the
+    preset's options, placed before the user's own so that theirs win).
+
+    >>> cli_args(TrainConfig(scene="B", reward="subtask", timesteps=3_000_000))
+    ['--scene', 'B', '--reward', 'subtask', '--timesteps', '3000000']
+    """
+    base = TrainConfig(algorithm=config.algorithm)
+    out: list[str] = []
+    for f in dataclasses.fields(TrainConfig):
+        value, default = getattr(config, f.name), getattr(base, f.name)
+        flag = "--" + f.name.replace("_", "-")
+        if f.name == "reward_overrides":
+            given = {k: v for k, v in value.items()  # the PBRS discount follows discounting
+                     if not (k == "shaping_discount" and config.reward in PBRS_REWARDS
+                             and v == config.discounting)}
+            out += ["--reward-param", *(f"{k}={v!r}" for k, v in given.items())] if given else []
+        elif f.name == "env_overrides":
+            out += ["--env-param", *(f"{k}={v!r}" for k, v in value.items())] if value else []
+        elif f.name == "population":
+            out += ["--population", *(f"{k}={list(v)!r}" for k, v in value.items())] if value else []
+        elif value == (TrainConfig.algorithm if f.name == "algorithm" else default):
+            continue
+        elif isinstance(value, bool):
+            out.append(flag if value else "--no-" + flag[2:])
+        elif isinstance(value, tuple):
+            out += [flag, *(str(v) for v in value)]
+        else:
+            out += [flag, "None" if value is None else str(value)]
+    return out
+
+
+def expand_preset(args: list[str]) -> list[str]:
+    """``train`` arguments with ``--preset NAME`` replaced by :func:`cli_args` of the preset,
+    put right after ``train`` (a later option of the user's wins over the preset's).
+
+    >>> expand_preset(["train", "--seeds", "2", "--preset", "dependable-B"])[:3]
+    ['train', '--scene', 'B']
+    """
+    rest, name = [], None
+    i = 1
+    while i < len(args):
+        flag, eq, value = args[i].partition("=")
+        if flag == "--preset":
+            if not eq and i + 1 >= len(args):
+                raise ValueError(f"--preset needs a name; choose one of {sorted(_PRESETS)}")
+            name = value if eq else args[i + 1]
+            i += 1 if eq else 2
+            continue
+        rest.append(args[i])
+        i += 1
+    if name is None:
+        return args
+    return [args[0], *cli_args(preset(name)), *rest]
+
+
+# ----------------------------------------------------------------------------- the presets
+
+register_preset(Preset(
+    name="dependable-B",
+    config=TrainConfig(scene="B", reward="subtask", algorithm="ppo", timesteps=3_000_000,
+                       num_envs=512, eval_interval=10, checkpoint_interval=20),
+    summary="scene B, PPO: the protocol's choice (docs/protocol.md); fresh-seed figures pending",
+    evidence="results/dependable-B/report.md",
+))
+
+__all__ = ["Preset", "cli_args", "expand_preset", "preset", "presets", "register_preset"]

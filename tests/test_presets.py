@@ -1,0 +1,72 @@
+"""Named presets (mjxreward.runner.presets): Python, the command line, and the round trip
+of a configuration through its command-line options. Nothing here trains."""
+
+import pytest
+
+from mjxreward import cli
+from mjxreward.runner import presets
+from mjxreward.runner.config import TrainConfig
+
+
+@pytest.fixture
+def parsed(monkeypatch):
+    """The TrainConfig the ``train`` command would run, captured instead of training."""
+    from mjxreward import runner
+
+    got = []
+
+    def fake_train(cfg, run_dir=None, verbose=True, **_):
+        got.append(TrainConfig.from_dict(cfg.to_dict()))  # the CLI subclass as the plain class
+        raise SystemExit(0)
+
+    monkeypatch.setattr(runner, "train", fake_train)
+
+    def parse(*args):
+        with pytest.raises(SystemExit):
+            cli.main(["train", *args, "--out", "/nonexistent/never-written"])
+        return got[-1]
+
+    return parse
+
+
+def test_the_cli_preset_is_the_python_preset_and_later_options_win(parsed):
+    assert parsed("--preset", "dependable-B") == presets.preset("dependable-B")
+    got = parsed("--seeds", "3", "--preset", "dependable-B", "--timesteps", "1000")
+    assert got == presets.preset("dependable-B", seeds=3, timesteps=1000)
+    assert parsed("--preset=dependable-B", "--reward", "sa").reward == "sa"
+
+
+@pytest.mark.parametrize("config", [
+    TrainConfig(scene="B", reward="subtask_pbrs", timesteps=3_000_000, discounting=0.99,
+                policy_hidden=(32, 16), normalize_observations=False, max_grad_norm=None,
+                reward_overrides={"sequence_length": 5}, env_overrides={"init_noise": 0.01},
+                population={"entropy_cost": [0.001, 0.01]}, seed=1000),
+    TrainConfig(algorithm="sac", batch_size=128, tau=0.01, normalize_observations=True),
+    TrainConfig(scene="A", env_overrides={"randomize": "workspace", "curriculum": {"threshold": 0.7}}),
+])
+def test_a_config_survives_the_round_trip_through_its_options(parsed, config):
+    assert parsed(*presets.cli_args(config)) == config
+
+
+def test_repeated_param_options_add_up(parsed):
+    got = parsed("--env-param", "init_noise=0.01", "--seeds", "2", "--env-param", "randomize=local")
+    assert got.env_overrides == {"init_noise": 0.01, "randomize": "local"}
+
+
+def test_an_unknown_preset_is_one_line_and_exit_2(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["train", "--preset", "fastest"])
+    assert e.value.code == 2
+    assert capsys.readouterr().err == ("mjxreward: error: unknown preset 'fastest'; choose one "
+                                       "of ['dependable-B']\n")
+    with pytest.raises(ValueError, match=r"unknown TrainConfig field\(s\) \['speed'\]"):
+        presets.preset("dependable-B", speed=2)
+
+
+def test_a_refused_combination_of_options_is_one_line_and_exit_2(capsys):
+    """TrainConfig's refusal while tyro parses is the CLI's one-line error, not tyro's box."""
+    with pytest.raises(SystemExit) as e:
+        cli.main(["train", "--batch-size", "128"])
+    assert e.value.code == 2
+    assert capsys.readouterr().err == ("mjxreward: error: batch_size is not read by algorithm "
+                                       "'ppo' (it is a field of ddpg, sac); leave it unset, got 128\n")
