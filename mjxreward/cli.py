@@ -386,12 +386,13 @@ ALIASES = {"--algo": "--algorithm"}
 USER_ERRORS = (ValueError, ConfigError, FileNotFoundError, NotADirectoryError)
 
 
-#: train's NAME=VALUE options: given more than once, their values add up (argparse alone
-#: would keep the last occurrence only).
-MULTI_FLAGS = ("--reward-param", "--env-param", "--population")
+#: Each command's options that take several values: given more than once, their values add
+#: up (tyro alone would keep the last occurrence only).
+MULTI_FLAGS = {"train": ("--reward-param", "--env-param", "--population"),
+               "experiment": ("--only", "--share-from")}
 
 
-def merge_repeated(args: list[str], flags=MULTI_FLAGS) -> list[str]:
+def merge_repeated(args: list[str], flags=MULTI_FLAGS["train"]) -> list[str]:
     """``args`` with each of ``flags`` given once, followed by the values of all its
     occurrences (``--flag=value`` forms included), at its first position.
 
@@ -456,7 +457,9 @@ def main(argv: list[str] | None = None) -> None:
         if args and args[0] == "train":
             from mjxreward.runner.presets import expand_preset
 
-            args = merge_repeated(expand_preset(args))
+            args = expand_preset(args)
+        if args and args[0] in MULTI_FLAGS:
+            args = merge_repeated(args, MULTI_FLAGS[args[0]])
         _check_choices(args)
         tyro.extras.subcommand_cli_from_dict(
             COMMANDS, args=args,

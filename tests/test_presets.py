@@ -70,3 +70,13 @@ def test_a_refused_combination_of_options_is_one_line_and_exit_2(capsys):
     assert e.value.code == 2
     assert capsys.readouterr().err == ("mjxreward: error: batch_size is not read by algorithm "
                                        "'ppo' (it is a field of ddpg, sac); leave it unset, got 128\n")
+
+
+def test_repeated_only_slices_an_experiment_by_every_pair(tmp_path, capsys):
+    """`experiment --only scene=A --only reward=sa`: both pairs hold (not the last alone)."""
+    (tmp_path / "t5" / "cells").mkdir(parents=True)  # an experiment folder, nothing started
+    cli.main(["experiment", "table5", "--scale", "default", "--out", str(tmp_path / "t5"),
+              "--status", "--only", "scene=A", "--only", "reward=sa"])
+    cells = [line.split("|")[1].strip() for line in capsys.readouterr().out.splitlines()
+             if line.startswith("| scene-")]
+    assert cells == ["scene-A_reward-sa_algorithm-ppo"]
