@@ -17,8 +17,9 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $@
 
+# Notebooks first: the longest items start early, the many short doctests fill the tail.
 test: venv
-	$(PY) -m pytest -n 2 --dist loadgroup -q --durations=15 --nbmake --nbmake-timeout=1800 tests mjxreward notebooks
+	$(PY) -m pytest -n 2 --dist loadgroup -q --durations=15 --nbmake --nbmake-timeout=1800 notebooks tests mjxreward
 
 # Two XLA CPU devices (one per core) shard the two seeds: 1.47x the training steps/s of one.
 train: venv
