@@ -31,6 +31,7 @@ _FACE = {
     "TrainConfig": "mjxreward.runner", "TrainResult": "mjxreward.runner",
     "train": "mjxreward.runner", "evaluate": "mjxreward.runner",
     "load_policy": "mjxreward.runner", "render": ("mjxreward.video.rendering", "render_run"),
+    "preset": "mjxreward.runner.presets",
     # the rewards a user picks
     "REWARDS": "mjxreward.rewards", "RewardParams": "mjxreward.rewards",
     "get_reward": "mjxreward.rewards", "sparse_reward": "mjxreward.rewards",

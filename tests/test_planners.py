@@ -60,6 +60,51 @@ def test_kinematics_collision_rule_and_inverse_kinematics():
     assert free.ee_path_length(path) >= chord - 1e-9
 
 
+def _checker_cases():
+    from mjxreward.envs import workspace as W
+
+    ws = load_scene("A", W.WORKSPACE_XML)
+    cases = [(load_scene(n), load_scene(n).default_layout) for n in "AB"]
+    return cases + [(ws, jax.tree.map(np.asarray, W.sample_workspace_layout(ws, jax.random.PRNGKey(i), count=c)))
+                    for i, c in ((0, 1), (1, 3))]
+
+
+def test_the_mujoco_checker_gives_the_env_rule_everywhere_and_at_the_boundary():
+    """MuJoCo's geom distances decide as the NumPy form of the env's rule does: on random
+    configurations, and just either side of the boundary found by bisection with the
+    NumPy checker (so agreement is not an accident of far-from-boundary samples)."""
+    rng = np.random.default_rng(0)
+    for scene, lay in _checker_cases():
+        fast, ref = ArmKinematics(scene, lay, 0.01), ArmKinematics(scene, lay, 0.01, checker="numpy")
+        assert (fast.checker, ref.checker) == ("mujoco", "numpy")
+        qs = rng.uniform(ref.lower, ref.upper, (400, 6))
+        hit = [ref.in_collision(q) for q in qs]
+        assert [fast.in_collision(q) for q in qs] == hit and 0 < sum(hit) < len(qs)
+        free, bad = np.asarray(scene.home_qpos[:6], np.float64), qs[np.argmax(hit)]
+        lo, hi = 0.0, 1.0  # along the straight segment from the home pose into a collision
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if ref.in_collision(free + mid * (bad - free)) else (mid, hi)
+        assert not fast.in_collision(free + (lo - 1e-6) * (bad - free))
+        assert fast.in_collision(free + (hi + 1e-6) * (bad - free))
+    with pytest.raises(ValueError, match="checker must be 'auto', 'mujoco' or 'numpy', got 'gpu'"):
+        ArmKinematics(scene, lay, checker="gpu")
+
+
+@pytest.mark.skipif(not ompl_adapter.available(),
+                    reason='OMPL is an optional extra: pip install -e ".[planners]"')
+@pytest.mark.parametrize("config", sorted(ompl_adapter.CONFIGS))
+def test_every_planner_config_solves_the_default_layout(config):
+    s = load_scene("A")
+    r = ompl_adapter.plan(s, s.default_layout, time_limit=1.0, config=config)
+    assert r.success, r.reason
+    exact = ArmKinematics(s, s.default_layout)
+    assert not any(exact.in_collision(q) for q in r.joint_path)
+    assert np.linalg.norm(exact.ee(r.joint_path[-1]) - s.default_layout.target) < 0.05
+    with pytest.raises(ValueError, match="unknown planner config 'fast'"):
+        ompl_adapter.plan(s, s.default_layout, config="fast")
+
+
 @pytest.mark.skipif(not ompl_adapter.available(),
                     reason='OMPL is an optional extra: pip install -e ".[planners]"')
 def test_ompl_adapter_solves_an_easy_layout():

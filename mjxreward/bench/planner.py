@@ -29,7 +29,42 @@ def _args(argv):
                    help="the workspace held-out set (implied by a workspace-level --run)")
     p.add_argument("--time-limit", type=float, default=5.0, help="OMPL seconds per query")
     p.add_argument("--json", type=pathlib.Path, default=None, help="also write the figures here")
+    p.add_argument("--config", default="baseline",
+                   help="OMPL configuration (mjxreward.planners.ompl_adapter.CONFIGS)")
+    p.add_argument("--check-cost", action="store_true",
+                   help="only time one collision check per checker on the held-out layouts")
     return p.parse_args(argv)
+
+
+def check_cost(scene, layouts, checks: int = 2000, seed: int = 0) -> dict:
+    """Median microseconds per collision check (random configurations) per checker, over
+    the given layouts; a checker that cannot serve the scene is left out.
+
+    >>> from mjxreward.envs import load_scene
+    >>> s = load_scene("A")
+    >>> lay = type(s.default_layout)(*(np.asarray(f)[None] for f in s.default_layout))
+    >>> sorted(check_cost(s, lay, checks=10))
+    ['mujoco', 'numpy']
+    """
+    import time
+
+    from mjxreward.planners.kinematics import ArmKinematics
+
+    rng = np.random.default_rng(seed)
+    out: dict[str, list] = {}
+    for i in range(len(np.asarray(layouts.target))):
+        lay = _one(layouts, i)
+        for checker in ("mujoco", "numpy"):
+            try:
+                kin = ArmKinematics(scene, lay, margin=0.01, checker=checker)
+            except ValueError:
+                continue
+            qs = rng.uniform(kin.lower, kin.upper, (checks, 6))
+            t0 = time.perf_counter()
+            for q in qs:
+                kin.in_collision(q)
+            out.setdefault(checker, []).append((time.perf_counter() - t0) / checks * 1e6)
+    return {k: float(np.median(v)) for k, v in out.items()}
 
 
 def compare(ompl_rows: list, policy: dict | None) -> dict:
@@ -85,7 +120,13 @@ def main(argv=None) -> None:
     s = load_scene(scene, WORKSPACE_XML if workspace else None)
     lay = heldout_for(scene, overrides, a.layouts)
     n = len(lay.target)
-    rows = [ompl_adapter.plan(s, _one(lay, i), a.time_limit, seed=i) for i in range(n)]
+    if a.check_cost:
+        cost = check_cost(s, lay)
+        print(f"{'workspace' if workspace else 'scene ' + scene}: one collision check, median over "
+              f"{n} layouts x 2,000 random configurations: "
+              + ", ".join(f"{k} {v:.1f} us" for k, v in cost.items()))
+        return
+    rows = [ompl_adapter.plan(s, _one(lay, i), a.time_limit, seed=i, config=a.config) for i in range(n)]
     policy = None
     if a.run is not None:
         from mjxreward.runner.policy import evaluate_layouts

@@ -3,9 +3,17 @@ rule, damped-least-squares inverse kinematics and end-effector path lengths.
 
 Collision is what :class:`mjxreward.envs.arm.ArmEnv` calls one: an arm capsule within its
 radius of an obstacle sphere, or below the floor (exact capsule/sphere/plane distances).
+Two checkers compute it: ``"mujoco"`` (MuJoCo's own ``mj_geomDistance`` on each arm
+capsule and each obstacle and floor geom, the default wherever every arm geom is a
+capsule or sphere) and ``"numpy"`` (the env's formulas in NumPy: any arm geom, as its
+capsule or bounding sphere). They agree on every configuration tested
+(``tests/test_planners.py``); the MuJoCo one is 5-6x faster (docs/environments.md;
+``python -m mjxreward.bench planner --check-cost``).
 """
 
 from __future__ import annotations
+
+import copy
 
 import mujoco
 import numpy as np
@@ -30,7 +38,7 @@ class ArmKinematics:
     (False, True)
     """
 
-    def __init__(self, scene: ArmScene, layout: Layout, margin: float = 0.0):
+    def __init__(self, scene: ArmScene, layout: Layout, margin: float = 0.0, checker: str = "auto"):
         self.scene, self.margin = scene, float(margin)
         m = scene.model
         self.model, self.data = m, mujoco.MjData(m)
@@ -42,6 +50,34 @@ class ArmKinematics:
         active = getattr(layout, "active", None)
         self.radii = np.where(True if active is None else active, radii, 0.0).astype(np.float64).reshape(-1)
         self.lower, self.upper = scene.joint_range[:6, 0].astype(np.float64), scene.joint_range[:6, 1].astype(np.float64)
+        self.checker = self._choose_checker(checker)
+
+    def _choose_checker(self, checker: str) -> str:
+        """Sets up the MuJoCo checker (a model copy with this layout's radii, the obstacle
+        bodies at its centres) and returns the checker's name."""
+        if checker not in ("auto", "mujoco", "numpy"):
+            raise ValueError(f"checker must be 'auto', 'mujoco' or 'numpy', got {checker!r}")
+        m, s = self.model, self.scene
+        # ints on both sides: a numpy int never equals MuJoCo's enum (the start_segments bug)
+        shapes = (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_SPHERE))
+        native_ok = all(int(m.geom_type[g]) in shapes for g in s.arm_geoms)
+        if checker == "numpy" or (checker == "auto" and not native_ok):
+            return "numpy"
+        if not native_ok:
+            raise ValueError("checker='mujoco' needs capsule or sphere arm geoms; use 'numpy'")
+        geoms = np.asarray(s.obstacle_geoms)
+        if not np.array_equal(m.geom_size[geoms, 0], self.radii):  # per-layout radii
+            m = copy.copy(m)
+            m.geom_size[geoms, 0] = self.radii
+            self.model, self.data = m, mujoco.MjData(m)
+        self.data.mocap_pos[np.asarray(s.obstacle_mocap)] = self.obstacles
+        others = [int(g) for g, r in zip(geoms, self.radii) if r > 0]  # parked slots: none
+        if s.floor_z is not None:
+            others += [i for i in range(m.ngeom) if int(m.geom_type[i]) == int(mujoco.mjtGeom.mjGEOM_PLANE)
+                       and m.geom_conaffinity[i]]
+        self._pairs = [(int(a), o) for o in others for a in s.arm_geoms]
+        self._fromto = np.zeros(6)
+        return "mujoco"
 
     def _forward(self, q, jacobian: bool = False) -> None:
         self.data.qpos[:6] = q
@@ -58,6 +94,10 @@ class ArmKinematics:
         """True when configuration ``q`` puts an arm capsule within ``margin`` of an
         obstacle surface or of the floor."""
         self._forward(q)
+        if self.checker == "mujoco":
+            reach, d, m, ft = self.margin + 1e-3, self.data, self.model, self._fromto
+            return any(mujoco.mj_geomDistance(m, d, a, o, reach, ft) < self.margin
+                       for a, o in self._pairs)
         s = self.scene
         centre = self.data.geom_xpos[s.arm_geoms]
         axis = self.data.geom_xmat[s.arm_geoms].reshape(-1, 3, 3)[:, :, 2]

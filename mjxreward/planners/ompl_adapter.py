@@ -25,11 +25,62 @@ from mjxreward.planners.kinematics import ArmKinematics
 #: Fraction of the joint space's extent between checked states of a segment: the 12.6 rad
 #: range of each of 6 joints gives an extent of 30.8 rad, so 0.001 checks every 0.03 rad.
 CHECK_RESOLUTION = 0.001
-#: Clearance kept while planning, m (the final path is checked at the env's 0).
+#: Clearance kept while planning by the baseline configuration, m (the final path is
+#: checked at the env's 0).
 MARGIN = 0.01
+#: OMPL planners by their configuration name.
+PLANNERS = {"rrtconnect": "RRTConnect", "rrtstar": "RRTstar", "bitstar": "BITstar"}
 #: The simplified path is interpolated to this many states per radian of its joint-space
 #: length before the dense collision check and the end-effector path length.
 DENSITY = 50
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerConfig:
+    """One named way of running OMPL on a query (:data:`CONFIGS`).
+
+    Attributes:
+      name: the configuration's name.
+      planner: ``"rrtconnect"`` (stops at the first path), ``"rrtstar"`` or ``"bitstar"``
+        (asymptotically optimal: refine the path for the whole time limit).
+      margin: clearance kept while planning, m (the final path is checked at 0).
+      ik_tries: IK starts: the home pose, ``ik_near_start`` of them near it, the rest random.
+      ik_near_start: IK starts drawn within ``near_start_spread`` rad of the home pose, so
+        that goals close to the start in joint space are among those found.
+      near_start_spread: half-width of those starts, rad.
+      goals: at most this many IK solutions become goal states.
+      nearest_goal_first: order the goal states by joint-space distance from the start
+        (RRT-Connect grows a goal tree from the first one first).
+      simplify_seconds: time given to shortcutting and smoothing; ``None``: OMPL's default
+        single pass.
+      checker: the collision checker (``"auto"``: MuJoCo's distances where they apply;
+        :class:`~mjxreward.planners.kinematics.ArmKinematics`).
+    """
+
+    name: str
+    planner: str = "rrtconnect"
+    margin: float = 0.01
+    ik_tries: int = 32
+    ik_near_start: int = 0
+    near_start_spread: float = 0.3
+    goals: int = 4
+    nearest_goal_first: bool = False
+    simplify_seconds: float | None = None
+    checker: str = "auto"
+
+
+#: The configurations: ``baseline`` is the adapter as its published figures were measured
+#: (results/workspace/heldout/planner.txt; its collision decisions are the same with either
+#: checker, only its time differs: ``checker="numpy"`` reproduces that too); ``tuned`` is
+#: RRT-Connect as a careful user runs it; ``rrtstar`` is the tuned setup with an
+#: asymptotically optimal planner for path length.
+CONFIGS = {c.name: c for c in (
+    PlannerConfig("baseline", margin=MARGIN, checker="numpy"),
+    PlannerConfig("tuned", margin=0.005, ik_near_start=8, goals=8, nearest_goal_first=True,
+                  simplify_seconds=1.0),
+    PlannerConfig("rrtstar", planner="rrtstar", margin=0.005, ik_near_start=8, goals=8,
+                  nearest_goal_first=True, simplify_seconds=1.0),
+)}
 
 
 def available() -> bool:
@@ -60,42 +111,68 @@ class PlanResult:
     reason: str = ""
 
 
-def _goals(kin: ArmKinematics, target, start, tolerance: float, rng, tries: int) -> list:
-    """Collision-free IK solutions for ``target``, from the start and random restarts."""
+def _goals(kin: ArmKinematics, target, start, tolerance: float, rng, tries: int,
+           near: int = 0, spread: float = 0.3, most: int = 4, nearest_first: bool = False) -> list:
+    """Collision-free IK solutions for ``target``: from the start, ``near`` starts within
+    ``spread`` rad of it, then random restarts, at most ``most``; with ``nearest_first``,
+    sorted by joint-space distance from ``start``.
+
+    >>> from mjxreward.envs import load_scene
+    >>> s = load_scene("A")
+    >>> kin = ArmKinematics(s, s.default_layout)
+    >>> qs = _goals(kin, s.default_layout.target, s.home_qpos[:6], 0.05, np.random.default_rng(0),
+    ...             16, near=4, most=4, nearest_first=True)
+    >>> d = [float(np.linalg.norm(q - s.home_qpos[:6])) for q in qs]
+    >>> d == sorted(d) and len(qs) == 4
+    True
+    """
+    start = np.asarray(start, np.float64)
     out = []
-    seeds = [start] + [rng.uniform(kin.lower, kin.upper) for _ in range(tries - 1)]
+    near_starts = [np.clip(start + rng.uniform(-spread, spread, 6), kin.lower, kin.upper)
+                   for _ in range(min(near, tries - 1))]
+    seeds = [start, *near_starts] + [rng.uniform(kin.lower, kin.upper)
+                                     for _ in range(tries - 1 - len(near_starts))]
     for q0 in seeds:
         q = kin.solve_ik(target, q0, tolerance=0.5 * tolerance)
         if q is not None and not kin.in_collision(q):
             out.append(q)
-        if len(out) >= 4:
+        if len(out) >= most:
             break
+    if nearest_first:
+        out.sort(key=lambda q: float(np.linalg.norm(q - start)))
     return out
 
 
 def plan(scene: ArmScene, layout: Layout, time_limit: float = 5.0, goal_tolerance: float = 0.05,
-         seed: int = 0, ik_tries: int = 32) -> PlanResult:
-    """Plans from the home pose to the target of ``layout`` with RRT-Connect.
+         seed: int = 0, ik_tries: int | None = None, config: str | PlannerConfig = "baseline") -> PlanResult:
+    """Plans from the home pose to the target of ``layout`` with OMPL.
 
     Args:
       scene: the loaded scene.
       layout: the target (3,) and obstacle centres (K, 3), m; or one ``WorkspaceLayout``
         (radii and active slots too; plan on the workspace model's scene).
-      time_limit: seconds OMPL may plan.
+      time_limit: seconds OMPL may plan (an asymptotically optimal planner uses all of it).
       goal_tolerance: the success radius around the target, m.
       seed: seeds the IK restarts.
-      ik_tries: IK starts (the home pose, then random configurations).
+      ik_tries: IK starts; ``None``: the configuration's.
+      config: a name of :data:`CONFIGS` or a :class:`PlannerConfig`.
 
     Returns:
       A :class:`PlanResult`.
     """
+    if isinstance(config, str):
+        if config not in CONFIGS:
+            raise ValueError(f"unknown planner config {config!r}; choose one of {sorted(CONFIGS)}")
+        config = CONFIGS[config]
+    if config.planner not in PLANNERS:
+        raise ValueError(f"unknown planner {config.planner!r}; choose one of {sorted(PLANNERS)}")
     import ompl.base as ob
     import ompl.geometric as og
     import ompl.util as ou
 
     ou.setLogLevel(ou.LOG_ERROR)
     t0 = time.perf_counter()
-    kin = ArmKinematics(scene, layout, margin=MARGIN)
+    kin = ArmKinematics(scene, layout, margin=config.margin, checker=config.checker)
     start_q = np.asarray(scene.home_qpos[:6], np.float64)
 
     def fail(reason):
@@ -103,7 +180,9 @@ def plan(scene: ArmScene, layout: Layout, time_limit: float = 5.0, goal_toleranc
 
     if kin.in_collision(start_q):
         return fail("start pose in collision")
-    goals = _goals(kin, layout.target, start_q, goal_tolerance, np.random.default_rng(seed), ik_tries)
+    goals = _goals(kin, layout.target, start_q, goal_tolerance, np.random.default_rng(seed),
+                   config.ik_tries if ik_tries is None else ik_tries, config.ik_near_start,
+                   config.near_start_spread, config.goals, config.nearest_goal_first)
     if not goals:
         return fail("no collision-free inverse-kinematics solution")
 
@@ -129,11 +208,14 @@ def plan(scene: ArmScene, layout: Layout, time_limit: float = 5.0, goal_toleranc
     for q in goals:
         goal.addState(state(q))
     ss.setGoal(goal)
-    ss.setPlanner(og.RRTConnect(si))
+    ss.setPlanner(getattr(og, PLANNERS[config.planner])(si))
     ss.solve(float(time_limit))
     if not ss.haveExactSolutionPath():
         return fail(f"no path within {time_limit} s")
-    ss.simplifySolution()
+    if config.simplify_seconds is None:
+        ss.simplifySolution()
+    else:
+        ss.simplifySolution(float(config.simplify_seconds))
     path = ss.getSolutionPath()
     path.interpolate(max(2, int(np.ceil(path.length() * DENSITY))))
     dense = np.array([[path.getState(k)[i] for i in range(6)] for k in range(path.getStateCount())])
