@@ -137,8 +137,11 @@ def test_evaluate_layouts_batches_one_episode_per_layout(monkeypatch):
     held = heldout_layouts(s, 2)
     lay = Layout(np.concatenate([s.home_ee[None], held.target]),
                  np.concatenate([held.obstacles[:1], held.obstacles]))
-    r = evaluate_layouts(lambda obs: jnp.zeros(6), lay, config=cfg)
+    r = evaluate_layouts(lambda obs: jnp.zeros(6), lay, config=cfg, joint_paths=True)
     assert r["success"].tolist() == [1.0, 0.0, 0.0] and r["collision"].tolist() == [0.0, 0.0, 0.0]
+    # The joint paths (for the hybrid planner): from the reset, held, at the home pose.
+    assert r["qpos"].shape == (3, 151, 6)
+    np.testing.assert_allclose(r["qpos"], np.broadcast_to(s.home_qpos[:6], (3, 151, 6)), atol=2e-3)
     assert r["time_to_target"][0] == pytest.approx(0.04) and np.isnan(r["time_to_target"][1:]).all()
     assert np.all(r["path_length"] < 0.01) and r["seconds"] > 0
     assert summarize_layouts(r, lay)["success_rate"] == pytest.approx(1 / 3)
@@ -160,3 +163,40 @@ def test_summarize_layouts_per_obstacle_count_by_hand():
     assert two == {"layouts": 2, "success_rate": 0.5, "collision_rate": 0.5,
                    "path_length_median": 0.6, "time_to_target_median": 2.0}
     assert out["by_obstacles"][1]["path_length_median"] == 0.4 and out["rollout_seconds"] == 0.2
+
+
+@pytest.mark.skipif(not ompl_adapter.available(),
+                    reason='OMPL is an optional extra: pip install -e ".[planners]"')
+def test_the_hybrid_keeps_a_verified_proposal_and_falls_back_where_the_policy_fails():
+    from mjxreward.planners import hybrid as H
+
+    s = load_scene("A")
+    base = s.default_layout
+    kin = ArmKinematics(s, base)
+    goal = kin.solve_ik(base.target, s.home_qpos[:6], tolerance=0.01)
+    home = np.asarray(s.home_qpos[:6], np.float64)
+    line = np.linspace(home, goal, 20)
+    # An obstacle on the hand's path halfway along the straight joint-space line.
+    blocked = Layout(base.target, kin.ee(line[10])[None].astype(np.float32) + np.float32([0, 0, 0.02]))
+    ok = ompl_adapter.plan(s, base, time_limit=1.0, config="tuned")
+    assert ok.success
+    T = len(ok.joint_path) + 10  # control steps of the stand-in episodes
+
+    def episode(path):  # an env episode's qpos: the path, then held
+        return np.concatenate([path, np.repeat(path[-1:], T + 1 - len(path), 0)])
+
+    lays = [base, blocked, base]
+    # OMPL's verified path stands in for a successful policy episode.
+    policy = {"qpos": np.stack([episode(ok.joint_path), episode(line), episode(line)]),
+              "success": np.array([1.0, 1.0, 0.0])}
+    got = H.hybrid(s, lays, policy, time_limit=1.0)
+    assert [r.source for r in got[:1]] == ["policy"] and got[0].reason == ""
+    assert got[0].path_length == pytest.approx(
+        ArmKinematics(s, base).ee_path_length(H.dense_path(H.proposal(policy["qpos"][0], 1.0))))
+    # The colliding proposal and the failed episode go to OMPL, which solves both.
+    assert got[1].reason.startswith("the proposal collides") and got[1].source == "ompl"
+    assert got[2].reason.startswith("the policy did not reach") and got[2].source == "ompl"
+    # A policy that fails everywhere: the hybrid is OMPL alone, query for query.
+    none = {"qpos": policy["qpos"], "success": np.zeros(3)}
+    alone = [ompl_adapter.plan(s, lay, 1.0, seed=i, config="tuned").success for i, lay in enumerate(lays)]
+    assert [r.success for r in H.hybrid(s, lays, none, time_limit=1.0)] == alone == [True] * 3

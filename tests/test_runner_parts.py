@@ -6,6 +6,7 @@ import signal
 import threading
 
 import numpy as np
+import pytest
 
 from mjxreward.runner.config import TrainConfig
 from mjxreward.runner.progress import Progress
@@ -162,3 +163,16 @@ def test_flat_layout_keeps_each_mesh_block_contiguous_and_inverts():
         assert (np.asarray(lay.per_seed(lay.flat(x))) == np.asarray(x)).all()
         if ds == de == 1:
             assert (flat == np.asarray(x).reshape(seeds * n, 2)).all()  # plain seed-major
+
+
+def test_a_cell_of_curves_alone_has_no_policy_to_load(tmp_path):
+    """An imported or shared cell holds curves, not checkpoints: loading its policy is a
+    one-line refusal that says where the curves came from (not a KeyError)."""
+    from mjxreward.runner.policy import load_policy_params
+
+    (tmp_path / "config.json").write_text(json.dumps(
+        {"config": TrainConfig(scene="A").to_dict(), "imported_from": "results/table5"}))
+    with pytest.raises(ValueError) as e:
+        load_policy_params(tmp_path)
+    assert str(e.value) == (f"{str(tmp_path)!r} holds no trained policy: its config.json records "
+                            "curves copied from results/table5, without checkpoints")

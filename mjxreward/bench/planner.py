@@ -31,6 +31,8 @@ def _args(argv):
     p.add_argument("--json", type=pathlib.Path, default=None, help="also write the figures here")
     p.add_argument("--config", default="baseline",
                    help="OMPL configuration (mjxreward.planners.ompl_adapter.CONFIGS)")
+    p.add_argument("--hybrid", action="store_true",
+                   help="with --run: also the hybrid (policy proposes, exact check, OMPL falls back)")
     p.add_argument("--check-cost", action="store_true",
                    help="only time one collision check per checker on the held-out layouts")
     return p.parse_args(argv)
@@ -131,15 +133,21 @@ def main(argv=None) -> None:
     if a.run is not None:
         from mjxreward.runner.policy import evaluate_layouts
 
-        policy = evaluate_layouts(a.run, lay, seed_index=a.seed_index)
+        policy = evaluate_layouts(a.run, lay, seed_index=a.seed_index, joint_paths=a.hybrid)
     c = compare(rows, policy)
+    if a.hybrid and policy is not None:
+        from mjxreward.planners import hybrid as hybrid_lib
+
+        hy = hybrid_lib.hybrid(s, [_one(lay, i) for i in range(n)], policy, a.time_limit,
+                               config=a.config)
+        c["hybrid"] = hybrid_lib.summarize(hy, policy_seconds=policy["seconds"] / n)
     if workspace:
         counts = np.asarray(lay.active).sum(-1)
         c["by_obstacles"] = {int(k): compare([r for r, m in zip(rows, counts == k) if m],
                                              None if policy is None else _subset(policy, counts == k))
                              for k in np.unique(counts)}
     which = "workspace" if workspace else f"scene {scene}"
-    print(f"{which}: {n} held-out layouts, OMPL RRT-Connect time limit {a.time_limit} s")
+    print(f"{which}: {n} held-out layouts, OMPL ({a.config}) time limit {a.time_limit} s")
     _table(c, "all layouts")
     for k, ck in c.get("by_obstacles", {}).items():
         _table(ck, f"{k} obstacle(s)")
@@ -149,6 +157,13 @@ def main(argv=None) -> None:
             reasons[r.reason] = reasons.get(r.reason, 0) + 1
     if reasons:
         print("OMPL failures:", reasons)
+    if "hybrid" in c:
+        h = c["hybrid"]
+        path = "–" if h["path_length_median"] is None else f"{h['path_length_median']:.3f} m"
+        print(f"hybrid ({a.config} OMPL fallback): success {h['success']:.3f} ({h['from_policy']} "
+              f"from the policy, {h['from_ompl']} from OMPL), median path {path}, latency median "
+              f"{h['seconds_median']:.4f} s, p95 {h['seconds_p95']:.4f} s (the policy's batched "
+              "rollout share included)")
     if a.json is not None:
         from mjxreward.runner.rundir import stamp
 

@@ -39,6 +39,10 @@ def load_policy_params(run_dir: str | os.PathLike, step: int | None = None):
     run axis (for one program over all seeds, e.g. ``vmap`` of a rollout)."""
     run_dir = Path(run_dir)
     cfg, raw = read_run_config(run_dir)
+    if "obs_size" not in raw:  # a cell imported or shared as curves alone
+        source = raw.get("imported_from") or raw.get("shared_from") or "elsewhere"
+        raise ValueError(f"{str(run_dir)!r} holds no trained policy: its config.json records "
+                         f"curves copied from {source}, without checkpoints")
     obs_size, action_size = int(raw["obs_size"]), int(raw["action_size"])
     network = make_network(cfg, obs_size, action_size)
     fp = cfg.checkpoint_fingerprint(obs_size, action_size, raw["episode_length"])
@@ -123,6 +127,7 @@ def evaluate_layouts(
     *,
     seed_index: int = 0,
     seed: int = 12345,
+    joint_paths: bool = False,
 ) -> dict:
     """One deterministic episode of a policy on each of ``layouts``, in batches of at most
     :data:`LAYOUT_BATCH` (one compiled program; MJX on CPU deadlocked on larger batches).
@@ -135,6 +140,8 @@ def evaluate_layouts(
       config: the env (default: the run's); its scene must be an arm scene.
       seed_index: which seed's policy, for a run directory.
       seed: the PRNG seed of the episodes (start-pose noise, when the env has any).
+      joint_paths: also return ``qpos``, (N, T + 1, 6) the arm's joint angles from the
+        reset through every control step, rad (held once the episode has ended).
 
     Returns:
       Per-layout NumPy arrays ``success``, ``collision`` (0/1), ``path_length`` (m, the
@@ -153,18 +160,24 @@ def evaluate_layouts(
 
     def one(key, layout):
         zero = jnp.zeros(())
+        start = env.reset_to(key, layout)
 
         def fold(acc, nxt, on, t):
-            succ, coll, path, t_hit = acc
+            succ, coll, path, t_hit, qs = acc
             m = nxt.metrics
             t_hit = jnp.where(on & (m["success"] > 0), (t + 1) * env.dt, t_hit)
+            if joint_paths:
+                qs = qs.at[t + 1].set(jnp.where(on, nxt.pipeline_state.qpos[:6], qs[t]))
             return (jnp.where(on, m["success"], succ), jnp.where(on, m["collision"], coll),
-                    jnp.where(on, m["path_length"], path), t_hit)
+                    jnp.where(on, m["path_length"], path), t_hit, qs)
 
-        _, (succ, coll, path, t_hit) = masked_episodes(
-            env.step, env.reset_to(key, layout), lambda obs, _: policy(obs), fold,
-            (zero, zero, zero, jnp.full((), jnp.nan)), jnp.arange(steps), hold=True, tie=key)
-        return {"success": succ, "collision": coll, "path_length": path, "time_to_target": t_hit}
+        qs = (jnp.zeros((steps + 1, 6)).at[0].set(start.pipeline_state.qpos[:6])
+              if joint_paths else zero)
+        _, (succ, coll, path, t_hit, qs) = masked_episodes(
+            env.step, start, lambda obs, _: policy(obs), fold,
+            (zero, zero, zero, jnp.full((), jnp.nan), qs), jnp.arange(steps), hold=True, tie=key)
+        out = {"success": succ, "collision": coll, "path_length": path, "time_to_target": t_hit}
+        return {**out, "qpos": qs} if joint_paths else out
 
     keys = jax.random.split(jax.random.PRNGKey(seed), n + pad)
     chunk = lambda tree, i: jax.tree.map(lambda a: jnp.asarray(a[i:i + size]), tree)  # noqa: E731
