@@ -354,10 +354,10 @@ def render(
     print(f"video: {path}")
 
 
-BENCH_SUITES = ("rewards", "env", "train", "converge", "planner", "all")
+BENCH_SUITES = ("rewards", "env", "train", "converge", "planner", "planner_time", "all")
 
 
-def bench(suite: tyro.conf.Positional[Literal["rewards", "env", "train", "converge", "planner", "all"]] = "all") -> None:
+def bench(suite: tyro.conf.Positional[Literal["rewards", "env", "train", "converge", "planner", "planner_time", "all"]] = "all") -> None:
     """Print benchmark figures (see mjxreward/bench/).
 
     Options of a suite follow its name and go to it unparsed, e.g.

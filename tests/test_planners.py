@@ -200,3 +200,24 @@ def test_the_hybrid_keeps_a_verified_proposal_and_falls_back_where_the_policy_fa
     none = {"qpos": policy["qpos"], "success": np.zeros(3)}
     alone = [ompl_adapter.plan(s, lay, 1.0, seed=i, config="tuned").success for i, lay in enumerate(lays)]
     assert [r.success for r in H.hybrid(s, lays, none, time_limit=1.0)] == alone == [True] * 3
+
+
+@pytest.mark.skipif(not ompl_adapter.available(),
+                    reason='OMPL is an optional extra: pip install -e ".[planners]"')
+def test_the_planning_time_bench_writes_its_sweep_throughput_and_figure(tmp_path, capsys):
+    """OMPL at two time limits on two easy layouts: per-limit success, latency, throughput
+    in one process and in two spawned ones, the figure and the JSON with provenance."""
+    import json
+
+    from mjxreward.bench import planner_time
+
+    planner_time.main(["--scene", "A", "--layouts", "2", "--limits", "0.2,1", "--processes", "2",
+                       "--figure", str(tmp_path / "t.png"), "--json", str(tmp_path / "t.json")])
+    doc = json.loads((tmp_path / "t.json").read_text())
+    assert [r["time_limit"] for r in doc["ompl"]] == [0.2, 1.0] and doc["policy"] is None
+    for r in doc["ompl"]:
+        assert 0 <= r["success"] <= 1 and r["latency"]["median"] > 0
+        assert r["throughput_one_process"] > 0 and r["throughput_2_processes"] > 0
+    assert {"command", "date", "git", "versions"} <= set(doc["provenance"])
+    assert (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
+    assert "OMPL tuned at 0.2 s: success" in capsys.readouterr().out

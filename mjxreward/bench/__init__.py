@@ -1,11 +1,12 @@
-"""Benchmarks: ``python -m mjxreward.bench {rewards,env,train,trace,evaluation,converge,planner,all} [options]``.
+"""Benchmarks: ``python -m mjxreward.bench {rewards,env,train,trace,evaluation,converge,planner,planner_time,all} [options]``.
 
 Prints figures (never asserts them): speed targets live here, not in timed unit tests.
 Each suite is a module ``mjxreward.bench.<name>`` exposing ``main(argv) -> None``.
 ``all`` runs rewards, env, train and trace; ``evaluation`` (what the one-episode
 evaluation of a fixed layout saves per cell, minutes at the default scale), ``converge`` (time to 90% success of whole training
-runs, ~30 min) and ``planner`` (a trained policy against OMPL's RRT-Connect on held-out
-layouts) only run when named.
+runs, ~30 min), ``planner`` (a trained policy against OMPL on held-out layouts; the hybrid)
+and ``planner_time`` (success against planning time; latency and throughput) only run
+when named.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import importlib
 import sys
 
 SUITES = ("rewards", "env", "train", "trace")
-LONG = ("evaluation", "converge", "planner")
+LONG = ("evaluation", "converge", "planner", "planner_time")
 
 
 def main(argv: list[str] | None = None) -> None:

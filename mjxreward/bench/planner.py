@@ -102,25 +102,33 @@ def _one(lay, i):
     return type(lay)(*(np.asarray(f)[i] for f in lay))
 
 
-def main(argv=None) -> None:
+def queries(run, scene: str | None, workspace: bool, layouts: int):
+    """The held-out queries a planner bench runs on: ``(scene name, workspace?, loaded
+    scene, layouts)`` from ``--run`` (its scene and env settings), ``--scene`` and
+    ``--workspace``. Exits with a message when OMPL is not installed."""
     from mjxreward.envs import load_scene
     from mjxreward.envs.heldout import heldout_for, is_workspace
     from mjxreward.envs.workspace import WORKSPACE_XML
     from mjxreward.planners import ompl_adapter
 
-    a = _args(argv or [])
     if not ompl_adapter.available():
         raise SystemExit('OMPL is not installed: pip install -e ".[planners]"')
-    scene, overrides = a.scene, {"randomize": "workspace"} if a.workspace else {}
-    if a.run is not None:
+    overrides = {"randomize": "workspace"} if workspace else {}
+    if run is not None:
         from mjxreward.runner.rundir import read_run_config
 
-        cfg, _ = read_run_config(a.run)
+        cfg, _ = read_run_config(run)
         scene, overrides = scene or cfg.scene, {**cfg.env_overrides, **overrides}
     scene = scene or "A"
-    workspace = is_workspace(overrides)
-    s = load_scene(scene, WORKSPACE_XML if workspace else None)
-    lay = heldout_for(scene, overrides, a.layouts)
+    ws = is_workspace(overrides)
+    return scene, ws, load_scene(scene, WORKSPACE_XML if ws else None), heldout_for(scene, overrides, layouts)
+
+
+def main(argv=None) -> None:
+    from mjxreward.planners import ompl_adapter
+
+    a = _args(argv or [])
+    scene, workspace, s, lay = queries(a.run, a.scene, a.workspace, a.layouts)
     n = len(lay.target)
     if a.check_cost:
         cost = check_cost(s, lay)
@@ -175,7 +183,7 @@ def main(argv=None) -> None:
 
 def _subset(policy: dict, mask) -> dict:
     """The policy's per-layout arrays on ``mask``; its rollout time pro rata."""
-    out = {k: np.asarray(v)[mask] for k, v in policy.items() if k != "seconds"}
+    out = {k: np.asarray(v)[mask] for k, v in policy.items() if k not in ("seconds", "batch_seconds")}
     out["seconds"] = policy["seconds"] * float(np.mean(mask))
     return out
 

@@ -128,6 +128,7 @@ def evaluate_layouts(
     seed_index: int = 0,
     seed: int = 12345,
     joint_paths: bool = False,
+    batch: int | None = None,
 ) -> dict:
     """One deterministic episode of a policy on each of ``layouts``, in batches of at most
     :data:`LAYOUT_BATCH` (one compiled program; MJX on CPU deadlocked on larger batches).
@@ -142,18 +143,23 @@ def evaluate_layouts(
       seed: the PRNG seed of the episodes (start-pose noise, when the env has any).
       joint_paths: also return ``qpos``, (N, T + 1, 6) the arm's joint angles from the
         reset through every control step, rad (held once the episode has ended).
+      batch: layouts per compiled rollout (default and at most :data:`LAYOUT_BATCH`); 1
+        times each query alone (the policy's latency).
 
     Returns:
       Per-layout NumPy arrays ``success``, ``collision`` (0/1), ``path_length`` (m, the
       end effector's, to the end of the episode), ``time_to_target`` (s; NaN when not
-      reached), and ``seconds``: wall time of the batched rollouts after compiling.
+      reached), ``seconds``: wall time of the batched rollouts after compiling, and
+      ``batch_seconds``: each batch's.
     """
     policy, config = _policy_and_config(run_dir_or_policy, config, seed_index, "evaluate_layouts")
     env = make_env(config)
     if not hasattr(env, "reset_to"):
         raise ValueError(f"scene {config.scene!r} takes no layouts (it is not an arm scene)")
     n, steps = int(np.shape(layouts.target)[0]), resolve_episode_length(config, env)
-    size = min(n, LAYOUT_BATCH)
+    if batch is not None and not (isinstance(batch, int) and 1 <= batch <= LAYOUT_BATCH):
+        raise ValueError(f"batch must be an integer in [1, {LAYOUT_BATCH}], got {batch!r}")
+    size = min(n, LAYOUT_BATCH if batch is None else batch)
     pad = -n % size  # the last batch repeats layout N-1, trimmed below
     padded = jax.tree.map(lambda a: np.concatenate([np.asarray(a), np.repeat(np.asarray(a)[-1:], pad, 0)]),
                           layouts)
@@ -182,16 +188,17 @@ def evaluate_layouts(
     keys = jax.random.split(jax.random.PRNGKey(seed), n + pad)
     chunk = lambda tree, i: jax.tree.map(lambda a: jnp.asarray(a[i:i + size]), tree)  # noqa: E731
     run = jax.jit(jax.vmap(one)).lower(chunk(keys, 0), chunk(padded, 0)).compile()  # not timed
-    seconds = [0.0]
+    seconds: list[float] = []
 
-    def batch(i):
+    def one_batch(i):
         k, lay = jax.block_until_ready((chunk(keys, i * size), chunk(padded, i * size)))
         t0 = time.perf_counter()
         out = jax.device_get(jax.block_until_ready(run(k, lay)))
-        seconds[0] += time.perf_counter() - t0
+        seconds.append(time.perf_counter() - t0)
         return out
 
-    return {**in_batches(n, size, batch), "seconds": seconds[0]}
+    out = in_batches(n, size, one_batch)
+    return {**out, "seconds": float(sum(seconds)), "batch_seconds": np.asarray(seconds)}
 
 
 def summarize_layouts(result: dict, layouts) -> dict:

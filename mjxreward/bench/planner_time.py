@@ -1,0 +1,180 @@
+"""Success against planning time, and latency apart from throughput, for OMPL and a policy.
+
+``python -m mjxreward.bench planner_time --run RUN --layouts 100 --limits 0.05,0.1,0.5,1,5``
+plans every held-out layout with OMPL at each time limit (one query at a time, in one
+process, then in one process per core), and rolls the run's policy out twice: one query
+at a time (batch 1: its latency, compile excluded) and in batches of ``--batch`` (its
+throughput). It prints each figure and draws success against the median wall time per
+query (``--figure``), the policy as two points. ``--json`` writes the figures with their
+provenance.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import pathlib
+import time
+
+import numpy as np
+
+
+def _args(argv):
+    p = argparse.ArgumentParser(prog="mjxreward.bench planner_time")
+    p.add_argument("--run", type=pathlib.Path, default=None, help="a trained run directory")
+    p.add_argument("--seed-index", type=int, default=0)
+    p.add_argument("--scene", default=None, help="A or B (default: the run's)")
+    p.add_argument("--workspace", action="store_true", help="the workspace held-out set")
+    p.add_argument("--layouts", type=int, default=100)
+    p.add_argument("--limits", default="0.05,0.1,0.5,1,5", help="OMPL time limits, s")
+    p.add_argument("--config", default="tuned", help="OMPL configuration (ompl_adapter.CONFIGS)")
+    p.add_argument("--batch", type=int, default=1024, help="the policy's throughput batch")
+    p.add_argument("--processes", type=int, default=os.cpu_count() or 1,
+                   help="OMPL processes for its throughput (one per core)")
+    p.add_argument("--figure", type=pathlib.Path, default=None)
+    p.add_argument("--json", type=pathlib.Path, default=None)
+    return p.parse_args(argv)
+
+
+def latency_figures(seconds) -> dict:
+    """Median, 95th percentile and mean of per-query wall times (s).
+
+    >>> latency_figures([0.1, 0.2, 0.3, 0.4])
+    {'median': 0.25, 'p95': 0.385, 'mean': 0.25}
+    """
+    s = np.asarray(seconds, float)
+    return {"median": float(np.median(s)), "p95": float(np.percentile(s, 95)), "mean": float(s.mean())}
+
+
+_JOB: dict = {}
+
+
+def _init_worker(scene_name: str, workspace: bool, layouts, config: str) -> None:
+    # A spawned worker (no JAX state is forked): its own scene, the layouts once.
+    from mjxreward.envs import load_scene
+    from mjxreward.envs.workspace import WORKSPACE_XML
+
+    _JOB.update(scene=load_scene(scene_name, WORKSPACE_XML if workspace else None),
+                layouts=layouts, config=config)
+
+
+def _plan_one(job) -> bool:
+    from mjxreward.planners import ompl_adapter
+
+    i, limit = job
+    lay = _JOB["layouts"]
+    return ompl_adapter.plan(_JOB["scene"], type(lay)(*(np.asarray(f)[i] for f in lay)), limit,
+                             seed=i, config=_JOB["config"]).success
+
+
+def ompl_sweep(scene, layouts, limits, config: str, processes: int = 1,
+               scene_name: str = "A", workspace: bool = False) -> list[dict]:
+    """OMPL at each time limit: success, per-query latency (one process), and queries per
+    second with ``processes`` worker processes (spawned and warmed before timing; each
+    rebuilds the scene from ``scene_name`` and ``workspace``) over the same queries.
+
+    >>> from mjxreward.envs import load_scene
+    >>> s = load_scene("A")
+    >>> lay = type(s.default_layout)(*(np.asarray(f)[None] for f in s.default_layout))
+    >>> [r["success"] for r in ompl_sweep(s, lay, [1.0], "tuned")]
+    [1.0]
+    """
+    from mjxreward.planners import ompl_adapter
+
+    n = len(np.asarray(layouts.target))
+    pool = None
+    if processes > 1:
+        pool = multiprocessing.get_context("spawn").Pool(
+            processes, _init_worker, (scene_name, workspace, layouts, config))
+        pool.map(_plan_one, [(0, 0.01)] * processes)  # start-up and imports, untimed
+    rows = []
+    try:
+        for limit in limits:
+            res = [ompl_adapter.plan(scene, type(layouts)(*(np.asarray(f)[i] for f in layouts)), limit,
+                                     seed=i, config=config) for i in range(n)]
+            row = {"time_limit": limit, "success": float(np.mean([r.success for r in res])),
+                   "latency": latency_figures([r.seconds for r in res]),
+                   "throughput_one_process": n / sum(r.seconds for r in res)}
+            if pool is not None:
+                t0 = time.perf_counter()
+                pool.map(_plan_one, [(i, limit) for i in range(n)])
+                row[f"throughput_{processes}_processes"] = n / (time.perf_counter() - t0)
+            rows.append(row)
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+    return rows
+
+
+def policy_timing(run, layouts, seed_index: int, batch: int) -> dict:
+    """The policy's batch-1 latency and its throughput at ``batch``; its success."""
+    from mjxreward.runner.policy import evaluate_layouts
+
+    n = len(np.asarray(layouts.target))
+    one = evaluate_layouts(run, layouts, seed_index=seed_index, batch=1)
+    many = evaluate_layouts(run, layouts, seed_index=seed_index, batch=min(batch, n))
+    return {"success": float(np.mean(one["success"])), "latency": latency_figures(one["batch_seconds"]),
+            "batch": min(batch, n), "throughput": n / many["seconds"]}
+
+
+def figure(sweep: list[dict], policy: dict | None, path, title: str) -> str:
+    """Success against median wall time per query: OMPL's sweep as a line, the policy as a
+    point at its batch-1 latency and one at its batched time per query."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    ax.plot([r["latency"]["median"] for r in sweep], [r["success"] for r in sweep], "o-",
+            label="OMPL, one query (time limits " + ", ".join(f"{r['time_limit']:g}" for r in sweep) + " s)")
+    if policy is not None:
+        ax.plot(policy["latency"]["median"], policy["success"], "s", label="policy, batch 1")
+        ax.plot(1.0 / policy["throughput"], policy["success"], "^",
+                label=f"policy, batch {policy['batch']} (per query)")
+    ax.set_xscale("log")
+    ax.set_xlabel("median wall time per query (s)")
+    ax.set_ylabel("success")
+    ax.set_ylim(0, 1.02)
+    ax.set_title(title)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return str(path)
+
+
+def main(argv=None) -> None:
+    from mjxreward.bench.planner import queries
+
+    a = _args(argv or [])
+    limits = [float(x) for x in a.limits.split(",")]
+    scene, ws, s, lay = queries(a.run, a.scene, a.workspace, a.layouts)
+    which = "workspace" if ws else f"scene {scene}"
+    sweep = ompl_sweep(s, lay, limits, a.config, a.processes, scene, ws)
+    for r in sweep:
+        extra = ", ".join(f"{k.split('_', 1)[1].replace('_', ' ')} {v:.1f} q/s" for k, v in r.items()
+                          if k.startswith("throughput"))
+        print(f"OMPL {a.config} at {r['time_limit']:g} s: success {r['success']:.3f}, latency median "
+              f"{r['latency']['median']:.4f} s, p95 {r['latency']['p95']:.4f} s; throughput {extra}")
+    pol = None
+    if a.run is not None:
+        pol = policy_timing(a.run, lay, a.seed_index, a.batch)
+        print(f"policy: success {pol['success']:.3f}, batch-1 latency median {pol['latency']['median']:.4f} s, "
+              f"p95 {pol['latency']['p95']:.4f} s (compile excluded); throughput at batch "
+              f"{pol['batch']}: {pol['throughput']:.0f} queries/s")
+    if a.figure is not None:
+        print("figure:", figure(sweep, pol, a.figure, f"{which}: {len(np.asarray(lay.target))} held-out layouts"))
+    if a.json is not None:
+        from mjxreward.runner.rundir import stamp
+
+        a.json.write_text(json.dumps({"set": which, "layouts": len(np.asarray(lay.target)),
+                                      "config": a.config, "ompl": sweep, "policy": pol,
+                                      "provenance": stamp()}, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
