@@ -101,6 +101,25 @@ def test_states_and_time_left_by_hand(spec, tmp_path):
         ex.format_progress(list(rows.values()), workers=0)
 
 
+def test_a_done_cell_the_scale_gives_more_seeds_is_shown_extending(spec, tmp_path):
+    """A finished 2-seed cell under a scale of 4 seeds trains 2 more in its extension
+    folder: part-way (the new seeds, from the extension's checkpoint, at the cell's rate),
+    then done once the extension is, before the experiment merges it."""
+    spec.scales["smoke"]["seeds"] = 4
+    out = tmp_path / "out"
+    (out / "cells").mkdir(parents=True)
+    d = _cell(out, "sparse", "ppo", done=True, last=(1000, 200.0))
+    ext = d / "extend-seeds-2-4"
+    (ext / "checkpoints" / "3").mkdir(parents=True)
+    (ext / "config.json").write_text((d / "config.json").read_text())
+    row = ex.experiment_progress(spec, "smoke", out)[0]
+    assert (row.state, row.seeds, row.resumable) == ("part-way", 2, 300)
+    assert row.remaining_seconds == pytest.approx(0.1 * 2 * 700)  # 0.1 s per seed-step
+    (ext / ex.DONE).write_text("ok\n")
+    row = ex.experiment_progress(spec, "smoke", out)[0]
+    assert (row.state, row.seeds, row.remaining_seconds) == ("done", 4, 0.0)
+
+
 def test_many_cells_share_the_workers(spec, tmp_path):
     """Four PPO-timed hours of cells on 2 workers: half the training time of wall time."""
     rows = [ex.CellProgress(f"c{i}", "ppo", "not started", 1, 100, 0, None, 3600.0) for i in range(4)]

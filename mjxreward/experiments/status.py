@@ -56,6 +56,7 @@ def _measure(cell: Mapping, settings: Mapping, run_dir: pathlib.Path) -> dict:
         seeds, budget = cfg.seeds, cfg.iterations * cfg.steps_per_iteration
     except (ValueError, TypeError):
         pass
+    want_seeds, want_budget = seeds, budget
     run = read_cell_run(run_dir)
     if run is not None:
         seeds, budget = run.seeds, run.budget
@@ -64,6 +65,20 @@ def _measure(cell: Mapping, settings: Mapping, run_dir: pathlib.Path) -> dict:
         resumable = budget
     else:
         resumable = _latest_checkpoint(run_dir) * run.steps_per_iteration if run else 0
+    if done and run is not None and (want_seeds > seeds or want_budget > budget):
+        # A finished cell the scale now asks more of: it trains the new seeds in an
+        # extension folder (cells.plan_extension), or resumes for the longer budget.
+        if want_seeds > seeds:
+            ext = run_dir / f"extend-seeds-{seeds}-{want_seeds}"
+            done = (ext / DONE).exists()  # trained; merged when the experiment ends
+            part = read_cell_run(ext)
+            if done:
+                seeds = want_seeds
+            else:
+                resumable = _latest_checkpoint(ext) * part.steps_per_iteration if part else 0
+                seeds = want_seeds - seeds
+        else:
+            done, budget = False, want_budget
     timed = run is not None and run.train_seconds is not None
     # A worker opens train.log as it starts a cell; a serial run makes checkpoints/ first.
     started = timed or resumable or any((run_dir / f).exists() for f in ("train.log", "checkpoints"))
