@@ -20,8 +20,6 @@ PUBLISHED = sorted(p for p in RESULTS.glob("*") if (p / "report.md").exists())
 RERUNNING = {
     "table3": "the deciding n cells re-sized to 16 seeds (2026-12-16); the extension runs in "
               "runs/table3-default, resumed across stops, and is republished when it ends",
-    "table4": "the deciding cells re-sized by the sizing rule (2026-12-16); the extension runs "
-              "in runs/table4-default, resumed across stops, and is republished when it ends",
 }
 
 
