@@ -20,6 +20,8 @@ import time
 
 import numpy as np
 
+from mjxreward.bench.planner import _one
+
 
 def _args(argv):
     p = argparse.ArgumentParser(prog="mjxreward.bench planner_time")
@@ -64,9 +66,8 @@ def _plan_one(job) -> bool:
     from mjxreward.planners import ompl_adapter
 
     i, limit = job
-    lay = _JOB["layouts"]
-    return ompl_adapter.plan(_JOB["scene"], type(lay)(*(np.asarray(f)[i] for f in lay)), limit,
-                             seed=i, config=_JOB["config"]).success
+    return ompl_adapter.plan(_JOB["scene"], _one(_JOB["layouts"], i), limit, seed=i,
+                             config=_JOB["config"]).success
 
 
 def ompl_sweep(scene, layouts, limits, config: str, processes: int = 1,
@@ -92,8 +93,8 @@ def ompl_sweep(scene, layouts, limits, config: str, processes: int = 1,
     rows = []
     try:
         for limit in limits:
-            res = [ompl_adapter.plan(scene, type(layouts)(*(np.asarray(f)[i] for f in layouts)), limit,
-                                     seed=i, config=config) for i in range(n)]
+            res = [ompl_adapter.plan(scene, _one(layouts, i), limit, seed=i, config=config)
+                   for i in range(n)]
             row = {"time_limit": limit, "success": float(np.mean([r.success for r in res])),
                    "latency": latency_figures([r.seconds for r in res]),
                    "throughput_one_process": n / sum(r.seconds for r in res)}

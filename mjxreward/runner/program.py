@@ -30,6 +30,7 @@ from brax import envs as brax_envs
 from brax.envs.wrappers import training as brax_wrappers
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
+from mjxreward.envs.curriculum import INFO_KEYS
 from mjxreward.envs.registry import make_env, scene_factory
 from mjxreward.runner.checkpoint import stable_json
 from mjxreward.runner.config import TrainConfig
@@ -300,7 +301,7 @@ class CompiledProgram(abc.ABC):
             return state, metrics
         env_state = state.env_state
         info = dict(env_state.info)
-        info.update(jax.vmap(curriculum.pace)({k: info[k] for k in curriculum.init_info()}))
+        info.update(jax.vmap(curriculum.pace)({k: info[k] for k in INFO_KEYS}))
         metrics = {**metrics, "curriculum_level": info["curriculum_level"][:, 0]}
         return state.replace(env_state=env_state.replace(info=info)), metrics
 
