@@ -18,8 +18,6 @@ PUBLISHED = sorted(p for p in RESULTS.glob("*") if (p / "report.md").exists())
 #: Tables whose spec now asks for cells the published folder does not yet have, each with
 #: the reason; the published report still rebuilds from its curves.
 RERUNNING = {
-    "table3": "the deciding n cells re-sized to 16 seeds (2026-12-16); the extension runs in "
-              "runs/table3-default, resumed across stops, and is republished when it ends",
 }
 
 
