@@ -254,6 +254,13 @@ def experiment(
     rebuild: bool = False,
     import_from: Optional[pathlib.Path] = None,
     share_from: tuple[pathlib.Path, ...] = (),
+    executor: Literal["local", "ray", "slurm"] = "local",
+    address: Optional[str] = None,
+    max_retries: int = 2,
+    gpus_per_cell: float = 0,
+    partition: Optional[str] = None,
+    time_min: int = 24 * 60,
+    slurm_cluster: Literal["slurm", "local"] = "slurm",
 ) -> None:
     """Run one of the paper's experiments (train/experiments/NAME.toml) and write report.md.
 
@@ -282,8 +289,23 @@ def experiment(
         but the seed count) is copied in, checkpoints and all, so a cell two tables name
         is trained once; its provenance says where it came from. Taken before
         --import-from.
+      executor: where the cells train: local (this machine, --workers processes), ray (one
+        task per cell on a Ray cluster) or slurm (one job per cell, through submitit).
+        Ray and SLURM need --out on storage every node sees (checked before training) and
+        pip install -e ".[cluster]"; see docs/cluster.md.
+      address: ray: the cluster to join (auto: the one `ray start` runs here;
+        ray://HEAD:10001); default: start one on this machine.
+      max_retries: ray, slurm: times a cell whose task died (node or process lost) starts
+        again, resuming from its checkpoint.
+      gpus_per_cell: ray, slurm: GPUs each cell's task asks for (0: one CPU).
+      partition: slurm: the partition (default: the cluster's).
+      time_min: slurm: each job's time limit in minutes (a job that hits it is resubmitted
+        and resumes).
+      slurm_cluster: slurm: `local` runs the jobs as processes of this machine through
+        submitit's local executor (a dry run of the SLURM path).
     """
     from mjxreward import experiments
+    from mjxreward.experiments.cluster import executor_for
 
     spec = experiments.load_spec(name)
     if only:
@@ -316,8 +338,19 @@ def experiment(
         experiments.share_cells(spec, scale, share_from, out)
     if import_from is not None:
         experiments.import_published(spec, scale, import_from, out)
+    if executor != "local" and workers != 1:
+        raise UsageError(f"--workers {workers} is for --executor local; {executor} runs one "
+                         "task per cell (size the cluster instead)")
+    options = {"local": dict(workers=workers),
+               "ray": dict(address=address, max_retries=max_retries, gpus=gpus_per_cell),
+               "slurm": dict(cluster=slurm_cluster, partition=partition, time_min=time_min,
+                             max_retries=max_retries, gpus=gpus_per_cell)}[executor]
     try:
-        report = experiments.run_experiment(spec, scale, out, workers=workers)
+        where = executor_for(executor, **options)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    try:
+        report = experiments.run_experiment(spec, scale, out, executor=where)
     except experiments.CellInterrupted as e:  # a requested stop, not a failure: no traceback
         print(f"mjxreward: stopped: {e}", file=sys.stderr)
         raise SystemExit(128 + e.signum) from None

@@ -238,6 +238,8 @@ def test_sigterm_stops_an_experiment_worker_on_scene_a(tmp_path):
     (["experiment", "table5", "--only", "scene"], "bad --only 'scene': write NAME=VALUE, e.g. scene=A"),
     (["eval", "/", "--layouts", "heldout"], "'/' is not a run directory (it has no config.json)"),
     (["experiment", "table5", "--rebuild", "--out", "/"], "--out '/' holds no curves.csv to rebuild a report from"),
+    (["experiment", "table5", "--executor", "ray", "--workers", "2"], "--workers 2 is for --executor local; ray runs one task per cell"),
+    (["experiment", "table5", "--executor", "slurm", "--time-min", "0"], "time_min must be an integer >= 1 (minutes), got 0"),
 ])
 def test_input_errors_are_one_line_with_exit_status_2(args, message, tmp_path):
     p = run(*args, "--out", str(tmp_path / "never")) if args[0] == "train" and "--resume" not in args else run(*args)

@@ -8,7 +8,8 @@ Modules: ``spec`` (the TOML specs of ``train/experiments/``: grid, scales, claim
 statistics, and ``permutation``, the exact tests), ``status`` (where a running or stopped
 experiment stands, and the time it has left), ``cells`` (cells imported from a published
 table, and finished cells extended by new seeds) and ``sizing`` (the rule that sizes a
-baseline's budget and seeds from published cells). Their names are re-exported;
+baseline's budget and seeds from published cells), ``executors`` (where the cells train:
+this machine's workers) and ``cluster`` (a Ray cluster, or SLURM through submitit). Their names are re-exported;
 ``landscape`` (what the dense terms pay where) and ``exploration`` (how often an untrained
 policy reaches the goal, the sparse reward's only signal), the evidence of the results'
 discussion, are reached as ``experiments.landscape`` and ``experiments.exploration``.
@@ -19,6 +20,8 @@ from mjxreward.experiments.cells import (import_published, merge_extensions, pla
                                          plan_longer_budget)
 from mjxreward.experiments.analysis import (CellStats, Comparison, baseline_for, cell_stats,
                                             compare, comparisons, sweep_ranking, sweep_ranks)
+from mjxreward.experiments.cluster import RayExecutor, SlurmExecutor, executor_for
+from mjxreward.experiments.executors import Executor, LocalExecutor, Task
 from mjxreward.experiments.claims import (VERDICT_RULE, ClaimResult, claim_matches, fmt_ratio,
                                           fmt_steps, judge_claims)
 from mjxreward.experiments.report import (CURVE_COLUMNS, read_curves, rebuild_report,
@@ -34,7 +37,8 @@ from mjxreward.experiments.status import CellProgress, experiment_progress, form
 __all__ = [
     "CLAIM_METRICS", "CURVE_COLUMNS", "DONE", "PUBLISHED", "SCALES", "SPEC_DIR", "VERDICT_RULE",
     "CellInterrupted", "CellProgress", "CellRun", "CellStats", "Claim", "ClaimResult", "Comparison",
-    "ExperimentSpec", "available_algorithms", "baseline_for", "cell_config", "cell_name",
+    "Executor", "ExperimentSpec", "LocalExecutor", "RayExecutor", "SlurmExecutor", "Task",
+    "available_algorithms", "executor_for", "baseline_for", "cell_config", "cell_name",
     "cell_stats", "claim_matches", "compare", "comparisons", "default_train_cell",
     "experiment_progress", "exploration", "import_published", "share_cells", "merge_extensions", "plan_extension", "plan_longer_budget", "fmt_ratio", "fmt_steps", "format_progress", "judge_claims",
     "list_specs", "load_spec", "publish", "read_cell_run", "read_curves", "read_rows", "rebuild", "rebuild_report",

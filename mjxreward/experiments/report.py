@@ -160,11 +160,36 @@ def rebuild_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
             lines.append(f"| {r.claim.text}{variant} | {r.paper} | {ours} | **{r.verdict}** |")
     else:
         lines.append("This table states no figure to compare.")
+    lines += _retried_section(out)
     lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
     lines += ["", "Raw per-seed curves: `curves.csv` (and each cell's `metrics.jsonl`)."]
     report = out / "report.md"
     report.write_text("\n".join(lines) + "\n")
     return report
+
+
+def _retried_section(out: pathlib.Path) -> list[str]:
+    """The cells a cluster started more than once (``provenance.json``'s attempts), so a
+    reader knows which curves were trained across a lost task; nothing when none was."""
+    import json
+
+    try:
+        cells = json.loads((out / "provenance.json").read_text()).get("cells", {})
+    except (OSError, ValueError):
+        return []
+    lines = []
+    for name, info in sorted(cells.items()):
+        attempts = info.get("attempts") or []
+        lost = [a for a in attempts if a.get("event") == "lost"]
+        if len(attempts) > 1 and lost:
+            nodes = ", ".join(f"{a.get('node')} ({a.get('event')})" for a in attempts)
+            lines.append(f"| {name} | {len(attempts)} | {len(lost)} | {nodes} |")
+    if not lines:
+        return []
+    return ["", "## Retried cells", "",
+            "Cells whose cluster task died (node or process lost) and was started again; each "
+            "retry resumed from the cell's last checkpoint, so its curve is one training run.",
+            "", "| cell | attempts | lost | nodes (outcome) |", "|---|---|---|---|", *lines]
 
 
 def _speedup_text(s) -> str:

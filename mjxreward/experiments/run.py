@@ -12,7 +12,6 @@ import json
 import os
 import pathlib
 import signal
-import threading
 import time
 from typing import Callable, Mapping, Sequence
 
@@ -23,22 +22,11 @@ from mjxreward.experiments.spec import (DONE, ExperimentSpec, available_algorith
                                         cell_name, load_spec, read_cell_run)
 from mjxreward.runner.loop import train
 from mjxreward.runner.rundir import command_line, git_revision, machine, versions
-from mjxreward.runner.signals import SignalGuard, defer_stop_signals, stop_requested
+from mjxreward.runner.signals import stop_requested
+from mjxreward.experiments.executors import CellInterrupted, Executor, LocalExecutor, Task
 
-
-class CellInterrupted(RuntimeError):
-    """A cell's training stopped on SIGINT/SIGTERM (checkpointed, not done).
-
-    Attributes:
-      signum: the signal's number (``signal.SIGINT`` when not known).
-    """
-
-    def __init__(self, message: str, signum: int = signal.SIGINT):
-        super().__init__(message)
-        self.signum = int(signum)
-
-    def __reduce__(self):  # crosses the process boundary from a cell worker intact
-        return type(self), (str(self), self.signum)
+__all__ = ["CellInterrupted", "PUBLISHED", "default_train_cell", "publish", "rebuild",
+           "run_experiment", "write_provenance"]
 
 
 def default_train_cell(cell: Mapping, scale: Mapping, run_dir: pathlib.Path) -> None:
@@ -66,6 +54,7 @@ def run_experiment(
     log: Callable[[str], None] = print,
     workers: int = 1,
     command: str | None = None,
+    executor: Executor | None = None,
 ) -> pathlib.Path:
     """Runs every cell of ``spec`` at ``scale`` into ``out`` and writes the report.
 
@@ -84,6 +73,10 @@ def run_experiment(
         process does; with as many workers as cores each is pinned to its own core.
       command: the command line recorded in ``provenance.json`` (default: this
         process's own).
+      executor: where the cells train (default: :class:`LocalExecutor` with
+        ``workers``); e.g. :class:`~mjxreward.experiments.cluster.RayExecutor` or
+        :class:`~mjxreward.experiments.cluster.SlurmExecutor`. Skipping, resuming, the
+        provenance and the report are the same on every executor.
 
     Returns:
       The path of ``report.md``.
@@ -94,8 +87,8 @@ def run_experiment(
         message names the failed cells (rerun to retry just those).
     """
     spec = load_spec(spec) if isinstance(spec, str) else spec
-    if not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    executor = executor if executor is not None else LocalExecutor(workers)
+    workers = executor.workers
     spec.scale(scale)  # unknown scale: fail before anything runs
     out = pathlib.Path(out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
@@ -126,24 +119,24 @@ def run_experiment(
         if train_cell is default_train_cell:
             cell_config(cell, settings)  # a bad cell fails now, not hours in
         run_dir.mkdir(parents=True, exist_ok=True)
-        todo.append((tag, cell, settings, run_dir))
+        todo.append(Task(tag, cell, settings, run_dir))
     todo = group_populations(spec, todo, out, log)
     failed = []
     started = time.time()
 
     revision = git_revision()  # the code this part starts with
     trained = [ex[1] for ex in todo]
+    where = executor.describe()
     # Recorded before training, so a part that is killed still appears (as "killed").
-    write_provenance(out, spec, scale, cells, trained, started, None, workers, command, revision)
+    write_provenance(out, spec, scale, cells, trained, started, None, workers, command, revision,
+                     executor=where)
     try:
-        if workers == 1:
-            _run_serial(todo, train_cell, log)
-        else:
-            failed = _run_parallel(todo, train_cell, log, workers)
+        failed = executor.run([Task(*t) for t in todo], train_cell, log, out,
+                              _part_id(started))
     except CellInterrupted:
         # A deliberate stop: the part's end is known, unlike a kill's.
         write_provenance(out, spec, scale, cells, trained, started, time.time(),
-                         workers, command, revision, status="stopped")
+                         workers, command, revision, status="stopped", executor=where)
         raise
     for name in split_populations(spec, scale, out):
         log(f"{name}: written from its population's run")
@@ -152,7 +145,7 @@ def run_experiment(
         if added:
             log(f"{cell_name(cell)}: {added} new seed(s) merged")
     write_provenance(out, spec, scale, cells, trained, started, time.time(),
-                     workers, command, revision)
+                     workers, command, revision, executor=where)
     report = write_report(spec, scale, out, cells)
     if failed:
         raise RuntimeError(f"{len(failed)} cell(s) failed (see their train.log; rerun to retry "
@@ -213,6 +206,19 @@ def rebuild(spec: ExperimentSpec, out: str | pathlib.Path, scale: str | None = N
     return report
 
 
+def _attempts(run_dir: pathlib.Path) -> dict:
+    """``{"attempts": [...]}``: the cluster tasks that trained the cell (none: ``{}``)."""
+    from mjxreward.experiments.cluster import read_attempts
+    from mjxreward.experiments.executors import ATTEMPTS
+
+    return {"attempts": read_attempts(run_dir)} if (run_dir / ATTEMPTS).exists() else {}
+
+
+def _part_id(started: float) -> str:
+    """The id of the part this process started at ``started`` (provenance, stop files)."""
+    return f"{started:.6f}-{os.getpid()}"
+
+
 def _last_write(run_dir: pathlib.Path, since: float) -> float | None:
     """The newest modification time at or after ``since`` of the files in a cell folder."""
     times = [p.stat().st_mtime for p in run_dir.rglob("*") if p.is_file()]
@@ -223,7 +229,8 @@ def _last_write(run_dir: pathlib.Path, since: float) -> float | None:
 def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
                      cells: Sequence[Mapping], trained: Sequence[Mapping], started: float,
                      finished: float | None, workers: int, command: str | None = None,
-                     git: dict | None = None, status: str = "finished") -> pathlib.Path:
+                     git: dict | None = None, status: str = "finished",
+                     executor: Mapping | None = None) -> pathlib.Path:
     """Adds this invocation as a part to ``out/provenance.json``: command, dates, wall time,
     git revision (at the part's start), package versions, machine, and every cell's seeds,
     budget, training seconds and the git revision it was started with (its config.json).
@@ -245,7 +252,7 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
         prev = {}
     iso = lambda t: datetime.datetime.fromtimestamp(t, datetime.timezone.utc).isoformat(  # noqa: E731
         timespec="seconds")
-    part_id = f"{started:.6f}-{os.getpid()}"
+    part_id = _part_id(started)
     parts = []
     for old in prev.get("parts", []):
         if old.get("status") == "running" and old.get("id") == part_id:
@@ -265,7 +272,7 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
             "status": "running" if finished is None else status,
             "started": iso(started), "finished": None if finished is None else iso(finished),
             "wall_seconds": None if finished is None else round(finished - started, 1),
-            "workers": workers,
+            "workers": workers, "executor": dict(executor or {"name": "local", "workers": workers}),
             "cells_trained": names, "git": git or git_revision(),
             "versions": versions(), "machine": machine()}
     parts.append(part)
@@ -277,7 +284,8 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
                 "seeds": run.seeds, "num_envs": run.num_envs, "env_steps_per_seed": run.budget,
                 "train_seconds": run.train_seconds, "done": run.done, "git": run.git,
                 **({"source": run.source} if run.source is not None else {}),
-                **({"config": run.config} if run.config is not None else {})}
+                **({"config": run.config} if run.config is not None else {}),
+                **_attempts(out / "cells" / cell_name(c))}
     ended = [p for p in parts if p["wall_seconds"] is not None]
     doc = {"experiment": spec.name, "scale": scale, "parts": parts,
            "wall_seconds_total": round(sum(p["wall_seconds"] for p in ended), 1),
@@ -288,153 +296,3 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
     return path
 
 
-def _refuse_if_stopping(run_dir: pathlib.Path) -> None:
-    """Raises :class:`CellInterrupted` (the cell not started) once this process has been
-    asked to stop."""
-    asked = stop_requested()
-    if asked is not None:
-        raise CellInterrupted(f"{run_dir.name} not started: the experiment received {asked}",
-                              getattr(signal, asked))
-
-
-def _run_serial(todo, train_cell, log) -> None:
-    """Trains ``todo`` here, one after another. A stop signal is kept while a cell sets up
-    or compiles (it stops at its first iteration) and between cells (none starts after).
-
-    Raises:
-      CellInterrupted: a stop signal arrived; the running cell was checkpointed.
-    """
-    undo = defer_stop_signals()
-    try:
-        for tag, cell, settings, run_dir in todo:
-            _refuse_if_stopping(run_dir)
-            log(f"{tag}: training")
-            train_cell(cell, settings, run_dir)
-            (run_dir / DONE).write_text("ok\n")
-    finally:
-        undo()
-
-
-# Set while a worker process trains a cell (the parent watchdog waits for it to clear).
-_IN_CELL = threading.Event()
-
-
-def _worker_init(counter, n_workers: int) -> None:
-    """Runs first in each worker process: stop signals become a stop request
-    (:func:`~mjxreward.runner.signals.defer_stop_signals`), a watchdog stops the worker if
-    the experiment's process dies, and each worker is pinned to its own core when there
-    is one core per worker."""
-    defer_stop_signals()
-    parent = os.getppid()
-
-    def watch() -> None:  # an orphaned worker would train on for hours, unseen
-        while os.getppid() == parent:
-            time.sleep(1.0)
-        os.kill(os.getpid(), signal.SIGTERM)  # the running cell checkpoints and returns
-        while _IN_CELL.is_set():
-            time.sleep(0.2)
-        # Nobody is left to hand this worker another cell, but its pool queue would wait.
-        os._exit(128 + signal.SIGTERM)
-
-    threading.Thread(target=watch, name="parent-watchdog", daemon=True).start()
-    with counter.get_lock():
-        index = counter.value
-        counter.value += 1
-    cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
-    if cores and len(cores) >= n_workers:
-        share = len(cores) // n_workers
-        os.sched_setaffinity(0, cores[index * share:(index + 1) * share])
-
-
-def _train_logged(train_cell, cell, settings, run_dir: pathlib.Path) -> None:
-    """Runs in a worker process: one cell, its output appended to ``run_dir/train.log``.
-
-    File descriptors 1 and 2 are redirected, not just ``sys.stdout``: XLA's C++ logging
-    writes to them directly. A worker asked to stop starts no further cell.
-    """
-    import sys
-
-    _refuse_if_stopping(run_dir)
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = os.dup(1), os.dup(2)
-    with open(run_dir / "train.log", "a") as f:
-        os.dup2(f.fileno(), 1)
-        os.dup2(f.fileno(), 2)
-        _IN_CELL.set()
-        try:
-            train_cell(cell, settings, run_dir)
-        finally:
-            _IN_CELL.clear()
-            sys.stdout.flush()
-            sys.stderr.flush()
-            os.dup2(saved[0], 1)
-            os.dup2(saved[1], 2)
-            os.close(saved[0])
-            os.close(saved[1])
-
-
-class _ForwardStop(SignalGuard):
-    """While open (main thread), SIGINT/SIGTERM to the experiment's process are noted and
-    passed on to its worker processes, which checkpoint their cells and stop, instead of
-    killing this process and leaving them training, orphaned."""
-
-    def _note(self, signum, frame):
-        import multiprocessing as mp
-
-        super()._note(signum, frame)
-        for child in mp.active_children():
-            try:
-                os.kill(child.pid, signum)
-            except ProcessLookupError:
-                pass
-
-
-def _run_parallel(todo, train_cell, log, workers: int) -> list[str]:
-    """Trains ``todo`` in ``workers`` processes; returns the failed cells' descriptions.
-
-    Raises:
-      CellInterrupted: a stop signal arrived; the running cells were checkpointed, the
-        others not started.
-    """
-    import concurrent.futures as cf
-    import multiprocessing as mp
-
-    ctx = mp.get_context("spawn")
-    counter = ctx.Value("i", 0)
-    failed, stopped, signums = [], [], []
-    with _ForwardStop() as stop, cf.ProcessPoolExecutor(
-            max_workers=min(workers, max(len(todo), 1)), mp_context=ctx,
-            initializer=_worker_init, initargs=(counter, workers)) as pool:
-        futures = {}
-        for tag, cell, settings, run_dir in todo:
-            log(f"{tag}: queued (log: {run_dir / 'train.log'})")
-            futures[pool.submit(_train_logged, train_cell, cell, settings, run_dir)] = (tag, run_dir)
-        announced = False
-        for fut in cf.as_completed(futures):
-            if stop.received is not None and not announced:  # logged here, not in the handler
-                announced = True
-                log(f"received {signal.Signals(stop.received).name}: the running cells checkpoint "
-                    "and stop, no further cell starts; rerun the experiment to resume")
-                for other in futures:
-                    other.cancel()  # not yet handed to a worker: never starts
-            tag, run_dir = futures[fut]
-            try:
-                fut.result()
-            except (CellInterrupted, cf.CancelledError) as e:
-                stopped.append(tag)
-                signums.append(getattr(e, "signum", stop.received))
-                log(f"{tag}: stopped ({str(e) or 'not started'})")
-                continue
-            except Exception as e:  # noqa: BLE001  (reported, the other cells go on)
-                failed.append(f"{tag}: {type(e).__name__}: {e}")
-                log(f"{tag}: FAILED ({type(e).__name__}: {e})")
-                continue
-            (run_dir / DONE).write_text("ok\n")
-            log(f"{tag}: done")
-    if stop.received is not None or stopped:  # a signal to the parent, or to a worker alone
-        signum = next(s for s in (stop.received, *signums, signal.SIGINT) if s is not None)
-        raise CellInterrupted(f"stopped by {signal.Signals(signum).name}: {len(stopped)} cell(s) "
-                              f"checkpointed or not started ({len(failed)} failed); rerun the "
-                              "experiment to resume", signum)
-    return failed

@@ -1,0 +1,205 @@
+"""The cluster executors (Ray; SLURM through submitit's local executor) on the toy task:
+the same grid gives byte-identical curves and reports on every executor, a killed task is
+retried and resumes from its checkpoint, and a stop signal checkpoints the tasks."""
+
+import json
+import os
+import pathlib
+import signal
+import sys
+import threading
+import time
+
+import cloudpickle
+import pytest
+import ray.cloudpickle
+
+from mjxreward import experiments as ex
+from mjxreward.envs import register_scene
+from mjxreward.envs.toy import make_toy
+from mjxreward.experiments import cluster
+from mjxreward.experiments.executors import LocalExecutor
+from mjxreward.runner.rundir import checkpoint_steps
+
+pytestmark = pytest.mark.xdist_group("cluster")
+
+register_scene("toy", make_toy)
+# The tasks run in other processes: this module's functions travel by value.
+for _pickler in (cloudpickle, ray.cloudpickle):  # submitit's, and Ray's own copy
+    _pickler.register_pickle_by_value(sys.modules[__name__])
+
+SPEC = """
+name = "toycluster"
+title = "Executors on the toy task"
+baseline_reward = "position"
+[grid]
+scene = ["toy"]
+reward = ["position"]
+algorithm = ["ppo", "a2c"]
+[scales.smoke]
+seeds = 2
+timesteps = {timesteps}
+num_envs = 32
+unroll_length = 8
+num_minibatches = 2
+num_epochs = 2
+policy_hidden = [32, 32]
+value_hidden = [32, 32]
+learning_rate = 3e-3
+episode_length = 30
+eval_episodes = 16
+eval_interval = 5
+checkpoint_interval = 5
+"""
+
+
+def toy_cell(cell, settings, run_dir):
+    """The runner's own cell trainer, with the toy scene registered where it runs."""
+    from mjxreward.envs import register_scene
+    from mjxreward.envs.toy import make_toy
+
+    register_scene("toy", make_toy)
+    ex.default_train_cell(cell, settings, run_dir)
+
+
+def _spec(tmp_path, timesteps=256 * 20, algorithms=("ppo", "a2c")):
+    text = SPEC.format(timesteps=timesteps).replace('["ppo", "a2c"]', json.dumps(list(algorithms)))
+    (tmp_path / "toycluster.toml").write_text(text)
+    return ex.load_spec("toycluster", spec_dir=tmp_path)
+
+
+@pytest.fixture(scope="module")
+def ray_cluster():
+    import ray
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield ray
+    ray.shutdown()
+
+
+def test_the_grid_is_byte_identical_on_local_ray_and_slurm(tmp_path, ray_cluster):
+    spec = _spec(tmp_path)
+    outs = {}
+    for name, executor in [("local", LocalExecutor()), ("ray", cluster.RayExecutor()),
+                           ("slurm", cluster.SlurmExecutor(cluster="local", time_min=10))]:
+        out = outs[name] = tmp_path / name
+        ex.run_experiment(spec, "smoke", out, train_cell=toy_cell, log=lambda _: None,
+                          executor=executor)
+        prov = json.loads((out / "provenance.json").read_text())
+        assert prov["parts"][-1]["executor"]["name"] == name
+        for cell, info in prov["cells"].items():
+            assert info["done"], (name, cell)
+            if name != "local":  # each cell's node and clock, from the task that trained it
+                (attempt,) = info["attempts"]
+                assert attempt["event"] == "done" and attempt["node"] and attempt["finished"]
+                assert attempt["pid"] != os.getpid()
+                assert not (out / "cells" / cell / cluster.LEASE).exists()
+        assert not list(out.glob(".storage-check-*"))
+    for f in ("curves.csv", "report.md"):
+        local = (outs["local"] / f).read_bytes()
+        assert b"| toy | position | ppo |" in local or f == "curves.csv"
+        assert (outs["ray"] / f).read_bytes() == local, f
+        assert (outs["slurm"] / f).read_bytes() == local, f
+    # A rerun skips the finished cells on the cluster too (their DONE, written by the task).
+    logs = []
+    ex.run_experiment(spec, "smoke", outs["ray"], train_cell=toy_cell, log=logs.append,
+                      executor=cluster.RayExecutor())
+    assert sum("done earlier, skipped" in line for line in logs) == 2
+
+
+def _kill_after_first_checkpoint(run_dir: pathlib.Path, signum: int, target=None):
+    """Waits (in a thread) until the cell has a checkpoint and a lease, then sends
+    ``signum`` to the lease holder (``target=None``) or to ``target``."""
+    def go():
+        deadline = time.time() + 240
+        while time.time() < deadline:
+            lease = cluster._read_lease(run_dir)
+            if lease and checkpoint_steps(run_dir):  # a whole checkpoint, not one being written
+                os.kill(target if target is not None else lease["pid"], signum)
+                return
+            time.sleep(0.05)
+
+    t = threading.Thread(target=go, daemon=True)
+    t.start()
+    return t
+
+
+@pytest.mark.parametrize("kind", ["ray", "slurm"])
+def test_a_killed_task_is_retried_and_resumes_from_its_checkpoint(tmp_path, kind, ray_cluster):
+    spec = _spec(tmp_path, timesteps=256 * 60, algorithms=("ppo",))
+    out = tmp_path / kind
+    run_dir = out / "cells" / "scene-toy_reward-position_algorithm-ppo"
+    executor = (cluster.RayExecutor(max_retries=1) if kind == "ray"
+                else cluster.SlurmExecutor(cluster="local", time_min=10, max_retries=1))
+    killer = _kill_after_first_checkpoint(run_dir, signal.SIGKILL)
+    logs = []
+    ex.run_experiment(spec, "smoke", out, train_cell=toy_cell, log=logs.append, executor=executor)
+    killer.join()
+    assert any("task lost" in line and "retry 1 of 1" in line for line in logs), logs
+    assert (run_dir / ex.DONE).exists()
+    attempts = cluster.read_attempts(run_dir)
+    assert [a["event"] for a in attempts] == ["lost", "done"]
+    assert "resumed" in (run_dir / "train.log").read_text()
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    steps = sorted({r["env_steps"] for r in rows if r["seed"] == 0})
+    assert steps[-1] == 256 * 60 and len(steps) == len([r for r in rows if r["seed"] == 0])
+    report = (out / "report.md").read_text()
+    assert "## Retried cells" in report and "| 2 | 1 |" in report
+    prov = json.loads((out / "provenance.json").read_text())
+    assert [a["event"] for a in prov["cells"][run_dir.name]["attempts"]] == ["lost", "done"]
+
+
+def test_a_stop_signal_checkpoints_the_ray_tasks_and_a_rerun_resumes(tmp_path, ray_cluster):
+    spec = _spec(tmp_path, timesteps=256 * 200, algorithms=("ppo",))
+    out = tmp_path / "stop"
+    run_dir = out / "cells" / "scene-toy_reward-position_algorithm-ppo"
+    killer = _kill_after_first_checkpoint(run_dir, signal.SIGTERM, target=os.getpid())
+    with pytest.raises(ex.CellInterrupted, match="stopped by SIGTERM"):
+        ex.run_experiment(spec, "smoke", out, train_cell=toy_cell, log=lambda _: None,
+                          executor=cluster.RayExecutor())
+    killer.join()
+    assert (out / cluster.STOP).exists() and not (run_dir / ex.DONE).exists()
+    assert [a["event"] for a in cluster.read_attempts(run_dir)] == ["stopped"]
+    assert json.loads((out / "provenance.json").read_text())["parts"][-1]["status"] == "stopped"
+    steps = max(json.loads(line)["env_steps"] for line in (run_dir / "metrics.jsonl").open())
+    assert steps < 256 * 200  # stopped part-way
+    ex.run_experiment(spec, "smoke", out, train_cell=toy_cell, log=lambda _: None,
+                      executor=cluster.RayExecutor())
+    assert (run_dir / ex.DONE).exists() and not (out / cluster.STOP).exists()
+    assert [a["event"] for a in cluster.read_attempts(run_dir)] == ["stopped", "done"]
+    assert "resumed" in (run_dir / "train.log").read_text()
+
+
+def test_a_lease_is_waited_for_while_live_and_taken_when_stale_or_dead(tmp_path):
+    node = cluster.socket.gethostname()
+    cluster._write_lease(tmp_path, node, os.getppid())  # a live process on this node
+    t0 = time.time()
+    cluster.take_lease(tmp_path, node, os.getpid(), ttl=0.6, poll=0.05)
+    assert 0.5 <= time.time() - t0 < 5  # waited until its heartbeat was stale
+    assert cluster._read_lease(tmp_path)["pid"] == os.getpid()
+    import subprocess
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    cluster._write_lease(tmp_path, node, dead.pid)  # fresh, but its process is gone
+    t0 = time.time()
+    cluster.take_lease(tmp_path, node, os.getpid(), ttl=60, poll=0.05)
+    assert time.time() - t0 < 1
+    # Another node's fresh lease cannot be checked for life: it is waited for.
+    (tmp_path / cluster.LEASE).write_text(json.dumps({"node": "elsewhere", "pid": 1,
+                                                     "heartbeat": time.time()}))
+    assert cluster._lease_is_live(cluster._read_lease(tmp_path), node, ttl=60)
+
+
+def test_executor_options_are_refused_with_the_bad_value():
+    with pytest.raises(ValueError, match="max_retries must be an integer >= 0, got -1"):
+        cluster.RayExecutor(max_retries=-1)
+    with pytest.raises(ValueError, match="cpus per cell must be a number > 0, got 0"):
+        cluster.RayExecutor(cpus=0)
+    with pytest.raises(ValueError, match="time_min must be an integer >= 1 \\(minutes\\), got 0"):
+        cluster.SlurmExecutor(time_min=0)
+    with pytest.raises(ValueError, match="cluster must be 'slurm' or 'local', got 'pbs'"):
+        cluster.SlurmExecutor(cluster="pbs")
+    with pytest.raises(ValueError, match="workers must be an integer >= 1, got 0"):
+        LocalExecutor(workers=0)
+    assert cluster.read_attempts(pathlib.Path("/nonexistent")) == []
