@@ -80,3 +80,19 @@ def test_repeated_only_slices_an_experiment_by_every_pair(tmp_path, capsys):
     cells = [line.split("|")[1].strip() for line in capsys.readouterr().out.splitlines()
              if line.startswith("| scene-")]
     assert cells == ["scene-A_reward-sa_algorithm-ppo"]
+
+
+def test_the_fresh_seed_cell_is_the_preset_on_seeds_no_tuning_run_used():
+    """train/experiments/dependable_b.toml trains exactly `dependable-B` on seeds
+    1000-1009; every tuning spec of docs/protocol.md stays on seeds below 1000."""
+    from mjxreward import experiments as ex
+
+    spec = ex.load_spec("dependable_b")
+    (cell,) = spec.cells()
+    cfg = ex.cell_config(cell, spec.cell_settings("default", cell))
+    assert cfg == presets.preset("dependable-B", seeds=10, seed=1000)
+    for name in ("tuning_b", "tuning_b_population", "tuning_b_a2c", "tuning_workspace"):
+        tuning = ex.load_spec(name)
+        for c in tuning.cells():
+            t = ex.cell_config(c, tuning.cell_settings("default", c))
+            assert t.seed + t.seeds <= 1000, (name, c)

@@ -126,11 +126,16 @@ def expand_preset(args: list[str]) -> list[str]:
 
 # ----------------------------------------------------------------------------- the presets
 
+# Frozen 2026-12-16, by the protocol's score on tuning seeds 0-3, before any fresh-seed run:
+# candidate 5 of docs/protocol.md (the subtask reward with the library's A2C settings) was
+# the only one to converge on 4 of 4 tuning seeds (KM median 614 k steps); the reference
+# (subtask, PPO) converged on 2 of 4. Its fresh-seed cell is train/experiments/dependable_b.toml.
 register_preset(Preset(
     name="dependable-B",
-    config=TrainConfig(scene="B", reward="subtask", algorithm="ppo", timesteps=3_000_000,
+    config=TrainConfig(scene="B", reward="subtask", algorithm="a2c", timesteps=3_000_000,
                        num_envs=512, eval_interval=10, checkpoint_interval=20),
-    summary="scene B, PPO: the protocol's choice (docs/protocol.md); fresh-seed figures pending",
+    summary="scene B: the subtask reward with A2C, 3 M env steps (docs/protocol.md's choice "
+            "on tuning seeds; fresh-seed figures in results/dependable-B)",
     evidence="results/dependable-B/report.md",
 ))
 
