@@ -1,6 +1,6 @@
-"""The cluster executors (Ray; SLURM through submitit's local executor) on the toy task:
-the same grid gives byte-identical curves and reports on every executor, a killed task is
-retried and resumes from its checkpoint, and a stop signal checkpoints the tasks."""
+"""The cluster executors (Ray; SLURM through submitit's local executor): the smoke table
+gives byte-identical curves and reports on every executor; on the toy task, a killed task
+is retried and resumes from its checkpoint, and a stop signal checkpoints the tasks."""
 
 import json
 import os
@@ -62,7 +62,7 @@ def toy_cell(cell, settings, run_dir):
     ex.default_train_cell(cell, settings, run_dir)
 
 
-def _spec(tmp_path, timesteps=256 * 20, algorithms=("ppo", "a2c")):
+def _spec(tmp_path, timesteps, algorithms=("ppo",)):
     text = SPEC.format(timesteps=timesteps).replace('["ppo", "a2c"]', json.dumps(list(algorithms)))
     (tmp_path / "toycluster.toml").write_text(text)
     return ex.load_spec("toycluster", spec_dir=tmp_path)
@@ -72,24 +72,26 @@ def _spec(tmp_path, timesteps=256 * 20, algorithms=("ppo", "a2c")):
 def ray_cluster():
     import ray
 
+    os.environ.setdefault("RAY_worker_niceness", "0")  # as RayExecutor's own local instance
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield ray
     ray.shutdown()
 
 
-def test_the_grid_is_byte_identical_on_local_ray_and_slurm(tmp_path, ray_cluster):
-    spec = _spec(tmp_path)
+def test_the_smoke_table_is_byte_identical_on_local_ray_and_slurm(tmp_path, ray_cluster):
+    """Table 5's scene-A SA cell at the smoke scale (the real MJX scene; notebook 03 trains
+    the same cell, so the persistent compilation cache usually holds its program)."""
+    spec = ex.load_spec("table5").restrict(scene="A", reward="sa")
     outs = {}
     for name, executor in [("local", LocalExecutor()), ("ray", cluster.RayExecutor()),
                            ("slurm", cluster.SlurmExecutor(cluster="local", time_min=10))]:
         out = outs[name] = tmp_path / name
-        ex.run_experiment(spec, "smoke", out, train_cell=toy_cell, log=lambda _: None,
-                          executor=executor)
+        ex.run_experiment(spec, "smoke", out, log=lambda _: None, executor=executor)
         prov = json.loads((out / "provenance.json").read_text())
         assert prov["parts"][-1]["executor"]["name"] == name
         for cell, info in prov["cells"].items():
             assert info["done"], (name, cell)
-            if name != "local":  # each cell's node and clock, from the task that trained it
+            if name != "local":  # the cell's node and clock, from the task that trained it
                 (attempt,) = info["attempts"]
                 assert attempt["event"] == "done" and attempt["node"] and attempt["finished"]
                 assert attempt["pid"] != os.getpid()
@@ -97,14 +99,13 @@ def test_the_grid_is_byte_identical_on_local_ray_and_slurm(tmp_path, ray_cluster
         assert not list(out.glob(".storage-check-*"))
     for f in ("curves.csv", "report.md"):
         local = (outs["local"] / f).read_bytes()
-        assert b"| toy | position | ppo |" in local or f == "curves.csv"
+        assert b"| A | sa | ppo |" in local or f == "curves.csv"
         assert (outs["ray"] / f).read_bytes() == local, f
         assert (outs["slurm"] / f).read_bytes() == local, f
-    # A rerun skips the finished cells on the cluster too (their DONE, written by the task).
+    # A rerun skips the finished cell on the cluster too (its DONE, written by the task).
     logs = []
-    ex.run_experiment(spec, "smoke", outs["ray"], train_cell=toy_cell, log=logs.append,
-                      executor=cluster.RayExecutor())
-    assert sum("done earlier, skipped" in line for line in logs) == 2
+    ex.run_experiment(spec, "smoke", outs["ray"], log=logs.append, executor=cluster.RayExecutor())
+    assert sum("done earlier, skipped" in line for line in logs) == 1
 
 
 def _kill_after_first_checkpoint(run_dir: pathlib.Path, signum: int, target=None):
@@ -126,7 +127,7 @@ def _kill_after_first_checkpoint(run_dir: pathlib.Path, signum: int, target=None
 
 @pytest.mark.parametrize("kind", ["ray", "slurm"])
 def test_a_killed_task_is_retried_and_resumes_from_its_checkpoint(tmp_path, kind, ray_cluster):
-    spec = _spec(tmp_path, timesteps=256 * 60, algorithms=("ppo",))
+    spec = _spec(tmp_path, timesteps=256 * 60)
     out = tmp_path / kind
     run_dir = out / "cells" / "scene-toy_reward-position_algorithm-ppo"
     executor = (cluster.RayExecutor(max_retries=1) if kind == "ray"
@@ -150,7 +151,7 @@ def test_a_killed_task_is_retried_and_resumes_from_its_checkpoint(tmp_path, kind
 
 
 def test_a_stop_signal_checkpoints_the_ray_tasks_and_a_rerun_resumes(tmp_path, ray_cluster):
-    spec = _spec(tmp_path, timesteps=256 * 200, algorithms=("ppo",))
+    spec = _spec(tmp_path, timesteps=256 * 200)
     out = tmp_path / "stop"
     run_dir = out / "cells" / "scene-toy_reward-position_algorithm-ppo"
     killer = _kill_after_first_checkpoint(run_dir, signal.SIGTERM, target=os.getpid())
@@ -163,6 +164,8 @@ def test_a_stop_signal_checkpoints_the_ray_tasks_and_a_rerun_resumes(tmp_path, r
     assert json.loads((out / "provenance.json").read_text())["parts"][-1]["status"] == "stopped"
     steps = max(json.loads(line)["env_steps"] for line in (run_dir / "metrics.jsonl").open())
     assert steps < 256 * 200  # stopped part-way
+    (row,) = ex.experiment_progress(spec, "smoke", out)  # --status reads the shared folder
+    assert row.state == "part-way" and 0 < row.resumable < row.budget == 256 * 200
     ex.run_experiment(spec, "smoke", out, train_cell=toy_cell, log=lambda _: None,
                       executor=cluster.RayExecutor())
     assert (run_dir / ex.DONE).exists() and not (out / cluster.STOP).exists()

@@ -3,9 +3,9 @@
 The runner's guarantees hold here as on this machine's workers, because a cell's state
 lives in its folder, not in the experiment's process:
 
-* the experiment folder must be on storage every node sees (a network file system); the
-  executor checks it before any cell starts (:func:`check_shared_storage`) and every task
-  checks it again where it runs;
+* the experiment folder must be on storage every node sees (a network file system); every
+  task checks it where it runs before it trains (:func:`check_shared_storage`), and the
+  Ray executor sends one task to check it before any cell;
 * a task writes its cell's ``DONE`` marker itself, so a finished cell is skipped by any
   later run, even one whose process never heard back from the task;
 * a task resumes its cell from the last checkpoint (``config.json`` is there), so a task
@@ -245,6 +245,10 @@ class ClusterExecutor(Executor):
       gpus: GPUs per cell (0: one CPU each).
     """
 
+    # Send one task that checks the storage before the cells (cheap on Ray; a SLURM job
+    # would wait in the queue like a cell, so there each cell's task checks it first).
+    probe_first = True
+
     def __init__(self, max_retries: int = 2, gpus: float = 0):
         if not isinstance(max_retries, int) or isinstance(max_retries, bool) or max_retries < 0:
             raise ValueError(f"max_retries must be an integer >= 0, got {max_retries!r}")
@@ -283,8 +287,9 @@ class ClusterExecutor(Executor):
         _token_path(out, part).write_text(part)
         try:
             self._start(out)
-            log(f"{self.name}: checking that every node sees {out}")
-            self._result(self._submit(check_shared_storage, str(out), part))
+            if self.probe_first:
+                log(f"{self.name}: checking that the cluster's nodes see {out}")
+                self._result(self._submit(check_shared_storage, str(out), part))
             return self._run(tasks, train_cell, log, out, part)
         finally:
             _token_path(out, part).unlink(missing_ok=True)
@@ -385,6 +390,10 @@ class RayExecutor(ClusterExecutor):
         except ImportError as e:
             raise RuntimeError("the ray executor needs Ray: pip install -e '.[cluster]'") from e
         if not ray.is_initialized():
+            if self.address is None:
+                # Ray runs its workers at nice 15; on a machine of one's own the cells are
+                # the work, so the instance started here runs them at normal priority.
+                os.environ.setdefault("RAY_worker_niceness", "0")
             ray.init(address=self.address, include_dashboard=False, log_to_driver=False)
         self._ray = ray
         # A task that died is resubmitted here (not by Ray), so every retry is counted
@@ -443,6 +452,7 @@ class SlurmExecutor(ClusterExecutor):
     """
 
     name = "slurm"
+    probe_first = False
 
     def __init__(self, folder: str | pathlib.Path | None = None, cluster: str = "slurm",
                  partition: str | None = None, time_min: int = 24 * 60, cpus: int = 1,
