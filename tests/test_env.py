@@ -311,8 +311,10 @@ def test_one_episode_evaluation_gives_the_full_evaluation_figures():
     full = runner.make_program(cfg, cache=False)
     assert one.eval_episodes == 1
     full.eval_episodes = cfg.eval_episodes
-    state = jax.jit(one._init_all)(seed_keys(cfg))
-    a, b = jax.device_get(jax.jit(one.eval_seeds)(state)), jax.device_get(jax.jit(full.eval_seeds)(state))
+    # One program for the set-up and both evaluations: one compile, not three.
+    both = jax.jit(lambda keys: (lambda st: (one.eval_seeds(st), full.eval_seeds(st)))(
+        one._init_all(keys)))
+    a, b = jax.device_get(both(seed_keys(cfg)))
     assert set(a) == set(b) and {"success_rate", "final_distance", "return"} <= set(a)
     # Outcomes exactly; sums over the episode to float32 rounding (a batch of 2 and one of
     # 12 are not computed lane for lane by the same vector instructions: 1e-6 relative seen).
