@@ -289,23 +289,17 @@ def experiment(
         but the seed count) is copied in, checkpoints and all, so a cell two tables name
         is trained once; its provenance says where it came from. Taken before
         --import-from.
-      executor: where the cells train: local (this machine, --workers processes), ray (one
-        task per cell on a Ray cluster) or slurm (one job per cell, through submitit).
-        Ray and SLURM need --out on storage every node sees (checked before training) and
-        pip install -e ".[cluster]"; see docs/cluster.md.
-      address: ray: the cluster to join (auto: the one `ray start` runs here;
-        ray://HEAD:10001); default: start one on this machine.
-      max_retries: ray, slurm: times a cell whose task died (node or process lost) starts
-        again, resuming from its checkpoint.
-      gpus_per_cell: ray, slurm: GPUs each cell's task asks for (0: one CPU).
+      executor: local (this machine, --workers processes), ray (one task per cell) or
+        slurm (one job per cell, through submitit); docs/cluster.md.
+      address: ray: the cluster to join (auto, ray://HEAD:10001; default: start one here).
+      max_retries: ray, slurm: restarts of a cell whose task was lost (it resumes).
+      gpus_per_cell: ray, slurm: GPUs per cell's task (0: one CPU).
       partition: slurm: the partition (default: the cluster's).
-      time_min: slurm: each job's time limit in minutes (a job that hits it is resubmitted
-        and resumes).
-      slurm_cluster: slurm: `local` runs the jobs as processes of this machine through
-        submitit's local executor (a dry run of the SLURM path).
+      time_min: slurm: each job's time limit in minutes (a job cut off resumes).
+      slurm_cluster: slurm: `local` runs the jobs here (a dry run of the SLURM path).
     """
     from mjxreward import experiments
-    from mjxreward.experiments.cluster import executor_for
+    from mjxreward.experiments.cluster import executor_from_options
 
     spec = experiments.load_spec(name)
     if only:
@@ -338,15 +332,11 @@ def experiment(
         experiments.share_cells(spec, scale, share_from, out)
     if import_from is not None:
         experiments.import_published(spec, scale, import_from, out)
-    if executor != "local" and workers != 1:
-        raise UsageError(f"--workers {workers} is for --executor local; {executor} runs one "
-                         "task per cell (size the cluster instead)")
-    options = {"local": dict(workers=workers),
-               "ray": dict(address=address, max_retries=max_retries, gpus=gpus_per_cell),
-               "slurm": dict(cluster=slurm_cluster, partition=partition, time_min=time_min,
-                             max_retries=max_retries, gpus=gpus_per_cell)}[executor]
     try:
-        where = executor_for(executor, **options)
+        where = executor_from_options(executor, workers=workers, address=address,
+                                      max_retries=max_retries, gpus=gpus_per_cell,
+                                      partition=partition, time_min=time_min,
+                                      cluster=slurm_cluster)
     except ValueError as e:
         raise UsageError(str(e)) from None
     try:

@@ -17,7 +17,7 @@ import ray.cloudpickle
 from mjxreward import experiments as ex
 from mjxreward.envs import register_scene
 from mjxreward.envs.toy import make_toy
-from mjxreward.experiments import cluster
+from mjxreward.experiments import celltask, cluster
 from mjxreward.experiments.executors import LocalExecutor
 from mjxreward.runner.rundir import checkpoint_steps
 
@@ -95,7 +95,7 @@ def test_the_smoke_table_is_byte_identical_on_local_ray_and_slurm(tmp_path, ray_
                 (attempt,) = info["attempts"]
                 assert attempt["event"] == "done" and attempt["node"] and attempt["finished"]
                 assert attempt["pid"] != os.getpid()
-                assert not (out / "cells" / cell / cluster.LEASE).exists()
+                assert not (out / "cells" / cell / celltask.LEASE).exists()
         assert not list(out.glob(".storage-check-*"))
     for f in ("curves.csv", "report.md"):
         local = (outs["local"] / f).read_bytes()
@@ -114,7 +114,7 @@ def _kill_after_first_checkpoint(run_dir: pathlib.Path, signum: int, target=None
     def go():
         deadline = time.time() + 240
         while time.time() < deadline:
-            lease = cluster._read_lease(run_dir)
+            lease = celltask._read_lease(run_dir)
             if lease and checkpoint_steps(run_dir):  # a whole checkpoint, not one being written
                 os.kill(target if target is not None else lease["pid"], signum)
                 return
@@ -138,7 +138,7 @@ def test_a_killed_task_is_retried_and_resumes_from_its_checkpoint(tmp_path, kind
     killer.join()
     assert any("task lost" in line and "retry 1 of 1" in line for line in logs), logs
     assert (run_dir / ex.DONE).exists()
-    attempts = cluster.read_attempts(run_dir)
+    attempts = celltask.read_attempts(run_dir)
     assert [a["event"] for a in attempts] == ["lost", "done"]
     assert "resumed" in (run_dir / "train.log").read_text()
     rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
@@ -159,8 +159,8 @@ def test_a_stop_signal_checkpoints_the_ray_tasks_and_a_rerun_resumes(tmp_path, r
         ex.run_experiment(spec, "smoke", out, train_cell=toy_cell, log=lambda _: None,
                           executor=cluster.RayExecutor())
     killer.join()
-    assert (out / cluster.STOP).exists() and not (run_dir / ex.DONE).exists()
-    assert [a["event"] for a in cluster.read_attempts(run_dir)] == ["stopped"]
+    assert (out / celltask.STOP).exists() and not (run_dir / ex.DONE).exists()
+    assert [a["event"] for a in celltask.read_attempts(run_dir)] == ["stopped"]
     assert json.loads((out / "provenance.json").read_text())["parts"][-1]["status"] == "stopped"
     steps = max(json.loads(line)["env_steps"] for line in (run_dir / "metrics.jsonl").open())
     assert steps < 256 * 200  # stopped part-way
@@ -168,30 +168,30 @@ def test_a_stop_signal_checkpoints_the_ray_tasks_and_a_rerun_resumes(tmp_path, r
     assert row.state == "part-way" and 0 < row.resumable < row.budget == 256 * 200
     ex.run_experiment(spec, "smoke", out, train_cell=toy_cell, log=lambda _: None,
                       executor=cluster.RayExecutor())
-    assert (run_dir / ex.DONE).exists() and not (out / cluster.STOP).exists()
-    assert [a["event"] for a in cluster.read_attempts(run_dir)] == ["stopped", "done"]
+    assert (run_dir / ex.DONE).exists() and not (out / celltask.STOP).exists()
+    assert [a["event"] for a in celltask.read_attempts(run_dir)] == ["stopped", "done"]
     assert "resumed" in (run_dir / "train.log").read_text()
 
 
 def test_a_lease_is_waited_for_while_live_and_taken_when_stale_or_dead(tmp_path):
-    node = cluster.socket.gethostname()
-    cluster._write_lease(tmp_path, node, os.getppid())  # a live process on this node
+    node = celltask.socket.gethostname()
+    celltask._write_lease(tmp_path, node, os.getppid())  # a live process on this node
     t0 = time.time()
-    cluster.take_lease(tmp_path, node, os.getpid(), ttl=0.6, poll=0.05)
+    celltask.take_lease(tmp_path, node, os.getpid(), ttl=0.6, poll=0.05)
     assert 0.5 <= time.time() - t0 < 5  # waited until its heartbeat was stale
-    assert cluster._read_lease(tmp_path)["pid"] == os.getpid()
+    assert celltask._read_lease(tmp_path)["pid"] == os.getpid()
     import subprocess
 
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
-    cluster._write_lease(tmp_path, node, dead.pid)  # fresh, but its process is gone
+    celltask._write_lease(tmp_path, node, dead.pid)  # fresh, but its process is gone
     t0 = time.time()
-    cluster.take_lease(tmp_path, node, os.getpid(), ttl=60, poll=0.05)
+    celltask.take_lease(tmp_path, node, os.getpid(), ttl=60, poll=0.05)
     assert time.time() - t0 < 1
     # Another node's fresh lease cannot be checked for life: it is waited for.
-    (tmp_path / cluster.LEASE).write_text(json.dumps({"node": "elsewhere", "pid": 1,
+    (tmp_path / celltask.LEASE).write_text(json.dumps({"node": "elsewhere", "pid": 1,
                                                      "heartbeat": time.time()}))
-    assert cluster._lease_is_live(cluster._read_lease(tmp_path), node, ttl=60)
+    assert celltask._lease_is_live(celltask._read_lease(tmp_path), node, ttl=60)
 
 
 def test_executor_options_are_refused_with_the_bad_value():
@@ -205,4 +205,4 @@ def test_executor_options_are_refused_with_the_bad_value():
         cluster.SlurmExecutor(cluster="pbs")
     with pytest.raises(ValueError, match="workers must be an integer >= 1, got 0"):
         LocalExecutor(workers=0)
-    assert cluster.read_attempts(pathlib.Path("/nonexistent")) == []
+    assert celltask.read_attempts(pathlib.Path("/nonexistent")) == []

@@ -208,7 +208,7 @@ def rebuild(spec: ExperimentSpec, out: str | pathlib.Path, scale: str | None = N
 
 def _attempts(run_dir: pathlib.Path) -> dict:
     """``{"attempts": [...]}``: the cluster tasks that trained the cell (none: ``{}``)."""
-    from mjxreward.experiments.cluster import read_attempts
+    from mjxreward.experiments.celltask import read_attempts
     from mjxreward.experiments.executors import ATTEMPTS
 
     return {"attempts": read_attempts(run_dir)} if (run_dir / ATTEMPTS).exists() else {}
