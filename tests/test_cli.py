@@ -13,43 +13,65 @@ EXE = shutil.which("mjxreward") or str(pathlib.Path(sys.executable).parent / "mj
 
 
 def run(*args, timeout=900):
+    """The console script in a child process (the real entry point and its exit status)."""
     p = subprocess.run([EXE, *args], capture_output=True, text=True, timeout=timeout,
                        env=dict(os.environ, PYTHONUNBUFFERED="1"))
     return p
 
 
-def test_help_lists_subcommands_and_defaults():
-    p = run("--help")
+@pytest.fixture
+def main(capsys):
+    """``main(*args)``: the console script's entry point called in this process, returned
+    as ``(exit status, stdout, stderr)``. Each child process of :func:`run` pays the start-up
+    of JAX and MuJoCo (about 4 s here), so most refusals are checked this way and a few go
+    through the console script itself."""
+    from mjxreward import cli
+
+    def call(*args):
+        capsys.readouterr()
+        try:
+            cli.main(list(args))
+            code = 0
+        except SystemExit as e:
+            code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+        out = capsys.readouterr()
+        return code, out.out, out.err
+
+    return call
+
+
+def test_help_lists_subcommands_and_defaults(main):
+    p = run("--help")  # through the console script once
     assert p.returncode == 0, p.stderr
     for sub in ("train", "eval", "experiment", "render", "bench"):
         assert sub in p.stdout
-    p = run("train", "--help")
-    assert p.returncode == 0, p.stderr
+    code, out, err = main("train", "--help")
+    assert code == 0, err
     for opt in ("--scene", "--reward", "--algorithm", "--seeds", "--timesteps", "--num-envs",
                 "--resume", "--out", "--reward-param"):
-        assert opt in p.stdout, opt
-    flat = " ".join(p.stdout.replace("│", " ").split())  # the help box wraps lines
+        assert opt in out, opt
+    flat = " ".join(out.replace("│", " ").split())  # the help box wraps lines
     assert "(default: sa)" in flat and "(default: ppo)" in flat
-    p = run("experiment", "--help")
-    assert p.returncode == 0, p.stderr
+    code, out, err = main("experiment", "--help")
+    assert code == 0, err
     for opt in ("--scale", "--out", "--workers"):
-        assert opt in p.stdout, opt
+        assert opt in out, opt
 
 
-def test_algo_alias():
+def test_algo_alias(main):
     # --algo reaches TrainConfig.algorithm (else tyro would reject the unknown flag)
-    p = run("train", "--algo", "nope", "--out", "/tmp/never-written")
-    assert p.returncode == 2 and "unknown algorithm 'nope'" in p.stderr
-    p = run("train", "--algo=nope", "--out", "/tmp/never-written")
-    assert "unknown algorithm 'nope'" in (p.stderr + p.stdout)
+    code, _, err = main("train", "--algo", "nope", "--out", "/tmp/never-written")
+    assert code == 2 and "unknown algorithm 'nope'" in err
+    code, out, err = main("train", "--algo=nope", "--out", "/tmp/never-written")
+    assert "unknown algorithm 'nope'" in (err + out)
 
 
-def test_bad_option_is_refused_before_training():
+def test_bad_option_is_refused_before_training(main):
     p = run("train", "--scene", "C", "--out", "/tmp/never-written")
-    assert p.returncode != 0
+    assert p.returncode == 2
     assert "unknown scene 'C'" in (p.stderr + p.stdout)
-    p = run("train", "--reward-param", "sequence_length", "--out", "/tmp/never-written")
-    assert p.returncode != 0 and "NAME=VALUE" in (p.stderr + p.stdout)
+    code, out, err = main("train", "--reward-param", "sequence_length", "--out", "/tmp/never-written")
+    assert code != 0 and "NAME=VALUE" in (err + out)
 
 
 # One tiny scene-A configuration for the end-to-end CLI tests: 10 iterations, a checkpoint
@@ -241,19 +263,27 @@ def test_sigterm_stops_an_experiment_worker_on_scene_a(tmp_path):
     (["experiment", "table5", "--executor", "ray", "--workers", "2"], "--workers 2 is for --executor local; ray runs one task per cell"),
     (["experiment", "table5", "--executor", "slurm", "--time-min", "0"], "time_min must be an integer >= 1 (minutes), got 0"),
 ])
-def test_input_errors_are_one_line_with_exit_status_2(args, message, tmp_path):
-    p = run(*args, "--out", str(tmp_path / "never")) if args[0] == "train" and "--resume" not in args else run(*args)
-    assert p.returncode == 2, p.stderr[-2000:]
-    lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("mjxreward: error: "), p.stderr[-2000:]
+def test_input_errors_are_one_line_with_exit_status_2(args, message, tmp_path, main):
+    if args[0] == "train" and "--resume" not in args:
+        args = [*args, "--out", str(tmp_path / "never")]
+    # The scene row goes through the console script: the scene list is the registry's, and
+    # this process's registry may hold the tests' toy scene.
+    if args[:2] == ["train", "--scene"]:
+        p = run(*args)
+        code, err = p.returncode, p.stderr
+    else:
+        code, _, err = main(*args)
+    assert code == 2, err[-2000:]
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mjxreward: error: "), err[-2000:]
     assert message in lines[0]
-    assert "Traceback" not in p.stderr and not (tmp_path / "never").exists()
+    assert "Traceback" not in err and not (tmp_path / "never").exists()
 
 
-def test_debug_shows_the_traceback_of_an_input_error():
-    p = run("train", "--reward-param", "sequence_length=0", "--out", "/tmp/never-written", "--debug")
-    assert p.returncode != 0 and "Traceback" in p.stderr and "sequence_length must be" in p.stderr
-    env = dict(os.environ, MJXREWARD_DEBUG="1")
+def test_debug_shows_the_traceback_of_an_input_error(main, monkeypatch):
+    with pytest.raises(Exception, match="sequence_length must be"):
+        main("train", "--reward-param", "sequence_length=0", "--out", "/tmp/never-written", "--debug")
+    env = dict(os.environ, MJXREWARD_DEBUG="1")  # the variable, through the console script
     p = subprocess.run([EXE, "eval", "/"], capture_output=True, text=True, timeout=300, env=env)
     assert "Traceback" in p.stderr
 
@@ -267,18 +297,19 @@ def test_override_values_are_python_literals_or_json():
                    "length_scale": "scene", "n": None}
 
 
-def test_bench_suite_options_reach_the_suite():
-    p = run("bench", "planner", "--help")
-    assert p.returncode == 0, p.stderr[-2000:]
-    assert "--layouts" in p.stdout and "--time-limit" in p.stdout
+def test_bench_suite_options_reach_the_suite(main):
+    code, out, err = main("bench", "planner", "--help")
+    assert code == 0, err[-2000:]
+    assert "--layouts" in out and "--time-limit" in out
 
 
-def test_help_is_plain_prose_with_choices():
+def test_help_is_plain_prose_with_choices(main):
     for sub in ([], ["eval"], ["experiment"], ["render"], ["bench"]):
-        text = run(*sub, "--help").stdout
+        code, text, _ = main(*sub, "--help")
+        assert code == 0 and text, sub
         for raw in ("``", ":func:", ":data:", ":mod:", "__tyro"):
             assert raw not in text, (sub, raw)
-    p = run("train", "--help")
+    p = run("train", "--help")  # the console script: its scene list is the registry's own
     assert p.returncode == 0
     for raw in ("``", ":func:", ":data:", ":mod:", "__tyro"):
         assert raw not in p.stdout, raw

@@ -78,14 +78,19 @@ def ray_cluster():
     ray.shutdown()
 
 
-def test_the_smoke_table_is_byte_identical_on_local_ray_and_slurm(tmp_path, ray_cluster):
+def test_the_smoke_table_is_byte_identical_on_local_ray_and_slurm(tmp_path, request):
     """Table 5's scene-A SA cell at the smoke scale (the real MJX scene; notebook 03 trains
     the same cell, so the persistent compilation cache usually holds its program)."""
     spec = ex.load_spec("table5").restrict(scene="A", reward="sa")
     outs = {}
-    for name, executor in [("local", LocalExecutor()), ("ray", cluster.RayExecutor()),
-                           ("slurm", cluster.SlurmExecutor(cluster="local", time_min=10))]:
+    executors = {"local": LocalExecutor,
+                 "ray": cluster.RayExecutor,
+                 "slurm": lambda: cluster.SlurmExecutor(cluster="local", time_min=10)}
+    for name, executor in executors.items():
+        if name == "ray":  # Ray starts after the local run: its start-up would share the core
+            request.getfixturevalue("ray_cluster")
         out = outs[name] = tmp_path / name
+        executor = executor()
         ex.run_experiment(spec, "smoke", out, log=lambda _: None, executor=executor)
         prov = json.loads((out / "provenance.json").read_text())
         assert prov["parts"][-1]["executor"]["name"] == name

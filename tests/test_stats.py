@@ -6,6 +6,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from mjxreward.experiments import permutation, stats
 
@@ -288,6 +289,27 @@ def test_exact_iqm_ties_where_floating_point_does_not():
     for n in (1, 3, 6, 10, 16):  # rliable's definition, exactly
         x = rng.integers(0, 64, n) / 64
         assert float(stats.exact_iqm(x)) == pytest.approx(stats.iqm(x)[0], rel=1e-12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.one_of(st.floats(-1e6, 1e6), st.sampled_from([0.0, 0.5, 1.0])), min_size=1, max_size=40),
+       st.booleans())
+def test_iqm_point_is_rliables_aggregate_iqm_bit_for_bit(values, with_nan):
+    from rliable import metrics
+
+    x = np.array(values + ([math.nan] if with_nan else []), float).reshape(-1, 1)
+    want = metrics.aggregate_iqm(x)  # scipy's trim_mean, the independent route
+    got = stats.iqm_point(x)
+    assert (math.isnan(got) and math.isnan(want)) or got == want
+
+
+@pytest.mark.parametrize("n, k", [(1, 1), (4, 2), (7, 3), (12, 6)])
+def test_exact_label_assignments_are_every_k_subset_once_in_lexicographic_order(n, k):
+    import itertools
+
+    masks, exact = permutation._label_assignments(n, k)
+    want = [tuple(np.flatnonzero(row)) for row in masks]
+    assert exact and want == list(itertools.combinations(range(n), k))
 
 
 @pytest.mark.parametrize("low, high, claimed, null, want", [

@@ -38,6 +38,26 @@ def _seeded(seed: int):
         np.random.set_state(state)
 
 
+def iqm_point(scores: np.ndarray) -> float:
+    """rliable's ``aggregate_iqm`` (scipy's ``trim_mean(scores, 0.25, axis=None)``) by the
+    same operations, so bit-identical, without scipy's per-call argument handling: the
+    bootstrap calls it once per replication, and that handling was three quarters of a
+    report rebuild's time.
+
+    >>> iqm_point(np.array([[0.0], [0.5], [1.0], [4.0]]))
+    0.75
+    """
+    a = np.ravel(np.asarray(scores))
+    if a.size == 0 or np.isnan(a).any():  # scipy's empty input and nan_policy="propagate"
+        return math.nan
+    lo = int(0.25 * a.size)
+    hi = a.size - lo
+    kept = np.partition(a, (lo, hi - 1))[lo:hi]
+    if not np.issubdtype(kept.dtype, np.floating):  # scipy promotes integers to float64
+        kept = kept.astype(np.float64)
+    return float(np.mean(kept))
+
+
 def iqm(scores: Sequence[float], level: float = LEVEL, seed: int = 0):
     """Interquartile mean of per-seed scores with rliable's stratified bootstrap
     interval: ``(iqm, low, high)``.
@@ -47,14 +67,13 @@ def iqm(scores: Sequence[float], level: float = LEVEL, seed: int = 0):
     (0.7, True)
     """
     from rliable import library as rly
-    from rliable import metrics
 
     x = np.asarray(scores, float).reshape(-1, 1)
     if not x.size:
         raise ValueError("iqm needs at least one score")
     with _seeded(seed):
         point, ci = rly.get_interval_estimates(
-            {"x": x}, lambda s: np.array([metrics.aggregate_iqm(s)]), reps=REPS,
+            {"x": x}, lambda s: np.array([iqm_point(s)]), reps=REPS,
             confidence_interval_size=level, random_state=_rs(seed))
     return float(point["x"][0]), float(ci["x"][0, 0]), float(ci["x"][1, 0])
 

@@ -47,10 +47,14 @@ class PValue:
 def _label_assignments(n: int, k: int, seed: int = 0) -> tuple[np.ndarray, bool]:
     """``(masks, exact)``: (P, n) bool rows, each marking ``k`` of ``n`` seeds as group a;
     all C(n, k) of them when that is at most :data:`EXACT_LIMIT`, else random draws."""
-    if math.comb(n, k) <= EXACT_LIMIT:
-        masks = np.zeros((math.comb(n, k), n), bool)
-        for row, idx in enumerate(itertools.combinations(range(n), k)):
-            masks[row, list(idx)] = True
+    count = math.comb(n, k)
+    if count <= EXACT_LIMIT:
+        # itertools' lexicographic order, filled in one step (a Python loop over 10^5 rows
+        # was most of a report rebuild's test time).
+        idx = np.fromiter(itertools.chain.from_iterable(itertools.combinations(range(n), k)),
+                          dtype=np.intp, count=count * k).reshape(count, k)
+        masks = np.zeros((count, n), bool)
+        masks[np.arange(count)[:, None], idx] = True
         return masks, True
     rng = np.random.default_rng(seed)
     order = np.argsort(rng.random((PERMUTATIONS, n)), axis=1)

@@ -33,6 +33,7 @@ import numpy as np
 # The aggregates and the permutation tests live in their own modules; their names are
 # this module's too (``stats.iqm``, ``stats.logrank_test``, ...).
 from mjxreward.experiments.aggregates import (LEVEL, REPS, exact_iqm, iqm,  # noqa: F401
+                                              iqm_point,
                                               mean_interval, probability_of_improvement,
                                               two_sample_interval)
 from mjxreward.experiments.permutation import (_REL_TIE, EXACT_LIMIT,  # noqa: F401
