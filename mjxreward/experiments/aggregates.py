@@ -41,8 +41,8 @@ def _seeded(seed: int):
 def iqm_point(scores: np.ndarray) -> float:
     """rliable's ``aggregate_iqm`` (scipy's ``trim_mean(scores, 0.25, axis=None)``) by the
     same operations, so bit-identical, without scipy's per-call argument handling: the
-    bootstrap calls it once per replication, and that handling was three quarters of a
-    report rebuild's time.
+    bootstrap calls it once per replication, and that handling was three quarters of the
+    IQM intervals' time in a report rebuild (docs/statistics.md).
 
     >>> iqm_point(np.array([[0.0], [0.5], [1.0], [4.0]]))
     0.75
