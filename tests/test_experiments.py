@@ -96,6 +96,17 @@ def test_restricted_spec_trains_its_slice_and_a_full_run_reuses_it(spec, tmp_pat
     text = ex.run_experiment(part, "smoke", out, train_cell=fake_trainer(calls),
                              log=lambda s: None).read_text()
     assert calls == part.cells() and "| A | sa | ppo | 9 |" in text and "| 3 |" not in text
+    # The slice's provenance names its grid, so a rebuild from the spec's file (a published
+    # slice, rebuilt later) reports the slice's cells and no empty others.
+    import json
+    import shutil
+
+    assert json.loads((out / "provenance.json").read_text())["grid"]["sequence_length"] == [9]
+    copy = tmp_path / "published"
+    copy.mkdir()
+    for name in ("curves.csv", "provenance.json"):
+        shutil.copy(out / name, copy / name)
+    assert ex.rebuild(spec, copy, command="rebuild").read_text() == text
     calls.clear()
     ex.run_experiment(spec, "smoke", out, train_cell=fake_trainer(calls), log=lambda s: None)
     assert calls == [c for c in spec.cells() if c["sequence_length"] == 3]

@@ -181,7 +181,8 @@ def rebuild(spec: ExperimentSpec, out: str | pathlib.Path, scale: str | None = N
     """Rebuilds ``report.md`` and the figures of ``out`` (a run's ``--out`` or a published
     folder such as ``results/table5``) from its ``curves.csv`` with today's statistics,
     training nothing, and records the rebuild (date, command, git revision, versions) under
-    ``"rebuilds"`` in its ``provenance.json``. The scale is the provenance's, else ``scale``.
+    ``"rebuilds"`` in its ``provenance.json``. The scale is the provenance's, else ``scale``;
+    the cells are the provenance's grid where it records one (a slice run with ``--only``).
 
     Raises:
       FileNotFoundError: ``out`` has no ``curves.csv``.
@@ -197,6 +198,8 @@ def rebuild(spec: ExperimentSpec, out: str | pathlib.Path, scale: str | None = N
     except (OSError, ValueError):
         prov = None
     scale = (prov or {}).get("scale") or scale or "default"
+    if (prov or {}).get("grid"):  # a published slice: the cells it holds, not the file's grid
+        spec = spec.restrict(**{k: v for k, v in prov["grid"].items() if k in spec.grid})
     report = rebuild_report(spec, scale, out)
     if prov is not None:
         prov.setdefault("rebuilds", []).append({
@@ -287,7 +290,10 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
                 **({"config": run.config} if run.config is not None else {}),
                 **_attempts(out / "cells" / cell_name(c))}
     ended = [p for p in parts if p["wall_seconds"] is not None]
-    doc = {"experiment": spec.name, "scale": scale, "parts": parts,
+    # The grid it ran (a slice, with --only, covers fewer cells than the spec's file), so
+    # a rebuild of a published slice reports the same cells.
+    doc = {"experiment": spec.name, "scale": scale, "grid": {k: list(v) for k, v in spec.grid.items()},
+           "parts": parts,
            "wall_seconds_total": round(sum(p["wall_seconds"] for p in ended), 1),
            # Trained in parts: more than one invocation trained cells (a rerun that only
            # rebuilds the report adds a part that trained none).
