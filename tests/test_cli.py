@@ -280,7 +280,7 @@ def test_input_errors_are_one_line_with_exit_status_2(args, message, tmp_path, m
     assert "Traceback" not in err and not (tmp_path / "never").exists()
 
 
-def test_debug_shows_the_traceback_of_an_input_error(main, monkeypatch):
+def test_debug_shows_the_traceback_of_an_input_error(main):
     with pytest.raises(Exception, match="sequence_length must be"):
         main("train", "--reward-param", "sequence_length=0", "--out", "/tmp/never-written", "--debug")
     env = dict(os.environ, MJXREWARD_DEBUG="1")  # the variable, through the console script

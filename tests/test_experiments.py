@@ -98,7 +98,6 @@ def test_restricted_spec_trains_its_slice_and_a_full_run_reuses_it(spec, tmp_pat
     assert calls == part.cells() and "| A | sa | ppo | 9 |" in text and "| 3 |" not in text
     # The slice's provenance names its grid, so a rebuild from the spec's file (a published
     # slice, rebuilt later) reports the slice's cells and no empty others.
-    import json
     import shutil
 
     assert json.loads((out / "provenance.json").read_text())["grid"]["sequence_length"] == [9]

@@ -34,9 +34,7 @@ def test_report_rebuilds_from_its_curves(table, tmp_path):
         assert p["command"].startswith("mjxreward experiment") and p["wall_seconds"] >= 0
         assert p["wall_seconds"] > 0 or not p["cells_trained"]  # a rebuild-only part: ~0 s
         assert p["machine"]["cores"] and p["versions"]["jax"]
-    spec = ex.load_spec(prov["experiment"])
-    if "grid" in prov:  # the slice the folder was published from (--only), as rebuild takes it
-        spec = spec.restrict(**prov["grid"])
+    spec = ex.published_slice(ex.load_spec(prov["experiment"]), prov)  # --only: its slice
     assert set(prov["cells"]) == {ex.cell_name(c) for c in spec.cells()}
     assert all(c["done"] for c in prov["cells"].values())
     differ = []

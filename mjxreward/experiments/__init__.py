@@ -27,7 +27,7 @@ from mjxreward.experiments.claims import (VERDICT_RULE, ClaimResult, claim_match
 from mjxreward.experiments.report import (CURVE_COLUMNS, read_curves, rebuild_report,
                                           write_report)
 from mjxreward.experiments.run import (PUBLISHED, CellInterrupted, default_train_cell, publish,
-                                       rebuild, run_experiment, write_provenance)
+                                       published_slice, rebuild, run_experiment, write_provenance)
 from mjxreward.experiments.spec import (CLAIM_METRICS, DONE, SCALES, SPEC_DIR, CellRun, Claim,
                                         ExperimentSpec, available_algorithms, cell_config,
                                         cell_name, list_specs, load_spec, read_cell_run,
@@ -41,6 +41,6 @@ __all__ = [
     "available_algorithms", "executor_for", "baseline_for", "cell_config", "cell_name",
     "cell_stats", "claim_matches", "compare", "comparisons", "default_train_cell",
     "experiment_progress", "exploration", "import_published", "share_cells", "merge_extensions", "plan_extension", "plan_longer_budget", "fmt_ratio", "fmt_steps", "format_progress", "judge_claims",
-    "list_specs", "load_spec", "publish", "read_cell_run", "read_curves", "read_rows", "rebuild", "rebuild_report",
+    "list_specs", "load_spec", "publish", "published_slice", "read_cell_run", "read_curves", "read_rows", "rebuild", "rebuild_report",
     "landscape", "run_experiment", "sizing", "stats", "sweep_ranking", "sweep_ranks", "write_provenance", "write_report",
 ]

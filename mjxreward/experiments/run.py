@@ -198,15 +198,29 @@ def rebuild(spec: ExperimentSpec, out: str | pathlib.Path, scale: str | None = N
     except (OSError, ValueError):
         prov = None
     scale = (prov or {}).get("scale") or scale or "default"
-    if (prov or {}).get("grid"):  # a published slice: the cells it holds, not the file's grid
-        spec = spec.restrict(**{k: v for k, v in prov["grid"].items() if k in spec.grid})
-    report = rebuild_report(spec, scale, out)
+    report = rebuild_report(published_slice(spec, prov), scale, out)
     if prov is not None:
         prov.setdefault("rebuilds", []).append({
             "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "command": command or command_line(), "git": git_revision(), "versions": versions()})
         path.write_text(json.dumps(prov, indent=2) + "\n")
     return report
+
+
+def published_slice(spec: ExperimentSpec, prov: Mapping | None) -> ExperimentSpec:
+    """``spec`` over the grid that a folder's provenance records (a slice run with
+    ``--only`` holds fewer cells than the spec's file); ``spec`` itself when the
+    provenance records none (folders published before the grid was recorded).
+
+    Raises:
+      ValueError: the recorded grid names a key or value the spec's file no longer has.
+
+    >>> spec = load_spec("table5")
+    >>> [c["reward"] for c in published_slice(spec, {"grid": {"scene": ["A"], "reward": ["sa"]}}).cells()]
+    ['sa']
+    """
+    grid = (prov or {}).get("grid")
+    return spec.restrict(**grid) if grid else spec
 
 
 def _attempts(run_dir: pathlib.Path) -> dict:
