@@ -91,8 +91,27 @@ def test_the_fresh_seed_cell_is_the_preset_on_seeds_no_tuning_run_used():
     (cell,) = spec.cells()
     cfg = ex.cell_config(cell, spec.cell_settings("default", cell))
     assert cfg == presets.preset("dependable-B", seeds=10, seed=1000)
-    for name in ("tuning_b", "tuning_b_population", "tuning_b_a2c", "tuning_workspace"):
+    for name in ("tuning_b", "tuning_b_population", "tuning_b_a2c", "tuning_workspace",
+                 "tuning_workspace_curriculum", "tuning_workspace_30m",
+                 "tuning_workspace_curriculum_30m"):
         tuning = ex.load_spec(name)
         for c in tuning.cells():
             t = ex.cell_config(c, tuning.cell_settings("default", c))
             assert t.seed + t.seeds <= 1000, (name, c)
+
+
+@pytest.mark.parametrize("short, long", [("tuning_workspace", "tuning_workspace_30m"),
+                                         ("tuning_workspace_curriculum",
+                                          "tuning_workspace_curriculum_30m")])
+def test_a_stage3_cell_is_its_10m_cell_with_the_budget_tripled(short, long):
+    """docs/protocol.md's stage 3 resumes each 10 M cell's checkpoint: that holds only if
+    the 30 M cell's TrainConfig differs from it in the budget alone."""
+    from mjxreward import experiments as ex
+
+    ls = ex.load_spec(long)
+    (cell,) = ls.cells()
+    cfg = ex.cell_config(cell, ls.cell_settings("default", cell))
+    ss = ex.load_spec(short)
+    ref = ex.cell_config(cell, ss.cell_settings("default", cell))
+    assert cfg.timesteps == 3 * ref.timesteps == 30_000_000
+    assert cfg.replace(timesteps=ref.timesteps) == ref
