@@ -346,6 +346,19 @@ def test_two_devices_give_the_per_seed_results_of_one(tmp_path):
         two3 = runner.train(cfg3, verbose=False)
         prog3 = runner.make_program(cfg3)
         prog3.compile()
+        # Resumed on 2 devices: the state's size-0 leaves (not saved by orbax) are rebuilt
+        # sharded, and the resumed run is the uninterrupted one.
+        runner.train(cfg.replace(timesteps=256 * 3), run_dir="rd", verbose=False)
+        resumed = runner.train(cfg, run_dir="rd", resume=True, verbose=False)
+        from mjxreward.runner import checkpoint as C
+        from jax.sharding import NamedSharding, PartitionSpec as P
+        sh = NamedSharding(runner.make_mesh(2, 32), P("seed"))
+        tree = {{"a": jax.device_put(np.arange(4.0), sh),
+                 "empty": jax.device_put(np.zeros((4, 512, 0), np.float32), sh)}}
+        ck = C.Checkpointer("ck", {{}})
+        ck.save(1, tree, {{"p": jax.numpy.ones(1)}})
+        back, _ = ck.restore(jax.tree.map(
+            lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=a.sharding), tree))
         la, lb = jax.tree.leaves(one.params), jax.tree.leaves(two.params)
         lc, ld = jax.tree.leaves(one1.params), jax.tree.leaves(two1.params)
         le, lf = jax.tree.leaves(one3.params), jax.tree.leaves(two3.params)
@@ -360,6 +373,10 @@ def test_two_devices_give_the_per_seed_results_of_one(tmp_path):
             three_seed_all_gathers=prog3._step.as_text().count("all-gather"),
             return_diff=max(abs(a["return"] - b["return"]) for a, b in zip(one.metrics, two.metrics)),
             success_equal=[a["success_rate"] for a in one.metrics] == [b["success_rate"] for b in two.metrics],
+            resumed_equal=all(np.array_equal(a, b) for a, b in
+                              zip(jax.tree.leaves(resumed.params), lb)),
+            empty_shards=[tuple(s.data.shape) for s in back["empty"].addressable_shards],
+            empty_read=np.asarray(back["empty"]).shape,
         )
         print("RESULT", json.dumps(out), flush=True)
     """
@@ -377,6 +394,8 @@ def test_two_devices_give_the_per_seed_results_of_one(tmp_path):
     # Seed-major flattening gave 27 all-gathers here (the env batch gathered every step).
     assert res["three_seed_all_gathers"] == 0, res
     assert res["return_diff"] < 1e-3 and res["success_equal"], res
+    assert res["resumed_equal"], res
+    assert res["empty_shards"] == [[2, 512, 0], [2, 512, 0]] and res["empty_read"] == [4, 512, 0], res
 
 
 def test_mesh_layout():

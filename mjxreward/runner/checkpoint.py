@@ -96,9 +96,13 @@ def structure_id(tree: Any) -> str:
 
 
 def _empty_like(abstract: Any):
+    zeros = np.zeros(abstract.shape, abstract.dtype)
     sharding = getattr(abstract, "sharding", None)
-    fn = lambda: jax.numpy.zeros(abstract.shape, abstract.dtype)  # noqa: E731
-    return jax.jit(fn, out_shardings=sharding)() if sharding is not None else fn()
+    # device_put, not a jitted zeros with out_shardings: for a size-0 array split over
+    # several devices, jax 0.9's jit gives every shard the global shape, and reading the
+    # array back (the restore's digest) then fails ("could not broadcast (4,512,0) into
+    # (2,512,0)"), so a run on 2 devices could not resume.
+    return jax.device_put(zeros, sharding) if sharding is not None else jax.numpy.asarray(zeros)
 
 
 def _unflatten(flat: dict, abstract: Any) -> Any:
