@@ -86,6 +86,24 @@ def test_the_rule_by_hand(level, episodes, successes, want_level, reset):
     np.testing.assert_array_equal(out["curriculum_episodes"], want)
 
 
+@pytest.mark.parametrize("level, successes, steps, want_level", [
+    (0.0, [0, 0], 0, 0.0),        # no steps yet: the floor is 0
+    (0.1, [0, 0], 300, 0.3),      # no rise by success; the floor is 300/1000
+    (0.5, [0, 0], 300, 0.5),      # the floor is below the level: the level stays
+    (0.5, [2, 2], 300, 0.75),     # a rise by success above the floor
+    (0.9, [0, 0], 2500, 1.0),     # past ramp_steps: the whole workspace
+])
+def test_the_floor_by_hand(level, successes, steps, want_level):
+    c = Curriculum(threshold=0.75, step=0.25, min_episodes=4, ramp_steps=1000)
+    out = jax.jit(c.pace)(_info(level, [2, 2], successes), jnp.float32(steps))
+    np.testing.assert_allclose(out["curriculum_level"], [want_level] * 2, atol=1e-6)
+    # Without a floor the same env steps change nothing.
+    plain = Curriculum(threshold=0.75, step=0.25, min_episodes=4)
+    out = plain.pace(_info(level, [2, 2], successes), jnp.float32(steps))
+    np.testing.assert_allclose(out["curriculum_level"], [min(level + 0.25, 1.0) if sum(successes) else level] * 2,
+                               atol=1e-6)
+
+
 def test_counting_skips_the_first_step_after_reset_and_counts_outcomes():
     c = Curriculum()
     info = c.init_info()
@@ -99,11 +117,12 @@ def test_counting_skips_the_first_step_after_reset_and_counts_outcomes():
 
 @pytest.mark.parametrize("value, randomize, message", [
     (True, "none", "curriculum needs randomize='workspace' (it widens the workspace draws), got randomize='none'"),
-    ("yes", "workspace", "curriculum must be True, False or a mapping of ['threshold', 'step', 'min_episodes', 'start'], got 'yes'"),
-    ({"speed": 1}, "workspace", "unknown curriculum field(s) ['speed']; allowed: ['threshold', 'step', 'min_episodes', 'start']"),
+    ("yes", "workspace", "curriculum must be True, False or a mapping of ['threshold', 'step', 'min_episodes', 'start', 'ramp_steps'], got 'yes'"),
+    ({"speed": 1}, "workspace", "unknown curriculum field(s) ['speed']; allowed: ['threshold', 'step', 'min_episodes', 'start', 'ramp_steps']"),
     ({"threshold": 1.5}, "workspace", "curriculum threshold must be a number in [0, 1], got 1.5"),
     ({"step": 0}, "workspace", "curriculum step must be a number in (0, 1], got 0"),
     ({"min_episodes": 2.5}, "workspace", "curriculum min_episodes must be an integer >= 1, got 2.5"),
+    ({"ramp_steps": -1}, "workspace", "curriculum ramp_steps must be an integer >= 0 (0: no floor), got -1"),
 ])
 def test_bad_curriculum_is_refused_with_one_line(value, randomize, message):
     with pytest.raises(ValueError) as e:

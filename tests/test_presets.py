@@ -93,7 +93,7 @@ def test_the_fresh_seed_cell_is_the_preset_on_seeds_no_tuning_run_used():
     assert cfg == presets.preset("dependable-B", seeds=10, seed=1000)
     for name in ("tuning_b", "tuning_b_population", "tuning_b_a2c", "tuning_workspace",
                  "tuning_workspace_curriculum", "tuning_workspace_30m",
-                 "tuning_workspace_curriculum_30m"):
+                 "tuning_workspace_curriculum_30m", "tuning_workspace_ramp"):
         tuning = ex.load_spec(name)
         for c in tuning.cells():
             t = ex.cell_config(c, tuning.cell_settings("default", c))
@@ -115,3 +115,16 @@ def test_a_stage3_cell_is_its_10m_cell_with_the_budget_tripled(short, long):
     ref = ex.cell_config(cell, ss.cell_settings("default", cell))
     assert cfg.timesteps == 3 * ref.timesteps == 30_000_000
     assert cfg.replace(timesteps=ref.timesteps) == ref
+
+
+def test_the_stage4_cell_is_stage3s_choice_with_the_floor_of_the_protocol():
+    """docs/protocol.md's stage 4 changes one thing in stage 3's curriculum cell: the
+    curriculum's floor, ramp_steps = 2 x T_level = 2 x 8.7 M."""
+    from mjxreward import experiments as ex
+
+    ramp, ref = ex.load_spec("tuning_workspace_ramp"), ex.load_spec("tuning_workspace_curriculum_30m")
+    (cell,) = ramp.cells()
+    cfg = ex.cell_config(cell, ramp.cell_settings("default", cell))
+    base = ex.cell_config(cell, ref.cell_settings("default", cell))
+    assert cfg.env_overrides == {"randomize": "workspace", "curriculum": {"ramp_steps": 2 * 8_700_000}}
+    assert cfg.replace(env_overrides=base.env_overrides) == base

@@ -98,6 +98,41 @@ def test_sampled_layouts_are_valid_and_in_range(arm_scene):
     assert changed.mean() > 0.95  # the default-layout fallback is rare
 
 
+def test_start_clearance_counts_each_capsule_over_its_whole_length():
+    """The start-clearance rule measures an obstacle's gap to each link's capsule in the
+    home pose: near either end of the upper arm it is on the arm, beside its middle but
+    clear of the capsule it is not (its bounding sphere, the old rule, covered that spot)."""
+    sc = S.load_scene("A")
+    d = mujoco.MjData(sc.model)
+    d.qpos[:] = sc.home_qpos
+    mujoco.mj_kinematics(sc.model, d)
+    a, b, rad = sc.start_segments
+    np.testing.assert_allclose(np.linalg.norm(b - a, axis=1), 2 * sc.arm_half, rtol=1e-6)
+    np.testing.assert_array_equal(rad, sc.arm_radius)
+    k = int(np.argmax(sc.arm_half))  # the longest link
+    g = sc.arm_geoms[k]
+    centre = d.geom_xpos[g]
+    axis = d.geom_xmat[g].reshape(3, 3)[:, 2]
+    side = -np.cross(axis, [0.0, 0.0, 1.0])  # away from the other links in this pose
+    side /= np.linalg.norm(side)
+    r = float(sc.obstacle_radii[0])
+
+    def on_arm(p):
+        lay = S.Layout(sc.default_layout.target, np.asarray(p, np.float32)[None])
+        return bool(sc.layout_violations(lay)["obstacle_on_arm"])
+
+    near = float(rad[k]) + r + S.START_CLEARANCE  # the clearance boundary, from the axis
+    for along in (-0.95, 0.0, 0.95):  # 5 mm inside the boundary, anywhere along the link
+        assert on_arm(centre + along * sc.arm_half[k] * axis + (near - 0.005) * side), along
+    for along in (0.0, 0.95):  # 5 mm outside it (at -0.95 the next link is within reach)
+        assert not on_arm(centre + along * sc.arm_half[k] * axis + (near + 0.005) * side), along
+    # Beside the middle, 5 mm clear of the capsule, but well inside the bounding sphere's
+    # clearance, which the old rule used (the link as a sphere of radius geom_rbound).
+    middle = centre + (near + 0.005) * side
+    assert np.linalg.norm(middle - centre) < float(sc.model.geom_rbound[g]) - 0.1
+    assert not on_arm(middle)
+
+
 def test_check_layout_rejects_bad_layouts():
     sc = S.load_scene("A")
     centre = sc.default_layout.obstacles[0]

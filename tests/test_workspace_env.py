@@ -115,8 +115,9 @@ def test_workspace_heldout_set_is_fixed_valid_interleaved_and_a_prefix_stream():
     assert len({tuple(t) for t in a.target.tolist()}) == 300
     other = heldout_workspace_layouts(30, seed=HELDOUT_SEED + 1)
     assert not np.allclose(other.target, b.target)
-    # Pinned: a JAX release that changed threefry's stream would move the benchmark.
-    np.testing.assert_allclose(a.target[0], [0.47200495, 0.66010064, 0.41805586], atol=1e-6)
+    # Pinned: a JAX release that changed threefry's stream, or a change of the layout
+    # rules, would move the benchmark (the capsule start-clearance rule moved it once).
+    np.testing.assert_allclose(a.target[0], [0.2078655, 0.41840833, 0.36041439], atol=1e-6)
     assert heldout_for("A", {"randomize": "workspace"}, 6).target.shape == (6, 3)
     assert heldout_for("A", {}, 6).obstacles.shape == (6, 1, 3)
 
@@ -167,15 +168,17 @@ def test_workspace_curriculum_trains_from_the_cli_resumes_after_sigkill_and_is_j
 
     The curriculum's rule with threshold 0 raises the level at every decision. Every env's
     episode is truncated at 10 steps (2 iterations of 5), so each of iterations 3, 5, 7 and
-    9 counts 8 ended episodes: a decision each (min_episodes 8), and the level is 1.0 by
-    iteration 10. A resume that lost the checkpointed level would restart it at 0 after
-    iteration 4 and end at 0.75."""
+    9 counts 8 ended episodes: a decision each (min_episodes 8). The floor (ramp_steps 800,
+    40 env steps per iteration) lifts the level to 0.05 i at iteration i: 0.1 at 2, so the
+    rises give 0.35, 0.6, 0.85 and 1.0 (capped). The floor needs the runner's env steps;
+    a resume that lost the checkpointed level would restart it after iteration 4 and give
+    0.25 (floor 0.25 at iteration 5, one rise from 0), not 0.6."""
     import json
 
     from mjxreward import cli
 
     out = tmp_path / "ws"
-    curriculum = {"threshold": 0.0, "step": 0.25, "min_episodes": 8}
+    curriculum = {"threshold": 0.0, "step": 0.25, "min_episodes": 8, "ramp_steps": 800}
     args = ["train", "--scene", "A", "--reward", "sa", "--seeds", "1", "--num-envs", "8",
             "--num-minibatches", "2", "--unroll-length", "5", "--timesteps", "400",
             "--policy-hidden", "8", "--value-hidden", "8", "--eval-interval", "2",
@@ -189,8 +192,9 @@ def test_workspace_curriculum_trains_from_the_cli_resumes_after_sigkill_and_is_j
     assert cfg["config"]["env_overrides"] == {"randomize": "workspace", "curriculum": curriculum}
     assert cfg["obs_size"] == 36
     rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
-    assert [(r["iteration"], r["curriculum_level"]) for r in rows] == [
-        (0, 0.0), (2, 0.0), (4, 0.25), (6, 0.5), (8, 0.75), (10, 1.0)]
+    assert [r["iteration"] for r in rows] == [0, 2, 4, 6, 8, 10]
+    np.testing.assert_allclose([r["curriculum_level"] for r in rows], [0.0, 0.1, 0.35, 0.6, 0.85, 1.0],
+                               atol=1e-6)
     capsys.readouterr()
     cli.main(["eval", str(out), "--layouts", "heldout", "--heldout-n", "6"])
     held = json.loads(capsys.readouterr().out)

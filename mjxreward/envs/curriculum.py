@@ -24,6 +24,12 @@ successes, since the seed's last decision. Once the seed's envs together have fi
 ``min_episodes``, the success fraction of those episodes decides: at or above
 ``threshold`` the level rises by ``step`` (at most to 1); the counts then restart. The
 level never falls.
+
+**The floor** (optional, ``ramp_steps > 0``): the level is at least
+``min(1, t / ramp_steps)`` after ``t`` env steps of the seed, so a seed whose training
+success stalls below ``threshold`` still reaches the whole workspace by ``ramp_steps``
+(docs/protocol.md, workspace stage 4). With ``ramp_steps = 0`` (the default) the level
+follows the success rule alone, as before the floor existed.
 """
 
 from __future__ import annotations
@@ -48,12 +54,15 @@ class Curriculum(NamedTuple):
       step: the level's rise, in (0, 1].
       min_episodes: finished episodes (over all of a seed's envs) a decision needs, >= 1.
       start: the level of the first training episodes, in [0, 1].
+      ramp_steps: env steps per seed by which the floor ``min(1, t / ramp_steps)`` reaches
+        the whole workspace, >= 0; 0: no floor.
     """
 
     threshold: float = 0.8
     step: float = 0.1
     min_episodes: int = 256
     start: float = 0.0
+    ramp_steps: int = 0
 
     def init_info(self) -> dict:
         """The curriculum's entries of a fresh env state's ``info`` (per env)."""
@@ -78,8 +87,10 @@ class Curriculum(NamedTuple):
                 "curriculum_successes": info["curriculum_successes"] + e * last_success,
                 "curriculum_live": jnp.ones((), jnp.float32)}
 
-    def pace(self, info: Mapping[str, Any]) -> dict:
+    def pace(self, info: Mapping[str, Any], env_steps=0) -> dict:
         """One decision over a seed's envs (leaves of shape ``(num_envs,)``), traceable.
+
+        ``env_steps`` is the seed's env steps so far (a scalar), for the floor.
 
         >>> import jax.numpy as jnp
         >>> c = Curriculum(threshold=0.5, step=0.25, min_episodes=4)
@@ -88,6 +99,11 @@ class Curriculum(NamedTuple):
         >>> out = c.pace(info)   # 5 episodes >= 4, 3/5 successes >= 0.5: the level rises
         >>> out["curriculum_level"].tolist(), out["curriculum_episodes"].tolist()
         ([0.25, 0.25], [0.0, 0.0])
+        >>> floor = Curriculum(min_episodes=4, ramp_steps=1000)   # 0/5 successes: no rise,
+        >>> info = {**info, "curriculum_successes": jnp.zeros(2)}  # but 600 steps of 1000
+        >>> c_out = floor.pace(info, env_steps=600)
+        >>> [round(x, 3) for x in c_out["curriculum_level"].tolist()]
+        [0.6, 0.6]
         """
         n = jnp.sum(info["curriculum_episodes"])
         s = jnp.sum(info["curriculum_successes"])
@@ -95,6 +111,8 @@ class Curriculum(NamedTuple):
         rise = decide & (s >= self.threshold * n)
         level = jnp.max(info["curriculum_level"])
         level = jnp.where(rise, jnp.minimum(level + self.step, 1.0), level)
+        if self.ramp_steps:
+            level = jnp.maximum(level, jnp.minimum(jnp.asarray(env_steps, jnp.float32) / self.ramp_steps, 1.0))
         keep = lambda x: jnp.where(decide, jnp.zeros_like(x), x)  # noqa: E731
         return {**info, "curriculum_level": jnp.full_like(info["curriculum_level"], level),
                 "curriculum_episodes": keep(info["curriculum_episodes"]),
@@ -136,7 +154,9 @@ def parse_curriculum(value, randomize: str) -> Curriculum | None:
               ("step", real(c.step) and 0 < c.step <= 1, "a number in (0, 1]"),
               ("min_episodes", isinstance(c.min_episodes, int) and not isinstance(c.min_episodes, bool)
                and c.min_episodes >= 1, "an integer >= 1"),
-              ("start", real(c.start) and 0 <= c.start <= 1, "a number in [0, 1]"))
+              ("start", real(c.start) and 0 <= c.start <= 1, "a number in [0, 1]"),
+              ("ramp_steps", isinstance(c.ramp_steps, int) and not isinstance(c.ramp_steps, bool)
+               and c.ramp_steps >= 0, "an integer >= 0 (0: no floor)"))
     for name, ok, allowed in checks:
         if not ok:
             raise ValueError(f"curriculum {name} must be {allowed}, got {getattr(c, name)!r}")

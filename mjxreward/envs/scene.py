@@ -246,18 +246,15 @@ class ArmScene:
         mujoco.mj_kinematics(m, data)
         self.home_ee = np.array(data.site_xpos[self.ee_site], np.float32)
         self.shoulder_pos = np.array(data.xpos[m.jnt_bodyid[1]], np.float32)  # shoulder_lift pivot
-        # NOTE: not arm_half/arm_radius. `geom_type[g] in (enum, enum)` is False for every
-        # geom here, so each link enters the start-clearance rule as its bounding sphere at
-        # its centre, not as its capsule. Kept as it is: the randomised and held-out layouts
-        # depend on it (see the README's known limits).
-        ends0, ends1, radii = [], [], []
-        for g in self.arm_geoms:
+        # Each link as its capsule in the home pose (its axis end points and radius), so
+        # an obstacle beside a long link is judged by its distance to the capsule, not to
+        # the link's bounding sphere. The same arm_half/arm_radius as the env's collisions.
+        ends0, ends1 = [], []
+        for g, half in zip(self.arm_geoms, self.arm_half):
             c, axis = data.geom_xpos[g], data.geom_xmat[g].reshape(3, 3)[:, 2]
-            half = m.geom_size[g, 1] if m.geom_type[g] in (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER) else 0.0
-            radius = m.geom_rbound[g] if half == 0.0 else m.geom_size[g, 0]
             ends0.append(c - half * axis)
             ends1.append(c + half * axis)
-            radii.append(radius)
+        radii = self.arm_radius
         self.start_segments = (np.array(ends0, np.float32), np.array(ends1, np.float32), np.array(radii, np.float32))
 
     @property

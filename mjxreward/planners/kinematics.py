@@ -58,7 +58,7 @@ class ArmKinematics:
         if checker not in ("auto", "mujoco", "numpy"):
             raise ValueError(f"checker must be 'auto', 'mujoco' or 'numpy', got {checker!r}")
         m, s = self.model, self.scene
-        # ints on both sides: a numpy int never equals MuJoCo's enum (the start_segments bug)
+        # ints on both sides: a numpy int never equals MuJoCo's enum in a tuple test
         shapes = (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_SPHERE))
         native_ok = all(int(m.geom_type[g]) in shapes for g in s.arm_geoms)
         if checker == "numpy" or (checker == "auto" and not native_ok):

@@ -301,7 +301,8 @@ class CompiledProgram(abc.ABC):
             return state, metrics
         env_state = state.env_state
         info = dict(env_state.info)
-        info.update(jax.vmap(curriculum.pace)({k: info[k] for k in INFO_KEYS}))
+        steps = state.iteration.astype(jnp.float32) * float(self.config.steps_per_iteration)
+        info.update(jax.vmap(curriculum.pace)({k: info[k] for k in INFO_KEYS}, steps))
         metrics = {**metrics, "curriculum_level": info["curriculum_level"][:, 0]}
         return state.replace(env_state=env_state.replace(info=info)), metrics
 
