@@ -4,6 +4,7 @@ import json
 import os
 import signal
 import threading
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -176,3 +177,40 @@ def test_a_cell_of_curves_alone_has_no_policy_to_load(tmp_path):
         load_policy_params(tmp_path)
     assert str(e.value) == (f"{str(tmp_path)!r} holds no trained policy: its config.json records "
                             "curves copied from results/table5, without checkpoints")
+
+
+def test_masked_episodes_until_done_gives_the_scan_and_stops_with_the_last_episode():
+    """A count-down env: episode i is done after steps[i] steps. Stopping once every
+    episode is done gives the scan's held states and folds; a fold that counts its calls
+    (regardless of ``on``) shows the loop ran max(steps) times, not the 10 of ``xs``."""
+    import jax
+    import jax.numpy as jnp
+
+    from mjxreward.runner.rollout import masked_episodes
+
+    class S(NamedTuple):
+        obs: jax.Array
+        left: jax.Array
+        done: jax.Array
+
+    def step(s, a):
+        left = s.left - 1
+        return S(s.obs + a, left, (left <= 0).astype(jnp.float32))
+
+    start = S(jnp.zeros(3), jnp.array([2, 4, 3]), jnp.zeros(3))
+
+    def fold(acc, ns, on, x):
+        total, calls = acc
+        return total + jnp.where(on, ns.obs * x, 0.0), calls + 1
+
+    def run(until):
+        return jax.jit(lambda s: masked_episodes(step, s, lambda obs, x: jnp.ones(3), fold,
+                                                 (jnp.zeros(3), 0), jnp.arange(10.0), hold=True,
+                                                 until_done=until))(start)
+
+    (s_scan, (tot_scan, n_scan)), (s_loop, (tot_loop, n_loop)) = run(False), run(True)
+    np.testing.assert_array_equal(s_loop.obs, s_scan.obs)
+    np.testing.assert_array_equal(s_loop.obs, [2.0, 4.0, 3.0])  # held at each episode's end
+    np.testing.assert_array_equal(tot_loop, tot_scan)
+    np.testing.assert_array_equal(tot_loop, [0 * 1 + 1 * 2, 0 + 2 + 6 + 12, 0 + 2 + 6])
+    assert (int(n_scan), int(n_loop)) == (10, 4)

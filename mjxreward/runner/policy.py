@@ -144,7 +144,9 @@ def evaluate_layouts(
       joint_paths: also return ``qpos``, (N, T + 1, 6) the arm's joint angles from the
         reset through every control step, rad (held once the episode has ended).
       batch: layouts per compiled rollout (default and at most :data:`LAYOUT_BATCH`); 1
-        times each query alone (the policy's latency).
+        times each query alone (the policy's latency). A batch stops stepping once all
+        its episodes have ended (success or collision), so one query costs the control
+        steps of its own episode.
 
     Returns:
       Per-layout NumPy arrays ``success``, ``collision`` (0/1), ``path_length`` (m, the
@@ -172,8 +174,9 @@ def evaluate_layouts(
             succ, coll, path, t_hit, qs = acc
             m = nxt.metrics
             t_hit = jnp.where(on & (m["success"] > 0), (t + 1) * env.dt, t_hit)
-            if joint_paths:
-                qs = qs.at[t + 1].set(jnp.where(on, nxt.pipeline_state.qpos[:6], qs[t]))
+            if joint_paths:  # the whole tail, so an episode's end holds to the last row
+                tail = (jnp.arange(steps + 1) > t)[:, None] & on
+                qs = jnp.where(tail, nxt.pipeline_state.qpos[:6], qs)
             return (jnp.where(on, m["success"], succ), jnp.where(on, m["collision"], coll),
                     jnp.where(on, m["path_length"], path), t_hit, qs)
 
@@ -181,7 +184,8 @@ def evaluate_layouts(
               if joint_paths else zero)
         _, (succ, coll, path, t_hit, qs) = masked_episodes(
             env.step, start, lambda obs, _: policy(obs), fold,
-            (zero, zero, zero, jnp.full((), jnp.nan), qs), jnp.arange(steps), hold=True, tie=key)
+            (zero, zero, zero, jnp.full((), jnp.nan), qs), jnp.arange(steps), hold=True, tie=key,
+            until_done=True)
         out = {"success": succ, "collision": coll, "path_length": path, "time_to_target": t_hit}
         return {**out, "qpos": qs} if joint_paths else out
 

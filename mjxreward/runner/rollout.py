@@ -145,7 +145,8 @@ def in_batches(n: int, size: int, run_batch) -> Any:
     return jax.tree.map(lambda *xs: np.concatenate(xs)[:n], *outs)
 
 
-def masked_episodes(step, state, act, fold, acc, xs, hold: bool = False, tie=None):
+def masked_episodes(step, state, act, fold, acc, xs, hold: bool = False, tie=None,
+                    until_done: bool = False):
     """The masked-episode loop every rollout of the package shares (traceable): the
     training evaluation, the held-out layout evaluation and the exploration probe.
 
@@ -163,6 +164,11 @@ def masked_episodes(step, state, act, fold, acc, xs, hold: bool = False, tie=Non
       xs: the per-step inputs (``jnp.arange(T)`` for the step index, or per-step keys).
       hold: keep a finished episode's state as it ended (one episode: ``on`` a scalar).
       tie: a PRNG key the carry is tied to (:func:`tied_to_key`), or ``None``.
+      until_done: stop stepping once every episode is done (a ``lax.while_loop``; under
+        ``vmap`` it runs until the batch's last episode ends). The result is the scan's
+        when ``fold`` leaves ``acc`` unchanged where ``on`` is False (every fold of the
+        package does) and ``hold`` is set: one query's rollout then costs its episode's
+        steps, not the time limit's.
 
     Returns:
       ``(final state, acc)``.
@@ -180,7 +186,21 @@ def masked_episodes(step, state, act, fold, acc, xs, hold: bool = False, tie=Non
     init = (state, jnp.ones(jnp.shape(state.done), bool), acc)
     if tie is not None:
         init = tied_to_key(tie, init)
-    (state, _, acc), _ = jax.lax.scan(body, init, xs)
+    if not until_done:
+        (state, _, acc), _ = jax.lax.scan(body, init, xs)
+        return state, acc
+    n = jax.tree.leaves(xs)[0].shape[0]
+
+    def more(carry):
+        i, (_, alive, _) = carry
+        return (i < n) & jnp.any(alive)
+
+    def advance(carry):
+        i, inner = carry
+        inner, _ = body(inner, jax.tree.map(lambda a: a[i], xs))
+        return i + 1, inner
+
+    _, (state, _, acc) = jax.lax.while_loop(more, advance, (jnp.zeros((), jnp.int32), init))
     return state, acc
 
 
