@@ -69,6 +69,16 @@ def check_cost(scene, layouts, checks: int = 2000, seed: int = 0) -> dict:
     return {k: float(np.median(v)) for k, v in out.items()}
 
 
+def latency_figures(seconds) -> dict:
+    """Median, 95th percentile and mean of per-query wall times (s).
+
+    >>> latency_figures([0.1, 0.2, 0.3, 0.4])
+    {'median': 0.25, 'p95': 0.385, 'mean': 0.25}
+    """
+    s = np.asarray(seconds, float)
+    return {"median": float(np.median(s)), "p95": float(np.percentile(s, 95)), "mean": float(s.mean())}
+
+
 def compare(ompl_rows: list, policy: dict | None) -> dict:
     """The side-by-side figures from per-layout OMPL results and the policy's arrays.
 
@@ -148,7 +158,11 @@ def main(argv=None) -> None:
 
         hy = hybrid_lib.hybrid(s, [_one(lay, i) for i in range(n)], policy, a.time_limit,
                                config=a.config)
-        c["hybrid"] = hybrid_lib.summarize(hy, policy_seconds=policy["seconds"] / n)
+        # One query alone: each is charged its own batch-1 rollout, compile excluded.
+        single = evaluate_layouts(a.run, lay, seed_index=a.seed_index, batch=1)["batch_seconds"]
+        c["policy_latency"] = latency_figures(single)
+        c["hybrid"] = hybrid_lib.summarize(hy, policy_seconds=single)
+        c["hybrid"]["reasons"] = _count(r.reason for r in hy if r.source != "policy")
     if workspace:
         counts = np.asarray(lay.active).sum(-1)
         c["by_obstacles"] = {int(k): compare([r for r, m in zip(rows, counts == k) if m],
@@ -159,19 +173,19 @@ def main(argv=None) -> None:
     _table(c, "all layouts")
     for k, ck in c.get("by_obstacles", {}).items():
         _table(ck, f"{k} obstacle(s)")
-    reasons = {}
-    for r in rows:
-        if not r.success:
-            reasons[r.reason] = reasons.get(r.reason, 0) + 1
+    reasons = _count(r.reason for r in rows if not r.success)
     if reasons:
         print("OMPL failures:", reasons)
     if "hybrid" in c:
         h = c["hybrid"]
         path = "–" if h["path_length_median"] is None else f"{h['path_length_median']:.3f} m"
+        pl = c["policy_latency"]
+        print(f"policy alone, one query at a time: latency median {pl['median']:.4f} s, p95 "
+              f"{pl['p95']:.4f} s (compile excluded)")
         print(f"hybrid ({a.config} OMPL fallback): success {h['success']:.3f} ({h['from_policy']} "
               f"from the policy, {h['from_ompl']} from OMPL), median path {path}, latency median "
-              f"{h['seconds_median']:.4f} s, p95 {h['seconds_p95']:.4f} s (the policy's batched "
-              "rollout share included)")
+              f"{h['seconds_median']:.4f} s, p95 {h['seconds_p95']:.4f} s (one query at a time: "
+              "its batch-1 rollout, the check and any fallback)")
     if a.json is not None:
         from mjxreward.runner.rundir import stamp
 
@@ -179,6 +193,18 @@ def main(argv=None) -> None:
                                       "seed_index": a.seed_index if a.run is not None else None,
                                       "ompl_failures": reasons,
                                       "provenance": stamp()}, indent=2) + "\n")
+
+
+def _count(reasons) -> dict:
+    """How often each reason occurs.
+
+    >>> _count(["a", "b", "a"])
+    {'a': 2, 'b': 1}
+    """
+    out: dict = {}
+    for r in reasons:
+        out[r] = out.get(r, 0) + 1
+    return out
 
 
 def _subset(policy: dict, mask) -> dict:

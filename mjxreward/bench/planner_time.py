@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from mjxreward.bench.planner import _one
+from mjxreward.bench.planner import _one, latency_figures
 
 
 def _args(argv):
@@ -38,16 +38,6 @@ def _args(argv):
     p.add_argument("--figure", type=pathlib.Path, default=None)
     p.add_argument("--json", type=pathlib.Path, default=None)
     return p.parse_args(argv)
-
-
-def latency_figures(seconds) -> dict:
-    """Median, 95th percentile and mean of per-query wall times (s).
-
-    >>> latency_figures([0.1, 0.2, 0.3, 0.4])
-    {'median': 0.25, 'p95': 0.385, 'mean': 0.25}
-    """
-    s = np.asarray(seconds, float)
-    return {"median": float(np.median(s)), "p95": float(np.percentile(s, 95)), "mean": float(s.mean())}
 
 
 _JOB: dict = {}

@@ -116,10 +116,11 @@ def hybrid(scene: ArmScene, layouts: Sequence, policy: dict, time_limit: float =
     return out
 
 
-def summarize(results: Sequence[HybridResult], policy_seconds: float = 0.0) -> dict:
+def summarize(results: Sequence[HybridResult], policy_seconds=0.0) -> dict:
     """The hybrid's figures: success, where the paths came from, the median path length
     (m) and the per-query latency's median and 95th percentile (s), each query charged
-    ``policy_seconds`` for the policy's rollout on top of its own time.
+    ``policy_seconds`` for the policy's rollout on top of its own time (a number for
+    all, or one per query, e.g. each query's batch-1 rollout).
 
     >>> rs = [HybridResult(True, "policy", 0.5, 0.01, ""), HybridResult(True, "ompl", 0.9, 0.21, "x"),
     ...       HybridResult(False, "none", float("nan"), 1.01, "x")]
@@ -128,7 +129,7 @@ def summarize(results: Sequence[HybridResult], policy_seconds: float = 0.0) -> d
     (0.667, 1, 1, 0.7, 0.22)
     """
     ok = np.array([r.success for r in results])
-    secs = np.array([r.seconds for r in results]) + policy_seconds
+    secs = np.array([r.seconds for r in results]) + np.asarray(policy_seconds, float)
     lengths = np.array([r.path_length for r in results])[ok]
     return {"queries": len(results), "success": round(float(ok.mean()), 3),
             "from_policy": sum(r.source == "policy" for r in results),
