@@ -127,6 +127,8 @@ def summarize(results: Sequence[HybridResult], policy_seconds=0.0) -> dict:
     >>> f = summarize(rs, policy_seconds=0.01)
     >>> f["success"], f["from_policy"], f["from_ompl"], f["path_length_median"], round(f["seconds_median"], 2)
     (0.667, 1, 1, 0.7, 0.22)
+    >>> round(summarize(rs, policy_seconds=[0.5, 0.0, 0.0])["seconds_median"], 2)  # per query
+    0.51
     """
     ok = np.array([r.success for r in results])
     secs = np.array([r.seconds for r in results]) + np.asarray(policy_seconds, float)

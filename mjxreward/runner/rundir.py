@@ -23,7 +23,7 @@ import numpy as np
 from mjxreward.runner.config import TrainConfig
 
 _VERSIONED = ("jax", "jaxlib", "brax", "mujoco", "mujoco_mjx", "flax", "optax",
-              "orbax.checkpoint", "numpy", "lifelines", "rliable")
+              "orbax.checkpoint", "numpy", "lifelines", "rliable", "ompl")
 
 
 def versions() -> dict:
