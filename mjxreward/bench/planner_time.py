@@ -2,11 +2,11 @@
 
 ``python -m mjxreward.bench planner_time --run RUN --layouts 100 --limits 0.05,0.1,0.5,1,5``
 plans every held-out layout with OMPL at each time limit (one query at a time, in one
-process, then in one process per core), and rolls the run's policy out twice: one query
-at a time (batch 1: its latency, compile excluded) and in batches of ``--batch`` (its
-throughput). It prints each figure and draws success against the median wall time per
-query (``--figure``), the policy as two points. ``--json`` writes the figures with their
-provenance.
+process, then in one process per core), and rolls the run's policy out one query at a
+time (batch 1: its latency, compile excluded) and at each of ``--batch`` parallel episodes
+(its throughput: the best of them). It prints each figure and draws success against the
+median wall time per query (``--figure``), the policy as two points. ``--json`` writes the
+figures with their provenance.
 """
 
 from __future__ import annotations
@@ -32,7 +32,8 @@ def _args(argv):
     p.add_argument("--layouts", type=int, default=100)
     p.add_argument("--limits", default="0.05,0.1,0.5,1,5", help="OMPL time limits, s")
     p.add_argument("--config", default="tuned", help="OMPL configuration (ompl_adapter.CONFIGS)")
-    p.add_argument("--batch", type=int, default=1024, help="the policy's throughput batch")
+    p.add_argument("--batch", default="32,128,1024",
+                   help="the policy's throughput batches (comma-separated; the best is reported)")
     p.add_argument("--processes", type=int, default=os.cpu_count() or 1,
                    help="OMPL processes for its throughput (one per core)")
     p.add_argument("--figure", type=pathlib.Path, default=None)
@@ -100,15 +101,20 @@ def ompl_sweep(scene, layouts, limits, config: str, processes: int = 1,
     return rows
 
 
-def policy_timing(run, layouts, seed_index: int, batch: int) -> dict:
-    """The policy's batch-1 latency and its throughput at ``batch``; its success."""
+def policy_timing(run, layouts, seed_index: int, batches) -> dict:
+    """The policy's batch-1 latency, its throughput at each of ``batches`` (one batch of
+    all the layouts, or fewer parallel episodes that the layouts stream through), the
+    best of them, and its success."""
     from mjxreward.runner.policy import evaluate_layouts
 
     n = len(np.asarray(layouts.target))
     one = evaluate_layouts(run, layouts, seed_index=seed_index, batch=1)
-    many = evaluate_layouts(run, layouts, seed_index=seed_index, batch=min(batch, n))
+    sizes = sorted({min(int(b), n) for b in batches})
+    rates = {b: n / evaluate_layouts(run, layouts, seed_index=seed_index, batch=b)["seconds"] for b in sizes}
+    best = max(rates, key=rates.get)
     return {"success": float(np.mean(one["success"])), "latency": latency_figures(one["batch_seconds"]),
-            "batch": min(batch, n), "throughput": n / many["seconds"]}
+            "batch": best, "throughput": rates[best],
+            "throughput_by_batch": {str(b): r for b, r in rates.items()}}
 
 
 def figure(sweep: list[dict], policy: dict | None, path, title: str) -> str:
@@ -153,7 +159,7 @@ def main(argv=None) -> None:
               f"{r['latency']['median']:.4f} s, p95 {r['latency']['p95']:.4f} s; throughput {extra}")
     pol = None
     if a.run is not None:
-        pol = policy_timing(a.run, lay, a.seed_index, a.batch)
+        pol = policy_timing(a.run, lay, a.seed_index, [int(b) for b in a.batch.split(",")])
         print(f"policy: success {pol['success']:.3f}, batch-1 latency median {pol['latency']['median']:.4f} s, "
               f"p95 {pol['latency']['p95']:.4f} s (compile excluded); throughput at batch "
               f"{pol['batch']}: {pol['throughput']:.0f} queries/s")

@@ -18,7 +18,7 @@ from mjxreward.runner import checkpoint as ckpt_lib
 from mjxreward.runner.config import TrainConfig
 from mjxreward.runner.program import make_network, policy_fn, resolve_episode_length, seed_keys
 from mjxreward.runner.rollout import (EPISODE_BATCH, eval_rollout, in_batches, masked_episodes,
-                                      summarize_eval)
+                                      streamed_episodes, summarize_eval)
 from mjxreward.runner.rundir import read_run_config
 
 
@@ -146,7 +146,12 @@ def evaluate_layouts(
       batch: layouts per compiled rollout (default and at most :data:`LAYOUT_BATCH`); 1
         times each query alone (the policy's latency). A batch stops stepping once all
         its episodes have ended (success or collision), so one query costs the control
-        steps of its own episode.
+        steps of its own episode. A given ``batch`` in ``(1, N)`` without ``joint_paths``
+        streams the layouts through that many parallel episodes: a slot whose episode
+        ends starts the next layout (one program for all ``N``; ``batch_seconds`` is then
+        its one time). On this CPU that is the fastest way through many queries
+        (docs/environments.md); the figures equal the batched ones but for float rounding
+        of ``path_length``.
 
     Returns:
       Per-layout NumPy arrays ``success``, ``collision`` (0/1), ``path_length`` (m, the
@@ -190,6 +195,8 @@ def evaluate_layouts(
         return {**out, "qpos": qs} if joint_paths else out
 
     keys = jax.random.split(jax.random.PRNGKey(seed), n + pad)
+    if batch is not None and 1 < size < n and not joint_paths:
+        return _streamed(env, policy, layouts, keys[:n], n, size, steps)
     chunk = lambda tree, i: jax.tree.map(lambda a: jnp.asarray(a[i:i + size]), tree)  # noqa: E731
     run = jax.jit(jax.vmap(one)).lower(chunk(keys, 0), chunk(padded, 0)).compile()  # not timed
     seconds: list[float] = []
@@ -203,6 +210,42 @@ def evaluate_layouts(
 
     out = in_batches(n, size, one_batch)
     return {**out, "seconds": float(sum(seconds)), "batch_seconds": np.asarray(seconds)}
+
+
+def _streamed(env, policy, layouts, keys, n: int, slots: int, steps: int) -> dict:
+    """:func:`evaluate_layouts`'s figures with its layouts streamed through ``slots``
+    parallel episodes (:func:`~mjxreward.runner.rollout.streamed_episodes`): a slot whose
+    episode ends starts the next layout, so the batch never steps a finished episode."""
+    lay = jax.tree.map(jnp.asarray, layouts)
+    keys = jnp.asarray(keys)
+
+    def run(keys, lay):
+        starts = jax.vmap(env.reset_to)(keys, lay)  # each layout's reset once, then gathered
+
+        def start(idx):
+            return jax.tree.map(lambda a: a[idx], starts)
+
+        def record(out, idx, ended, ns, t):
+            m = ns.metrics
+            hit = jnp.where(m["success"] > 0, t * env.dt, jnp.nan)
+            return {"success": out["success"].at[idx].set(m["success"]),
+                    "collision": out["collision"].at[idx].set(m["collision"]),
+                    "path_length": out["path_length"].at[idx].set(m["path_length"]),
+                    "time_to_target": out["time_to_target"].at[idx].set(hit)}
+
+        zeros = jnp.zeros(n + 1, jnp.float32)
+        out = {"success": zeros, "collision": zeros, "path_length": zeros,
+               "time_to_target": jnp.full(n + 1, jnp.nan, jnp.float32)}
+        out = streamed_episodes(jax.vmap(env.step), start, jax.vmap(policy), record, out, n, slots, steps)
+        return {k: v[:n] for k, v in out.items()}
+
+    compiled = jax.jit(run).lower(keys, lay).compile()  # not timed
+    keys, lay = jax.block_until_ready((keys, lay))
+    t0 = time.perf_counter()
+    out = jax.device_get(jax.block_until_ready(compiled(keys, lay)))
+    seconds = time.perf_counter() - t0
+    return {**{k: np.asarray(v) for k, v in out.items()}, "seconds": seconds,
+            "batch_seconds": np.asarray([seconds])}
 
 
 def summarize_layouts(result: dict, layouts) -> dict:

@@ -204,6 +204,60 @@ def masked_episodes(step, state, act, fold, acc, xs, hold: bool = False, tie=Non
     return state, acc
 
 
+def streamed_episodes(step, start, act, record, out, n: int, slots: int, steps: int):
+    """``n`` episodes through ``slots`` parallel slots (traceable): when a slot's episode
+    ends (``done``, or ``steps`` control steps), its figures are written and the slot
+    starts the next episode not yet played. A batch of queries then costs the steps its
+    episodes take, not ``ceil(n / slots)`` times its slowest episode.
+
+    Args:
+      step: ``(state, action) -> state`` of a batched env (``slots`` episodes).
+      start: ``indices (slots,) -> state``: the start states of those episodes.
+      act: ``obs -> action`` (batched).
+      record: ``(out, index (slots,), ended (slots,), next_state, t (slots,)) -> out``:
+        write each ended slot's figures at its episode's index (``t``: its steps so far,
+        1 on its first step); an index of ``n`` is a sink row for the others.
+      out: the figures' start values, leading axis ``n + 1`` (the last is the sink).
+      n: episodes to play; ``slots`` <= ``n``: parallel slots; ``steps``: per episode.
+
+    Returns:
+      ``out`` after every episode has ended.
+
+    >>> import jax.numpy as jnp
+    >>> from typing import NamedTuple
+    >>> class S(NamedTuple):
+    ...     obs: jax.Array
+    ...     left: jax.Array
+    ...     done: jax.Array
+    >>> long = jnp.array([3, 1, 2, 1, 5])               # episode i lasts long[i] steps
+    >>> step = lambda s, a: S(s.obs + a, s.left - 1, (s.left <= 1).astype(jnp.float32))
+    >>> start = lambda i: S(jnp.zeros(i.shape), long[jnp.minimum(i, 4)], jnp.zeros(i.shape))
+    >>> rec = lambda o, i, e, ns, t: o.at[jnp.where(e, i, 5)].set(ns.obs)
+    >>> streamed_episodes(step, start, lambda obs: jnp.ones_like(obs), rec, jnp.zeros(6), 5, 2, 4)[:5].tolist()
+    [3.0, 1.0, 2.0, 1.0, 4.0]
+    """
+    first = jnp.minimum(jnp.arange(slots), n)
+
+    def more(carry):
+        return jnp.any(carry[1] < n)
+
+    def advance(carry):
+        state, idx, t, nxt, out = carry
+        ns = step(state, act(state.obs))
+        t = t + 1
+        ended = (idx < n) & ((ns.done > 0) | (t >= steps))
+        out = record(out, jnp.where(ended, idx, n), ended, ns, t)
+        new = nxt + jnp.cumsum(ended) - 1  # the ended slots take the next indices in order
+        idx = jnp.where(ended, jnp.minimum(new, n), idx)
+        fresh = start(jnp.minimum(idx, n - 1))
+        pick = lambda a, b: jnp.where(ended.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)  # noqa: E731
+        state = jax.tree.map(pick, fresh, ns)
+        return state, idx, jnp.where(ended, 0, t), nxt + jnp.sum(ended), out
+
+    init = (start(first), first, jnp.zeros(slots, jnp.int32), jnp.asarray(slots, jnp.int32), out)
+    return jax.lax.while_loop(more, advance, init)[-1]
+
+
 def summarize_eval(per_episode: Mapping[str, Any], axis: int = -1) -> dict[str, Any]:
     """Means over episodes with the canonical names ``success_rate``, ``collision_rate``,
     ``final_distance``, ``path_length``, ``return`` (others keep their env names)."""
