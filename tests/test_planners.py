@@ -228,3 +228,51 @@ def test_the_planning_time_bench_writes_its_sweep_throughput_and_figure(tmp_path
     assert {"command", "date", "git", "versions"} <= set(doc["provenance"])
     assert (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
     assert "OMPL tuned at 0.2 s: success" in capsys.readouterr().out
+
+
+def test_bench_planner_hybrid_charges_each_query_its_own_rollout(monkeypatch, tmp_path, capsys):
+    """`bench planner --run RUN --hybrid` with the policy's rollout and OMPL stood in (their
+    own tests are above): query 0's target is at the hand, so the held home pose verifies;
+    query 1 the policy failed, so OMPL answers it. Each query's latency adds its own
+    batch-1 rollout time, and the JSON and the printout carry the figures."""
+    import json
+
+    from mjxreward.bench import planner
+    from mjxreward.planners import hybrid as H
+    from mjxreward.planners.ompl_adapter import PlanResult
+    from mjxreward.runner import policy as policy_mod
+
+    s = load_scene("A")
+    base = s.default_layout
+    lay = Layout(np.stack([s.home_ee, base.target]).astype(np.float32),
+                 np.stack([base.obstacles, base.obstacles]).astype(np.float32))
+    monkeypatch.setattr(planner, "queries", lambda run, scene, ws, n: ("A", False, s, lay))
+    home = np.asarray(s.home_qpos[:6], np.float64)
+
+    def fake_plan(scene, layout, limit, *a, **k):
+        return PlanResult(True, 0.7, 0.25, np.stack([home, home]))
+
+    def fake_rollout(run, layouts, seed_index=0, joint_paths=False, batch=None):
+        out = {"success": np.array([1.0, 0.0]), "collision": np.zeros(2),
+               "path_length": np.array([0.0, 0.5]), "time_to_target": np.array([0.04, np.nan]),
+               "seconds": 0.02}
+        if joint_paths:
+            out["qpos"] = np.broadcast_to(home, (2, 5, 6)).copy()
+        out["batch_seconds"] = np.array([0.1, 0.3]) if batch == 1 else np.array([0.02])
+        return out
+
+    monkeypatch.setattr("mjxreward.planners.ompl_adapter.plan", fake_plan)
+    monkeypatch.setattr(H, "plan", fake_plan)
+    monkeypatch.setattr(policy_mod, "evaluate_layouts", fake_rollout)
+    planner.main(["--run", str(tmp_path), "--layouts", "2", "--config", "tuned", "--hybrid",
+                  "--json", str(tmp_path / "hy.json")])
+    doc = json.loads((tmp_path / "hy.json").read_text())
+    h = doc["hybrid"]
+    assert (h["success"], h["from_policy"], h["from_ompl"]) == (1.0, 1, 1)
+    assert h["reasons"] == {"the policy did not reach the target": 1}
+    assert doc["policy_latency"]["median"] == pytest.approx(0.2)
+    # Query 0: its 0.1 s rollout and the check; query 1: its 0.3 s rollout and OMPL's call.
+    assert 0.2 <= h["seconds_median"] < 0.3 and 0.29 <= h["seconds_p95"] < 0.4
+    out = capsys.readouterr().out
+    assert "policy alone, one query at a time: latency median 0.2000 s" in out
+    assert "hybrid (tuned OMPL fallback): success 1.000 (1 from the policy, 1 from OMPL)" in out

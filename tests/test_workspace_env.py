@@ -201,18 +201,6 @@ def test_workspace_curriculum_trains_from_the_cli_resumes_after_sigkill_and_is_j
     assert held["set"] == "workspace" and held["layouts"] == 6
     assert {int(k): v["layouts"] for k, v in held["by_obstacles"].items()} == {1: 2, 2: 2, 3: 2}
     assert 0.0 <= held["success_rate"] <= 1.0 and (out / "heldout.png").read_bytes()[:4] == b"\x89PNG"
-    if ompl_adapter.available():  # the hybrid from the CLI: every query answered by someone
-        from mjxreward.bench import planner
-
-        planner.main(["--run", str(out), "--layouts", "3", "--time-limit", "1", "--config", "tuned",
-                      "--hybrid", "--json", str(tmp_path / "hy.json")])
-        doc = json.loads((tmp_path / "hy.json").read_text())
-        h = doc["hybrid"]
-        assert h["queries"] == 3 and h["from_policy"] + h["from_ompl"] == round(3 * h["success"])
-        assert h["success"] >= doc["ompl"]["success"] - 1 / 3  # OMPL's own run-to-run spread
-        assert 0 < doc["policy_latency"]["median"] <= h["seconds_median"]  # each query pays its rollout
-        assert sum(h["reasons"].values()) == 3 - h["from_policy"]
-        assert "policy alone, one query at a time" in capsys.readouterr().out
 
 
 @pytest.mark.skipif(not ompl_adapter.available(),
