@@ -276,3 +276,15 @@ def test_bench_planner_hybrid_charges_each_query_its_own_rollout(monkeypatch, tm
     out = capsys.readouterr().out
     assert "policy alone, one query at a time: latency median 0.2000 s" in out
     assert "hybrid (tuned OMPL fallback): success 1.000 (1 from the policy, 1 from OMPL)" in out
+
+
+@pytest.mark.parametrize("flag, value, message", [
+    ("--batch", "0,32", "argument --batch: must be comma-separated integers in [1, 1024], got '0,32'"),
+    ("--limits", "1,x", "argument --limits: must be comma-separated numbers > 0, got '1,x'"),
+])
+def test_planner_time_refuses_bad_lists_with_one_line(flag, value, message, capsys):
+    from mjxreward.bench import planner_time
+
+    with pytest.raises(SystemExit) as e:
+        planner_time.main([flag, value])
+    assert e.value.code == 2 and capsys.readouterr().err.strip().endswith(message)

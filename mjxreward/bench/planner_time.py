@@ -23,6 +23,19 @@ import numpy as np
 from mjxreward.bench.planner import _one, latency_figures
 
 
+def _numbers(kind, ok: str, test):
+    """An argparse type: comma-separated numbers of ``kind``, each passing ``test``."""
+    def parse(text):
+        try:
+            vals = [kind(x) for x in text.split(",")]
+        except ValueError:
+            vals = []
+        if not vals or not all(test(v) for v in vals):
+            raise argparse.ArgumentTypeError(f"must be comma-separated {ok}, got {text!r}")
+        return vals
+    return parse
+
+
 def _args(argv):
     p = argparse.ArgumentParser(prog="mjxreward.bench planner_time")
     p.add_argument("--run", type=pathlib.Path, default=None, help="a trained run directory")
@@ -30,9 +43,12 @@ def _args(argv):
     p.add_argument("--scene", default=None, help="A or B (default: the run's)")
     p.add_argument("--workspace", action="store_true", help="the workspace held-out set")
     p.add_argument("--layouts", type=int, default=100)
-    p.add_argument("--limits", default="0.05,0.1,0.5,1,5", help="OMPL time limits, s")
+    p.add_argument("--limits", default=[0.05, 0.1, 0.5, 1.0, 5.0],
+                   type=_numbers(float, "numbers > 0", lambda v: v > 0),
+                   help="OMPL time limits, s (comma-separated)")
     p.add_argument("--config", default="tuned", help="OMPL configuration (ompl_adapter.CONFIGS)")
-    p.add_argument("--batch", default="32,128,1024",
+    p.add_argument("--batch", default=[32, 128, 1024],
+                   type=_numbers(int, "integers in [1, 1024]", lambda v: 1 <= v <= 1024),
                    help="the policy's throughput batches (comma-separated; the best is reported)")
     p.add_argument("--processes", type=int, default=os.cpu_count() or 1,
                    help="OMPL processes for its throughput (one per core)")
@@ -148,7 +164,7 @@ def main(argv=None) -> None:
     from mjxreward.bench.planner import queries
 
     a = _args(argv or [])
-    limits = [float(x) for x in a.limits.split(",")]
+    limits = a.limits
     scene, ws, s, lay = queries(a.run, a.scene, a.workspace, a.layouts)
     which = "workspace" if ws else f"scene {scene}"
     sweep = ompl_sweep(s, lay, limits, a.config, a.processes, scene, ws)
@@ -159,7 +175,7 @@ def main(argv=None) -> None:
               f"{r['latency']['median']:.4f} s, p95 {r['latency']['p95']:.4f} s; throughput {extra}")
     pol = None
     if a.run is not None:
-        pol = policy_timing(a.run, lay, a.seed_index, [int(b) for b in a.batch.split(",")])
+        pol = policy_timing(a.run, lay, a.seed_index, a.batch)
         print(f"policy: success {pol['success']:.3f}, batch-1 latency median {pol['latency']['median']:.4f} s, "
               f"p95 {pol['latency']['p95']:.4f} s (compile excluded); throughput at batch "
               f"{pol['batch']}: {pol['throughput']:.0f} queries/s")
