@@ -108,6 +108,29 @@ def test_reset_step_and_scanned_episode_batched(batched):
 
 
 @pytest.mark.xdist_group("env")
+def test_envs_of_one_scene_share_one_trace_of_the_physics(env_a, monkeypatch):
+    """MJX's step is traced once per model structure in a process, not once per env: a
+    second env of the scene (another reward) lowers its step without running MJX's Python
+    again. (A fresh jitted wrapper, so the count does not depend on the tests before.)"""
+    from mujoco import mjx
+
+    from mjxreward.envs import arm
+
+    traces = []
+
+    def counted(model, data):
+        traces.append(1)
+        return mjx.step(model, data)
+
+    monkeypatch.setattr(arm, "_mjx_step", jax.jit(counted))
+    action = jnp.zeros(env_a[0].action_size)
+    for reward in ("sa", "position"):
+        env = env_a[0] if reward == "sa" else make("A", reward)
+        jax.jit(env.step).lower(jax.eval_shape(env.reset, jax.random.PRNGKey(0)), action)
+    assert traces == [1]
+
+
+@pytest.mark.xdist_group("env")
 def test_observation_layout(env_a):
     env, step = env_a
     state = step(env.reset(jax.random.PRNGKey(0)), jnp.full(6, 0.2))

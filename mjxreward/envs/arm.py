@@ -109,6 +109,14 @@ SCENE_SEQUENCE_LENGTH = {"A": 9, "B": 7}
 
 _REWARD_FIELDS = tuple(f.name for f in dataclasses.fields(RewardParams))
 
+# MJX's step and kinematics as jitted functions of (model, data): JAX caches a jitted
+# function's trace per argument structure, so every env, reward and program of one scene
+# in a process reuses one trace of the physics instead of re-running MJX's Python (about
+# 2-4 s of CPU per program on the reference machine: ``python -m mjxreward.bench trace``).
+# Inside a program they are inlined by XLA like the rest.
+_mjx_step = jax.jit(mjx.step)
+_mjx_kinematics = jax.jit(mjx.kinematics)
+
 
 def _norm(v, axis=-1):
     return jnp.sqrt(jnp.sum(v * v, axis=axis))
@@ -260,7 +268,7 @@ class ArmEnv(Env):
         d = self._data0.replace(qpos=qpos, mocap_pos=mocap)
         if radii is not None:
             d = d.replace(userdata=d.userdata.at[: self.num_obstacles].set(radii))
-        return mjx.kinematics(self.mjx_model, d)
+        return _mjx_kinematics(self.mjx_model, d)
 
     def reset(self, rng: jax.Array) -> State:
         """A new episode: home pose (+ optional noise), default or sampled layout."""
@@ -299,7 +307,7 @@ class ArmEnv(Env):
         """k MJX steps in ``lax.scan``; also: did any substep see a penetrating contact?"""
 
         def body(d, _):
-            d = mjx.step(self.mjx_model, d)
+            d = _mjx_step(self.mjx_model, d)
             hit = jnp.any(d._impl.contact.dist < 0)
             if self.layout_mode.exact_contacts:
                 # The obstacles take no part in MJX contacts here (per-episode radii): the
@@ -323,7 +331,7 @@ class ArmEnv(Env):
 
         ctrl = jnp.clip(action, -1.0, 1.0) * self._ctrl_limit
         d, contact_hit = self._substeps(d0.replace(ctrl=ctrl))
-        d = mjx.kinematics(self.mjx_model, d)  # positions of the state the step ends in
+        d = _mjx_kinematics(self.mjx_model, d)  # positions of the state the step ends in
 
         ee, target, obstacles, _, d_et, _, d_eo = self._geometry(d)
         collided = contact_hit | self._penetration(d)
