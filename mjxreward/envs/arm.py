@@ -315,9 +315,6 @@ class ArmEnv(Env):
                 hit = hit | self._penetration(d)
             return d, hit
 
-        # Size-0 leaves hold no data, but inside a sharded program they carry the mesh in
-        # their type, which would key a second trace of the physics: fresh ones do not.
-        d = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype) if x.size == 0 else x, d)
         # Flags as scan output, not carry: a constant-start carry is batched twice by vmap.
         d, hits = jax.lax.scan(body, d, None, length=self.n_substeps)
         return d, jnp.any(hits)
