@@ -93,7 +93,8 @@ def test_the_fresh_seed_cell_is_the_preset_on_seeds_no_tuning_run_used():
     assert cfg == presets.preset("dependable-B", seeds=10, seed=1000)
     for name in ("tuning_b", "tuning_b_population", "tuning_b_a2c", "tuning_workspace",
                  "tuning_workspace_curriculum", "tuning_workspace_30m",
-                 "tuning_workspace_curriculum_30m", "tuning_workspace_ramp"):
+                 "tuning_workspace_curriculum_30m", "tuning_workspace_ramp",
+                 "tuning_workspace_ramp_60m"):
         tuning = ex.load_spec(name)
         for c in tuning.cells():
             t = ex.cell_config(c, tuning.cell_settings("default", c))
@@ -128,3 +129,16 @@ def test_the_stage4_cell_is_stage3s_choice_with_the_floor_of_the_protocol():
     base = ex.cell_config(cell, ref.cell_settings("default", cell))
     assert cfg.env_overrides == {"randomize": "workspace", "curriculum": {"ramp_steps": 2 * 8_700_000}}
     assert cfg.replace(env_overrides=base.env_overrides) == base
+
+
+def test_the_stage5_cell_is_the_stage4_cell_with_the_budget_doubled():
+    """docs/protocol.md's stage 5 resumes stage 4's checkpoint: that holds only if its
+    TrainConfig differs from stage 4's in the budget alone (30 M -> 60 M by the rule)."""
+    from mjxreward import experiments as ex
+
+    long, short = ex.load_spec("tuning_workspace_ramp_60m"), ex.load_spec("tuning_workspace_ramp")
+    (cell,) = long.cells()
+    cfg = ex.cell_config(cell, long.cell_settings("default", cell))
+    ref = ex.cell_config(cell, short.cell_settings("default", cell))
+    assert cfg.timesteps == 2 * ref.timesteps == 60_000_000
+    assert cfg.replace(timesteps=ref.timesteps) == ref
