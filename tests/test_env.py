@@ -124,8 +124,7 @@ def test_envs_of_one_scene_share_one_trace_of_the_physics(env_a, monkeypatch):
 
     monkeypatch.setattr(arm, "_mjx_step", jax.jit(counted))
     action = jnp.zeros(env_a[0].action_size)
-    for reward in ("sa", "position"):
-        env = env_a[0] if reward == "sa" else make("A", reward)
+    for env in (env_a[0], make("A", "position")):
         jax.jit(env.step).lower(jax.eval_shape(env.reset, jax.random.PRNGKey(0)), action)
     assert traces == [1]
 

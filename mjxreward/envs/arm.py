@@ -110,10 +110,9 @@ SCENE_SEQUENCE_LENGTH = {"A": 9, "B": 7}
 _REWARD_FIELDS = tuple(f.name for f in dataclasses.fields(RewardParams))
 
 # MJX's step and kinematics as jitted functions of (model, data): JAX caches a jitted
-# function's trace per argument structure, so every env, reward and program of one scene
-# in a process reuses one trace of the physics instead of re-running MJX's Python (about
-# 2-4 s of CPU per program on the reference machine: ``python -m mjxreward.bench trace``).
-# Inside a program they are inlined by XLA like the rest.
+# function's trace per argument structure, so the envs of one scene in a process (another
+# reward, the next in-process cell) reuse one trace of the physics instead of re-running
+# MJX's Python (docs/cpu.md has the figures). Inside a program XLA inlines them.
 _mjx_step = jax.jit(mjx.step)
 _mjx_kinematics = jax.jit(mjx.kinematics)
 
