@@ -218,29 +218,11 @@ def eval(  # noqa: A001 - the subcommand's name
 
 def _eval_heldout(run_dir: pathlib.Path, n: Optional[int], seed_index: int, seed: int,
                   figure: pathlib.Path) -> None:
-    from mjxreward.envs.heldout import heldout_for, is_workspace
-    from mjxreward.runner.policy import evaluate_layouts, summarize_layouts
-    from mjxreward.runner.rundir import read_run_config, stamp
-    from mjxreward.viz.plots import heldout_failures_png
+    from mjxreward.experiments.heldout_scores import score_seed
 
     if n is not None and n < 1:
         raise UsageError(f"--heldout-n must be >= 1, got {n}")
-    cfg, _ = read_run_config(run_dir)
-    if cfg.scene not in ("A", "B"):
-        raise UsageError(f"held-out layouts exist for scenes A and B, not {cfg.scene!r}")
-    lay = heldout_for(cfg.scene, cfg.env_overrides, n)
-    r = evaluate_layouts(run_dir, lay, seed_index=seed_index, seed=seed)
-    workspace = is_workspace(cfg.env_overrides)
-    which = "workspace" if workspace else f"scene {cfg.scene}"
-    summary = {"set": which, **summarize_layouts(r, lay)}
-    if not workspace:
-        summary["obstacles"] = int(lay.obstacles.shape[1])
-    summary["figure"] = heldout_failures_png(
-        lay.target, lay.obstacles, r["success"], r["collision"], figure,
-        f"{run_dir.name}: {len(r['success'])} held-out layouts ({which})",
-        active=getattr(lay, "active", None))
-    summary["provenance"] = stamp()
-    print(json.dumps(summary, indent=2))
+    print(json.dumps(score_seed(run_dir, seed_index, n, figure, seed), indent=2))
 
 
 def experiment(

@@ -805,3 +805,68 @@ def test_cells_named_as_a_population_train_as_one_program_and_report_as_cells(tm
     with pytest.raises(ValueError, match="population key 'sequence_length' must be a \\[grid\\] key "
                                          "that names a TrainConfig field"):
         ex.load_spec("bad", spec_dir=tmp_path)
+
+
+def test_a_scale_with_heldout_layouts_scores_each_seed_once_reports_and_publishes_them(
+        tmp_path, monkeypatch):
+    """`heldout_layouts = 7`: after training, every seed of each trained cell is scored once
+    (a rerun at the same budget scores nothing; a longer budget scores again); the report's
+    section counts seeds at the threshold and takes the median seed, worked out by hand;
+    publishing copies the scores, and a rebuild from the published folder keeps them."""
+    from mjxreward.experiments import heldout_scores
+
+    (tmp_path / "ho.toml").write_text(SPEC.split("[[claims]]")[0].replace(
+        "sequence_length = [3, 9]\n", "").replace("timesteps = 1000", "timesteps = 1000\nheldout_layouts = 7"))
+    spec = ex.load_spec("ho", spec_dir=tmp_path)
+    assert spec.heldout_layouts("smoke") == 7 and "heldout_layouts" not in spec.cell_settings(
+        "smoke", spec.cells()[0])
+    rates = {("sparse", 0): 0.5, ("sparse", 1): 0.95, ("sa", 0): 0.9, ("sa", 1): 0.8999}
+    scored = []
+
+    def fake_score(run_dir, seed_index, n, figure):
+        scored.append((run_dir.name, seed_index, n))
+        figure.write_bytes(b"\x89PNG")
+        reward = "sparse" if "sparse" in run_dir.name else "sa"
+        return {"set": "workspace", "layouts": n, "success_rate": rates[reward, seed_index],
+                "collision_rate": 0.01, "figure": str(figure),
+                "by_obstacles": {"1": {"success_rate": 1.0}, "3": {"success_rate": 0.25}}}
+
+    monkeypatch.setattr(heldout_scores, "score_seed", fake_score)
+
+    def trainer(cell, scale, run_dir):
+        fake_trainer([])(cell, scale, run_dir)
+        (run_dir / "config.json").write_text(json.dumps({"obs_size": 3, "action_size": 1}))
+
+    out = tmp_path / "out"
+    report = ex.run_experiment(spec, "smoke", out, train_cell=trainer, log=lambda s: None)
+    names = [ex.cell_name(c) for c in spec.cells()]
+    assert sorted(scored) == sorted((n, i, 7) for n in names for i in (0, 1))
+    doc = json.loads((out / "heldout" / names[0] / "seed1.json").read_text())
+    assert doc["seed_index"] == 1 and doc["env_steps"] == 1000 and doc["figure"] == "failures_seed1.png"
+    text = report.read_text()
+    # sparse: 0.5 and 0.95 -> 1 of 2 at 0.9, median 0.725; sa: 0.9 counts, 0.8999 does not.
+    assert f"| {names[0]} | 7 | 1/2 | 0.725 | 0.500 | 0.500, 0.950 | 0.010, 0.010 |" in text
+    assert f"| {names[1]} | 7 | 1/2 | 0.900 | 0.900 | 0.900, 0.900 |" in text
+    assert f"| {names[1]} | 0 | 1.000 | 0.250 |" in text  # by count: 1 and 3 obstacles
+    scored.clear()
+    ex.run_experiment(spec, "smoke", out, train_cell=trainer, log=lambda s: None)
+    assert scored == []
+    for name in names:  # as a longer budget would leave it: seed 0 trained further
+        with open(out / "cells" / name / "metrics.jsonl", "a") as f:
+            f.write(json.dumps({"seed": 0, "env_steps": 1100, "success_rate": 1.0, "return": 1.0}) + "\n")
+    ex.run_experiment(spec, "smoke", out, train_cell=trainer, log=lambda s: None)
+    assert sorted(scored) == sorted((n, 0, 7) for n in names)
+    dest = tmp_path / "published"
+    ex.publish(out, dest)
+    assert (dest / "heldout" / names[1] / "failures_seed0.png").exists()
+    ex.rebuild(spec, dest, command="test")
+    assert f"| {names[0]} | 7 | 1/2 | 0.725 |" in (dest / "report.md").read_text()
+
+
+@pytest.mark.parametrize("value", [0, -3, 2.5, True, "3000"])
+def test_a_bad_heldout_layout_count_is_refused_at_load(tmp_path, value):
+    bad = SPEC.replace("timesteps = 1000", f"timesteps = 1000\nheldout_layouts = {json.dumps(value)}")
+    (tmp_path / "bad.toml").write_text(bad)
+    with pytest.raises(ValueError, match=rf"^bad.toml: \[scales.smoke\] heldout_layouts must be a "
+                                         rf"layout count >= 1, got {value!r}".replace("(", r"\(")):
+        ex.load_spec("bad", spec_dir=tmp_path)

@@ -8,7 +8,8 @@ Modules: ``spec`` (the TOML specs of ``train/experiments/``: grid, scales, claim
 statistics, and ``permutation``, the exact tests), ``status`` (where a running or stopped
 experiment stands, and the time it has left), ``cells`` (cells imported from a published
 table, and finished cells extended by new seeds) and ``sizing`` (the rule that sizes a
-baseline's budget and seeds from published cells), ``executors`` (where the cells train:
+baseline's budget and seeds from published cells), ``heldout_scores`` (each seed of a cell on
+the held-out layouts, for a scale with ``heldout_layouts``), ``executors`` (where the cells train:
 this machine's workers) and ``cluster`` (a Ray cluster, or SLURM through submitit). Their names are re-exported;
 ``landscape`` (what the dense terms pay where) and ``exploration`` (how often an untrained
 policy reaches the goal, the sparse reward's only signal), the evidence of the results'
@@ -22,6 +23,8 @@ from mjxreward.experiments.analysis import (CellStats, Comparison, baseline_for,
                                             compare, comparisons, sweep_ranking, sweep_ranks)
 from mjxreward.experiments.cluster import RayExecutor, SlurmExecutor, executor_for
 from mjxreward.experiments.executors import Executor, LocalExecutor, Task
+from mjxreward.experiments.heldout_scores import (heldout_summary, read_scores, score_cell,
+                                                  score_seed)
 from mjxreward.experiments.claims import (VERDICT_RULE, ClaimResult, claim_matches, fmt_ratio,
                                           fmt_steps, judge_claims)
 from mjxreward.experiments.report import (CURVE_COLUMNS, read_curves, rebuild_report,
@@ -40,7 +43,8 @@ __all__ = [
     "Executor", "ExperimentSpec", "LocalExecutor", "RayExecutor", "SlurmExecutor", "Task",
     "available_algorithms", "executor_for", "baseline_for", "cell_config", "cell_name",
     "cell_stats", "claim_matches", "compare", "comparisons", "default_train_cell",
-    "experiment_progress", "exploration", "import_published", "share_cells", "merge_extensions", "plan_extension", "plan_longer_budget", "fmt_ratio", "fmt_steps", "format_progress", "judge_claims",
+    "experiment_progress", "exploration", "heldout_summary", "read_scores", "score_cell",
+    "score_seed", "import_published", "share_cells", "merge_extensions", "plan_extension", "plan_longer_budget", "fmt_ratio", "fmt_steps", "format_progress", "judge_claims",
     "list_specs", "load_spec", "publish", "published_slice", "read_cell_run", "read_curves", "read_rows", "rebuild", "rebuild_report",
     "landscape", "run_experiment", "sizing", "stats", "sweep_ranking", "sweep_ranks", "write_provenance", "write_report",
 ]

@@ -15,6 +15,7 @@ import numpy as np
 from mjxreward.experiments.analysis import (CellStats, cell_stats, comparisons, sweep_ranking,
                                             sweep_ranks)
 from mjxreward.experiments.claims import VERDICT_RULE, fmt_ratio, fmt_steps, judge_claims
+from mjxreward.experiments.heldout_scores import heldout_section
 from mjxreward.experiments.spec import ExperimentSpec, available_algorithms, cell_name, read_rows
 
 
@@ -160,6 +161,7 @@ def rebuild_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
             lines.append(f"| {r.claim.text}{variant} | {r.paper} | {ours} | **{r.verdict}** |")
     else:
         lines.append("This table states no figure to compare.")
+    lines += heldout_section(out, [cell_name(c) for c in cells], spec.threshold)
     lines += _retried_section(out)
     lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
     lines += ["", "Raw per-seed curves: `curves.csv` (and each cell's `metrics.jsonl`)."]

@@ -24,6 +24,7 @@ from mjxreward.runner.loop import train
 from mjxreward.runner.rundir import command_line, git_revision, machine, versions
 from mjxreward.runner.signals import stop_requested
 from mjxreward.experiments.executors import CellInterrupted, Executor, LocalExecutor, Task
+from mjxreward.experiments.heldout_scores import HELDOUT_DIR, score_cell
 
 __all__ = ["CellInterrupted", "PUBLISHED", "default_train_cell", "publish", "rebuild",
            "run_experiment", "write_provenance"]
@@ -144,6 +145,9 @@ def run_experiment(
         added = merge_extensions(out / "cells" / cell_name(cell))
         if added:
             log(f"{cell_name(cell)}: {added} new seed(s) merged")
+    n_heldout = spec.heldout_layouts(scale)
+    if n_heldout is not None:
+        _score_heldout(cells, out, n_heldout, log)
     write_provenance(out, spec, scale, cells, trained, started, time.time(),
                      workers, command, revision, executor=where)
     report = write_report(spec, scale, out, cells)
@@ -153,13 +157,31 @@ def run_experiment(
     return report
 
 
+def _score_heldout(cells, out: pathlib.Path, n: int, log) -> None:
+    """Each finished cell's seeds on ``n`` held-out layouts (``OUT/heldout/<cell>/``); a
+    cell that holds curves without checkpoints (imported or shared) is said and skipped."""
+    for cell in cells:
+        name = cell_name(cell)
+        run_dir = out / "cells" / name
+        if not (run_dir / DONE).exists():
+            continue  # not trained to the end (failed or stopped): scored once it is
+        try:
+            raw = json.loads((run_dir / "config.json").read_text())
+        except (OSError, ValueError):
+            raw = {}
+        if "obs_size" not in raw:
+            log(f"{name}: no held-out score (no trained policy here, only curves)")
+            continue
+        score_cell(run_dir, out / HELDOUT_DIR / name, n, log)
+
+
 PUBLISHED = ("report.md", "curves.csv", "provenance.json")
 
 
 def publish(out: str | pathlib.Path, dest: str | pathlib.Path) -> list[pathlib.Path]:
     """Copies what a reader needs of an experiment (``report.md``, ``curves.csv``,
-    ``provenance.json`` and the figures, not the cells' checkpoints) from ``out`` to
-    ``dest`` (e.g. ``results/table5``), replacing what was there.
+    ``provenance.json``, the figures and the held-out scores of ``heldout/``, not the cells'
+    checkpoints) from ``out`` to ``dest`` (e.g. ``results/table5``), replacing what was there.
 
     Raises:
       FileNotFoundError: ``out`` holds no report yet.
@@ -173,7 +195,14 @@ def publish(out: str | pathlib.Path, dest: str | pathlib.Path) -> list[pathlib.P
     for old in dest.glob("*.png"):
         old.unlink()
     files = [out / n for n in PUBLISHED if (out / n).exists()] + sorted(out.glob("*.png"))
-    return [pathlib.Path(shutil.copy2(f, dest / f.name)) for f in files]
+    copied = [pathlib.Path(shutil.copy2(f, dest / f.name)) for f in files]
+    for cell in sorted(p for p in (out / HELDOUT_DIR).glob("*") if p.is_dir()):
+        to = dest / HELDOUT_DIR / cell.name
+        shutil.rmtree(to, ignore_errors=True)
+        to.mkdir(parents=True)
+        copied += [pathlib.Path(shutil.copy2(f, to / f.name)) for f in sorted(cell.iterdir())
+                   if f.suffix in (".json", ".png")]
+    return copied
 
 
 def rebuild(spec: ExperimentSpec, out: str | pathlib.Path, scale: str | None = None,

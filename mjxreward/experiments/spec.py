@@ -55,6 +55,11 @@ values, and the entry's other keys are TrainConfig fields::
     [[scales.default.override]]     # the cells that decide a claim get more seeds
     where = {scene = "B", reward = "subtask", algorithm = "a2c"}
     seeds = 24
+
+A scale's ``heldout_layouts = N`` (not a TrainConfig field) scores every seed of each
+finished cell on the first ``N`` layouts of the held-out set that judges it, into
+``OUT/heldout/<cell>/`` (:mod:`mjxreward.experiments.heldout_scores`); the report gains a
+section on them.
 """
 
 from __future__ import annotations
@@ -150,10 +155,20 @@ class ExperimentSpec:
         if name not in self.scales:
             raise ValueError(f"unknown scale {name!r} for {self.name}; choose one of {sorted(self.scales)}")
         raw = self.scales[name]
-        out = {k: v for k, v in raw.items() if not _is_sub_table(k, v)}
+        out = {k: v for k, v in raw.items() if not _is_sub_table(k, v) and k != HELDOUT_KEY}
         if algorithm is not None:
             out.update(raw.get(algorithm, {}))
         return out
+
+    def heldout_layouts(self, name: str) -> int | None:
+        """The held-out layouts each seed of scale ``name`` is scored on after training
+        (its ``heldout_layouts``; :mod:`mjxreward.experiments.heldout_scores`), or None.
+
+        >>> load_spec("table5").heldout_layouts("default") is None  # its cells: curves alone
+        True
+        """
+        self.scale(name)  # an unknown scale is refused as there
+        return self.scales[name].get(HELDOUT_KEY)
 
     def cell_settings(self, name: str, cell: Mapping[str, Any]) -> dict:
         """The scale's fields for one cell: its algorithm's sub-table, then its reward's
@@ -169,6 +184,9 @@ class ExperimentSpec:
 
 #: The list of per-slice entries of a scale (``[[scales.NAME.override]]``).
 OVERRIDE = "override"
+
+#: A scale's held-out layout count (scores after training), not a TrainConfig field.
+HELDOUT_KEY = "heldout_layouts"
 
 
 def _matches(where: Mapping[str, Any], cell: Mapping[str, Any]) -> bool:
@@ -212,6 +230,10 @@ def load_spec(name_or_path: str | pathlib.Path, spec_dir: pathlib.Path = SPEC_DI
                                  f"[grid] does not vary 'sequence_length'")
         for scale_name, fields in raw.get("scales", {}).items():
             _check_overrides(path.name, scale_name, grid, fields.get(OVERRIDE, []))
+            n = fields.get(HELDOUT_KEY)
+            if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+                raise ValueError(f"{path.name}: [scales.{scale_name}] {HELDOUT_KEY} must be "
+                                 f"a layout count >= 1, got {n!r}")
             for k, v in fields.items():
                 if k == OVERRIDE:
                     continue

@@ -1,0 +1,209 @@
+"""Held-out scores of an experiment's cells: every seed's policy, one deterministic
+episode on each layout of the held-out set that judges it (the workspace set for a
+workspace-level run; :func:`mjxreward.envs.heldout.heldout_for`).
+
+A scale that sets ``heldout_layouts = N`` (``train/experiments/dependable_workspace.toml``)
+has :func:`~mjxreward.experiments.run.run_experiment` score each finished cell on the first
+``N`` held-out layouts: ``OUT/heldout/<cell>/seed{i}.json`` (the figures of ``mjxreward eval
+RUN --layouts heldout --seed-index i``, with the env steps the policy was trained for) and
+``failures_seed{i}.png``. A seed whose JSON matches the cell's budget and ``N`` is not scored
+again, so a stopped experiment resumes its scoring too. The report
+(:func:`~mjxreward.experiments.report.rebuild_report`) reads these files back.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import statistics
+from typing import Callable, Mapping, Sequence
+
+from mjxreward.experiments.spec import read_rows
+
+#: Where the scores live, under an experiment's directory (and a published copy of it).
+HELDOUT_DIR = "heldout"
+
+
+def score_seed(run_dir: str | os.PathLike, seed_index: int = 0, n: int | None = None,
+               figure: str | os.PathLike | None = None, seed: int = 12345) -> dict:
+    """One seed of a trained run on the held-out set that judges it.
+
+    Args:
+      run_dir: a training run directory (scene A or B).
+      seed_index: which of the run's seeds.
+      n: how many held-out layouts (None: the whole set: 3,000 for the workspace level,
+        1,000 for a scene's own layouts).
+      figure: where to draw the top view of the failures (None: no figure).
+      seed: the PRNG seed of the episodes (start-pose noise, when the env has any).
+
+    Returns:
+      ``{"set", "layouts", "success_rate", "collision_rate", "path_length_median" (m),
+      "time_to_target_median" (s), "rollout_seconds"}``, ``"by_obstacles"`` for the
+      workspace set (``{count: the same figures}``), ``"obstacles"`` for a scene's set,
+      ``"figure"`` when drawn, and ``"provenance"`` (the date, revision and versions).
+
+    Raises:
+      ValueError: ``n < 1``, or a run of a scene without held-out layouts.
+
+    >>> score_seed("runs/ws", seed_index=1, n=0)
+    Traceback (most recent call last):
+    ValueError: the held-out layout count must be an integer >= 1, got 0
+    """
+    from mjxreward.envs.heldout import heldout_for, is_workspace
+    from mjxreward.runner.policy import evaluate_layouts, summarize_layouts
+    from mjxreward.runner.rundir import read_run_config, stamp
+
+    if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+        raise ValueError(f"the held-out layout count must be an integer >= 1, got {n!r}")
+    run_dir = pathlib.Path(run_dir)
+    cfg, _ = read_run_config(run_dir)
+    if cfg.scene not in ("A", "B"):
+        raise ValueError(f"held-out layouts exist for scenes A and B, not {cfg.scene!r}")
+    lay = heldout_for(cfg.scene, cfg.env_overrides, n)
+    r = evaluate_layouts(run_dir, lay, seed_index=seed_index, seed=seed)
+    workspace = is_workspace(cfg.env_overrides)
+    which = "workspace" if workspace else f"scene {cfg.scene}"
+    summary = {"set": which, **summarize_layouts(r, lay)}
+    if not workspace:
+        summary["obstacles"] = int(lay.obstacles.shape[1])
+    if figure is not None:
+        from mjxreward.viz.plots import heldout_failures_png
+
+        summary["figure"] = heldout_failures_png(
+            lay.target, lay.obstacles, r["success"], r["collision"], pathlib.Path(figure),
+            f"{run_dir.name}: {len(r['success'])} held-out layouts ({which})",
+            active=getattr(lay, "active", None))
+    summary["provenance"] = stamp()
+    return summary
+
+
+def _trained_steps(run_dir: pathlib.Path) -> dict[int, int]:
+    """Each seed index's env steps at its last evaluation (``metrics.jsonl``)."""
+    out: dict[int, int] = {}
+    for r in read_rows(run_dir):
+        i = int(r.get("seed_index", r["seed"]))
+        out[i] = max(out.get(i, 0), int(r["env_steps"]))
+    return out
+
+
+def score_cell(run_dir: str | os.PathLike, dest: str | os.PathLike, n: int,
+               log: Callable[[str], None] = print, score: Callable[..., dict] | None = None
+               ) -> list[dict]:
+    """Scores every seed of a finished cell into ``dest/seed{i}.json`` (and
+    ``failures_seed{i}.png``), skipping a seed already scored on ``n`` layouts at the
+    cell's present budget.
+
+    Each JSON is :func:`score_seed`'s figures plus ``seed_index`` and ``env_steps`` (what
+    the scored policy was trained for). It is written whole or not at all, so a kill
+    loses only the seed being scored.
+
+    Args:
+      run_dir: the cell's run directory (trained).
+      dest: the folder of its scores.
+      n: the held-out layouts per seed.
+      log: where progress lines go.
+      score: the scorer (None: :func:`score_seed`), called as
+        ``score(run_dir, seed_index=i, n=n, figure=path)``.
+
+    Returns:
+      Every seed's figures, by seed index.
+
+    >>> import json, pathlib, tempfile
+    >>> run = pathlib.Path(tempfile.mkdtemp())
+    >>> row = {"seed": 0, "seed_index": 0, "env_steps": 500, "success_rate": 1.0}
+    >>> _ = (run / "metrics.jsonl").write_text(json.dumps(row) + "\\n")
+    >>> fake = lambda run_dir, seed_index, n, figure: {"layouts": n, "success_rate": 0.9}
+    >>> [d["env_steps"] for d in score_cell(run, run / "ho", 10, score=fake)]
+    tmp...: held-out score of seed 0 (10 layouts)
+    [500]
+    >>> score_cell(run, run / "ho", 10, score=None)[0]["success_rate"]  # scored already
+    0.9
+    """
+    run_dir, dest = pathlib.Path(run_dir), pathlib.Path(dest)
+    score = score_seed if score is None else score
+    dest.mkdir(parents=True, exist_ok=True)
+    steps = _trained_steps(run_dir)
+    out = []
+    for i in sorted(steps):
+        path = dest / f"seed{i}.json"
+        old = _read(path)
+        if old is not None and old.get("env_steps") == steps[i] and old.get("layouts") == n:
+            out.append(old)
+            continue
+        log(f"{run_dir.name}: held-out score of seed {i} ({n:,} layouts)")
+        doc = {"seed_index": i, "env_steps": steps[i],
+               **score(run_dir, seed_index=i, n=n, figure=dest / f"failures_seed{i}.png")}
+        if "figure" in doc:
+            doc["figure"] = pathlib.Path(doc["figure"]).name  # beside the JSON, wherever it is copied
+        tmp = path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(doc, indent=2) + "\n")
+        tmp.replace(path)
+        out.append(doc)
+    return out
+
+
+def _read(path: pathlib.Path) -> dict | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def read_scores(folder: str | os.PathLike) -> list[dict]:
+    """The ``seed{i}.json`` files of one cell's scores, by seed index ([] if none)."""
+    docs = [_read(p) for p in pathlib.Path(folder).glob("seed*.json")]
+    return sorted((d for d in docs if d is not None), key=lambda d: d.get("seed_index", 0))
+
+
+def heldout_summary(scores: Sequence[Mapping], threshold: float = 0.9) -> dict:
+    """The goal's figures over a cell's seeds: how many reach ``threshold`` held-out
+    success, the median seed's success, and the worst and best seeds'.
+
+    >>> heldout_summary([{"success_rate": s} for s in (0.8, 0.95, 0.91, 0.97)])
+    {'seeds': 4, 'at_threshold': 3, 'median': 0.93, 'worst': 0.8, 'best': 0.97}
+    """
+    rates = [float(s["success_rate"]) for s in scores]
+    if not rates:
+        raise ValueError("no held-out scores to summarise")
+    return {"seeds": len(rates), "at_threshold": sum(r >= threshold for r in rates),
+            "median": round(statistics.median(rates), 12), "worst": min(rates),
+            "best": max(rates)}
+
+
+def heldout_section(out: pathlib.Path, names: Sequence[str], threshold: float = 0.9) -> list[str]:
+    """The report's lines on the held-out scores of the cells ``names`` ([] if none)."""
+    scored = {name: read_scores(out / HELDOUT_DIR / name) for name in names}
+    scored = {k: v for k, v in scored.items() if v}
+    if not scored:
+        return []
+    lines = ["", "## Held-out layouts", "",
+             f"Each seed's last policy, one deterministic episode on each held-out layout "
+             f"(`{HELDOUT_DIR}/<cell>/seed<i>.json`; `mjxreward eval CELL --layouts heldout "
+             f"--seed-index i` gives the same figures). Seeds at {threshold}: those whose "
+             f"held-out success reaches it.", "",
+             "| cell | layouts | seeds at the threshold | median seed | worst seed | "
+             "success per seed | collision per seed |", "|---|---|---|---|---|---|---|"]
+    for name, scores in scored.items():
+        s = heldout_summary(scores, threshold)
+        per = ", ".join(f"{x['success_rate']:.3f}" for x in scores)
+        coll = ", ".join(f"{x['collision_rate']:.3f}" for x in scores)
+        sizes = sorted({int(x["layouts"]) for x in scores})
+        lines.append(f"| {name} | {'/'.join(f'{v:,}' for v in sizes)} | {s['at_threshold']}/"
+                     f"{s['seeds']} | {s['median']:.3f} | {s['worst']:.3f} | {per} | {coll} |")
+    counts = sorted({k for sc in scored.values() for x in sc for k in x.get("by_obstacles", {})},
+                    key=int)
+    if counts:
+        lines += ["", "Success by obstacle count, per seed:", "",
+                  "| cell | seed | " + " | ".join(f"{k} obstacle(s)" for k in counts) + " |",
+                  "|---|---|" + "---|" * len(counts)]
+        for name, scores in scored.items():
+            for x in scores:
+                by = x.get("by_obstacles", {})
+                lines.append(f"| {name} | {x.get('seed_index', '–')} | " + " | ".join(
+                    f"{by[k]['success_rate']:.3f}" if k in by else "–" for k in counts) + " |")
+    return lines
+
+
+__all__ = ["HELDOUT_DIR", "heldout_section", "heldout_summary", "read_scores",
+           "score_cell", "score_seed"]
