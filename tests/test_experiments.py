@@ -842,7 +842,8 @@ def test_a_scale_with_heldout_layouts_scores_each_seed_once_reports_and_publishe
     names = [ex.cell_name(c) for c in spec.cells()]
     assert sorted(scored) == sorted((n, i, 7) for n in names for i in (0, 1))
     doc = json.loads((out / "heldout" / names[0] / "seed1.json").read_text())
-    assert doc["seed_index"] == 1 and doc["env_steps"] == 1000 and doc["figure"] == "failures_seed1.png"
+    assert doc["seed_index"] == doc["seed"] == 1 and doc["env_steps"] == 1000
+    assert doc["figure"] == "failures_seed1.png"
     text = report.read_text()
     # sparse: 0.5 and 0.95 -> 1 of 2 at 0.9, median 0.725; sa: 0.9 counts, 0.8999 does not.
     assert f"| {names[0]} | 7 | 1/2 | 0.725 | 0.500 | 0.500, 0.950 | 0.010, 0.010 |" in text

@@ -58,7 +58,7 @@ def test_an_unknown_preset_is_one_line_and_exit_2(capsys):
         cli.main(["train", "--preset", "fastest"])
     assert e.value.code == 2
     assert capsys.readouterr().err == ("mjxreward: error: unknown preset 'fastest'; choose one "
-                                       "of ['dependable-B']\n")
+                                       "of ['dependable-B', 'dependable-workspace']\n")
     with pytest.raises(ValueError, match=r"unknown TrainConfig field\(s\) \['speed'\]"):
         presets.preset("dependable-B", speed=2)
 
@@ -142,3 +142,21 @@ def test_the_stage5_cell_is_the_stage4_cell_with_the_budget_doubled():
     ref = ex.cell_config(cell, short.cell_settings("default", cell))
     assert cfg.timesteps == 2 * ref.timesteps == 60_000_000
     assert cfg.replace(timesteps=ref.timesteps) == ref
+
+
+def test_the_workspace_fresh_seed_cell_is_the_preset_and_scores_every_seed_held_out():
+    """train/experiments/dependable_workspace.toml trains exactly `dependable-workspace` on
+    seeds 1000-1009 and scores each on the 3,000 held-out layouts; the preset is the chosen
+    tuning stage's configuration (docs/protocol.md, stage 5) with one seed."""
+    from mjxreward import experiments as ex
+
+    spec = ex.load_spec("dependable_workspace")
+    (cell,) = spec.cells()
+    cfg = ex.cell_config(cell, spec.cell_settings("default", cell))
+    assert cfg == presets.preset("dependable-workspace", seeds=10, seed=1000)
+    assert spec.heldout_layouts("default") == 3000
+    chosen = ex.load_spec("tuning_workspace_ramp_60m")
+    (tc,) = chosen.cells()
+    tuned = ex.cell_config(tc, chosen.cell_settings("default", tc))
+    assert presets.preset("dependable-workspace") == tuned.replace(seeds=1, seed=0)
+    assert spec.heldout_layouts("smoke") == 6  # the smoke scale scores a few layouts

@@ -49,6 +49,8 @@ def test_report_rebuilds_from_its_curves(table, tmp_path):
     assert differ == [] if table.name not in RERUNNING else differ, (table.name, differ)
     for name in ("curves.csv", "provenance.json"):
         shutil.copy(table / name, tmp_path / name)
+    for cell in (table / "heldout").glob("*/"):  # the held-out scores of a heldout_layouts scale
+        shutil.copytree(cell, tmp_path / "heldout" / cell.name)
     rebuilt = ex.rebuild(spec, tmp_path, command="mjxreward experiment --rebuild").read_text()
     assert rebuilt == (table / "report.md").read_text()
     # The rebuild is recorded, after whatever rebuilds the published provenance lists.

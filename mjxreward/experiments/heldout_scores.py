@@ -78,12 +78,12 @@ def score_seed(run_dir: str | os.PathLike, seed_index: int = 0, n: int | None = 
     return summary
 
 
-def _trained_steps(run_dir: pathlib.Path) -> dict[int, int]:
-    """Each seed index's env steps at its last evaluation (``metrics.jsonl``)."""
-    out: dict[int, int] = {}
+def _trained(run_dir: pathlib.Path) -> dict[int, tuple[int, int]]:
+    """Each seed index's ``(seed, env steps at its last evaluation)`` (``metrics.jsonl``)."""
+    out: dict[int, tuple[int, int]] = {}
     for r in read_rows(run_dir):
         i = int(r.get("seed_index", r["seed"]))
-        out[i] = max(out.get(i, 0), int(r["env_steps"]))
+        out[i] = (int(r["seed"]), max(out.get(i, (0, 0))[1], int(r["env_steps"])))
     return out
 
 
@@ -94,8 +94,8 @@ def score_cell(run_dir: str | os.PathLike, dest: str | os.PathLike, n: int,
     ``failures_seed{i}.png``), skipping a seed already scored on ``n`` layouts at the
     cell's present budget.
 
-    Each JSON is :func:`score_seed`'s figures plus ``seed_index`` and ``env_steps`` (what
-    the scored policy was trained for). It is written whole or not at all, so a kill
+    Each JSON is :func:`score_seed`'s figures plus ``seed_index``, ``seed`` (the seed
+    itself, e.g. 1003) and ``env_steps`` (what the scored policy was trained for). It is written whole or not at all, so a kill
     loses only the seed being scored.
 
     Args:
@@ -115,7 +115,7 @@ def score_cell(run_dir: str | os.PathLike, dest: str | os.PathLike, n: int,
     >>> _ = (run / "metrics.jsonl").write_text(json.dumps(row) + "\\n")
     >>> fake = lambda run_dir, seed_index, n, figure: {"layouts": n, "success_rate": 0.9}
     >>> [d["env_steps"] for d in score_cell(run, run / "ho", 10, score=fake)]
-    tmp...: held-out score of seed 0 (10 layouts)
+    tmp...: held-out score of seed 0 (index 0; 10 layouts)
     [500]
     >>> score_cell(run, run / "ho", 10, score=None)[0]["success_rate"]  # scored already
     0.9
@@ -123,16 +123,17 @@ def score_cell(run_dir: str | os.PathLike, dest: str | os.PathLike, n: int,
     run_dir, dest = pathlib.Path(run_dir), pathlib.Path(dest)
     score = score_seed if score is None else score
     dest.mkdir(parents=True, exist_ok=True)
-    steps = _trained_steps(run_dir)
+    trained = _trained(run_dir)
     out = []
-    for i in sorted(steps):
+    for i in sorted(trained):
+        seed, steps = trained[i]
         path = dest / f"seed{i}.json"
         old = _read(path)
-        if old is not None and old.get("env_steps") == steps[i] and old.get("layouts") == n:
+        if old is not None and old.get("env_steps") == steps and old.get("layouts") == n:
             out.append(old)
             continue
-        log(f"{run_dir.name}: held-out score of seed {i} ({n:,} layouts)")
-        doc = {"seed_index": i, "env_steps": steps[i],
+        log(f"{run_dir.name}: held-out score of seed {seed} (index {i}; {n:,} layouts)")
+        doc = {"seed_index": i, "seed": seed, "env_steps": steps,
                **score(run_dir, seed_index=i, n=n, figure=dest / f"failures_seed{i}.png")}
         if "figure" in doc:
             doc["figure"] = pathlib.Path(doc["figure"]).name  # beside the JSON, wherever it is copied
@@ -200,7 +201,7 @@ def heldout_section(out: pathlib.Path, names: Sequence[str], threshold: float = 
         for name, scores in scored.items():
             for x in scores:
                 by = x.get("by_obstacles", {})
-                lines.append(f"| {name} | {x.get('seed_index', '–')} | " + " | ".join(
+                lines.append(f"| {name} | {x.get('seed', x.get('seed_index', '–'))} | " + " | ".join(
                     f"{by[k]['success_rate']:.3f}" if k in by else "–" for k in counts) + " |")
     return lines
 

@@ -139,4 +139,23 @@ register_preset(Preset(
     evidence="results/dependable-B/report.md",
 ))
 
+# Frozen 2026-12-18, by docs/protocol.md's rule for the workspace tuning (its last change),
+# before any fresh-seed run: stage 5 (the subtask reward, PPO at the library's
+# settings, the layout curriculum with its floor, ramp_steps = 17.4 M, 60 M env steps)
+# scored (a) 3/4 seeds at 0.9 and a median seed of 0.919 on the 3,000 held-out layouts
+# (tuning seeds 0-3), against stage 4's 1/4 and 0.892. It misses the workspace goal there.
+# Its fresh-seed cell is train/experiments/dependable_workspace.toml.
+register_preset(Preset(
+    name="dependable-workspace",
+    config=TrainConfig(scene="A", reward="subtask", algorithm="ppo", timesteps=60_000_000,
+                       num_envs=512, eval_interval=50, eval_episodes=128,
+                       checkpoint_interval=100,
+                       env_overrides={"randomize": "workspace",
+                                      "curriculum": {"ramp_steps": 17_400_000}}),
+    summary="the workspace level (random layouts of 1-3 obstacles): the subtask reward with "
+            "PPO and the layout curriculum with its floor, 60 M env steps (docs/protocol.md's "
+            "choice on tuning seeds; fresh-seed figures in results/dependable-workspace)",
+    evidence="results/dependable-workspace/report.md",
+))
+
 __all__ = ["Preset", "cli_args", "expand_preset", "preset", "presets", "register_preset"]
