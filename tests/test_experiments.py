@@ -813,6 +813,8 @@ def test_a_scale_with_heldout_layouts_scores_each_seed_once_reports_and_publishe
     (a rerun at the same budget scores nothing; a longer budget scores again); the report's
     section counts seeds at the threshold and takes the median seed, worked out by hand;
     publishing copies the scores, and a rebuild from the published folder keeps them."""
+    import shutil
+
     from mjxreward.experiments import heldout_scores
 
     (tmp_path / "ho.toml").write_text(SPEC.split("[[claims]]")[0].replace(
@@ -835,7 +837,9 @@ def test_a_scale_with_heldout_layouts_scores_each_seed_once_reports_and_publishe
 
     def trainer(cell, scale, run_dir):
         fake_trainer([])(cell, scale, run_dir)
-        (run_dir / "config.json").write_text(json.dumps({"obs_size": 3, "action_size": 1}))
+        (run_dir / "config.json").write_text(json.dumps({
+            "config": {"seeds": scale["seeds"], "num_envs": 1}, "iterations": 10,
+            "steps_per_iteration": 100, "obs_size": 3, "action_size": 1}))
 
     out = tmp_path / "out"
     report = ex.run_experiment(spec, "smoke", out, train_cell=trainer, log=lambda s: None)
@@ -860,6 +864,15 @@ def test_a_scale_with_heldout_layouts_scores_each_seed_once_reports_and_publishe
     dest = tmp_path / "published"
     ex.publish(out, dest)
     assert (dest / "heldout" / names[1] / "failures_seed0.png").exists()
+    # A cell that holds curves from elsewhere (no policy) is said and not scored.
+    conf = out / "cells" / names[0] / "config.json"
+    conf.write_text(json.dumps({**json.loads(conf.read_text()), "imported_from": "results/x"}))
+    shutil.rmtree(out / "heldout" / names[0])
+    scored.clear()
+    logs = []
+    ex.run_experiment(spec, "smoke", out, train_cell=trainer, log=logs.append)
+    assert scored == [] and f"{names[0]}: no held-out score (curves from results/x, no " \
+        "trained policy here)" in logs
     ex.rebuild(spec, dest, command="test")
     assert f"| {names[0]} | 7 | 1/2 | 0.725 |" in (dest / "report.md").read_text()
 

@@ -95,8 +95,8 @@ def score_cell(run_dir: str | os.PathLike, dest: str | os.PathLike, n: int,
     cell's present budget.
 
     Each JSON is :func:`score_seed`'s figures plus ``seed_index``, ``seed`` (the seed
-    itself, e.g. 1003) and ``env_steps`` (what the scored policy was trained for). It is written whole or not at all, so a kill
-    loses only the seed being scored.
+    itself, e.g. 1003) and ``env_steps`` (what the scored policy was trained for). It is
+    written whole or not at all, so a kill loses only the seed being scored.
 
     Args:
       run_dir: the cell's run directory (trained).

@@ -162,17 +162,13 @@ def _score_heldout(cells, out: pathlib.Path, n: int, log) -> None:
     cell that holds curves without checkpoints (imported or shared) is said and skipped."""
     for cell in cells:
         name = cell_name(cell)
-        run_dir = out / "cells" / name
-        if not (run_dir / DONE).exists():
+        run = read_cell_run(out / "cells" / name)
+        if run is None or not run.done:
             continue  # not trained to the end (failed or stopped): scored once it is
-        try:
-            raw = json.loads((run_dir / "config.json").read_text())
-        except (OSError, ValueError):
-            raw = {}
-        if "obs_size" not in raw:
-            log(f"{name}: no held-out score (no trained policy here, only curves)")
+        if run.source is not None:
+            log(f"{name}: no held-out score (curves from {run.source}, no trained policy here)")
             continue
-        score_cell(run_dir, out / HELDOUT_DIR / name, n, log)
+        score_cell(out / "cells" / name, out / HELDOUT_DIR / name, n, log)
 
 
 PUBLISHED = ("report.md", "curves.csv", "provenance.json")
