@@ -808,13 +808,15 @@ def test_cells_named_as_a_population_train_as_one_program_and_report_as_cells(tm
 
 
 def test_a_scale_with_heldout_layouts_scores_each_seed_once_reports_and_publishes_them(
-        tmp_path, monkeypatch):
+        tmp_path, monkeypatch, capsys):
     """`heldout_layouts = 7`: after training, every seed of each trained cell is scored once
     (a rerun at the same budget scores nothing; a longer budget scores again); the report's
     section counts seeds at the threshold and takes the median seed, worked out by hand;
-    publishing copies the scores, and a rebuild from the published folder keeps them."""
+    publishing copies the scores, and a rebuild from the published folder keeps them;
+    `experiment --status` says how many seeds are scored at the present budget."""
     import shutil
 
+    from mjxreward import cli
     from mjxreward.experiments import heldout_scores
 
     (tmp_path / "ho.toml").write_text(SPEC.split("[[claims]]")[0].replace(
@@ -859,6 +861,10 @@ def test_a_scale_with_heldout_layouts_scores_each_seed_once_reports_and_publishe
     for name in names:  # as a longer budget would leave it: seed 0 trained further
         with open(out / "cells" / name / "metrics.jsonl", "a") as f:
             f.write(json.dumps({"seed": 0, "env_steps": 1100, "success_rate": 1.0, "return": 1.0}) + "\n")
+    cli.main(["experiment", str(tmp_path / "ho.toml"), "--out", str(out), "--status"])
+    assert capsys.readouterr().out.splitlines()[-1] == (
+        f"held-out scores (7 layouts): {names[0]}: 1 of 2 seeds scored; {names[1]}: 1 of 2 "
+        "seeds scored")
     ex.run_experiment(spec, "smoke", out, train_cell=trainer, log=lambda s: None)
     assert sorted(scored) == sorted((n, 0, 7) for n in names)
     dest = tmp_path / "published"

@@ -129,7 +129,7 @@ def score_cell(run_dir: str | os.PathLike, dest: str | os.PathLike, n: int,
         seed, steps = trained[i]
         path = dest / f"seed{i}.json"
         old = _read(path)
-        if old is not None and old.get("env_steps") == steps and old.get("layouts") == n:
+        if _current(old, steps, n):
             out.append(old)
             continue
         log(f"{run_dir.name}: held-out score of seed {seed} (index {i}; {n:,} layouts)")
@@ -142,6 +142,32 @@ def score_cell(run_dir: str | os.PathLike, dest: str | os.PathLike, n: int,
         tmp.replace(path)
         out.append(doc)
     return out
+
+
+def heldout_progress(out: str | os.PathLike, names: Sequence[str], n: int) -> str:
+    """One line per cell: how many of its seeds are scored on ``n`` held-out layouts at
+    its present budget (what a rerun of the experiment would still score).
+
+    >>> import pathlib, tempfile
+    >>> heldout_progress(pathlib.Path(tempfile.mkdtemp()), ["cell"], 3000)
+    'held-out scores (3,000 layouts): cell: not trained yet'
+    """
+    out = pathlib.Path(out)
+    lines = []
+    for name in names:
+        trained = _trained(out / "cells" / name)
+        if not trained:
+            lines.append(f"{name}: not trained yet")
+            continue
+        done = sum(_current(_read(out / HELDOUT_DIR / name / f"seed{i}.json"), steps, n)
+                   for i, (_, steps) in trained.items())
+        lines.append(f"{name}: {done} of {len(trained)} seeds scored")
+    return f"held-out scores ({n:,} layouts): " + "; ".join(lines)
+
+
+def _current(doc: Mapping | None, steps: int, n: int) -> bool:
+    """Whether a seed's scores are of its policy at ``steps`` env steps, on ``n`` layouts."""
+    return doc is not None and doc.get("env_steps") == steps and doc.get("layouts") == n
 
 
 def _read(path: pathlib.Path) -> dict | None:
@@ -206,5 +232,5 @@ def heldout_section(out: pathlib.Path, names: Sequence[str], threshold: float = 
     return lines
 
 
-__all__ = ["HELDOUT_DIR", "heldout_section", "heldout_summary", "read_scores",
+__all__ = ["HELDOUT_DIR", "heldout_progress", "heldout_section", "heldout_summary", "read_scores",
            "score_cell", "score_seed"]
