@@ -301,11 +301,11 @@ def experiment(
             raise UsageError(f"--out {str(out)!r} holds no experiment (no cells/ folder); "
                              "give the --out of an earlier mjxreward experiment")
         print(experiments.format_progress(experiments.experiment_progress(spec, scale, out), workers))
-        if spec.heldout_layouts(scale) is not None:  # scored after training, not in the estimate
+        n_heldout = spec.heldout_layouts(scale)
+        if n_heldout is not None:  # scored after training, not in the estimate
             from mjxreward.experiments.heldout_scores import heldout_progress
 
-            print(heldout_progress(out, [experiments.cell_name(c) for c in spec.cells()],
-                                   spec.heldout_layouts(scale)))
+            print(heldout_progress(out, [experiments.cell_name(c) for c in spec.cells()], n_heldout))
         return
     for src in share_from:
         if not (src / "cells").is_dir():

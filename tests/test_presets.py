@@ -82,15 +82,21 @@ def test_repeated_only_slices_an_experiment_by_every_pair(tmp_path, capsys):
     assert cells == ["scene-A_reward-sa_algorithm-ppo"]
 
 
+def _default_config(name):
+    """The TrainConfig of the one cell of spec ``name`` at its ``default`` scale."""
+    from mjxreward import experiments as ex
+
+    spec = ex.load_spec(name)
+    (cell,) = spec.cells()
+    return ex.cell_config(cell, spec.cell_settings("default", cell))
+
+
 def test_the_fresh_seed_cell_is_the_preset_on_seeds_no_tuning_run_used():
     """train/experiments/dependable_b.toml trains exactly `dependable-B` on seeds
     1000-1009; every tuning spec of docs/protocol.md stays on seeds below 1000."""
     from mjxreward import experiments as ex
 
-    spec = ex.load_spec("dependable_b")
-    (cell,) = spec.cells()
-    cfg = ex.cell_config(cell, spec.cell_settings("default", cell))
-    assert cfg == presets.preset("dependable-B", seeds=10, seed=1000)
+    assert _default_config("dependable_b") == presets.preset("dependable-B", seeds=10, seed=1000)
     for name in ("tuning_b", "tuning_b_population", "tuning_b_a2c", "tuning_workspace",
                  "tuning_workspace_curriculum", "tuning_workspace_30m",
                  "tuning_workspace_curriculum_30m", "tuning_workspace_ramp",
@@ -112,7 +118,7 @@ def test_a_stage3_cell_is_its_10m_cell_with_the_budget_tripled(short, long):
     ls = ex.load_spec(long)
     (cell,) = ls.cells()
     cfg = ex.cell_config(cell, ls.cell_settings("default", cell))
-    ss = ex.load_spec(short)
+    ss = ex.load_spec(short)  # the 10 M spec may hold more cells (stage 1's rewards)
     ref = ex.cell_config(cell, ss.cell_settings("default", cell))
     assert cfg.timesteps == 3 * ref.timesteps == 30_000_000
     assert cfg.replace(timesteps=ref.timesteps) == ref
@@ -121,12 +127,8 @@ def test_a_stage3_cell_is_its_10m_cell_with_the_budget_tripled(short, long):
 def test_the_stage4_cell_is_stage3s_choice_with_the_floor_of_the_protocol():
     """docs/protocol.md's stage 4 changes one thing in stage 3's curriculum cell: the
     curriculum's floor, ramp_steps = 2 x T_level = 2 x 8.7 M."""
-    from mjxreward import experiments as ex
-
-    ramp, ref = ex.load_spec("tuning_workspace_ramp"), ex.load_spec("tuning_workspace_curriculum_30m")
-    (cell,) = ramp.cells()
-    cfg = ex.cell_config(cell, ramp.cell_settings("default", cell))
-    base = ex.cell_config(cell, ref.cell_settings("default", cell))
+    cfg = _default_config("tuning_workspace_ramp")
+    base = _default_config("tuning_workspace_curriculum_30m")
     assert cfg.env_overrides == {"randomize": "workspace", "curriculum": {"ramp_steps": 2 * 8_700_000}}
     assert cfg.replace(env_overrides=base.env_overrides) == base
 
@@ -134,12 +136,7 @@ def test_the_stage4_cell_is_stage3s_choice_with_the_floor_of_the_protocol():
 def test_the_stage5_cell_is_the_stage4_cell_with_the_budget_doubled():
     """docs/protocol.md's stage 5 resumes stage 4's checkpoint: that holds only if its
     TrainConfig differs from stage 4's in the budget alone (30 M -> 60 M by the rule)."""
-    from mjxreward import experiments as ex
-
-    long, short = ex.load_spec("tuning_workspace_ramp_60m"), ex.load_spec("tuning_workspace_ramp")
-    (cell,) = long.cells()
-    cfg = ex.cell_config(cell, long.cell_settings("default", cell))
-    ref = ex.cell_config(cell, short.cell_settings("default", cell))
+    cfg, ref = _default_config("tuning_workspace_ramp_60m"), _default_config("tuning_workspace_ramp")
     assert cfg.timesteps == 2 * ref.timesteps == 60_000_000
     assert cfg.replace(timesteps=ref.timesteps) == ref
 
@@ -151,12 +148,9 @@ def test_the_workspace_fresh_seed_cell_is_the_preset_and_scores_every_seed_held_
     from mjxreward import experiments as ex
 
     spec = ex.load_spec("dependable_workspace")
-    (cell,) = spec.cells()
-    cfg = ex.cell_config(cell, spec.cell_settings("default", cell))
-    assert cfg == presets.preset("dependable-workspace", seeds=10, seed=1000)
+    assert _default_config("dependable_workspace") == presets.preset(
+        "dependable-workspace", seeds=10, seed=1000)
     assert spec.heldout_layouts("default") == 3000
-    chosen = ex.load_spec("tuning_workspace_ramp_60m")
-    (tc,) = chosen.cells()
-    tuned = ex.cell_config(tc, chosen.cell_settings("default", tc))
+    tuned = _default_config("tuning_workspace_ramp_60m")
     assert presets.preset("dependable-workspace") == tuned.replace(seeds=1, seed=0)
     assert spec.heldout_layouts("smoke") == 6  # the smoke scale scores a few layouts
