@@ -106,8 +106,10 @@ def _checkpoint_meta(run_dir: pathlib.Path, step: int) -> dict:
 
 
 def _rows(run_dir: pathlib.Path) -> list[dict]:
+    from mjxreward.runner.rundir import CLOCK_COLUMNS
+
     rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
-    return [{k: v for k, v in r.items() if k != "wall_time"} for r in rows]
+    return [{k: v for k, v in r.items() if k not in CLOCK_COLUMNS} for r in rows]
 
 
 @pytest.mark.slow

@@ -164,6 +164,7 @@ import json, shutil, sys
 from pathlib import Path
 from mjxreward.envs import make_toy, register_scene
 from mjxreward.runner import TrainConfig, train
+from mjxreward.runner.rundir import CLOCK_COLUMNS
 
 def meta(run_dir, step):
     for f in (run_dir / "checkpoints" / str(step) / "meta").rglob("*"):
@@ -178,7 +179,7 @@ raw = json.loads((old / "config.json").read_text())
 cfg = TrainConfig.from_dict(raw["config"]).replace(timesteps=raw["config"]["timesteps"] * 2)
 resumed = train(cfg, run_dir=old, resume=True, verbose=False)
 fresh = train(cfg, run_dir=tmp / "fresh", verbose=False)
-strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_time"} for r in rows]
+strip = lambda rows: [{k: v for k, v in r.items() if k not in CLOCK_COLUMNS} for r in rows]
 print(json.dumps({"version": raw["versions"]["mjxreward"], "iterations_before": raw["iterations"],
                   "iterations": [resumed.iterations, fresh.iterations],
                   "meta": [meta(old, 4), meta(tmp / "fresh", 4)],

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from mjxreward.runner import checkpoint as ckpt_lib
+from mjxreward.runner.rundir import CLOCK_COLUMNS
 from mjxreward import runner
 from mjxreward.agents import replay
 from mjxreward.envs import register_scene
@@ -155,7 +156,7 @@ def test_ddpg_resume_after_interruption_equals_uninterrupted(ddpg_run, tmp_path)
     assert resumed.iterations == ITERS
     assert _leaves_equal(resumed.params, ddpg_run.params)
     assert _leaves_equal(resumed.normalizer, ddpg_run.normalizer)
-    strip = lambda r: {k: v for k, v in r.items() if k != "wall_time"}  # noqa: E731
+    strip = lambda r: {k: v for k, v in r.items() if k not in CLOCK_COLUMNS}  # noqa: E731
     rows = [json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()]
     assert [strip(r) for r in rows] == [strip(r) for r in ddpg_run.history]
     # the checkpoints hold the whole state, replay buffers and target networks included

@@ -23,6 +23,7 @@ import pytest
 import jax
 
 from mjxreward.runner import checkpoint as ckpt_lib
+from mjxreward.runner.rundir import CLOCK_COLUMNS
 import mjxreward
 from mjxreward import runner
 from mjxreward.envs import register_scene
@@ -223,7 +224,7 @@ def test_resume_after_sigkill_equals_uninterrupted_run(child_runs, run):
     assert _params_equal(resumed.normalizer, run.normalizer)
     rows = [json.loads(x) for x in (kill_dir / "metrics.jsonl").read_text().splitlines()]
     assert [r["iteration"] for r in rows] == [r["iteration"] for r in run.history]  # no dupes
-    strip = lambda r: {k: v for k, v in r.items() if k != "wall_time"}  # noqa: E731
+    strip = lambda r: {k: v for k, v in r.items() if k not in CLOCK_COLUMNS}  # noqa: E731
     assert [strip(r) for r in rows] == [strip(r) for r in run.history]
 
 
@@ -233,7 +234,7 @@ def test_resume_after_sigterm_equals_uninterrupted_run(child_runs, run):
     tmp, _ = child_runs
     resumed = runner.train(CFG, run_dir=tmp / "term", resume=True, verbose=False)
     assert _params_equal(resumed.params, run.params)
-    strip = lambda r: {k: v for k, v in r.items() if k != "wall_time"}  # noqa: E731
+    strip = lambda r: {k: v for k, v in r.items() if k not in CLOCK_COLUMNS}  # noqa: E731
     assert [strip(r) for r in resumed.history] == [strip(r) for r in run.history]
 
 
@@ -243,6 +244,38 @@ def test_resume_of_finished_run_is_a_no_op(run, tmp_path):
     again = runner.train(CFG, run_dir=d, resume=True, verbose=False)
     assert again.iterations == ITERS and _params_equal(again.params, run.params)
     assert len(again.metrics) == 2
+
+
+def test_the_cpu_clock_is_carried_across_a_resume_and_leaves_out_waiting(run, tmp_path):
+    """Each evaluation row has two clocks: ``wall_time`` (duration) and ``cpu_time`` (CPU
+    seconds of this process's threads). A resume continues both from the checkpoint;
+    time the process spends waiting (here, a sleeping callback: as under SIGSTOP) adds to
+    the first only."""
+    import time
+
+    from mjxreward.runner.rundir import read_run
+
+    d = tmp_path / "longer"
+    shutil.copytree(run.run_dir, d)
+    meta_file = d / "checkpoints" / str(ITERS) / "meta" / "metadata"
+    meta = json.loads(meta_file.read_text())
+    assert 0 < meta["cpu_time"] and 0 < meta["wall_time"]
+    meta["cpu_time"] = 1000.0  # a checkpoint after 1000 CPU seconds
+    meta_file.write_text(json.dumps(meta))
+
+    w0, c0 = time.perf_counter(), time.process_time()
+    longer = runner.train(CFG.replace(timesteps=256 * (ITERS + 5)), run_dir=d, resume=True,
+                          verbose=False, callback=lambda i, m: time.sleep(0.5))
+    used_cpu, used_wall = time.process_time() - c0, time.perf_counter() - w0
+    assert used_cpu < used_wall - 1.0  # the four sleeps before the last evaluation: 2 s
+    last = [r for r in longer.history if r["iteration"] == ITERS + 5]
+    assert len(last) == CFG.seeds
+    for r in last:
+        assert r["wall_time"] - meta["wall_time"] >= 2.0
+        assert 0 < r["cpu_time"] - 1000.0 <= used_cpu
+    assert read_run(d).train_cpu_seconds == last[-1]["cpu_time"]
+    earlier = [r for r in longer.history if r["iteration"] < ITERS + 5]
+    assert all(0 < r["cpu_time"] < 1000.0 for r in earlier)  # the fixture's own clock
 
 
 def test_mismatched_checkpoint_is_refused(run, tmp_path):

@@ -284,7 +284,9 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
     by the last file its cells wrote (``wall_seconds_estimated``), its ``cells_trained``
     the cells it wrote to. A cell's
     ``train_seconds`` is its own clock (the last evaluation's ``wall_time``, carried
-    across resumes by the checkpoints), so it counts every part, killed ones too."""
+    across resumes by the checkpoints), so it counts every part, killed ones too; its
+    ``train_cpu_seconds`` (the ``cpu_time``) is the same clock in CPU seconds of all
+    threads, which leaves out time a part was stopped (SIGSTOP) or idle."""
     import datetime
 
     path = out / "provenance.json"
@@ -324,7 +326,10 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
         if run is not None:
             budgets[cell_name(c)] = {
                 "seeds": run.seeds, "num_envs": run.num_envs, "env_steps_per_seed": run.budget,
-                "train_seconds": run.train_seconds, "done": run.done, "git": run.git,
+                "train_seconds": run.train_seconds,
+                **({"train_cpu_seconds": run.train_cpu_seconds}
+                   if run.train_cpu_seconds is not None else {}),
+                "done": run.done, "git": run.git,
                 **({"source": run.source} if run.source is not None else {}),
                 **({"config": run.config} if run.config is not None else {}),
                 **_attempts(out / "cells" / cell_name(c))}

@@ -324,6 +324,9 @@ class CellRun(NamedTuple):
       source: where a cell not trained in this folder came from (``config.json``'s
         ``shared_from`` or ``imported_from``), else ``None``.
       config: the cell's ``TrainConfig`` as a dict (``None`` when not recorded).
+      train_cpu_seconds: CPU seconds (all threads) at the last evaluation, carried across
+        resumes like ``train_seconds`` but not counting time stopped or waiting; ``None``
+        where the run did not record them.
     """
 
     seeds: int
@@ -336,6 +339,7 @@ class CellRun(NamedTuple):
     git: dict | None
     source: Any = None
     config: dict | None = None
+    train_cpu_seconds: float | None = None
 
 
 def read_cell_run(run_dir: pathlib.Path) -> CellRun | None:
@@ -360,7 +364,8 @@ def read_cell_run(run_dir: pathlib.Path) -> CellRun | None:
                    budget=budget, train_seconds=run.train_seconds, timed_steps=run.timed_steps,
                    done=(run_dir / DONE).exists(), git=conf.get("git"),
                    source=conf.get("shared_from") or conf.get("imported_from"),
-                   config=conf["config"] if isinstance(conf["config"], dict) else None)
+                   config=conf["config"] if isinstance(conf["config"], dict) else None,
+                   train_cpu_seconds=run.train_cpu_seconds)
 
 
 def cell_config(cell: Mapping, settings: Mapping):

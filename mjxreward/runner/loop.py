@@ -142,19 +142,21 @@ def train(
     """
     cfg = TrainConfig() if config is None else config
     cfg.validate()
-    t_start = time.perf_counter()
+    t_start, c_start = time.perf_counter(), time.process_time()
     out = Path(run_dir) if run_dir is not None else None
     program = make_program(cfg, None, devices)
     checkpointer = _open_checkpointer(cfg, program, out, resume)
 
     # -- state: restored or fresh
-    wall_offset, restored_at = 0.0, None
+    wall_offset, cpu_offset, restored_at = 0.0, 0.0, None
     if checkpointer is not None and resume and checkpointer.latest_step() is not None:
         checkpointer.read_meta()  # refuse a mismatch before compiling anything
         program.compile()
         state, meta = checkpointer.restore(program.abstract_state)
         restored_at = int(meta["step"])
         wall_offset = float(meta.get("wall_time", 0.0))
+        # A checkpoint from before cpu_time existed: the clock then counts from here.
+        cpu_offset = float(meta.get("cpu_time", 0.0))
     else:
         program.compile()
         state = program.init()
@@ -177,11 +179,16 @@ def train(
     def wall() -> float:
         return wall_offset + time.perf_counter() - t_start
 
+    # process_time counts every thread of this process and stops while it is stopped
+    # (SIGSTOP) or waiting, so it is the run's cost in CPU, where wall() is its duration.
+    def cpu() -> float:
+        return cpu_offset + time.process_time() - c_start
+
     last_eval: list[dict] = []
 
     def evaluate(state, iteration):
         nonlocal last_eval
-        last_eval = eval_rows(cfg, to_host(program.evaluate(state)), iteration, wall())
+        last_eval = eval_rows(cfg, to_host(program.evaluate(state)), iteration, wall(), cpu())
         history.extend(last_eval)
         rundir.append(last_eval)
         sr = np.mean([r.get("success_rate", float("nan")) for r in last_eval])
@@ -193,7 +200,8 @@ def train(
         if checkpointer is not None:
             checkpointer.save(
                 iteration, state, {"normalizer": state.normalizer, "policy": state.params.policy},
-                {"wall_time": wall(), "env_steps": iteration * cfg.steps_per_iteration},
+                {"wall_time": wall(), "cpu_time": cpu(),
+                 "env_steps": iteration * cfg.steps_per_iteration},
             )
 
     # A run stopped by a signal can be checkpointed between two evaluations; resumed there,

@@ -149,6 +149,8 @@ class RunRecord(NamedTuple):
       checkpoints: the checkpoint iterations, ascending.
       train_seconds: the run's own clock at its last timed evaluation (s), or ``None``.
       timed_steps: env steps per seed at that evaluation (0 before the first).
+      train_cpu_seconds: CPU seconds (all threads) at that evaluation, or ``None`` where
+        the run did not record them (runs written before ``cpu_time`` existed).
     """
 
     conf: dict | None
@@ -156,6 +158,7 @@ class RunRecord(NamedTuple):
     checkpoints: list
     train_seconds: float | None
     timed_steps: int
+    train_cpu_seconds: float | None = None
 
     @property
     def budget(self) -> int | None:
@@ -179,7 +182,9 @@ def read_run(run_dir: Path) -> RunRecord:
     last = max(timed, key=lambda r: r["env_steps"], default=None)
     return RunRecord(conf=read_config_json(run_dir), rows=rows, checkpoints=checkpoint_steps(run_dir),
                      train_seconds=None if last is None else float(last["wall_time"]),
-                     timed_steps=0 if last is None else int(last["env_steps"]))
+                     timed_steps=0 if last is None else int(last["env_steps"]),
+                     train_cpu_seconds=None if last is None or "cpu_time" not in last
+                     else float(last["cpu_time"]))
 
 
 def read_run_config(run_dir: Path) -> tuple[TrainConfig, dict]:
@@ -200,7 +205,13 @@ LEADING_METRICS = ("success_rate", "collision_rate", "final_distance", "path_len
                    "episode_length")
 
 
-def eval_rows(cfg: TrainConfig, ev: dict, iteration: int, wall: float) -> list[dict]:
+#: The columns of an evaluation row that time the run rather than measure the policy: a
+#: resumed or rerun run matches an uninterrupted one on every column but these.
+CLOCK_COLUMNS = ("wall_time", "cpu_time")
+
+
+def eval_rows(cfg: TrainConfig, ev: dict, iteration: int, wall: float,
+              cpu: float | None = None) -> list[dict]:
     """One ``metrics.jsonl`` row per seed of one evaluation.
 
     Args:
@@ -208,11 +219,13 @@ def eval_rows(cfg: TrainConfig, ev: dict, iteration: int, wall: float) -> list[d
       ev: metric name -> ``(seeds,)`` values.
       iteration: completed iterations.
       wall: seconds since the run started (summed over resumed parts).
+      cpu: CPU seconds the run's processes have used, all threads (summed over resumed
+        parts; time a process spends stopped or waiting does not count), or ``None``.
 
     >>> cfg = TrainConfig(seeds=2, num_envs=4, unroll_length=5, num_minibatches=2)
-    >>> rows = eval_rows(cfg, {"success_rate": np.array([0.5, 1.0])}, 3, 1.23456)
+    >>> rows = eval_rows(cfg, {"success_rate": np.array([0.5, 1.0])}, 3, 1.23456, 2.46912)
     >>> rows[1]
-    {'seed': 1, 'seed_index': 1, 'iteration': 3, 'env_steps': 60, 'success_rate': 1.0, 'wall_time': 1.235}
+    {'seed': 1, 'seed_index': 1, 'iteration': 3, 'env_steps': 60, 'success_rate': 1.0, 'wall_time': 1.235, 'cpu_time': 2.469}
     """
     rows = []
     members = cfg.members()
@@ -233,6 +246,8 @@ def eval_rows(cfg: TrainConfig, ev: dict, iteration: int, wall: float) -> list[d
             if k not in row:
                 row[k] = float(ev[k][i])
         row["wall_time"] = round(wall, 3)
+        if cpu is not None:
+            row["cpu_time"] = round(cpu, 3)
         rows.append(row)
     return rows
 
@@ -303,7 +318,7 @@ class RunDir:
                 f.write(json.dumps(r) + "\n")
         if self.writer is not None:
             step = rows[0]["env_steps"]
-            numeric = [k for k, v in rows[0].items() if isinstance(v, float) and k != "wall_time"]
+            numeric = [k for k, v in rows[0].items() if isinstance(v, float) and k not in CLOCK_COLUMNS]
             for k in numeric:
                 self.writer.add_scalar(f"eval_mean/{k}", float(np.mean([r[k] for r in rows])), step)
                 for r in rows:
