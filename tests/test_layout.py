@@ -183,14 +183,16 @@ strip = lambda rows: [{k: v for k, v in r.items() if k not in CLOCK_COLUMNS} for
 print(json.dumps({"version": raw["versions"]["mjxreward"], "iterations_before": raw["iterations"],
                   "iterations": [resumed.iterations, fresh.iterations],
                   "meta": [meta(old, 4), meta(tmp / "fresh", 4)],
-                  "same_history": strip(resumed.history) == strip(fresh.history)}))
+                  "same_history": strip(resumed.history) == strip(fresh.history),
+                  "cpu_rows": [sum("cpu_time" in r for r in h) for h in (resumed.history, fresh.history)],
+                  "rows": len(fresh.history)}))
 """
 
 
 def test_a_checkpoint_written_before_the_move_resumes_bit_identically(tmp_path):
     """tests/data/pre_layout_run was trained 2 iterations by the flat-module layout (see
     make_pre_layout_run.py). Resumed to 4 with this code, its state equals a fresh
-    4-iteration run's. In a child at XLA's default optimisation level, the level the fixture
+    4-iteration run's, and it records no ``cpu_time``. In a child at XLA's default optimisation level, the level the fixture
     was written at (the suite's -O0 rounds differently in the last bits)."""
     env = dict(os.environ, MJXREWARD_TEST_XLA_OPT="1")
     env["XLA_FLAGS"] = " ".join(f for f in env.get("XLA_FLAGS", "").split()
@@ -202,6 +204,9 @@ def test_a_checkpoint_written_before_the_move_resumes_bit_identically(tmp_path):
     got = json.loads(p.stdout.strip().splitlines()[-1])
     assert got["version"] == "0.1.0" and got["iterations_before"] == 2
     assert got["iterations"] == [4, 4] and got["same_history"]
+    # Its checkpoint predates the CPU clock: the resumed run records none rather than one
+    # that leaves out the CPU spent before it; a fresh run records it in every row.
+    assert got["cpu_rows"] == [0, got["rows"]]
     old, fresh = got["meta"]
     assert old["state_sha256"] == fresh["state_sha256"]
     assert old["state_structure"] == fresh["state_structure"]

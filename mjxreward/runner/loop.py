@@ -155,8 +155,9 @@ def train(
         state, meta = checkpointer.restore(program.abstract_state)
         restored_at = int(meta["step"])
         wall_offset = float(meta.get("wall_time", 0.0))
-        # A checkpoint from before cpu_time existed: the clock then counts from here.
-        cpu_offset = float(meta.get("cpu_time", 0.0))
+        # A checkpoint from before cpu_time existed: the CPU spent up to it is unknown, so
+        # the run records no CPU clock rather than one that leaves part of it out.
+        cpu_offset = None if meta.get("cpu_time") is None else float(meta["cpu_time"])
     else:
         program.compile()
         state = program.init()
@@ -181,8 +182,8 @@ def train(
 
     # process_time counts every thread of this process and stops while it is stopped
     # (SIGSTOP) or waiting, so it is the run's cost in CPU, where wall() is its duration.
-    def cpu() -> float:
-        return cpu_offset + time.process_time() - c_start
+    def cpu() -> float | None:
+        return None if cpu_offset is None else cpu_offset + time.process_time() - c_start
 
     last_eval: list[dict] = []
 
@@ -200,8 +201,8 @@ def train(
         if checkpointer is not None:
             checkpointer.save(
                 iteration, state, {"normalizer": state.normalizer, "policy": state.params.policy},
-                {"wall_time": wall(), "cpu_time": cpu(),
-                 "env_steps": iteration * cfg.steps_per_iteration},
+                {"wall_time": wall(), "env_steps": iteration * cfg.steps_per_iteration,
+                 **({} if cpu_offset is None else {"cpu_time": cpu()})},
             )
 
     # A run stopped by a signal can be checkpointed between two evaluations; resumed there,
