@@ -2,6 +2,8 @@
 
 import json
 import math
+import os
+import signal
 from fractions import Fraction
 
 import pytest
@@ -807,6 +809,21 @@ def test_cells_named_as_a_population_train_as_one_program_and_report_as_cells(tm
         ex.load_spec("bad", spec_dir=tmp_path)
 
 
+def _heldout_spec(tmp_path):
+    """SPEC's two cells (sparse, sa) at the smoke scale with ``heldout_layouts = 7``."""
+    (tmp_path / "ho.toml").write_text(SPEC.split("[[claims]]")[0].replace(
+        "sequence_length = [3, 9]\n", "").replace("timesteps = 1000", "timesteps = 1000\nheldout_layouts = 7"))
+    return ex.load_spec("ho", spec_dir=tmp_path)
+
+
+def _heldout_trainer(cell, scale, run_dir):
+    """The fake trainer, plus the config.json a held-out scorer reads (1,000 steps)."""
+    fake_trainer([])(cell, scale, run_dir)
+    (run_dir / "config.json").write_text(json.dumps({
+        "config": {"seeds": scale["seeds"], "num_envs": 1}, "iterations": 10,
+        "steps_per_iteration": 100, "obs_size": 3, "action_size": 1}))
+
+
 def test_a_scale_with_heldout_layouts_scores_each_seed_once_reports_and_publishes_them(
         tmp_path, monkeypatch, capsys):
     """`heldout_layouts = 7`: after training, every seed of each trained cell is scored once
@@ -819,9 +836,7 @@ def test_a_scale_with_heldout_layouts_scores_each_seed_once_reports_and_publishe
     from mjxreward import cli
     from mjxreward.experiments import heldout_scores
 
-    (tmp_path / "ho.toml").write_text(SPEC.split("[[claims]]")[0].replace(
-        "sequence_length = [3, 9]\n", "").replace("timesteps = 1000", "timesteps = 1000\nheldout_layouts = 7"))
-    spec = ex.load_spec("ho", spec_dir=tmp_path)
+    spec = _heldout_spec(tmp_path)
     assert spec.heldout_layouts("smoke") == 7 and "heldout_layouts" not in spec.cell_settings(
         "smoke", spec.cells()[0])
     rates = {("sparse", 0): 0.5, ("sparse", 1): 0.95, ("sa", 0): 0.9, ("sa", 1): 0.8999}
@@ -836,13 +851,7 @@ def test_a_scale_with_heldout_layouts_scores_each_seed_once_reports_and_publishe
                 "by_obstacles": {"1": {"success_rate": 1.0}, "3": {"success_rate": 0.25}}}
 
     monkeypatch.setattr(heldout_scores, "score_seed", fake_score)
-
-    def trainer(cell, scale, run_dir):
-        fake_trainer([])(cell, scale, run_dir)
-        (run_dir / "config.json").write_text(json.dumps({
-            "config": {"seeds": scale["seeds"], "num_envs": 1}, "iterations": 10,
-            "steps_per_iteration": 100, "obs_size": 3, "action_size": 1}))
-
+    trainer = _heldout_trainer
     out = tmp_path / "out"
     report = ex.run_experiment(spec, "smoke", out, train_cell=trainer, log=lambda s: None)
     names = [ex.cell_name(c) for c in spec.cells()]
@@ -881,6 +890,37 @@ def test_a_scale_with_heldout_layouts_scores_each_seed_once_reports_and_publishe
         "trained policy here)" in logs
     ex.rebuild(spec, dest, command="test")
     assert f"| {names[0]} | 7 | 1/2 | 0.725 |" in (dest / "report.md").read_text()
+
+def test_a_stop_signal_during_heldout_scoring_finishes_the_seed_then_stops(tmp_path, monkeypatch):
+    """SIGTERM while seed 0 of the first cell is scored: that seed's JSON is written, no
+    other seed is scored, the part is recorded "stopped" and CellInterrupted carries the
+    signal; a rerun scores only the three seeds left."""
+    from mjxreward.experiments import heldout_scores
+
+    spec = _heldout_spec(tmp_path)
+    names = [ex.cell_name(c) for c in spec.cells()]
+    scored, kill = [], [True]
+
+    def fake_score(run_dir, seed_index, n, figure):
+        scored.append((run_dir.name, seed_index))
+        if kill.pop() if kill else False:
+            os.kill(os.getpid(), signal.SIGTERM)  # arrives mid-seed, once
+        return {"set": "workspace", "layouts": n, "success_rate": 0.9, "collision_rate": 0.0}
+
+    monkeypatch.setattr(heldout_scores, "score_seed", fake_score)
+    out = tmp_path / "out"
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(ex.CellInterrupted, match=r"^held-out scoring stopped by SIGTERM") as e:
+        ex.run_experiment(spec, "smoke", out, train_cell=_heldout_trainer, log=lambda s: None)
+    assert e.value.signum == signal.SIGTERM
+    assert scored == [(names[0], 0)]
+    assert sorted(p.name for p in (out / "heldout").rglob("*.json")) == ["seed0.json"]
+    assert json.loads((out / "provenance.json").read_text())["parts"][-1]["status"] == "stopped"
+    assert signal.getsignal(signal.SIGTERM) == before  # the handlers are given back
+    scored.clear()
+    ex.run_experiment(spec, "smoke", out, train_cell=_heldout_trainer, log=lambda s: None)
+    assert scored == [(names[0], 1), (names[1], 0), (names[1], 1)]
+
 
 
 @pytest.mark.parametrize("value", [0, -3, 2.5, True, "3000"])

@@ -88,8 +88,8 @@ def _trained(run_dir: pathlib.Path) -> dict[int, tuple[int, int]]:
 
 
 def score_cell(run_dir: str | os.PathLike, dest: str | os.PathLike, n: int,
-               log: Callable[[str], None] = print, score: Callable[..., dict] | None = None
-               ) -> list[dict]:
+               log: Callable[[str], None] = print, score: Callable[..., dict] | None = None,
+               stop: Callable[[], object] | None = None) -> list[dict]:
     """Scores every seed of a finished cell into ``dest/seed{i}.json`` (and
     ``failures_seed{i}.png``), skipping a seed already scored on ``n`` layouts at the
     cell's present budget.
@@ -105,9 +105,11 @@ def score_cell(run_dir: str | os.PathLike, dest: str | os.PathLike, n: int,
       log: where progress lines go.
       score: the scorer (None: :func:`score_seed`), called as
         ``score(run_dir, seed_index=i, n=n, figure=path)``.
+      stop: asked before each seed is scored; when it returns something true (a stop
+        signal's name), no further seed is scored and the call returns early.
 
     Returns:
-      Every seed's figures, by seed index.
+      Every seed's figures, by seed index (up to where ``stop`` ended it).
 
     >>> import json, pathlib, tempfile
     >>> run = pathlib.Path(tempfile.mkdtemp())
@@ -132,6 +134,8 @@ def score_cell(run_dir: str | os.PathLike, dest: str | os.PathLike, n: int,
         if _current(old, steps, n):
             out.append(old)
             continue
+        if stop is not None and stop():
+            break
         log(f"{run_dir.name}: held-out score of seed {seed} (index {i}; {n:,} layouts)")
         doc = {"seed_index": i, "seed": seed, "env_steps": steps,
                **score(run_dir, seed_index=i, n=n, figure=dest / f"failures_seed{i}.png")}

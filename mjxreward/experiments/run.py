@@ -22,7 +22,7 @@ from mjxreward.experiments.spec import (DONE, ExperimentSpec, available_algorith
                                         cell_name, load_spec, read_cell_run)
 from mjxreward.runner.loop import train
 from mjxreward.runner.rundir import command_line, git_revision, machine, versions
-from mjxreward.runner.signals import stop_requested
+from mjxreward.runner.signals import defer_stop_signals, stop_requested
 from mjxreward.experiments.executors import CellInterrupted, Executor, LocalExecutor, Task
 from mjxreward.experiments.heldout_scores import HELDOUT_DIR, score_cell
 
@@ -147,7 +147,12 @@ def run_experiment(
             log(f"{cell_name(cell)}: {added} new seed(s) merged")
     n_heldout = spec.heldout_layouts(scale)
     if n_heldout is not None:
-        _score_heldout(cells, out, n_heldout, log)
+        try:
+            _score_heldout(cells, out, n_heldout, log)
+        except CellInterrupted:
+            write_provenance(out, spec, scale, cells, trained, started, time.time(),
+                             workers, command, revision, status="stopped", executor=where)
+            raise
     write_provenance(out, spec, scale, cells, trained, started, time.time(),
                      workers, command, revision, executor=where)
     report = write_report(spec, scale, out, cells)
@@ -159,16 +164,29 @@ def run_experiment(
 
 def _score_heldout(cells, out: pathlib.Path, n: int, log) -> None:
     """Each finished cell's seeds on ``n`` held-out layouts (``OUT/heldout/<cell>/``); a
-    cell that holds curves without checkpoints (imported or shared) is said and skipped."""
-    for cell in cells:
-        name = cell_name(cell)
-        run = read_cell_run(out / "cells" / name)
-        if run is None or not run.done:
-            continue  # not trained to the end (failed or stopped): scored once it is
-        if run.source is not None:
-            log(f"{name}: no held-out score (curves from {run.source}, no trained policy here)")
-            continue
-        score_cell(out / "cells" / name, out / HELDOUT_DIR / name, n, log)
+    cell that holds curves without checkpoints (imported or shared) is said and skipped.
+
+    A stop signal (SIGINT/SIGTERM) lets the seed being scored finish (its JSON is then
+    written), scores no other, and raises :class:`CellInterrupted`; a rerun scores the rest.
+    """
+    undo = defer_stop_signals()
+    try:
+        for cell in cells:
+            name = cell_name(cell)
+            run = read_cell_run(out / "cells" / name)
+            if run is None or not run.done:
+                continue  # not trained to the end (failed or stopped): scored once it is
+            if run.source is not None:
+                log(f"{name}: no held-out score (curves from {run.source}, no trained policy here)")
+                continue
+            score_cell(out / "cells" / name, out / HELDOUT_DIR / name, n, log, stop=stop_requested)
+            asked = stop_requested()
+            if asked is not None:
+                raise CellInterrupted(f"held-out scoring stopped by {asked} (the seeds scored so "
+                                      "far are kept); rerun the experiment to score the rest",
+                                      getattr(signal, asked))
+    finally:
+        undo()
 
 
 PUBLISHED = ("report.md", "curves.csv", "provenance.json")
