@@ -123,6 +123,46 @@ def test_ompl_adapter_solves_an_easy_layout():
     assert not bad.success and bad.reason and np.isnan(bad.path_length)
 
 
+_SEEDED_QUERIES = """
+import hashlib, sys
+import numpy as np
+from mjxreward.envs import load_scene
+from mjxreward.envs.heldout import heldout_layouts
+from mjxreward.planners import ompl_adapter
+ompl_adapter.seed_ompl(3)
+s = load_scene("B")
+lays = heldout_layouts("B", 2)
+h = hashlib.sha256()
+for i in range(2):
+    r = ompl_adapter.plan(s, type(lays)(*[np.asarray(f)[i] for f in lays]), time_limit=2.0, seed=i)
+    h.update(np.asarray(r.joint_path if r.joint_path is not None else []).tobytes())
+print(h.hexdigest())
+"""
+
+
+@pytest.mark.skipif(not ompl_adapter.available(),
+                    reason='OMPL is an optional extra: pip install -e ".[planners]"')
+def test_a_seeded_process_repeats_its_ompl_paths_and_refuses_a_second_seed():
+    """Two fresh processes seeded alike plan two scene-B held-out queries to the same
+    joint paths (unseeded, OMPL seeds itself from the clock); in this process, a second
+    seed is refused, the one in force is accepted again."""
+    import subprocess
+    import sys
+
+    digests = {subprocess.run([sys.executable, "-c", _SEEDED_QUERIES], capture_output=True,
+                              text=True, check=True, timeout=300).stdout.split()[-1]
+               for _ in range(2)}
+    assert len(digests) == 1
+    now = ompl_adapter._SEEDED["seed"]
+    now = ompl_adapter.seed_ompl(0) if now is None else now
+    assert ompl_adapter.seed_ompl(now) == now
+    with pytest.raises(ValueError, match=rf"^OMPL was seeded with {now} in this process already; "
+                                         rf"it cannot be re-seeded with {now + 1}$"):
+        ompl_adapter.seed_ompl(now + 1)
+    with pytest.raises(ValueError, match=r"^seed must be an integer >= 0, got -1$"):
+        ompl_adapter.seed_ompl(-1)
+
+
 def test_evaluate_layouts_batches_one_episode_per_layout(monkeypatch):
     from mjxreward.runner import TrainConfig
     from mjxreward.runner import policy as policy_mod
@@ -261,12 +301,15 @@ def test_bench_planner_hybrid_charges_each_query_its_own_rollout(monkeypatch, tm
         out["batch_seconds"] = np.array([0.1, 0.3]) if batch == 1 else np.array([0.02])
         return out
 
+    seeds = []
     monkeypatch.setattr("mjxreward.planners.ompl_adapter.plan", fake_plan)
+    monkeypatch.setattr("mjxreward.planners.ompl_adapter.seed_ompl", seeds.append)
     monkeypatch.setattr(H, "plan", fake_plan)
     monkeypatch.setattr(policy_mod, "evaluate_layouts", fake_rollout)
     planner.main(["--run", str(tmp_path), "--layouts", "2", "--config", "tuned", "--hybrid",
-                  "--json", str(tmp_path / "hy.json")])
+                  "--ompl-seed", "7", "--json", str(tmp_path / "hy.json")])
     doc = json.loads((tmp_path / "hy.json").read_text())
+    assert seeds == [7] and doc["ompl_seed"] == 7  # seeded once, before the queries
     h = doc["hybrid"]
     assert (h["success"], h["from_policy"], h["from_ompl"]) == (1.0, 1, 1)
     assert h["reasons"] == {"the policy did not reach the target": 1}

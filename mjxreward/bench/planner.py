@@ -35,7 +35,19 @@ def _args(argv):
                    help="with --run: also the hybrid (policy proposes, exact check, OMPL falls back)")
     p.add_argument("--check-cost", action="store_true",
                    help="only time one collision check per checker on the held-out layouts")
+    p.add_argument("--ompl-seed", type=_seed, default=0,
+                   help="OMPL's seed for this process (an integer >= 0; ompl_adapter.seed_ompl)")
     return p.parse_args(argv)
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer >= 0")
+    return value
 
 
 def check_cost(scene, layouts, checks: int = 2000, seed: int = 0) -> dict:
@@ -146,6 +158,7 @@ def main(argv=None) -> None:
               f"{n} layouts x 2,000 random configurations: "
               + ", ".join(f"{k} {v:.1f} us" for k, v in cost.items()))
         return
+    ompl_adapter.seed_ompl(a.ompl_seed)  # before the first query: its paths repeat with the seed
     rows = [ompl_adapter.plan(s, _one(lay, i), a.time_limit, seed=i, config=a.config) for i in range(n)]
     policy = None
     if a.run is not None:
@@ -191,7 +204,7 @@ def main(argv=None) -> None:
 
         a.json.write_text(json.dumps({**c, "scene": scene, "set": which, "time_limit": a.time_limit,
                                       "seed_index": a.seed_index if a.run is not None else None,
-                                      "ompl_failures": reasons,
+                                      "ompl_failures": reasons, "ompl_seed": a.ompl_seed,
                                       "provenance": stamp()}, indent=2) + "\n")
 
 

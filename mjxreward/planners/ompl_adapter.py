@@ -83,6 +83,49 @@ CONFIGS = {c.name: c for c in (
 )}
 
 
+# The seed this process gave OMPL (None: none yet). OMPL derives every sampler's seed
+# from one generator, seeded once per process before its first sampler exists.
+_SEEDED: dict = {"seed": None}
+
+
+def seed_ompl(seed: int) -> int:
+    """Seeds OMPL's random numbers for the rest of this process.
+
+    Every OMPL sampler draws its seed from one process-wide generator, seeded once, before
+    the first sampler exists. Seeded, a process that makes the same queries in the same
+    order gets the same paths, where the work does not depend on the clock: RRT-Connect with
+    OMPL's single simplification pass (the ``baseline`` configuration). A time-bounded
+    simplification or an asymptotically optimal planner still does what fits in its time.
+    :func:`plan` calls this with its own ``seed`` when nothing has seeded OMPL yet, so a
+    benchmark's first query seeds it; call it first to choose the seed.
+
+    Args:
+      seed: an integer >= 0 (OMPL is given ``seed + 1``: it ignores a seed of 0).
+
+    Returns:
+      The seed in force (the same ``seed``).
+
+    Raises:
+      ValueError: ``seed`` is not an integer >= 0, or this process seeded OMPL with another
+        seed already (OMPL cannot be re-seeded).
+
+    >>> seed_ompl(0)  # doctest: +SKIP
+    0
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    if _SEEDED["seed"] is not None:
+        if _SEEDED["seed"] != int(seed):
+            raise ValueError(f"OMPL was seeded with {_SEEDED['seed']} in this process already; "
+                             f"it cannot be re-seeded with {seed}")
+        return _SEEDED["seed"]
+    import ompl.util as ou
+
+    ou.RNG.setSeed(int(seed) + 1)
+    _SEEDED["seed"] = int(seed)
+    return _SEEDED["seed"]
+
+
 def available() -> bool:
     """Whether the ``ompl`` package is importable."""
     try:
@@ -153,7 +196,8 @@ def plan(scene: ArmScene, layout: Layout, time_limit: float = 5.0, goal_toleranc
         (radii and active slots too; plan on the workspace model's scene).
       time_limit: seconds OMPL may plan (an asymptotically optimal planner uses all of it).
       goal_tolerance: the success radius around the target, m.
-      seed: seeds the IK restarts.
+      seed: seeds the IK restarts, and OMPL itself where nothing in this process has
+        (:func:`seed_ompl`).
       ik_tries: IK starts; ``None``: the configuration's.
       config: a name of :data:`CONFIGS` or a :class:`PlannerConfig`.
 
@@ -171,6 +215,8 @@ def plan(scene: ArmScene, layout: Layout, time_limit: float = 5.0, goal_toleranc
     import ompl.util as ou
 
     ou.setLogLevel(ou.LOG_ERROR)
+    if _SEEDED["seed"] is None:
+        seed_ompl(seed)
     t0 = time.perf_counter()
     kin = ArmKinematics(scene, layout, margin=config.margin, checker=config.checker)
     start_q = np.asarray(scene.home_qpos[:6], np.float64)
