@@ -109,8 +109,9 @@ def seed_ompl(seed: int) -> int:
       ValueError: ``seed`` is not an integer >= 0, or this process seeded OMPL with another
         seed already (OMPL cannot be re-seeded).
 
-    >>> seed_ompl(0)  # doctest: +SKIP
-    0
+    >>> seed_ompl(-1)
+    Traceback (most recent call last):
+    ValueError: seed must be an integer >= 0, got -1
     """
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
