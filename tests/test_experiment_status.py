@@ -101,6 +101,26 @@ def test_states_and_time_left_by_hand(spec, tmp_path):
         ex.format_progress(list(rows.values()), workers=0)
 
 
+def test_a_part_way_cell_is_timed_by_its_steady_pace_not_its_pauses(spec, tmp_path):
+    """Evaluations every 100 steps at 10 s each, but one interval held a 300-s pause (a
+    SIGSTOP): the steady pace is the median interval, 10 s / 100 steps / 2 seeds = 0.05 s
+    per seed-step, so 600 steps x 2 seeds are 60 s, where the clock so far (331 s over
+    400 steps) would say 331 / 800 x 1200 = 496.5 s. With only two intervals the clock is
+    all there is."""
+    out = tmp_path / "out"
+    d = _cell(out, "sa", "ppo", checkpoint=4, last=(400, 331.0))
+    walls = {0: 1.0, 100: 11.0, 200: 21.0, 300: 321.0, 400: 331.0}
+    rows = [{"seed": s, "env_steps": t, "wall_time": w} for t, w in walls.items() for s in (0, 1)]
+    (d / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert ex.read_cell_run(d).seconds_per_step == pytest.approx(0.1)  # median of 0.1, 0.1, 3, 0.1
+    row = {r.name: r for r in ex.experiment_progress(spec, "smoke", out)}[d.name]
+    assert row.remaining_seconds == pytest.approx(0.05 * 2 * 600)
+    (d / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows if r["env_steps"] >= 200))
+    assert ex.read_cell_run(d).seconds_per_step is None  # 2 intervals: 10 s and 310 s
+    row = {r.name: r for r in ex.experiment_progress(spec, "smoke", out)}[d.name]
+    assert row.remaining_seconds == pytest.approx(331 / 800 * 1200)
+
+
 def test_a_done_cell_the_scale_gives_more_seeds_is_shown_extending(spec, tmp_path):
     """A finished 2-seed cell under a scale of 4 seeds trains 2 more in its extension
     folder: part-way (the new seeds, from the extension's checkpoint, at the cell's rate),

@@ -327,6 +327,8 @@ class CellRun(NamedTuple):
       train_cpu_seconds: CPU seconds (all threads) at the last evaluation, carried across
         resumes like ``train_seconds`` but not counting time stopped or waiting; ``None``
         where the run did not record them.
+      seconds_per_step: its steady pace, wall seconds per env step per seed, compiling and
+        pauses left out (:attr:`mjxreward.runner.rundir.RunRecord.seconds_per_step`).
     """
 
     seeds: int
@@ -340,6 +342,7 @@ class CellRun(NamedTuple):
     source: Any = None
     config: dict | None = None
     train_cpu_seconds: float | None = None
+    seconds_per_step: float | None = None
 
 
 def read_cell_run(run_dir: pathlib.Path) -> CellRun | None:
@@ -365,7 +368,7 @@ def read_cell_run(run_dir: pathlib.Path) -> CellRun | None:
                    done=(run_dir / DONE).exists(), git=conf.get("git"),
                    source=conf.get("shared_from") or conf.get("imported_from"),
                    config=conf["config"] if isinstance(conf["config"], dict) else None,
-                   train_cpu_seconds=run.train_cpu_seconds)
+                   train_cpu_seconds=run.train_cpu_seconds, seconds_per_step=run.seconds_per_step)
 
 
 def cell_config(cell: Mapping, settings: Mapping):

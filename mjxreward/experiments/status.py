@@ -1,5 +1,8 @@
 """Where an experiment stands, running or stopped: each cell done, part-way or not started,
-and the training time left, estimated from the rates its own cells measured.
+and the training time left, estimated from the rates its own cells measured: a done cell's
+whole clock (compiling included, as a cell still to start will pay it), else a part-way
+cell's steady pace between evaluations (so a pause, e.g. SIGSTOP, or a resume's compile
+does not inflate the estimate).
 
 Reads only what the runner writes (``DONE``, ``config.json``, ``metrics.jsonl``,
 ``train.log``, the checkpoint folders) and trains nothing, so it is safe beside a running
@@ -58,6 +61,8 @@ def _measure(cell: Mapping, settings: Mapping, run_dir: pathlib.Path) -> dict:
         pass
     want_seeds, want_budget = seeds, budget
     run = read_cell_run(run_dir)
+    # Seconds per env step per seed at the steady pace of the run that trains next.
+    pace = None if run is None or run.seconds_per_step is None else run.seconds_per_step / run.seeds
     if run is not None:
         seeds, budget = run.seeds, run.budget
     done = (run_dir / DONE).exists()
@@ -77,6 +82,8 @@ def _measure(cell: Mapping, settings: Mapping, run_dir: pathlib.Path) -> dict:
             else:
                 resumable = _latest_checkpoint(ext) * part.steps_per_iteration if part else 0
                 seeds = want_seeds - seeds
+                pace = (None if part is None or part.seconds_per_step is None
+                        else part.seconds_per_step / part.seeds)
         else:
             done, budget = False, want_budget
     timed = run is not None and run.train_seconds is not None
@@ -85,17 +92,23 @@ def _measure(cell: Mapping, settings: Mapping, run_dir: pathlib.Path) -> dict:
     state = "done" if done else "part-way" if started else "not started"
     return {"state": state, "seeds": seeds, "budget": budget, "resumable": resumable,
             "train_seconds": run.train_seconds if run else None,
-            "timed_steps": run.timed_steps if run else 0}
+            "timed_steps": run.timed_steps if run else 0,
+            "pace": pace}
 
 
 def _rates(measured: Sequence[tuple[str, dict]]) -> dict[str, float]:
     """Seconds per env step per seed, per algorithm: the median over its done cells (their
-    clocks include compiling), else over its part-way cells' clocks so far."""
+    clocks include compiling), else over its part-way cells: each one's steady pace where it
+    has timed enough evaluations (``CellRun.seconds_per_step``), else its clock so far."""
     rates = {}
     for want in ("done", "part-way"):
         found: dict[str, list[float]] = {}
         for algo, m in measured:
-            if m["state"] == want and m["train_seconds"] and m["timed_steps"]:
+            if m["state"] != want:
+                continue
+            if want == "part-way" and m["pace"] is not None:
+                found.setdefault(algo, []).append(m["pace"])
+            elif m["train_seconds"] and m["timed_steps"]:
                 found.setdefault(algo, []).append(m["train_seconds"] / (m["seeds"] * m["timed_steps"]))
         for algo, values in found.items():
             rates.setdefault(algo, statistics.median(values))

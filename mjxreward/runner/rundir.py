@@ -12,6 +12,7 @@ Layout of a run directory (checkpoints are :mod:`mjxreward.runner.checkpoint`'s)
 from __future__ import annotations
 
 import json
+import statistics
 import subprocess
 import sys
 from pathlib import Path
@@ -139,6 +140,11 @@ def checkpoint_steps(run_dir: Path) -> list[int]:
     return sorted(int(d.name) for d in (Path(run_dir) / "checkpoints").glob("*") if d.name.isdigit())
 
 
+#: Evaluation intervals a run needs before its steady pace (``RunRecord.seconds_per_step``)
+#: is taken from them: with three, one interval holding a compile or a pause is outvoted.
+PACE_INTERVALS = 3
+
+
 class RunRecord(NamedTuple):
     """What a run directory holds, read once by every consumer (reports, status, the
     experiment cells, benchmarks): safe beside a run that is writing it.
@@ -151,6 +157,10 @@ class RunRecord(NamedTuple):
       timed_steps: env steps per seed at that evaluation (0 before the first).
       train_cpu_seconds: CPU seconds (all threads) at that evaluation, or ``None`` where
         the run did not record them (runs written before ``cpu_time`` existed).
+      seconds_per_step: the run's steady pace: the median, over the intervals between its
+        timed evaluations, of wall seconds per env step per seed. An interval that holds a
+        compile (the start, a resume) or a pause is one of many, so it does not move the
+        median. ``None`` with fewer than :data:`PACE_INTERVALS` intervals.
     """
 
     conf: dict | None
@@ -159,6 +169,7 @@ class RunRecord(NamedTuple):
     train_seconds: float | None
     timed_steps: int
     train_cpu_seconds: float | None = None
+    seconds_per_step: float | None = None
 
     @property
     def budget(self) -> int | None:
@@ -180,11 +191,17 @@ def read_run(run_dir: Path) -> RunRecord:
     rows = read_jsonl(run_dir / "metrics.jsonl")
     timed = [r for r in rows if "wall_time" in r]
     last = max(timed, key=lambda r: r["env_steps"], default=None)
+    clock = {}  # env steps -> wall time of that evaluation (the same for every seed)
+    for r in timed:
+        clock.setdefault(int(r["env_steps"]), float(r["wall_time"]))
+    at = sorted(clock)
+    pace = [(clock[b] - clock[a]) / (b - a) for a, b in zip(at, at[1:]) if clock[b] >= clock[a]]
     return RunRecord(conf=read_config_json(run_dir), rows=rows, checkpoints=checkpoint_steps(run_dir),
                      train_seconds=None if last is None else float(last["wall_time"]),
                      timed_steps=0 if last is None else int(last["env_steps"]),
                      train_cpu_seconds=None if last is None or "cpu_time" not in last
-                     else float(last["cpu_time"]))
+                     else float(last["cpu_time"]),
+                     seconds_per_step=statistics.median(pace) if len(pace) >= PACE_INTERVALS else None)
 
 
 def read_run_config(run_dir: Path) -> tuple[TrainConfig, dict]:
