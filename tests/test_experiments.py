@@ -3,6 +3,7 @@
 import json
 import math
 import os
+import re
 import signal
 from fractions import Fraction
 
@@ -930,3 +931,34 @@ def test_a_bad_heldout_layout_count_is_refused_at_load(tmp_path, value):
     with pytest.raises(ValueError, match=rf"^bad.toml: \[scales.smoke\] heldout_layouts must be a "
                                          rf"layout count >= 1, got {value!r}".replace("(", r"\(")):
         ex.load_spec("bad", spec_dir=tmp_path)
+
+
+def test_a_spec_written_over_another_with_extends(tmp_path):
+    """`extends`: the base's grid, scales and claims, with the new file's keys over them:
+    a [grid] key and a scale's field replace the base's one by one (an env_overrides table
+    whole), a new scale is added, and name and title are the new file's. A chain resolves;
+    a cycle, an unknown base and a non-name are refused with the file named."""
+    (tmp_path / "synthetic.toml").write_text(SPEC.replace(
+        "timesteps = 1000", "timesteps = 1000\nenv_overrides = {randomize = \"workspace\", "
+        "curriculum = {ramp_steps = 5}}"))
+    (tmp_path / "longer.toml").write_text(
+        'extends = "synthetic"\nname = "longer"\n[grid]\nreward = ["sa"]\n'
+        '[scales.smoke]\ntimesteps = 3000\nenv_overrides = {randomize = "workspace"}\n'
+        '[scales.default]\nseeds = 4\ntimesteps = 9000\n')
+    (tmp_path / "longest.toml").write_text('extends = "longer"\n[scales.smoke]\nseeds = 3\n')
+    base, spec = ex.load_spec("synthetic", spec_dir=tmp_path), ex.load_spec("longer", spec_dir=tmp_path)
+    assert (spec.name, spec.title) == ("longer", "longer")  # not the base's
+    assert spec.grid == {**base.grid, "reward": ["sa"]}
+    assert spec.scale("smoke") == {"seeds": 2, "timesteps": 3000, "env_overrides": {"randomize": "workspace"}}
+    assert spec.scale("default") == {"seeds": 4, "timesteps": 9000}
+    assert spec.claims == base.claims and len(spec.claims) == 2
+    chained = ex.load_spec("longest", spec_dir=tmp_path)
+    assert chained.scale("smoke") == {**spec.scale("smoke"), "seeds": 3} and chained.grid == spec.grid
+    for text, message in [
+            ('extends = "loop_b"\n', "loop_b.toml: extends makes a cycle: loop_a -> loop_b -> loop_a"),
+            ('extends = "table9"\n', "loop_a.toml: extends = 'table9' names no spec; choose one of"),
+            ("extends = 5\n", "loop_a.toml: extends must name a spec of")]:
+        (tmp_path / "loop_a.toml").write_text(text)
+        (tmp_path / "loop_b.toml").write_text('extends = "loop_a"\n')
+        with pytest.raises(ValueError, match="^" + re.escape(message)):
+            ex.load_spec("loop_a", spec_dir=tmp_path)

@@ -207,14 +207,60 @@ def list_specs(spec_dir: pathlib.Path = SPEC_DIR) -> list[str]:
     return sorted(p.stem for p in pathlib.Path(spec_dir).glob("*.toml"))
 
 
+#: The key by which a spec names the spec it is written over (``extends = "table5"``).
+EXTENDS = "extends"
+
+
+def _read_toml(path: pathlib.Path, chain: tuple[str, ...] = ()) -> dict:
+    """A spec file's table with its ``extends`` chain resolved (:func:`load_spec`)."""
+    raw = tomllib.loads(path.read_text())
+    base_name = raw.pop(EXTENDS, None)
+    if base_name is None:
+        return raw
+    chain = (*chain, path.stem)
+    if not isinstance(base_name, str):
+        raise ValueError(f"{path.name}: {EXTENDS} must name a spec of {path.parent}, got {base_name!r}")
+    base_path = path.parent / f"{base_name}.toml"
+    if base_name in chain:
+        raise ValueError(f"{path.name}: {EXTENDS} makes a cycle: {' -> '.join((*chain, base_name))}")
+    if not base_path.exists():
+        raise ValueError(f"{path.name}: {EXTENDS} = {base_name!r} names no spec; choose one of "
+                         f"{list_specs(path.parent)}")
+    base = _read_toml(base_path, chain)
+    merged = {k: v for k, v in base.items() if k not in ("name", "title")}
+    for k, v in raw.items():
+        if k in ("grid", "scales") and isinstance(v, Mapping):
+            table = dict(merged.get(k, {}))
+            for key, value in v.items():
+                if k == "scales" and isinstance(value, Mapping):
+                    value = {**table.get(key, {}), **value}  # field by field, each whole
+                table[key] = value
+            merged[k] = table
+        else:
+            merged[k] = v
+    return merged
+
+
 def load_spec(name_or_path: str | pathlib.Path, spec_dir: pathlib.Path = SPEC_DIR) -> ExperimentSpec:
-    """Reads ``train/<name>.toml`` (or a path) into an :class:`ExperimentSpec`."""
+    """Reads ``train/<name>.toml`` (or a path) into an :class:`ExperimentSpec`.
+
+    A spec may be written over another one of its folder: ``extends = "NAME"`` takes that
+    spec's grid, scales, claims and other keys (not its ``name`` or ``title``). The new
+    file's top-level keys replace the base's, except ``[grid]``, whose keys replace the
+    base's one by one, and ``[scales]``, where each scale's fields replace the base's one
+    by one (a field replaces whole: an ``env_overrides`` table is not merged), and a
+    scale the base lacks is added. A base may extend another; a cycle is refused.
+
+    >>> spec = load_spec("tuning_workspace_ramp_60m")  # extends tuning_workspace_ramp
+    >>> spec.scale("default")["timesteps"], spec.scale("default")["num_envs"]
+    (60000000, 512)
+    """
     path = pathlib.Path(name_or_path)
     if path.suffix != ".toml":
         path = pathlib.Path(spec_dir) / f"{name_or_path}.toml"
     if not path.exists():
         raise ValueError(f"unknown experiment {str(name_or_path)!r}; choose one of {list_specs(spec_dir)}")
-    raw = tomllib.loads(path.read_text())
+    raw = _read_toml(path)
     try:
         grid = {k: list(v) if isinstance(v, list) else [v] for k, v in raw["grid"].items()}
         for k in _BASE_KEYS:
