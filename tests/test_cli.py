@@ -137,6 +137,7 @@ def test_tiny_train_then_eval(tiny_run, tmp_path, capsys):
     text = capsys.readouterr().out
     held = json.loads(text[text.index("{"):])
     assert held["layouts"] == 5 and held["obstacles"] == 1
+    assert sum(held["failures"].values()) == round(5 * (1 - held["success_rate"]))
     assert 0.0 <= held["success_rate"] <= 1.0 and 0.0 <= held["collision_rate"] <= 1.0
     assert (tmp_path / "heldout.png").read_bytes()[:4] == b"\x89PNG"
     # The failure anatomy: one outcome per seed (by the rule of experiments.anatomy) and

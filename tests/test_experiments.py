@@ -849,7 +849,10 @@ def test_a_scale_with_heldout_layouts_scores_each_seed_once_reports_and_publishe
         reward = "sparse" if "sparse" in run_dir.name else "sa"
         return {"set": "workspace", "layouts": n, "success_rate": rates[reward, seed_index],
                 "collision_rate": 0.01, "figure": str(figure),
-                "by_obstacles": {"1": {"success_rate": 1.0}, "3": {"success_rate": 0.25}}}
+                "failures": {"collided": 1, "parked": 2, "stalled": 0},
+                "by_obstacles": {"1": {"success_rate": 1.0},
+                                 "3": {"success_rate": 0.25,
+                                       "failures": {"collided": 1, "parked": 2, "stalled": 0}}}}
 
     monkeypatch.setattr(heldout_scores, "score_seed", fake_score)
     trainer = _heldout_trainer
@@ -865,6 +868,7 @@ def test_a_scale_with_heldout_layouts_scores_each_seed_once_reports_and_publishe
     assert f"| {names[0]} | 7 | 1/2 | 0.725 | 0.500 | 0.500, 0.950 | 0.010, 0.010 |" in text
     assert f"| {names[1]} | 7 | 1/2 | 0.900 | 0.900 | 0.900, 0.900 |" in text
     assert f"| {names[1]} | 0 | 1.000 | 0.250 |" in text  # by count: 1 and 3 obstacles
+    assert f"| {names[1]} | 0 | 1 / 2 / 0 | – | 1 / 2 / 0 |" in text  # how they failed
     scored.clear()
     ex.run_experiment(spec, "smoke", out, train_cell=trainer, log=lambda s: None)
     assert scored == []

@@ -185,12 +185,17 @@ def test_evaluate_layouts_batches_one_episode_per_layout(monkeypatch):
     assert r["time_to_target"][0] == pytest.approx(0.04) and np.isnan(r["time_to_target"][1:]).all()
     assert np.all(r["path_length"] < 0.01) and r["seconds"] > 0
     assert summarize_layouts(r, lay)["success_rate"] == pytest.approx(1 / 3)
+    # The hand stays at home: each episode ends where it started, as far from its target.
+    want = np.linalg.norm(np.asarray(lay.target) - s.home_ee, axis=-1)
+    np.testing.assert_allclose(r["start_distance"], want, atol=1e-4)
+    np.testing.assert_allclose(r["final_distance"], r["start_distance"], atol=2e-3)
     # Streamed through 2 parallel episodes: the first ends at once and its slot plays the
     # third layout; the same figures as the batches.
     st = evaluate_layouts(lambda obs: jnp.zeros(6), lay, config=cfg, batch=2)
     for k in ("success", "collision", "time_to_target"):
         np.testing.assert_array_equal(st[k], r[k])
-    np.testing.assert_allclose(st["path_length"], r["path_length"], atol=1e-6)
+    for k in ("path_length", "start_distance", "final_distance"):  # float rounding apart
+        np.testing.assert_allclose(st[k], r[k], atol=1e-6)
     assert st["batch_seconds"].shape == (1,) and st["seconds"] > 0
 
 

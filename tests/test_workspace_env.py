@@ -200,6 +200,9 @@ def test_workspace_curriculum_trains_from_the_cli_resumes_after_sigkill_and_is_j
     held = json.loads(capsys.readouterr().out)
     assert held["set"] == "workspace" and held["layouts"] == 6
     assert {int(k): v["layouts"] for k, v in held["by_obstacles"].items()} == {1: 2, 2: 2, 3: 2}
+    for figures in (held, *held["by_obstacles"].values()):  # every failed layout, classified once
+        failed = round(figures["layouts"] * (1 - figures["success_rate"]))
+        assert sum(figures["failures"].values()) == failed, figures
     assert 0.0 <= held["success_rate"] <= 1.0 and (out / "heldout.png").read_bytes()[:4] == b"\x89PNG"
 
 

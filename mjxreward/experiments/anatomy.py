@@ -106,6 +106,33 @@ def start_distance(scene: str, env_overrides: Mapping | None = None, episodes: i
     return float(np.mean(np.asarray(states.metrics["distance"])))
 
 
+#: The kinds of failed episode, by the seeds' rule applied to one episode.
+EPISODE_FAILURES = ("collided", "parked", "stalled")
+
+
+def episode_failures(success, collision, final_distance, start_distance) -> dict[str, int]:
+    """How the failed episodes of a batch failed, by the rule that classifies seeds applied
+    to each episode: **collided** (it ended in a contact), **parked** (no contact; the hand
+    ends at most :data:`PARK_FRACTION` of its start distance from the target), **stalled**
+    (the rest). Episodes that reached the target are not counted.
+
+    Args:
+      success, collision: (N,) 0/1 per episode (:func:`mjxreward.runner.policy.evaluate_layouts`).
+      final_distance, start_distance: (N,) the hand's distance to the target at the end
+        and at the reset, m.
+
+    >>> episode_failures([1, 0, 0, 0, 0], [0, 1, 0, 0, 0], [0.03, 0.4, 0.2, 0.3, 0.5],
+    ...                  [0.6, 0.6, 0.6, 0.6, 0.6])
+    {'collided': 1, 'parked': 2, 'stalled': 1}
+    """
+    success, collision = np.asarray(success) > 0, np.asarray(collision) > 0
+    near = np.asarray(final_distance) <= PARK_FRACTION * np.asarray(start_distance)
+    failed = ~success
+    return {"collided": int(np.sum(failed & collision)),
+            "parked": int(np.sum(failed & ~collision & near)),
+            "stalled": int(np.sum(failed & ~collision & ~near))}
+
+
 def tally(outcomes: Sequence[SeedOutcome]) -> dict[str, int]:
     """How many seeds had each outcome (every outcome listed, zeros included)."""
     return {k: sum(o.outcome == k for o in outcomes) for k in OUTCOMES}

@@ -19,6 +19,8 @@ import pathlib
 import statistics
 from typing import Callable, Mapping, Sequence
 
+import numpy as np
+
 from mjxreward.experiments.spec import read_rows
 
 #: Where the scores live, under an experiment's directory (and a published copy of it).
@@ -67,6 +69,7 @@ def score_seed(run_dir: str | os.PathLike, seed_index: int = 0, n: int | None = 
     summary = {"set": which, **summarize_layouts(r, lay)}
     if not workspace:
         summary["obstacles"] = int(lay.obstacles.shape[1])
+    add_failures(summary, r, getattr(lay, "active", None))
     if figure is not None:
         from mjxreward.viz.plots import heldout_failures_png
 
@@ -75,6 +78,35 @@ def score_seed(run_dir: str | os.PathLike, seed_index: int = 0, n: int | None = 
             f"{run_dir.name}: {len(r['success'])} held-out layouts ({which})",
             active=getattr(lay, "active", None))
     summary["provenance"] = stamp()
+    return summary
+
+
+def add_failures(summary: dict, result: Mapping, active=None) -> dict:
+    """Adds to held-out figures how the failed layouts failed (``"failures"``:
+    :func:`~mjxreward.experiments.anatomy.episode_failures`), overall and, with the
+    layouts' ``active`` mask, in each ``by_obstacles`` entry.
+
+    Args:
+      summary: :func:`mjxreward.runner.policy.summarize_layouts`'s figures (changed in place).
+      result: :func:`~mjxreward.runner.policy.evaluate_layouts`'s per-layout arrays.
+      active: (N, K) the layouts' active obstacle slots, or ``None``.
+
+    >>> import numpy as np
+    >>> r = {"success": np.array([1., 0., 0.]), "collision": np.array([0., 1., 0.]),
+    ...      "final_distance": np.array([0.02, 0.3, 0.1]), "start_distance": np.full(3, 0.5)}
+    >>> s = add_failures({"by_obstacles": {1: {}, 2: {}}}, r, np.array([[1, 0], [1, 1], [1, 1]]))
+    >>> s["failures"], s["by_obstacles"][2]["failures"]
+    ({'collided': 1, 'parked': 1, 'stalled': 0}, {'collided': 1, 'parked': 1, 'stalled': 0})
+    """
+    from mjxreward.experiments.anatomy import episode_failures
+
+    cols = ("success", "collision", "final_distance", "start_distance")
+    arrays = [np.asarray(result[k]) for k in cols]
+    summary["failures"] = episode_failures(*arrays)
+    if active is not None and "by_obstacles" in summary:
+        counts = np.asarray(active).sum(-1)
+        for c, figures in summary["by_obstacles"].items():
+            figures["failures"] = episode_failures(*(a[counts == int(c)] for a in arrays))
     return summary
 
 
@@ -233,8 +265,26 @@ def heldout_section(out: pathlib.Path, names: Sequence[str], threshold: float = 
                 by = x.get("by_obstacles", {})
                 lines.append(f"| {name} | {x.get('seed', x.get('seed_index', '–'))} | " + " | ".join(
                     f"{by[k]['success_rate']:.3f}" if k in by else "–" for k in counts) + " |")
+    if any("failures" in x for sc in scored.values() for x in sc):
+        def kinds(figures):
+            f = figures.get("failures")
+            return "–" if f is None else " / ".join(str(f[k]) for k in ("collided", "parked", "stalled"))
+
+        from mjxreward.experiments.anatomy import PARK_FRACTION
+
+        lines += ["", "How the failed layouts failed, per seed: collided / parked / stalled (the "
+                  "failure anatomy's rule applied to each episode: parked ends, without contact, "
+                  f"within {PARK_FRACTION:g} of its start distance from the target; stalled ends "
+                  "farther):", "",
+                  "| cell | seed | all | " + " | ".join(f"{k} obstacle(s)" for k in counts) + " |",
+                  "|---|---|---|" + "---|" * len(counts)]
+        for name, scores in scored.items():
+            for x in scores:
+                by = x.get("by_obstacles", {})
+                lines.append(f"| {name} | {x.get('seed', x.get('seed_index', '–'))} | {kinds(x)} | "
+                             + " | ".join(kinds(by[k]) if k in by else "–" for k in counts) + " |")
     return lines
 
 
-__all__ = ["HELDOUT_DIR", "heldout_progress", "heldout_section", "heldout_summary", "read_scores",
+__all__ = ["HELDOUT_DIR", "add_failures", "heldout_progress", "heldout_section", "heldout_summary", "read_scores",
            "score_cell", "score_seed"]

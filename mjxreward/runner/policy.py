@@ -151,13 +151,14 @@ def evaluate_layouts(
         ends starts the next layout (one program for all ``N``; ``batch_seconds`` is then
         its one time). On this CPU that is the fastest way through many queries
         (docs/environments.md); the figures equal the batched ones but for float rounding
-        of ``path_length``.
+        of ``path_length`` and the distances.
 
     Returns:
       Per-layout NumPy arrays ``success``, ``collision`` (0/1), ``path_length`` (m, the
       end effector's, to the end of the episode), ``time_to_target`` (s; NaN when not
-      reached), ``seconds``: wall time of the batched rollouts after compiling, and
-      ``batch_seconds``: each batch's.
+      reached), ``start_distance`` and ``final_distance`` (m, the hand's distance to the
+      target at the reset and at the episode's end), ``seconds``: wall time of the
+      batched rollouts after compiling, and ``batch_seconds``: each batch's.
     """
     policy, config = _policy_and_config(run_dir_or_policy, config, seed_index, "evaluate_layouts")
     env = make_env(config)
@@ -176,22 +177,25 @@ def evaluate_layouts(
         start = env.reset_to(key, layout)
 
         def fold(acc, nxt, on, t):
-            succ, coll, path, t_hit, qs = acc
+            succ, coll, path, t_hit, dist, qs = acc
             m = nxt.metrics
             t_hit = jnp.where(on & (m["success"] > 0), (t + 1) * env.dt, t_hit)
             if joint_paths:  # the whole tail, so an episode's end holds to the last row
                 tail = (jnp.arange(steps + 1) > t)[:, None] & on
                 qs = jnp.where(tail, nxt.pipeline_state.qpos[:6], qs)
             return (jnp.where(on, m["success"], succ), jnp.where(on, m["collision"], coll),
-                    jnp.where(on, m["path_length"], path), t_hit, qs)
+                    jnp.where(on, m["path_length"], path), t_hit,
+                    jnp.where(on, m["distance"], dist), qs)
 
         qs = (jnp.zeros((steps + 1, 6)).at[0].set(start.pipeline_state.qpos[:6])
               if joint_paths else zero)
-        _, (succ, coll, path, t_hit, qs) = masked_episodes(
+        d0 = start.metrics["distance"]
+        _, (succ, coll, path, t_hit, dist, qs) = masked_episodes(
             env.step, start, lambda obs, _: policy(obs), fold,
-            (zero, zero, zero, jnp.full((), jnp.nan), qs), jnp.arange(steps), hold=True, tie=key,
-            until_done=True)
-        out = {"success": succ, "collision": coll, "path_length": path, "time_to_target": t_hit}
+            (zero, zero, zero, jnp.full((), jnp.nan), d0, qs), jnp.arange(steps), hold=True,
+            tie=key, until_done=True)
+        out = {"success": succ, "collision": coll, "path_length": path, "time_to_target": t_hit,
+               "final_distance": dist, "start_distance": d0}
         return {**out, "qpos": qs} if joint_paths else out
 
     keys = jax.random.split(jax.random.PRNGKey(seed), n + pad)
@@ -231,13 +235,14 @@ def _streamed(env, policy, layouts, keys, n: int, slots: int, steps: int) -> dic
             return {"success": out["success"].at[idx].set(m["success"]),
                     "collision": out["collision"].at[idx].set(m["collision"]),
                     "path_length": out["path_length"].at[idx].set(m["path_length"]),
-                    "time_to_target": out["time_to_target"].at[idx].set(hit)}
+                    "time_to_target": out["time_to_target"].at[idx].set(hit),
+                    "final_distance": out["final_distance"].at[idx].set(m["distance"])}
 
         zeros = jnp.zeros(n + 1, jnp.float32)
         out = {"success": zeros, "collision": zeros, "path_length": zeros,
-               "time_to_target": jnp.full(n + 1, jnp.nan, jnp.float32)}
+               "time_to_target": jnp.full(n + 1, jnp.nan, jnp.float32), "final_distance": zeros}
         out = streamed_episodes(jax.vmap(env.step), start, jax.vmap(policy), record, out, n, slots, steps)
-        return {k: v[:n] for k, v in out.items()}
+        return {**{k: v[:n] for k, v in out.items()}, "start_distance": starts.metrics["distance"]}
 
     compiled = jax.jit(run).lower(keys, lay).compile()  # not timed
     keys, lay = jax.block_until_ready((keys, lay))
