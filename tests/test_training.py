@@ -268,6 +268,7 @@ def test_the_cpu_clock_is_carried_across_a_resume_and_leaves_out_waiting(run, tm
                           verbose=False, callback=lambda i, m: time.sleep(0.5))
     used_cpu, used_wall = time.process_time() - c0, time.perf_counter() - w0
     assert used_cpu < used_wall - 1.0  # the four sleeps before the last evaluation: 2 s
+    assert 0 < longer.cpu_seconds <= used_cpu and longer.wall_seconds >= 2.0
     last = [r for r in longer.history if r["iteration"] == ITERS + 5]
     assert len(last) == CFG.seeds
     for r in last:

@@ -54,6 +54,8 @@ class TrainResult:
       normalizer: host copy of the stacked normaliser state.
       interrupted: stopped by SIGINT/SIGTERM (a checkpoint was saved).
       compile_seconds, wall_seconds: timings of this call.
+      cpu_seconds: CPU seconds this call used, every thread of the process (time it spent
+        stopped or waiting does not count).
     """
 
     config: TrainConfig
@@ -69,6 +71,7 @@ class TrainResult:
     wall_seconds: float
     obs_size: int
     action_size: int
+    cpu_seconds: float = 0.0
 
     def policy_for(self, seed_index: int = 0) -> Callable[[jax.Array], jax.Array]:
         """Jitted deterministic ``obs -> action`` of seed ``seed_index`` (normaliser applied)."""
@@ -258,6 +261,7 @@ def train(
         wall_seconds=time.perf_counter() - t_start,
         obs_size=program.obs_size,
         action_size=program.action_size,
+        cpu_seconds=time.process_time() - c_start,
     )
 
 
