@@ -128,9 +128,8 @@ def episode_failures(success, collision, final_distance, start_distance) -> dict
     success, collision = np.asarray(success) > 0, np.asarray(collision) > 0
     near = np.asarray(final_distance) <= PARK_FRACTION * np.asarray(start_distance)
     failed = ~success
-    return {"collided": int(np.sum(failed & collision)),
-            "parked": int(np.sum(failed & ~collision & near)),
-            "stalled": int(np.sum(failed & ~collision & ~near))}
+    kinds = (failed & collision, failed & ~collision & near, failed & ~collision & ~near)
+    return {name: int(np.sum(k)) for name, k in zip(EPISODE_FAILURES, kinds)}
 
 
 def tally(outcomes: Sequence[SeedOutcome]) -> dict[str, int]:

@@ -266,11 +266,11 @@ def heldout_section(out: pathlib.Path, names: Sequence[str], threshold: float = 
                 lines.append(f"| {name} | {x.get('seed', x.get('seed_index', '–'))} | " + " | ".join(
                     f"{by[k]['success_rate']:.3f}" if k in by else "–" for k in counts) + " |")
     if any("failures" in x for sc in scored.values() for x in sc):
+        from mjxreward.experiments.anatomy import EPISODE_FAILURES, PARK_FRACTION
+
         def kinds(figures):
             f = figures.get("failures")
-            return "–" if f is None else " / ".join(str(f[k]) for k in ("collided", "parked", "stalled"))
-
-        from mjxreward.experiments.anatomy import PARK_FRACTION
+            return "–" if f is None else " / ".join(str(f[k]) for k in EPISODE_FAILURES)
 
         lines += ["", "How the failed layouts failed, per seed: collided / parked / stalled (the "
                   "failure anatomy's rule applied to each episode: parked ends, without contact, "

@@ -51,6 +51,11 @@ def _latest_checkpoint(run_dir: pathlib.Path) -> int:
     return max(checkpoint_steps(run_dir), default=0)
 
 
+def _pace(run) -> float | None:
+    """Seconds per env step per seed at a run's steady pace (``None``: unknown yet)."""
+    return None if run is None or run.seconds_per_step is None else run.seconds_per_step / run.seeds
+
+
 def _measure(cell: Mapping, settings: Mapping, run_dir: pathlib.Path) -> dict:
     """What the folder says: state, seeds, budget, resumable steps, clock, steps timed."""
     seeds, budget = int(settings.get("seeds", 1)), int(settings.get("timesteps", 0))
@@ -61,8 +66,7 @@ def _measure(cell: Mapping, settings: Mapping, run_dir: pathlib.Path) -> dict:
         pass
     want_seeds, want_budget = seeds, budget
     run = read_cell_run(run_dir)
-    # Seconds per env step per seed at the steady pace of the run that trains next.
-    pace = None if run is None or run.seconds_per_step is None else run.seconds_per_step / run.seeds
+    pace = _pace(run)
     if run is not None:
         seeds, budget = run.seeds, run.budget
     done = (run_dir / DONE).exists()
@@ -82,8 +86,7 @@ def _measure(cell: Mapping, settings: Mapping, run_dir: pathlib.Path) -> dict:
             else:
                 resumable = _latest_checkpoint(ext) * part.steps_per_iteration if part else 0
                 seeds = want_seeds - seeds
-                pace = (None if part is None or part.seconds_per_step is None
-                        else part.seconds_per_step / part.seeds)
+                pace = _pace(part)
         else:
             done, budget = False, want_budget
     timed = run is not None and run.train_seconds is not None

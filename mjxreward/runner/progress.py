@@ -40,7 +40,7 @@ class Progress:
         self.total, self.start = total_steps, start_steps
         self.clock = clock
         self.enabled = enabled
-        self._marks = [(clock() if enabled else 0.0, start_steps)]  # (time, steps) per line
+        self._mark_at = (clock() if enabled else 0.0, start_steps)  # (time, steps) of the last line
         self._rates: list[float] = []  # steps/s of each interval between lines
         self._bar = None
         if enabled and sys.stdout.isatty():
@@ -61,8 +61,8 @@ class Progress:
         """Closes the interval since the last mark at ``steps``: its rate (steps/s), or
         ``None`` when it trained no steps (an evaluation before the first iteration)."""
         now = self.clock()
-        t, s = self._marks[-1]
-        self._marks.append((now, steps))
+        t, s = self._mark_at
+        self._mark_at = (now, steps)
         if steps <= s or now <= t:
             return None
         self._rates.append((steps - s) / (now - t))
