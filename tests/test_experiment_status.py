@@ -116,7 +116,7 @@ def test_a_part_way_cell_is_timed_by_its_steady_pace_not_its_pauses(spec, tmp_pa
     row = {r.name: r for r in ex.experiment_progress(spec, "smoke", out)}[d.name]
     assert row.remaining_seconds == pytest.approx(0.05 * 2 * 600)
     (d / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows if r["env_steps"] >= 200))
-    assert ex.read_cell_run(d).seconds_per_step is None  # 2 intervals: 10 s and 310 s
+    assert ex.read_cell_run(d).seconds_per_step is None  # 2 intervals: 300 s and 10 s
     row = {r.name: r for r in ex.experiment_progress(spec, "smoke", out)}[d.name]
     assert row.remaining_seconds == pytest.approx(331 / 800 * 1200)
 

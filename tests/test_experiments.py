@@ -908,8 +908,9 @@ def test_a_stop_signal_during_heldout_scoring_finishes_the_seed_then_stops(tmp_p
 
     def fake_score(run_dir, seed_index, n, figure):
         scored.append((run_dir.name, seed_index))
-        if kill.pop() if kill else False:
-            os.kill(os.getpid(), signal.SIGTERM)  # arrives mid-seed, once
+        if kill:  # once, mid-seed
+            kill.pop()
+            os.kill(os.getpid(), signal.SIGTERM)
         return {"set": "workspace", "layouts": n, "success_rate": 0.9, "collision_rate": 0.0}
 
     monkeypatch.setattr(heldout_scores, "score_seed", fake_score)
