@@ -83,7 +83,7 @@ def score_seed(run_dir: str | os.PathLike, seed_index: int = 0, n: int | None = 
 
 def add_failures(summary: dict, result: Mapping, active=None) -> dict:
     """Adds to held-out figures how the failed layouts failed (``"failures"``:
-    :func:`~mjxreward.experiments.anatomy.episode_failures`), overall and, with the
+    :func:`~mjxreward.experiments.outcome_rule.episode_failures`), overall and, with the
     layouts' ``active`` mask, in each ``by_obstacles`` entry.
 
     Args:
@@ -98,7 +98,7 @@ def add_failures(summary: dict, result: Mapping, active=None) -> dict:
     >>> s["failures"], s["by_obstacles"][2]["failures"]
     ({'collided': 1, 'parked': 1, 'stalled': 0}, {'collided': 1, 'parked': 1, 'stalled': 0})
     """
-    from mjxreward.experiments.anatomy import episode_failures
+    from mjxreward.experiments.outcome_rule import episode_failures
 
     cols = ("success", "collision", "final_distance", "start_distance")
     arrays = [np.asarray(result[k]) for k in cols]
@@ -266,7 +266,7 @@ def heldout_section(out: pathlib.Path, names: Sequence[str], threshold: float = 
                 lines.append(f"| {name} | {x.get('seed', x.get('seed_index', '–'))} | " + " | ".join(
                     f"{by[k]['success_rate']:.3f}" if k in by else "–" for k in counts) + " |")
     if any("failures" in x for sc in scored.values() for x in sc):
-        from mjxreward.experiments.anatomy import EPISODE_FAILURES, PARK_FRACTION
+        from mjxreward.experiments.outcome_rule import EPISODE_FAILURES, PARK_FRACTION
 
         def kinds(figures):
             f = figures.get("failures")
