@@ -234,6 +234,11 @@ def heldout_summary(scores: Sequence[Mapping], threshold: float = 0.9) -> dict:
             "best": max(rates)}
 
 
+def _seed_label(figures: Mapping) -> str:
+    """A seed's name in the report's tables: its seed, else its index (older JSONs)."""
+    return str(figures.get("seed", figures.get("seed_index", "–")))
+
+
 def heldout_section(out: pathlib.Path, names: Sequence[str], threshold: float = 0.9) -> list[str]:
     """The report's lines on the held-out scores of the cells ``names`` ([] if none)."""
     scored = {name: read_scores(out / HELDOUT_DIR / name) for name in names}
@@ -263,7 +268,7 @@ def heldout_section(out: pathlib.Path, names: Sequence[str], threshold: float = 
         for name, scores in scored.items():
             for x in scores:
                 by = x.get("by_obstacles", {})
-                lines.append(f"| {name} | {x.get('seed', x.get('seed_index', '–'))} | " + " | ".join(
+                lines.append(f"| {name} | {_seed_label(x)} | " + " | ".join(
                     f"{by[k]['success_rate']:.3f}" if k in by else "–" for k in counts) + " |")
     if any("failures" in x for sc in scored.values() for x in sc):
         from mjxreward.experiments.outcome_rule import EPISODE_FAILURES, PARK_FRACTION
@@ -281,7 +286,7 @@ def heldout_section(out: pathlib.Path, names: Sequence[str], threshold: float = 
         for name, scores in scored.items():
             for x in scores:
                 by = x.get("by_obstacles", {})
-                lines.append(f"| {name} | {x.get('seed', x.get('seed_index', '–'))} | {kinds(x)} | "
+                lines.append(f"| {name} | {_seed_label(x)} | {kinds(x)} | "
                              + " | ".join(kinds(by[k]) if k in by else "–" for k in counts) + " |")
     return lines
 
