@@ -357,10 +357,12 @@ def render(
     """
     from mjxreward.video import rendering as render_lib
 
+    out = out or run_dir / "rollout.mp4"
+    render_lib.check_video_args(out, episodes, width, height)
     _need_run_dir(run_dir)
 
-    path = render_lib.render_run(run_dir, out or run_dir / "rollout.mp4", episodes=episodes,
-                                 seed_index=seed_index, width=width, height=height)
+    path = render_lib.render_run(run_dir, out, episodes=episodes, seed_index=seed_index,
+                                 width=width, height=height)
     print(f"video: {path}")
 
 

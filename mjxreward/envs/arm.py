@@ -126,7 +126,16 @@ class ArmEnv(Env):
 
     Build it with :func:`make`. The MJX model is a compile-time constant of ``reset`` and
     ``step`` (closed over, not a jit argument: faster on CPU). ``identical_episodes``:
-    fixed layout, no start noise (a deterministic policy plays one episode only)."""
+    fixed layout, no start noise (a deterministic policy plays one episode only).
+
+    >>> import jax
+    >>> env = make("A", "sa")
+    >>> state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    >>> state.obs.shape, float(state.reward)
+    ((25,), 0.0)
+    >>> round(float(state.metrics["distance"]), 3)  # the hand's start distance to T, m
+    0.359
+    """
 
     def __init__(
         self,
@@ -418,6 +427,13 @@ def make(scene="A", reward="sa", **overrides) -> ArmEnv:
     Raises:
       ValueError: for an unknown scene, reward or override, or a bad value (before any
         tracing).
+
+    >>> env = make("B", "subtask", episode_length=100)
+    >>> env.observation_size, env.action_size
+    (29, 6)
+    >>> make("A", "sa", control_dt=-1)
+    Traceback (most recent call last):
+    ValueError: control_dt must be a positive finite number of seconds, got -1
     """
     spec = resolve_scene(scene)
     if not isinstance(reward, str) or reward.lower() not in REWARDS:

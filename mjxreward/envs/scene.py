@@ -91,6 +91,12 @@ class Layout(NamedTuple):
     Attributes:
       target: (..., 3) the target T, m.
       obstacles: (..., K, 3) the obstacle centres O_k, m.
+
+    >>> import jax, jax.numpy as jnp
+    >>> one = Layout(target=jnp.array([0.6, 0.3, 0.15]), obstacles=jnp.zeros((2, 3)))
+    >>> batch = jax.tree.map(lambda x: jnp.stack([x] * 5), one)  # 5 layouts, for vmap
+    >>> batch.target.shape, batch.obstacles.shape
+    ((5, 3), (5, 2, 3))
     """
 
     target: jax.Array
@@ -201,6 +207,12 @@ class ArmScene:
       floor_z: height of the colliding floor plane, m (``None`` without one).
       start_segments: ((n, 3), (n, 3), (n,)) the capsules' axis end points and radii in
         the start pose (for the start-clearance check).
+
+    >>> scene = load_scene("B")
+    >>> scene.name, scene.num_obstacles, scene.obstacle_radii.tolist()
+    ('B', 2, [0.05, 0.05])
+    >>> scene.default_layout.obstacles.shape
+    (2, 3)
     """
 
     def __init__(self, model: mujoco.MjModel, name: str = "<model>"):
@@ -370,7 +382,17 @@ class ArmScene:
 
 
 def load_scene(scene="A", xml_path: str | None = None) -> ArmScene:
-    """An :class:`ArmScene` for a registered scene name, or a user MJCF at ``xml_path``."""
+    """An :class:`ArmScene` for a registered scene name, or a user MJCF at ``xml_path``.
+
+    The model is validated on loading (the bodies, sites and actuators the env needs); a
+    user MJCF that lacks one is refused with a ``ValueError`` naming it.
+
+    >>> load_scene("a").default_layout.target.round(3).tolist()  # m, from scenes/scene_a.xml
+    [0.618, 0.333, 0.135]
+    >>> load_scene("C")
+    Traceback (most recent call last):
+    ValueError: unknown scene 'C'; choose one of ['A', 'B'] (case-insensitive)
+    """
     if xml_path is not None:
         return ArmScene(load_model(xml_path), name=os.path.basename(os.fspath(xml_path)))
     spec = resolve_scene(scene)

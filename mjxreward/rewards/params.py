@@ -73,6 +73,16 @@ class RewardParams:
       shaping_discount: gamma of the potential-based variants (``*_pbrs``), in (0, 1]:
         it must be the learner's discount for their guarantee, so ``TrainConfig`` sets
         it to ``discounting`` (0.97 by default) and refuses another value.
+
+    >>> import jax, jax.numpy as jnp
+    >>> RewardParams().replace(sequence_length=7).sequence_length
+    7
+    >>> sweep = jax.vmap(lambda a: RewardParams(triplet_margin=a))(jnp.array([0.05, 0.095]))
+    >>> sweep.triplet_margin.shape  # one RewardParams, a leading axis on the swept field
+    (2,)
+    >>> RewardParams(triplet_margin=-1.0)
+    Traceback (most recent call last):
+    ValueError: triplet_margin must be >= 0, got -1.0
     """
 
     triplet_margin: Any = 0.095

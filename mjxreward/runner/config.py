@@ -137,6 +137,16 @@ class TrainConfig:
         Cartesian product (in the order given), each trained on the run's ``seeds``
         seeds (the same keys for every member). ``None``: one member, the fields' own
         values. ``runs`` = members x seeds is the program's leading axis.
+
+    >>> cfg = TrainConfig(scene="B", reward="subtask", seeds=2)
+    >>> cfg.algorithm, cfg.learning_rate, cfg.steps_per_iteration  # PPO's preset fills None
+    ('ppo', 0.0003, 5120)
+    >>> grid = cfg.replace(population={"learning_rate": [1e-4, 3e-4], "entropy_cost": [1e-3, 1e-2]})
+    >>> grid.runs  # 4 settings x 2 seeds, one compiled program
+    8
+    >>> TrainConfig(reward="nope")
+    Traceback (most recent call last):
+    ValueError: unknown reward 'nope'; choose one of [...]
     """
 
     scene: str = "A"

@@ -56,6 +56,16 @@ class TrainResult:
       compile_seconds, wall_seconds: timings of this call.
       cpu_seconds: CPU seconds this call used, every thread of the process (time it spent
         stopped or waiting does not count).
+
+    >>> from mjxreward.envs import make_toy, register_scene
+    >>> register_scene("toy", make_toy)
+    >>> cfg = TrainConfig(scene="toy", reward="position", num_envs=16, unroll_length=4,
+    ...                   num_minibatches=2, timesteps=128, eval_episodes=4)
+    >>> result = train(cfg, verbose=False)
+    >>> result.iterations, result.env_steps, len(result.metrics), result.interrupted
+    (2, 128, 1, False)
+    >>> sorted(result.metrics[0])[:3]  # the last evaluation's figures of seed 0
+    ['collision_rate', 'cpu_time', 'distance']
     """
 
     config: TrainConfig

@@ -24,7 +24,30 @@ from mjxreward.runner.rundir import read_run_config
 
 def load_policy(run_dir: str | os.PathLike, seed_index: int = 0, step: int | None = None):
     """Jitted deterministic ``obs -> action`` (normaliser applied) of seed ``seed_index``
-    from the latest (or ``step``) checkpoint of ``run_dir``."""
+    from the latest (or ``step``) checkpoint of ``run_dir``.
+
+    The policy takes ``(..., obs_size)`` observations and returns ``(..., action_size)``
+    actions in [-1, 1] (the env scales them to torques).
+
+    Raises:
+      ValueError: ``seed_index`` outside the run's seeds, or a run without checkpoints.
+      FileNotFoundError: ``run_dir`` is not a training run directory.
+
+    >>> import tempfile, jax.numpy as jnp
+    >>> from mjxreward import TrainConfig, train
+    >>> from mjxreward.envs import make_toy, register_scene
+    >>> register_scene("toy", make_toy)
+    >>> run = tempfile.mkdtemp() + "/run"
+    >>> cfg = TrainConfig(scene="toy", reward="position", num_envs=16, unroll_length=4,
+    ...                   num_minibatches=2, timesteps=128, eval_episodes=4)
+    >>> _ = train(cfg, run_dir=run, verbose=False)
+    >>> policy = load_policy(run)
+    >>> policy(jnp.zeros((3, 4))).shape  # 3 observations of the toy task's 4 numbers
+    (3, 2)
+    >>> load_policy(run, seed_index=1)
+    Traceback (most recent call last):
+    ValueError: seed_index must be in [0, 1), got 1
+    """
     cfg, _ = read_run_config(Path(run_dir))
     if not 0 <= seed_index < cfg.runs:
         raise ValueError(f"seed_index must be in [0, {cfg.runs}), got {seed_index}")
@@ -93,11 +116,25 @@ def evaluate(
 
     Args:
       run_dir_or_policy: a run directory (its config and latest checkpoint) or a
-        callable ``obs -> action`` (then ``config`` names the scene/reward/episode length).
+        callable ``obs -> action``, called on a batch of episodes: ``(batch, obs_size)``
+        to ``(batch, action_size)`` (then ``config`` names the scene/reward/episode length).
       config: the env to evaluate on (default: the run's).
       episodes: number of episodes (fresh random starts from ``seed``).
       seed_index: which seed's policy, for a run directory.
       per_episode: also return the per-episode arrays under ``"per_episode"``.
+
+    Any policy is scored the same way as a trained one; here a hand-written controller on
+    the toy task (a point in the plane whose observation ends with the offset to its
+    target), which heads straight for the target:
+
+    >>> import jax.numpy as jnp
+    >>> from mjxreward.envs import make_toy, register_scene
+    >>> register_scene("toy", make_toy)
+    >>> toward = lambda obs: jnp.clip(10 * obs[..., 2:], -1, 1)  # (batch, 2) actions
+    >>> cfg = TrainConfig(scene="toy", reward="position")
+    >>> figures = evaluate(toward, config=cfg, episodes=4)
+    >>> figures["success_rate"], figures["collision_rate"]
+    (1.0, 0.0)
     """
     policy, config = _policy_and_config(run_dir_or_policy, config, seed_index, "evaluate")
     env = make_env(config)

@@ -186,19 +186,48 @@ def write_video(frames: np.ndarray, path: str | os.PathLike, fps: float = 25.0) 
     frames = np.asarray(frames)
     if frames.ndim != 4 or frames.shape[-1] != 3:
         raise ValueError(f"frames must have shape (T, H, W, 3), got {frames.shape}")
+    check_video_args(path, fps=fps)
     if path.suffix == ".gif":
         import imageio.v3 as iio
 
         iio.imwrite(path, frames, duration=1000.0 / fps, loop=0)
-    elif path.suffix == ".mp4":
+    else:
         import imageio_ffmpeg
         import mediapy
 
         mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
         mediapy.write_video(path, frames, fps=fps)
-    else:
-        raise ValueError(f"unknown video format {path.suffix!r}; choose one of ['.gif', '.mp4']")
     return str(path)
+
+
+#: The video formats :func:`write_video` writes, by file suffix.
+VIDEO_FORMATS = (".gif", ".mp4")
+
+
+def check_video_args(out, episodes: int = 1, width: int = 480, height: int = 360,
+                     fps: float | None = None) -> None:
+    """Refuses a bad video request before any episode is rolled out or drawn.
+
+    Raises:
+      ValueError: one line naming the bad value and what is allowed.
+
+    >>> check_video_args("clip.avi")
+    Traceback (most recent call last):
+    ValueError: unknown video format '.avi'; choose one of ['.gif', '.mp4']
+    >>> check_video_args("clip.gif", width=0)
+    Traceback (most recent call last):
+    ValueError: width must be an integer >= 1 (pixels), got 0
+    """
+    suffix = pathlib.Path(out).suffix
+    if suffix not in VIDEO_FORMATS:
+        raise ValueError(f"unknown video format {suffix!r}; choose one of {list(VIDEO_FORMATS)}")
+    for name, value, unit in (("episodes", episodes, ""), ("width", width, " (pixels)"),
+                              ("height", height, " (pixels)")):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1{unit}, got {value!r}")
+    if fps is not None and (isinstance(fps, bool) or not isinstance(fps, (int, float))
+                            or not np.isfinite(fps) or fps <= 0):
+        raise ValueError(f"fps must be a finite number > 0 (frames per second), got {fps!r}")
 
 
 def render_run(run_dir, out, episodes: int = 1, seed_index: int = 0, width: int = 480,
@@ -216,6 +245,16 @@ def render_run(run_dir, out, episodes: int = 1, seed_index: int = 0, width: int 
 
     Returns:
       The path written.
+
+    Raises:
+      FileNotFoundError: ``run_dir`` is not a training run directory.
+      ValueError: an ``out`` that is neither ``.mp4`` nor ``.gif``, a count or size below 1,
+        a non-positive ``fps`` (all before the run is read), or a scene without a MuJoCo
+        model (the toy task).
+
+    >>> render_run("runs/no-such-run", "reach.mp4")
+    Traceback (most recent call last):
+    FileNotFoundError: runs/no-such-run/config.json not found: is runs/no-such-run a training run directory?
     """
     import jax
 
@@ -223,6 +262,7 @@ def render_run(run_dir, out, episodes: int = 1, seed_index: int = 0, width: int 
     from mjxreward.runner.policy import load_policy
     from mjxreward.runner.rundir import read_run_config
 
+    check_video_args(out, episodes, width, height, fps)  # before minutes of rendering
     cfg, _ = read_run_config(pathlib.Path(run_dir))
     env = make_env(cfg)
     if not hasattr(env, "mj_model"):
