@@ -146,6 +146,17 @@ def test_public_api_is_unchanged():
     assert set(mjxreward.__all__) <= set(dir(mjxreward))
 
 
+def test_every_public_function_and_class_has_a_doctest_example():
+    """The house rule: each public name's docstring shows a ``>>>`` example (the suite runs
+    them with --doctest-modules, so each one is also checked)."""
+    import inspect
+
+    missing = [n for n in mjxreward.__all__
+               if inspect.isfunction(o := getattr(mjxreward, n)) or inspect.isclass(o)
+               if ">>>" not in (inspect.getdoc(o) or "")]
+    assert missing == []
+
+
 #: The 0.1 modules at the package root, removed in 0.3 (their names live in the subpackages).
 OLD_MODULES = ("training", "offpolicy", "env", "scene", "train_toy", "checkpoint", "stats",
                "analysis", "plots", "rendering")

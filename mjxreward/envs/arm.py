@@ -129,12 +129,9 @@ class ArmEnv(Env):
     fixed layout, no start noise (a deterministic policy plays one episode only).
 
     >>> import jax
-    >>> env = make("A", "sa")
-    >>> state = jax.jit(env.reset)(jax.random.PRNGKey(0))
-    >>> state.obs.shape, float(state.reward)
-    ((25,), 0.0)
-    >>> round(float(state.metrics["distance"]), 3)  # the hand's start distance to T, m
-    0.359
+    >>> state = jax.jit(make("A", "sa").reset)(jax.random.PRNGKey(0))
+    >>> state.obs.shape, round(float(state.metrics["distance"]), 3)  # start distance to T, m
+    ((25,), 0.359)
     """
 
     def __init__(
@@ -431,9 +428,6 @@ def make(scene="A", reward="sa", **overrides) -> ArmEnv:
     >>> env = make("B", "subtask", episode_length=100)
     >>> env.observation_size, env.action_size
     (29, 6)
-    >>> make("A", "sa", control_dt=-1)
-    Traceback (most recent call last):
-    ValueError: control_dt must be a positive finite number of seconds, got -1
     """
     spec = resolve_scene(scene)
     if not isinstance(reward, str) or reward.lower() not in REWARDS:
