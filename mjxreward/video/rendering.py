@@ -217,6 +217,10 @@ def check_video_args(out, episodes: int = 1, width: int = 480, height: int = 360
     >>> check_video_args("clip.gif", width=0)
     Traceback (most recent call last):
     ValueError: width must be an integer >= 1 (pixels), got 0
+    >>> check_video_args("clip.gif", fps=np.float32(12.5))  # NumPy and JAX scalars pass
+    >>> check_video_args("clip.mp4", fps="fast")
+    Traceback (most recent call last):
+    ValueError: fps must be a finite number > 0 (frames per second), got 'fast'
     """
     suffix = pathlib.Path(out).suffix
     if suffix not in VIDEO_FORMATS:
@@ -225,9 +229,13 @@ def check_video_args(out, episodes: int = 1, width: int = 480, height: int = 360
                               ("height", height, " (pixels)")):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"{name} must be an integer >= 1{unit}, got {value!r}")
-    if fps is not None and (isinstance(fps, bool) or not isinstance(fps, (int, float))
-                            or not np.isfinite(fps) or fps <= 0):
-        raise ValueError(f"fps must be a finite number > 0 (frames per second), got {fps!r}")
+    if fps is not None:
+        try:  # any real scalar: int, float, a NumPy or JAX scalar
+            rate = float(fps)
+        except (TypeError, ValueError):
+            rate = float("nan")
+        if isinstance(fps, bool) or not np.isfinite(rate) or rate <= 0:
+            raise ValueError(f"fps must be a finite number > 0 (frames per second), got {fps!r}")
 
 
 def render_run(run_dir, out, episodes: int = 1, seed_index: int = 0, width: int = 480,
