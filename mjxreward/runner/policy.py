@@ -30,7 +30,8 @@ def load_policy(run_dir: str | os.PathLike, seed_index: int = 0, step: int | Non
     actions in [-1, 1] (the env scales them to torques).
 
     Raises:
-      ValueError: ``seed_index`` outside the run's seeds, or a run without checkpoints.
+      ValueError: ``seed_index`` outside the run's seeds, or a run that holds curves only
+        (imported or shared, without checkpoints).
       FileNotFoundError: ``run_dir`` is not a training run directory.
 
     >>> import tempfile, jax.numpy as jnp
