@@ -218,9 +218,9 @@ def check_video_args(out, episodes: int = 1, width: int = 480, height: int = 360
     Traceback (most recent call last):
     ValueError: width must be an integer >= 1 (pixels), got 0
     >>> check_video_args("clip.gif", fps=np.float32(12.5))  # NumPy and JAX scalars pass
-    >>> check_video_args("clip.mp4", fps="fast")
+    >>> check_video_args("clip.mp4", fps="12")
     Traceback (most recent call last):
-    ValueError: fps must be a finite number > 0 (frames per second), got 'fast'
+    ValueError: fps must be a finite number > 0 (frames per second), got '12'
     """
     suffix = pathlib.Path(out).suffix
     if suffix not in VIDEO_FORMATS:
@@ -230,8 +230,8 @@ def check_video_args(out, episodes: int = 1, width: int = 480, height: int = 360
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"{name} must be an integer >= 1{unit}, got {value!r}")
     if fps is not None:
-        try:  # any real scalar: int, float, a NumPy or JAX scalar
-            rate = float(fps)
+        try:  # any real scalar (int, float, NumPy, JAX); not a string, though float() reads "12"
+            rate = float("nan") if isinstance(fps, (str, bytes)) else float(fps)
         except (TypeError, ValueError):
             rate = float("nan")
         if isinstance(fps, bool) or not np.isfinite(rate) or rate <= 0:
