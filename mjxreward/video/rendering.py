@@ -230,11 +230,12 @@ def check_video_args(out, episodes: int = 1, width: int = 480, height: int = 360
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"{name} must be an integer >= 1{unit}, got {value!r}")
     if fps is not None:
-        try:  # any real scalar (int, float, NumPy, JAX); not a string, though float() reads "12"
-            rate = float("nan") if isinstance(fps, (str, bytes)) else float(fps)
+        try:  # any real scalar: int, float, a NumPy or JAX scalar
+            rate = float(fps)
         except (TypeError, ValueError):
             rate = float("nan")
-        if isinstance(fps, bool) or not np.isfinite(rate) or rate <= 0:
+        # float() reads "12" and True, so a string or a bool is refused by its type
+        if isinstance(fps, (bool, str, bytes)) or not np.isfinite(rate) or rate <= 0:
             raise ValueError(f"fps must be a finite number > 0 (frames per second), got {fps!r}")
 
 
