@@ -161,9 +161,12 @@ def test_run_report_and_resume(spec, tmp_path):
     assert len(calls) == 4
     text = report.read_text()
     for cell in spec.cells():
-        assert "| " + " | ".join(str(v) for v in cell.values()) + " | 1,000 | 2/2 |" in text
-    # sparse converges at 800 steps, sa at 400 on every seed: exactly 2x, for both n.
-    assert text.count("| 2× [2×, 2×] |") == 2
+        # 2/2 with its exact interval: [0.025^(1/2), 1].
+        assert "| " + " | ".join(str(v) for v in cell.values()) + " | 1,000 | 2/2 [0.158, 1] |" in text
+    # sparse converges at 800 steps, sa at 400 on every seed: exactly 2x, for both n. With
+    # 2 seeds a side no order statistic bounds a median at 1.25% (each is missed 1/4 of
+    # the time), so the exact interval is [0, inf].
+    assert text.count("| 2× [0×, ∞] |") == 2
     # One verdict per n (a grid key beyond scene, reward and algorithm).
     lines = {line.split(" | ")[0]: line for line in text.splitlines() if line.startswith("| SA converges")}
     for n in (3, 9):
@@ -241,19 +244,21 @@ def test_never_converged_baseline_beaten_gives_a_bound_judged_by_the_rule(spec, 
             (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
         return train
 
-    text = ex.run_experiment(spec, "smoke", tmp_path / "o", train_cell=only_sa(6),
+    text = ex.run_experiment(spec, "smoke", tmp_path / "o", train_cell=only_sa(7),
                              log=lambda s: None).read_text()
-    # sa: 6/6 seeds at step 10; sparse 0/6 by 20: P(0 of 6 | median <= 20) = 1/64 <= 0.025,
-    # so its median lies beyond 20 and the speed-up is at least 20 / 10 = 2x: above the
-    # claimed 1.5x (reproduced in size), below the claimed 6x (direction only).
+    # sa: 7/7 seeds at step 10; sparse 0/7 by 20: P(0 of 7 | median <= 20) = 1/128, within
+    # the baseline's 1.25% share of the lower end's 2.5%, so its median lies beyond 20; sa
+    # gets 2.5% - 1/128 = 1.7%, enough for X_(7) (1/128): the speed-up is at least
+    # 20 / 10 = 2x: above the claimed 1.5x (reproduced in size), below the claimed 6x
+    # (direction only).
     assert "| ≥ 2× |" in text
-    assert "≥ 2×, a bound (reaches the claimed 1.5×); 6/6 seeds by 20; sparse 0/6 by 20" in text
+    assert "≥ 2×, a bound (reaches the claimed 1.5×); 7/7 seeds by 20; sparse 0/7 by 20" in text
     assert "≥ 2×, a bound (is below the claimed 6×)" in text
     assert text.count("| **reproduced in size** |") == 2 and text.count("| **direction only** |") == 2
     # One seed a side: 0 of 1 converged says nothing about sparse's median (P = 0.5).
     text = ex.run_experiment(spec, "smoke", tmp_path / "one", train_cell=only_sa(1),
                              log=lambda s: None).read_text()
-    assert "| ≥ 0× |" in text and "(0/1 seeds converged: P = 0.5 > 0.025)" in text
+    assert "| ≥ 0× |" in text and "(0/1 seeds converged: P = 0.5 > 0.0125)" in text
     assert text.count("| **inconclusive** |") == 4
 
 
@@ -268,7 +273,7 @@ def test_a_lower_bound_of_at_most_one_is_said_to_exclude_nothing(spec, tmp_path)
 
     text = ex.run_experiment(spec, "smoke", tmp_path / "o", train_cell=half_sa, log=lambda s: None).read_text()
     assert ("a bound that does not exclude no speed-up (1×): the baseline's median is not "
-            "shown to lie beyond its budget (0/2 seeds converged: P = 0.25 > 0.025); 1/2 seeds "
+            "shown to lie beyond its budget (0/2 seeds converged: P = 0.25 > 0.0125); 1/2 seeds "
             "by 20; sparse 0/2 by 20") in text
     assert "is below the claimed" not in text and "reaches the claimed" not in text
 
@@ -338,7 +343,7 @@ def test_parallel_workers_train_every_cell_and_report_failures(spec, tmp_path):
     assert os.getpid() not in pids  # trained in worker processes, not here
     text = (out / "report.md").read_text()  # written despite the failure
     cells_section = text.split("## Against")[0]
-    assert cells_section.count(" | 1/1 |") == 3 and "not run" in cells_section
+    assert cells_section.count(" | 1/1 [0.025, 1] |") == 3 and "not run" in cells_section
     # A rerun retries only the failed cell (which fails again).
     logs.clear()
     with pytest.raises(RuntimeError, match="1 cell"):
@@ -550,8 +555,9 @@ def test_excluded_cells_compare_with_the_single_baseline_and_report_rebuilds(tmp
     out = tmp_path / "o"
     report = ex.run_experiment(spec, "smoke", out, train_cell=fake_trainer([]), log=lambda s: None)
     text = report.read_text()
-    # Both length scales of "position" compare with the one sparse cell (l = 1).
-    assert text.count("| 2× [2×, 2×] |") == 2
+    # Both length scales of "position" compare with the one sparse cell (l = 1); 2 seeds
+    # a side bound neither median exactly at 1.25%.
+    assert text.count("| 2× [0×, ∞] |") == 2
     assert "| position converges faster (length_scale = 1.0) |" in text
     assert "| position converges faster (length_scale = scene) |" in text
     assert "## As printed against scene-scaled" in text
@@ -663,14 +669,18 @@ def test_importing_a_published_table_trains_only_the_cells_the_spec_changed(tmp_
 
 def test_a_converges_claim_is_judged_within_the_cells_budget():
     claim = ex.Claim(text="sparse converges", metric="converges", value=0, reward="sparse")
-    # 10 seeds, none converged: P = 0.5^10 <= 0.025 -> contradicted within 1,000 steps.
+    # 10 seeds, none converged: P = 0.5^10 <= 0.025 -> not reproduced within 1,000 steps,
+    # which is not a decisive verdict (the paper states no budget).
     (r,) = ex.judge_claims([claim], [_stats("sparse", [[0.0] * 11] * 10)], [])
-    assert r.verdict == "contradicted" and "0/10 seeds converged by 1 k" in r.ours[0]
+    assert r.verdict == "not reproduced within its budget" and r.verdict not in ex.stats.DECISIVE
+    assert "0/10 [0, 0.308] seeds converged by 1 k" in r.ours[0]
+    assert "not reproduced within 1 k steps" in r.ours[0]
     # 4 seeds, none: P = 1/16 > 0.025, too few to say.
     (r,) = ex.judge_claims([claim], [_stats("sparse", [[0.0] * 11] * 4)], [])
     assert r.verdict == "inconclusive" and "too few seeds" in r.ours[0]
-    # Every seed converged at 300: the median and its interval lie within the budget.
-    (r,) = ex.judge_claims([claim], [_stats("sparse", [[0.0] * 3 + [1.0] * 8] * 6)], [])
+    # Every seed of 8 converged at 300: the median and its exact interval (X_(8) is missed
+    # 1/256 <= 1.25%) lie within the budget.
+    (r,) = ex.judge_claims([claim], [_stats("sparse", [[0.0] * 3 + [1.0] * 8] * 8)], [])
     assert r.verdict == "reproduced in size" and "median 300" in r.ours[0]
 
 

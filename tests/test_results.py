@@ -6,6 +6,7 @@ is edited by hand, so the report must follow from the curves by today's code.
 """
 
 import json
+import math
 import pathlib
 import shutil
 
@@ -59,16 +60,24 @@ def test_report_rebuilds_from_its_curves(table, tmp_path):
     assert after["rebuilds"][-1]["command"] == "mjxreward experiment --rebuild"
 
 
-def test_sizing_rule_reproduces_the_declared_table5_baseline_budget():
+def test_sizing_rule_on_table5_under_the_exact_median_ends():
     # train/experiments/table5.toml declares [scales.default.sparse] timesteps = 2,304,000:
-    # 1.25 x 3 x c_hi, c_hi = the SA scene-A median's upper end at 98.75% (614,400 steps).
+    # 1.25 x 3 x 614,400, where 614,400 = X_(9) of the SA scene-A cell (9/10 converged) was
+    # the upper end of Greenwood's band at 98.75%, the rule as written on 2026-12-16. With
+    # exact ends (2026-12-18) the rule plans 11 sparse seeds (P(X <= 1 | 11) = 12/2048
+    # <= 0.625%), which leaves the cell 1.25% - 12/2048 = 0.66%: rank 10 of 10, the censored
+    # seed (P(X >= 9) = 11/1024 = 1.07% > 0.66%), so the cell alone no longer sizes a
+    # budget: it would need more seeds first.
     from mjxreward.experiments import sizing
 
     spec = ex.load_spec("table5")
     rows, _ = ex.read_curves(RESULTS / "table5" / "curves.csv", spec.cells())
     cell = {"scene": "A", "reward": "sa", "algorithm": "ppo"}
-    z = sizing.size_baseline(ex.cell_stats(cell, rows[ex.cell_name(cell)]).survival, 3.0, cells=2,
-                             grid=51_200)
-    assert (z.c_hi, z.budget, z.seeds) == (614_400.0, 2_304_000, 10)
+    surv = ex.cell_stats(cell, rows[ex.cell_name(cell)]).survival
+    z = sizing.size_baseline(surv, 3.0, cells=2, grid=51_200, resample=False)
+    assert (z.c_hi, z.budget, z.seeds) == (math.inf, None, 11)
+    assert surv.upper_end(0.0125 - 12 / 2048) == (math.inf, 1 / 1024)
+    # The Greenwood-era c_hi is the cell's X_(9), and the declared budget is 3.75x it.
+    assert surv.upper_end(0.0125 - 2 ** -10)[0] == 614_400.0
     sparse = spec.cell_settings("default", {**cell, "reward": "sparse"})
-    assert sparse["timesteps"] == z.budget and sparse["seeds"] >= z.seeds
+    assert sparse["timesteps"] == 2_304_000 == 1.25 * 3 * 614_400

@@ -147,9 +147,12 @@ def test_logrank_censors_at_the_common_horizon_and_goes_monte_carlo_when_large()
     never = stats.kaplan_meier([50.0] * 16, [False] * 16)
     t = stats.logrank_test(fast, never)
     assert t.method == "Monte Carlo" and t.p == pytest.approx(1 / (stats.PERMUTATIONS + 1))
-    # A seed cut short before the common horizon: the labels are no longer exchangeable.
+    assert str(t) == "< 2e-05 (Monte Carlo)"  # no drawn labelling as extreme: a floor
+    # A seed cut short before the common horizon: the labels are no longer exchangeable,
+    # and no p-value is given (rather than chi-square's approximation).
     short = stats.kaplan_meier([1.0, 2.0, 3.0, 10.0], [True, True, False, False])
-    assert stats.logrank_test(short, never).method == "chi-square"
+    t = stats.logrank_test(short, never)
+    assert t.method == "not exchangeable" and math.isnan(t.p) and str(t) == "– (not exchangeable)"
 
 
 def test_mann_whitney_exact_against_scipy_and_by_hand():
@@ -191,16 +194,95 @@ def test_logrank_by_hand():
     assert stats.logrank_p(a, b) == pytest.approx(2 / 70)
     assert math.erfc(math.sqrt(chi2 / 2)) < 2 / 70  # the approximation overstates
     assert stats.logrank_p(b, b) == 1.0  # no events at all
-    assert stats.hazard_ratio(a, b) is None  # b never converges: no finite ratio
 
 
-def test_hazard_ratio_orders_the_groups():
-    rng = np.random.default_rng(0)
-    fast = stats.kaplan_meier(rng.exponential(1.0, 40), np.ones(40, bool))
-    slow = stats.kaplan_meier(rng.exponential(4.0, 40), np.ones(40, bool))
-    hr, lo, hi = stats.hazard_ratio(fast, slow)
-    assert 1.0 < lo < hr < hi  # true ratio 4
-    assert lo < 4.0 < hi
+def _binom_half_ge(u, n):
+    # P(Bin(n, 1/2) >= u), written out as its sum of binomial coefficients.
+    return sum(math.comb(n, i) for i in range(u, n + 1)) / 2 ** n
+
+
+@pytest.mark.parametrize("n, tail, u", [
+    # n = 6: P(X >= 6) = 1/64 = 0.0156 <= 0.025, P(X >= 5) = 7/64 = 0.109: rank 6; at
+    # 0.00417 (a six-cell claim's share) even X_(6) is missed too often: none (rank 7).
+    (6, 0.025, 6), (6, 0.00417, 7), (6, 1 / 64, 6),
+    # n = 10: P(X >= 9) = 11/1024 = 0.0107, P(X >= 10) = 1/1024, P(X >= 8) = 56/1024.
+    (10, 0.025, 9), (10, 0.0107, 10), (10, 0.0125, 9), (10, 0.00625, 10),
+    # n = 20: P(X >= 15) = 21700/2^20 = 0.0207, P(X >= 16) = 6196/2^20 = 0.0059,
+    # P(X >= 17) = 1351/2^20 = 0.00129.
+    (20, 0.025, 15), (20, 0.0059, 17), (20, 0.00208, 17), (20, 0.006, 16),
+])
+def test_median_ranks_by_hand(n, tail, u):
+    assert stats.upper_rank(n, tail) == u
+    if u <= n:
+        assert _binom_half_ge(u, n) <= tail < _binom_half_ge(u - 1, n)
+    assert _binom_half_ge(u - 1, n) > tail  # the next rank down would miss too often
+
+
+def test_the_exact_median_interval_at_a_common_budget():
+    # 10 seeds, 9 converged at 1..9 (k steps), one censored at the budget 100. At 95%
+    # (2.5% a side) the ranks are 2 and 9 (P(X <= 1) = P(X >= 9) = 11/1024 = 0.0107,
+    # P(X <= 2) = 56/1024 = 0.055): [X_(2), X_(9)] = [2, 9].
+    d = [1, 2, 3, 4, 5, 6, 7, 8, 9, 100]
+    e = [True] * 9 + [False]
+    s = stats.kaplan_meier(d, e)
+    assert s.common_budget and s.median_ci == (2.0, 9.0)
+    assert s.upper_end(0.025) == (9.0, 11 / 1024)
+    # At one-sided 0.00625 the rank is 10: the censored seed, so open above.
+    assert s.upper_end(0.00625) == (math.inf, 1 / 1024)
+    # 6 of 6 converged, the last at the budget (Table 4's A/A2C): at 95% X_(6) bounds
+    # the median (1/64 <= 0.025); at 99% it does not (1/64 > 0.005).
+    six = stats.kaplan_meier([10.0, 20, 30, 40, 50, 60], [True] * 6)
+    assert six.median_ci == (10.0, 60.0)
+    assert six.at_level(0.99).median_ci == (0.0, math.inf)
+    # 20 seeds, every one converged at its index: at 95% ranks 6 and 15.
+    twenty = stats.kaplan_meier(np.arange(1.0, 21), [True] * 20)
+    assert twenty.median_ci == (6.0, 15.0)
+    # No seed converged: the lower end is the budget once 2^-N is within the tail.
+    assert stats.kaplan_meier([50.0] * 6, [False] * 6).median_ci == (50.0, math.inf)
+    assert stats.kaplan_meier([50.0] * 5, [False] * 5).median_ci == (0.0, math.inf)
+
+
+def test_a_greenwood_band_that_reaches_zero_is_open_above():
+    # A seed cut short (censored at 3, before the budget 10) leaves Greenwood's band; the
+    # last seed converging at the budget drives S to 0, where lifelines sets the upper band
+    # to 0, so "the band reaches 0.5" there is an artefact: the end is open.
+    s = stats.kaplan_meier([1.0, 2.0, 3.0, 10.0], [True, True, False, True])
+    assert not s.common_budget
+    assert s.upper_end(0.025)[0] == math.inf
+    assert s.median == 2.0
+
+
+def test_the_exact_interval_holds_its_level():
+    # Coverage of the true median (1 for the exponential of mean 1/ln 2) over 1500 cells
+    # of 10 seeds, each censored at a common budget: the exact upper end is missed at most
+    # 1.07% of the time at one-sided 2.5% (its attained tail 11/1024), up to sampling.
+    rng = np.random.default_rng(3)
+    budget, misses, trials = 3.0, 0, 1500
+    for _ in range(trials):
+        t = rng.exponential(1 / math.log(2), 10)
+        s = stats.kaplan_meier(np.minimum(t, budget), t <= budget)
+        misses += s.upper_end(0.025)[0] < 1.0
+    assert misses / trials <= 11 / 1024 + 3 * math.sqrt(0.0107 * 0.99 / trials)
+
+
+def test_clopper_pearson_by_hand():
+    # At the extremes the interval has a closed form: k = 0 gives [0, 1 - (a/2)^(1/n)],
+    # k = n gives [(a/2)^(1/n), 1].
+    lo, hi = stats.clopper_pearson(0, 6)
+    assert lo == 0.0 and hi == pytest.approx(1 - 0.025 ** (1 / 6))
+    lo, hi = stats.clopper_pearson(10, 10)
+    assert hi == 1.0 and lo == pytest.approx(0.025 ** (1 / 10))
+    # In between: the ends are where the binomial tails equal 2.5% (scipy's binomtest by
+    # its own route gives the same interval).
+    from scipy.stats import binom, binomtest
+
+    lo, hi = stats.clopper_pearson(9, 10)
+    assert binom.sf(8, 10, lo) == pytest.approx(0.025) and binom.cdf(9, 10, hi) == pytest.approx(0.025)
+    ci = binomtest(8, 10).proportion_ci(0.95, method="exact")
+    assert stats.clopper_pearson(8, 10) == pytest.approx((ci.low, ci.high))
+    assert stats.fmt_fraction(9, 10) == "9/10 [0.555, 0.997]"
+    with pytest.raises(ValueError, match="k=11"):
+        stats.clopper_pearson(11, 10)
 
 
 def test_speedup_interval_and_bounds():
@@ -218,17 +300,38 @@ def test_speedup_interval_and_bounds():
 
 
 def test_a_median_beyond_the_budget_needs_enough_censored_seeds():
-    # "Median beyond the budget" holds at one-sided 2.5% when P(X <= events | N, 1/2) is
-    # at most 0.025: 0/5 gives 1/32 = 0.031 (not shown), 0/6 gives 1/64, 1/10 gives 11/1024.
+    # The speed-up's lower end may be missed 2.5% of the time at 95%; the baseline's
+    # median gets half of that, 1.25%: "median beyond the budget" needs
+    # P(X <= events | N, 1/2) <= 0.0125: 0/6 gives 1/64 = 0.0156 (not shown), 0/7 1/128.
     fast = stats.kaplan_meier([100.0] * 8, [True] * 8)
     assert stats.kaplan_meier([1600.0] * 5, [False] * 5).beyond_budget_p() == 1 / 32
     assert stats.kaplan_meier([9.0] + [1600.0] * 9, [True] + [False] * 9).beyond_budget_p() == 11 / 1024
-    for n, low in ((2, 0.0), (5, 0.0), (6, 16.0)):
+    for n, low in ((2, 0.0), (6, 0.0), (7, 16.0)):
         s = stats.speedup(fast, stats.kaplan_meier([1600.0] * n, [False] * n))
         assert (s.kind, s.low) == ("lower bound", low), n
         assert ("not shown to lie beyond its budget" in s.note) == (low == 0.0)
-    # At 1 - 0.05 / 2 (a claim over two cells) one-sided 1.25%: 6 seeds no longer suffice.
-    assert stats.speedup(fast, stats.kaplan_meier([1600.0] * 6, [False] * 6), level=0.975).low == 0.0
+    # At 1 - 0.05 / 2 (a claim over two cells) 0.625%: 7 seeds no longer suffice, 8 do.
+    assert stats.speedup(fast, stats.kaplan_meier([1600.0] * 7, [False] * 7), level=0.975).low == 0.0
+    assert stats.speedup(fast, stats.kaplan_meier([1600.0] * 8, [False] * 8), level=0.975).low == 16.0
+
+
+def test_the_cell_gets_what_the_baselines_binomial_leaves_unspent():
+    # Table 5's scene-A claim at 97.5%: the lower end may be missed 1.25% of the time.
+    # The sparse side (0/10 by 2.3 M) attains 2^-10 of its 0.625% half; the SA side (9/10)
+    # gets 1.25% - 2^-10 = 1.15%, enough for rank 9 (11/1024 = 1.07%): X_(9) = 614,400 and
+    # the bound 2,304,000 / 614,400 = 3.75x. An equal split (0.625%) would need rank 10,
+    # the censored seed, and bound nothing.
+    sa = stats.kaplan_meier([102_400.0 * k for k in (1, 2, 2, 3, 3, 4, 5, 5, 6)] + [1_003_520.0],
+                            [True] * 9 + [False])
+    sparse = stats.kaplan_meier([2_304_000.0] * 10, [False] * 10)
+    s = stats.speedup(sa, sparse, level=0.975)
+    assert (s.kind, s.low) == ("lower bound", 2_304_000 / 614_400)
+    assert sa.upper_end(0.00625)[0] == math.inf
+    # Table 4's A/A2C at 99.17% (six cells): 6/6 with the last at the budget, sparse 0/12:
+    # the cell may use 0.417% - 2^-12 = 0.39% < 1/64, so no finite bound.
+    a2c = stats.kaplan_meier([204_800.0, 358_400, 409_600, 614_400, 819_200, 1_003_520], [True] * 6)
+    s = stats.speedup(a2c, stats.kaplan_meier([1_740_800.0] * 12, [False] * 12), level=1 - 0.05 / 6)
+    assert s.kind == "lower bound" and s.low == 0.0
 
 
 def test_a_median_beyond_the_budget_uses_its_finite_interval_end():
@@ -331,10 +434,10 @@ def test_verdict_rule(low, high, claimed, null, want):
     assert stats.verdict(low, high, claimed, null) == want
 
 
-def test_point_claims_and_combining_cells():
-    assert stats.verdict(30.0, 40.0, 16.6, at_least=False) == "contradicted"  # surely above
-    assert stats.verdict(10.0, 20.0, 16.6, at_least=False) == "reproduced in size"
-    assert stats.verdict(2.0, 10.0, 16.6, at_least=False) == "contradicted"
+def test_combining_cells():
+    assert stats.combine([stats.NOT_WITHIN] * 2) == stats.NOT_WITHIN
+    assert stats.combine([stats.NOT_WITHIN, "inconclusive"]) == "inconclusive"
+    assert stats.NOT_WITHIN not in stats.DECISIVE
     assert stats.combine(["reproduced in size"] * 2) == "reproduced in size"
     assert stats.combine(["reproduced in size", "direction only"]) == "direction only"
     assert stats.combine(["direction only", "inconclusive"]) == "inconclusive"

@@ -169,7 +169,6 @@ class Comparison:
     Attributes:
       speedup: ratio of median steps to convergence, interval or bound.
       logrank: log-rank test of equal convergence rates (exact permutation when small).
-      hazard_ratio: Cox ``(hr, low, high)``, ``None`` when a side never converged.
       poi: ``(p, low, high)``: P(a seed of this cell has the higher success AUC), both
         AUCs taken over the shorter of the two budgets.
       mean: ``(% change, low, high)`` of the after-convergence mean success, or ``None``.
@@ -180,7 +179,6 @@ class Comparison:
     base: CellStats
     speedup: stats.Speedup
     logrank: stats.PValue
-    hazard_ratio: tuple | None
     poi: tuple
     mean: tuple | None
     std: tuple | None
@@ -224,7 +222,6 @@ def compare(this: CellStats, base: CellStats) -> Comparison:
     return Comparison(
         this=this, base=base, speedup=stats.speedup(this.survival, base.survival),
         logrank=stats.logrank_test(this.survival, base.survival),
-        hazard_ratio=stats.hazard_ratio(this.survival, base.survival),
         poi=stats.probability_of_improvement(this.auc_until(horizon), base.auc_until(horizon)),
         mean=after_convergence_interval(this, base, "mean"),
         std=after_convergence_interval(this, base, "std"),

@@ -36,8 +36,9 @@ VERDICT_RULE = (
     "in size when it beats every other n. Log-rank p-values are exact permutation tests "
     "(Monte Carlo above 200,000 labellings), Holm-adjusted over a claim's cells. A claim "
     "that a cell converges at all is judged within that cell's budget: reproduced in size "
-    "when its median interval ends within it, contradicted (within that budget) when the "
-    "exact binomial places the median beyond it."
+    "when its median interval ends within it, not reproduced within its budget (not a "
+    "decisive verdict: the paper states no budget) when the exact binomial places the "
+    "median beyond it."
 )
 
 
@@ -82,8 +83,7 @@ def _where(c: CellStats, claim) -> str:
     return ", ".join(f"{k}={v}" for k, v in c.cell.items() if k not in named)
 
 
-def _judge_convergence(claim, comp: Comparison, baseline: str, level: float,
-                       p_adj: float) -> tuple[str, str]:
+def _judge_convergence(claim, comp: Comparison, baseline: str, level: float) -> tuple[str, str]:
     target = 1 + claim.value / 100
     c, b = comp.this, comp.base
     # At the report's own level the comparison already holds these figures.
@@ -91,12 +91,7 @@ def _judge_convergence(claim, comp: Comparison, baseline: str, level: float,
     counts = (f"{c.converged}/{c.seeds} seeds by {fmt_steps(max(c.budgets))}; {baseline} "
               f"{b.converged}/{b.seeds} by {fmt_steps(max(b.budgets))}")
     extra = f"log-rank p = {comp.logrank}"
-    if p_adj != comp.logrank.p:
-        extra += f", Holm-adjusted {p_adj:.2g}"
-    if comp.hazard_ratio is not None:
-        hr, lo, hi = comp.hazard_ratio
-        extra += f", hazard ratio {hr:.3g} [{lo:.3g}, {hi:.3g}]"
-    v = stats.verdict(s.low, s.high, target, null=1.0, at_least=claim.at_least)
+    v = stats.verdict(s.low, s.high, target, null=1.0)
     at = f" at {100 * level:.4g}%" if level != stats.LEVEL else ""
     if s.kind == "interval":
         text = (f"{fmt_ratio(s.ratio)} [{fmt_ratio(s.low)}, {fmt_ratio(s.high)}]{at} "
@@ -117,8 +112,7 @@ def _judge_convergence(claim, comp: Comparison, baseline: str, level: float,
     return v, f"{text}; {counts}; {extra}"
 
 
-def _judge_after_convergence(claim, comp: Comparison, baseline: str, level: float,
-                             p_adj: float) -> tuple[str, str]:
+def _judge_after_convergence(claim, comp: Comparison, baseline: str, level: float) -> tuple[str, str]:
     fig = (getattr(comp, claim.metric) if level == stats.LEVEL else
            after_convergence_interval(comp.this, comp.base, claim.metric, level))
     what = "mean success" if claim.metric == "mean" else "success std reduction"
@@ -130,7 +124,7 @@ def _judge_after_convergence(claim, comp: Comparison, baseline: str, level: floa
     if any(map(math.isnan, (v, lo, hi))):
         return "inconclusive", f"{what}: undefined (the baseline's figure is 0)"
     at = f" at {100 * level:.4g}%" if level != stats.LEVEL else ""
-    return (stats.verdict(lo, hi, claim.value, 0.0, claim.at_least),
+    return (stats.verdict(lo, hi, claim.value, 0.0),
             f"{what} {v:+.1f}% [{lo:+.1f}, {hi:+.1f}]{at} "
             f"({len(comp.this.seed_success_mean)} and {len(comp.base.seed_success_mean)} "
             f"seeds with a window)")
@@ -175,19 +169,21 @@ def _judge_best_n(claim, ranked: list[CellStats]) -> tuple[str, str]:
 def _judge_converges(claim, c: CellStats, cells: int) -> tuple[str, str]:
     """"The cell converges": its median is reached within its budget (reproduced in size
     when the median interval's upper end lies within it too), or is shown beyond it by the
-    exact binomial at one-sided ``(1 - LEVEL) / (2 k)`` (contradicted within that budget:
-    a claim of convergence at some unstated budget cannot be excluded beyond it)."""
+    exact binomial at one-sided ``(1 - LEVEL) / (2 k)``: then "not reproduced within its
+    budget", which is not a decisive verdict (the paper states no budget, so a claim of
+    convergence at some budget cannot be excluded)."""
     alpha = (1 - stats.LEVEL) / (2 * cells)
     s, budget = c.survival, max(c.budgets)
     km = s.at_level(1 - alpha)
-    head = f"{c.converged}/{c.seeds} seeds converged by {fmt_steps(budget)}"
+    head = f"{stats.fmt_fraction(c.converged, c.seeds)} seeds converged by {fmt_steps(budget)}"
     if math.isfinite(s.median):
         v = "reproduced in size" if km.median_ci[1] <= budget else "inconclusive"
         return v, f"{head}; median {fmt_steps(s.median)} [{fmt_steps(km.median_ci[0])}, {fmt_steps(km.median_ci[1])}]"
     p = s.beyond_budget_p()
     if p <= alpha:
-        return "contradicted", (f"{head}: within that budget it does not converge (its "
-                                f"median lies beyond it: exact binomial P = {p:.2g} ≤ {alpha:.3g})")
+        return stats.NOT_WITHIN, (f"{head}: not reproduced within {fmt_steps(budget)} steps "
+                                  f"(its median lies beyond them: exact binomial P = {p:.2g} "
+                                  f"≤ {alpha:.3g})")
     return "inconclusive", f"{head}: too few seeds to place the median (P = {p:.2g} > {alpha:.3g})"
 
 
@@ -227,13 +223,12 @@ def judge_claims(claims: Sequence, table: Sequence[CellStats], comps: Sequence[C
                     extra = tuple((k, v) for k, v in comp.cell.items() if k not in _BASE)
                     variants.setdefault(extra, []).append(comp)
             for extra, group in variants.items():
-                # k cells test one claim: each interval at 1 - (1 - LEVEL) / k (Bonferroni),
-                # the log-rank p-values Holm-adjusted over the k.
+                # k cells test one claim: each interval at 1 - (1 - LEVEL) / k (Bonferroni).
+                # The log-rank p is printed as evidence; no verdict reads it.
                 level = 1 - (1 - stats.LEVEL) / len(group)
-                adj = stats.holm([c.logrank.p for c in group])
                 vs, texts = [], []
-                for comp, p_adj in zip(group, adj):
-                    v, text = judge(cl, comp, baseline_reward, level, p_adj)
+                for comp in group:
+                    v, text = judge(cl, comp, baseline_reward, level)
                     vs.append(v)
                     texts.append(f"{_where(comp.this, cl)}: {text}"
                                  + (f" → {v}" if len(group) > 1 else ""))

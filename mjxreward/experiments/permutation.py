@@ -1,10 +1,11 @@
 """Permutation tests of two cells' seeds: the log-rank test of convergence and the
-Mann-Whitney test of per-seed scores, exact for small cells, with Holm's adjustment.
+Mann-Whitney test of per-seed scores, exact for small cells, with Holm's adjustment (of
+the Mann-Whitney tests of an n sweep).
 
 Under "no difference" the group labels of the pooled seeds are exchangeable when every
 seed is followed to the same fixed budget, so the share of labellings whose statistic is
 at least as extreme as the observed one is an exact p-value; the chi-square
-approximation of the log-rank test overstates small samples. Re-exported by
+approximation of the log-rank test overstates small samples, and is not used. Re-exported by
 :mod:`mjxreward.experiments.stats`.
 """
 
@@ -32,8 +33,15 @@ class PValue:
     """A two-sided test's p-value and how it was computed.
 
     ``method`` is ``"exact"`` (every assignment of the group labels enumerated),
-    ``"Monte Carlo"`` (:data:`PERMUTATIONS` random assignments), ``"chi-square"`` (the
-    large-sample approximation) or ``"none"`` (nothing to compare: p = 1).
+    ``"Monte Carlo"`` (:data:`PERMUTATIONS` random assignments), ``"none"`` (nothing to
+    compare: p = 1) or ``"not exchangeable"`` (a seed was cut short before the common
+    horizon, so no permutation test is valid: p is NaN).
+
+    A Monte Carlo p at its floor (no drawn labelling as extreme: ``1 / (draws + 1)``)
+    prints as a bound, since the draws only show that the exact p is small:
+
+    >>> str(PValue(1 / 100_001, "Monte Carlo", 100_000)), str(PValue(0.0123, "exact", 924))
+    ('< 2e-05 (Monte Carlo)', '0.012 (exact)')
     """
 
     p: float
@@ -41,6 +49,10 @@ class PValue:
     permutations: int = 0
 
     def __str__(self) -> str:
+        if math.isnan(self.p):
+            return f"– ({self.method})"
+        if self.method == "Monte Carlo" and self.p * (self.permutations + 1) < 1.5:
+            return f"< {2 / self.permutations:.0e} (Monte Carlo)"
         return f"{self.p:.2g} ({self.method})"
 
 
@@ -107,9 +119,10 @@ def logrank_test(a: "Survival", b: "Survival", seed: int = 0) -> PValue:
     the group labels are exchangeable, because every seed is followed to the same fixed
     budget. When the two budgets differ, both sides are censored at the shorter one
     first, so that the censoring is common. A seed censored before that horizon (a run
-    cut short) breaks exchangeability: then lifelines' chi-square approximation is used.
-    The chi-square approximation overstates small samples: at 6 against 6 no
-    permutation p can be below 2/924.
+    cut short) breaks exchangeability: then no p-value is given (method "not
+    exchangeable", p NaN) rather than the chi-square approximation, which overstates
+    small samples (at 6 against 6 no permutation p can be below 2/924, where chi-square
+    reports 1e-4) and which no published cell needs.
 
     >>> from mjxreward.experiments.stats import kaplan_meier
     >>> fast = kaplan_meier([1, 2, 3, 4], [1, 1, 1, 1])
@@ -126,10 +139,7 @@ def logrank_test(a: "Survival", b: "Survival", seed: int = 0) -> PValue:
     if not e.any():
         return PValue(1.0, "none")
     if np.any(~e & (d < horizon)):
-        from lifelines.statistics import logrank_test as chi2_test
-
-        return PValue(float(chi2_test(a.durations, b.durations, a.observed, b.observed).p_value),
-                    "chi-square")
+        return PValue(math.nan, "not exchangeable")
     return _permutation_test(_logrank_chi2(d, e), len(d), a.n, seed)
 
 

@@ -12,6 +12,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from mjxreward.experiments import stats
 from mjxreward.experiments.analysis import (CellStats, cell_stats, comparisons, sweep_ranking,
                                             sweep_ranks)
 from mjxreward.experiments.claims import VERDICT_RULE, fmt_ratio, fmt_steps, judge_claims
@@ -94,8 +95,9 @@ def rebuild_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
              f"at the first evaluation whose success rate reaches {spec.threshold}; a seed "
              f"that never does is censored at its budget. Steps to convergence are "
              f"Kaplan-Meier medians (the exact product limit: the first step where the share "
-             f"not yet converged is at most 1/2) with 95% intervals (lifelines' exponential "
-             f"Greenwood band; ∞: the median lies beyond the budget). IQM: the interquartile "
+             f"not yet converged is at most 1/2) with exact 95% intervals (order statistics "
+             f"at binomial ranks, distribution-free; ∞: open above). Seeds converged: the "
+             f"count with its exact (Clopper-Pearson) 95% interval. IQM: the interquartile "
              f"mean over seeds of each seed's mean success over all evaluations (the success "
              f"AUC), with rliable's stratified bootstrap 95% interval. Success after "
              f"convergence: mean (std) over the evaluations after the converging one, "
@@ -122,7 +124,7 @@ def rebuild_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
         km = c.survival
         med = (f"{fmt_steps(km.median)} [{fmt_steps(km.median_ci[0])}, {fmt_steps(km.median_ci[1])}]"
                if c.converged else "not converged")
-        lines.append(head + f"{c.converged}/{c.seeds} | {med} | {_fmt(c.auc_iqm[0])} "
+        lines.append(head + f"{stats.fmt_fraction(c.converged, c.seeds)} | {med} | {_fmt(c.auc_iqm[0])} "
                      f"{_fmt(tuple(c.auc_iqm[1:]))} | {_fmt(c.success_mean)} "
                      f"({_fmt(c.success_std)}) | {_fmt(c.return_mean)} {_fmt(c.return_mean_ci)} | "
                      f"{_fmt(c.final_success)} | {_fmt(c.final_collision)} | "
@@ -131,20 +133,18 @@ def rebuild_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
     if comps:
         lines += ["Speed-up: the baseline's median steps to convergence over the cell's, with "
                   "a 95% interval, or a bound (≥: the baseline's median lies beyond its budget, "
-                  "shown by the exact binomial at one-sided 2.5%; ≥ 0×: not shown). Log-rank p: "
-                  "a permutation test, exact (every labelling of the seeds) or Monte Carlo "
-                  "(100,000 labellings); chi-square only where a seed was cut short. "
-                  "P(improvement): the probability that a seed of the cell has a higher success "
-                  "AUC than a seed of the baseline (rliable's estimate, Newcombe's 95% score "
-                  "interval). Mean and std: the % change of the mean and the % reduction of the "
-                  "std of the success rate after convergence.", "",
-                  "| cell | speed-up | log-rank p | hazard ratio | P(improvement) | mean success "
-                  "after conv. | std reduction |", "|---|---|---|---|---|---|---|"]
+                  "shown by the exact binomial at one-sided 1.25%; ≥ 0×: not shown). Each end "
+                  "of the interval may be missed with probability 2.5%, split between the two "
+                  "medians' exact ends (docs/statistics.md). Log-rank p: a permutation test, "
+                  "exact (every labelling of the seeds) or Monte Carlo (100,000 labellings; "
+                  "< 2e-05: none as extreme). P(improvement): the probability that a seed of "
+                  "the cell has a higher success AUC than a seed of the baseline (rliable's "
+                  "estimate, Newcombe's 95% score interval; –: every seed of both cells has "
+                  "the same AUC, so there is nothing to order).", "",
+                  "| cell | speed-up | log-rank p | P(improvement) |", "|---|---|---|---|"]
         for c in comps:
             lines.append(f"| {cell_name(c.cell)} | {_speedup_text(c.speedup)} | "
-                         f"{c.logrank} | {_hr_text(c.hazard_ratio)} | "
-                         f"{c.poi[0]:.2f} [{c.poi[1]:.2f}, {c.poi[2]:.2f}] | "
-                         f"{_pct_text(c.mean)} | {_pct_text(c.std)} |")
+                         f"{c.logrank} | {_poi_text(c)} |")
     else:
         lines.append("No cell has a baseline to compare with.")
     if "sequence_length" in spec.grid:
@@ -205,14 +205,13 @@ def _speedup_text(s) -> str:
     return "– (no median on either side)"
 
 
-def _hr_text(hr) -> str:
-    return "–" if hr is None else f"{hr[0]:.3g} [{hr[1]:.3g}, {hr[2]:.3g}]"
-
-
-def _pct_text(v) -> str:
-    if v is None or any(map(math.isnan, v)):
+def _poi_text(c) -> str:
+    """P(improvement) with its interval; "–" when every AUC of both cells is the same
+    value (all ties: the 0.5 would be ties counted half, not an estimate)."""
+    horizon = min(max(c.this.budgets), max(c.base.budgets))
+    if np.unique(np.r_[c.this.auc_until(horizon), c.base.auc_until(horizon)]).size == 1:
         return "–"
-    return f"{v[0]:+.1f}% [{v[1]:+.1f}, {v[2]:+.1f}]"
+    return f"{c.poi[0]:.2f} [{c.poi[1]:.2f}, {c.poi[2]:.2f}]"
 
 
 def _length_scale_section(table: Sequence[CellStats], values: Sequence) -> list[str]:

@@ -4,7 +4,9 @@ decide (docs/statistics.md, "Sizing a baseline").
 
 When the baseline never converges, the speed-up is only bounded below, by
 ``baseline budget / c_hi`` (:func:`mjxreward.experiments.stats.speedup`), where ``c_hi`` is
-the upper end of the claimed cell's median interval at the claim's level. The bound
+the claimed cell's exact upper end on its median at the share of the claim's error that
+the baseline's binomial leaves it (the baseline is planned with ``converged`` of its
+seeds converging, and spends what that attains of its half). The bound
 reaches a claimed speed-up T once the budget is at least ``T * c_hi``; the rule asks for a
 margin on top, and for enough baseline seeds that "its median lies beyond the budget"
 holds by the exact binomial. Nothing here looks at a verdict: the inputs are the claimed
@@ -74,8 +76,8 @@ def cell_seeds(cell: stats.Survival, level: float, power: float = POWER,
     pairs, and the replicates' median ``c_hi`` there; ``(None, inf)`` when none does.
 
     >>> fast = stats.kaplan_meier([100.0, 200.0, 300.0, 400.0], [True] * 4)
-    >>> cell_seeds(fast, 0.95, resamples=50)
-    (4, 400.0)
+    >>> cell_seeds(fast, 0.95, resamples=50)   # 4 seeds: X_(4) is missed 1/16 > 2.5%
+    (8, 400.0)
     >>> cell_seeds(stats.kaplan_meier([9.0] * 4, [False] * 4), 0.95, resamples=10)
     (None, inf)
     """
@@ -107,18 +109,19 @@ def size_baseline(cell: stats.Survival, claimed: float, cells: int = 1, margin: 
 
     >>> fast = stats.kaplan_meier([100.0] * 8, [True] * 8)
     >>> size_baseline(fast, 3.0, grid=64)   # 1.25 * 3 * 100 = 375 -> 384
-    Sizing(c_hi=100.0, level=0.95, budget=384, seeds=9, cell_seeds=8)
+    Sizing(c_hi=100.0, level=0.95, budget=384, seeds=10, cell_seeds=8)
     """
     level = 1 - (1 - stats.LEVEL) / cells
-    alpha = (1 - level) / 2
-    c_hi, n = cell.at_level(1 - alpha).median_ci[1], cell.n
+    end = (1 - level) / 2  # the speed-up's lower end may be missed this often
+    seeds = baseline_seeds(end / 2, converged)
+    tail = end - stats.half_binomial_cdf(converged, seeds)  # what the baseline leaves
+    c_hi, n = cell.upper_end(tail)[0], cell.n
     if not math.isfinite(c_hi) and resample:
-        n, c_hi = cell_seeds(cell, 1 - alpha)
+        n, c_hi = cell_seeds(cell, 1 - 2 * tail)
     budget = None
     if math.isfinite(c_hi):
         budget = int(math.ceil(margin * claimed * c_hi / grid - 1e-9) * grid)
-    return Sizing(c_hi=c_hi, level=level, budget=budget, seeds=baseline_seeds(alpha, converged),
-                  cell_seeds=n)
+    return Sizing(c_hi=c_hi, level=level, budget=budget, seeds=seeds, cell_seeds=n)
 
 
 def main(argv=None) -> None:
@@ -151,8 +154,8 @@ def main(argv=None) -> None:
                 more = "" if z.cell_seeds == s.seeds else \
                     f"the cell needs {z.cell_seeds} seeds (replicates' median c_hi); "
                 need = f"{more}baseline budget {z.budget:,} steps"
-            print(f"  {cell_name(c)}: {s.converged}/{s.seeds} converged, c_hi {z.c_hi:,.0f} at "
-                  f"{100 * (1 - (1 - z.level) / 2):.4g}%; {need}; baseline seeds {z.seeds} "
+            print(f"  {cell_name(c)}: {s.converged}/{s.seeds} converged, c_hi {z.c_hi:,.0f} "
+                  f"(claim level {100 * z.level:.4g}%); {need}; baseline seeds {z.seeds} "
                   f"(one may converge)")
 
 

@@ -99,7 +99,6 @@ class Claim:
     reward: str | None = None
     algorithm: str | None = None
     scene: str | None = None
-    at_least: bool = True
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,15 +1,18 @@
 """Statistics of learning curves and the rule that judges each of the paper's claims.
 
-Three families, each from the field's own library where one exists:
+Four families, each from the field's own library where one exists:
 
 * **Convergence as a censored time to event** (``lifelines``). A seed converges at the
   first evaluation whose success rate reaches the threshold (0.9); a seed that never does
   is right-censored at its last evaluation. Per cell: the Kaplan-Meier curve of "not yet
   converged", its median (exact: the product-limit estimate in rational arithmetic) with
-  a confidence interval, and the fraction converged by the budget. Against a baseline:
-  the log-rank test (an exact permutation test for small cells), the Cox hazard ratio
-  (when both sides have events) and the speed-up (ratio of median steps) with an
-  interval, or a one-sided bound when a median lies beyond its budget.
+  a confidence interval, and the fraction converged by the budget. The median's
+  interval is the exact, distribution-free order-statistic interval (binomial ranks)
+  wherever every censored seed is censored at one common budget, as in every cell
+  trained to its budget. Against a baseline: the log-rank test (an exact permutation
+  test) and the speed-up (ratio of median steps) with an interval, or a one-sided bound
+  when a median lies beyond its budget.
+* **Fractions** (of seeds, of layouts) with their exact Clopper-Pearson interval.
 * **Aggregates over seeds** (``rliable``): the interquartile mean (IQM) of the per-seed
   success AUC (also exact, for ranking without rounding), the probability of improvement
   over the baseline with Newcombe's score interval, and stratified bootstrap intervals
@@ -24,7 +27,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import warnings
 from fractions import Fraction
 from typing import Sequence
 
@@ -42,6 +44,11 @@ from mjxreward.experiments.permutation import (_REL_TIE, EXACT_LIMIT,  # noqa: F
 
 #: The graded verdicts, strongest first (docs/statistics.md states the rule).
 VERDICTS = ("reproduced in size", "direction only", "contradicted", "inconclusive")
+#: The verdict on "the cell converges" when its median lies beyond its budget: the paper
+#: states no budget, so this is not among the decisive verdicts (:data:`DECISIVE`).
+NOT_WITHIN = "not reproduced within its budget"
+#: The verdicts that decide a claim of the paper.
+DECISIVE = ("reproduced in size", "direction only", "contradicted")
 
 
 # ----------------------------------------------------------------- the curve of one seed
@@ -173,12 +180,17 @@ class Survival:
       median: Kaplan-Meier median steps to convergence: the first step at which the
         exact product-limit estimate of "not yet converged" is at most 1/2 (``inf`` when
         it stays above 1/2 within the budget).
-      median_ci: ``(low, high)`` interval of the median at ``level``: where the lower
-        and the upper exponential Greenwood band first reach 0.5 (``inf`` where never).
+      median_ci: ``(low, high)`` interval of the median at ``level``, equal tails: the
+        exact order-statistic interval when :attr:`common_budget` (:meth:`lower_end`,
+        :meth:`upper_end`); else where lifelines' exponential Greenwood bands reach 0.5.
+        ``high`` is ``inf`` where the interval is open above; ``low`` is the budget where
+        the median is shown to lie beyond it, and 0 where nothing bounds it below.
       converged_by_budget: 1 - KM(budget): the fraction converged by the last evaluation.
       timeline: (M,) steps of the KM curve.
       not_converged: (M,) the KM estimate of "not yet converged" on ``timeline``.
       level: coverage of ``median_ci``.
+      common_budget: True when every censored seed is censored at the follow-up (the
+        budget): the seeds were followed to one budget, and the exact ends apply.
     """
 
     durations: np.ndarray
@@ -189,6 +201,7 @@ class Survival:
     timeline: np.ndarray
     not_converged: np.ndarray
     level: float = LEVEL
+    common_budget: bool = True
 
     @property
     def n(self) -> int:
@@ -214,7 +227,7 @@ class Survival:
         >>> kaplan_meier([9.0] * 6, [0] * 6).beyond_budget_p()
         0.015625
         """
-        if math.isfinite(self.median) or np.any(~self.observed & (self.durations < self.follow_up)):
+        if math.isfinite(self.median) or not self.common_budget:
             return 1.0
         return half_binomial_cdf(self.events, self.n)
 
@@ -222,12 +235,89 @@ class Survival:
         """The same seeds' fit with the median interval at ``level``."""
         return self if level == self.level else kaplan_meier(self.durations, self.observed, level)
 
-    def median_low(self, alpha: float) -> float:
-        """A lower end for the median: its interval's, where finite; else the budget, when
-        :meth:`beyond_budget_p` is at most ``alpha``; else 0 (nothing is known)."""
-        if math.isfinite(self.median_ci[0]):
-            return self.median_ci[0]
-        return self.follow_up if self.beyond_budget_p() <= alpha else 0.0
+    def upper_end(self, tail: float) -> tuple[float, float]:
+        """A one-sided upper bound on the median, missed with probability at most ``tail``.
+
+        With one common budget it is the order statistic ``X_(u)`` of the smallest rank
+        ``u`` with ``P(Bin(N, 1/2) >= u) <= tail`` (the median lies above ``X_(u)`` only
+        if ``u`` or more seeds converge before it): exact and distribution-free.
+        ``X_(u)`` of a censored seed, or ``u = N + 1``, is open above (``inf``). Otherwise
+        it is where lifelines' upper Greenwood band (at two-sided ``1 - 2 tail``) reaches
+        0.5 while the curve is still above 0: a band that gets there only at S = 0,
+        where lifelines sets it to 0, bounds nothing.
+
+        Returns:
+          ``(bound, attained)``: the bound in steps and the miss probability it attains
+          (at most ``tail``; the binomial's steps leave the rest unspent).
+
+        >>> kaplan_meier([100, 200, 300, 400, 500, 600], [1] * 6).upper_end(0.025)  # 2^-6
+        (600.0, 0.015625)
+        >>> kaplan_meier([100, 200, 300, 400, 500, 600], [1] * 6).upper_end(0.01)
+        (inf, 0.0)
+        """
+        if not self.common_budget:
+            t, band, sf = _greenwood(self, 1 - 2 * tail, upper=True)
+            return _first_crossing(t[sf > 0], band[sf > 0]), tail
+        u = upper_rank(self.n, tail)
+        events = np.sort(self.durations[self.observed])
+        bound = float(events[u - 1]) if u <= events.size else math.inf
+        return bound, (half_binomial_cdf(self.n - u, self.n) if u <= self.n else 0.0)
+
+    def lower_end(self, tail: float) -> tuple[float, float]:
+        """A one-sided lower bound on the median, missed with probability at most ``tail``.
+
+        With one common budget it is ``X_(l)`` for the largest rank ``l`` with
+        ``P(Bin(N, 1/2) <= l - 1) <= tail``; ``l = 0`` bounds nothing (0 steps), and a
+        censored ``X_(l)`` gives the budget: the median lies beyond it (the exact binomial
+        of :meth:`beyond_budget_p`). Otherwise where lifelines' lower Greenwood band
+        reaches 0.5, else 0.
+
+        Returns:
+          ``(bound, attained)`` as for :meth:`upper_end`.
+
+        >>> kaplan_meier([1600.0] * 6, [0] * 6).lower_end(0.025)   # 2^-6 <= 0.025
+        (1600.0, 0.015625)
+        >>> kaplan_meier([1600.0] * 6, [0] * 6).lower_end(0.01)
+        (0.0, 0.0)
+        """
+        if not self.common_budget:
+            t, band, _ = _greenwood(self, 1 - 2 * tail, upper=False)
+            low = _first_crossing(t, band)
+            return (low if math.isfinite(low) else 0.0), tail
+        l = self.n + 1 - upper_rank(self.n, tail)
+        events = np.sort(self.durations[self.observed])
+        if l == 0:
+            return 0.0, 0.0
+        bound = float(events[l - 1]) if l <= events.size else self.follow_up
+        return bound, half_binomial_cdf(l - 1, self.n)
+
+
+def upper_rank(n: int, tail: float) -> int:
+    """The smallest rank ``u`` in 1..n+1 with ``P(Bin(n, 1/2) >= u) <= tail``: the order
+    statistic ``X_(u)`` of ``n`` seeds is an upper bound on their median missed with
+    probability at most ``tail`` (``n + 1``: no order statistic is). By symmetry
+    ``n + 1 - u`` is the lower rank.
+
+    >>> upper_rank(6, 0.025), upper_rank(6, 0.0156), upper_rank(10, 0.0125), upper_rank(20, 0.025)
+    (6, 7, 9, 15)
+    """
+    u = n + 1
+    while u > 1 and half_binomial_cdf(n - (u - 1), n) <= tail:
+        u -= 1
+    return u
+
+
+def _greenwood(s: "Survival", level: float, upper: bool):
+    """``(times, band, curve)``: lifelines' exponential Greenwood band at ``level`` (the
+    upper or the lower one) and the KM curve on the band's times, for seeds censored
+    before the common budget."""
+    from lifelines import KaplanMeierFitter
+
+    km = KaplanMeierFitter(alpha=1 - level).fit(s.durations, s.observed)
+    band = km.confidence_interval_
+    t = np.asarray(band.index, float)
+    sf = np.asarray(km.survival_function_at_times(t), float)
+    return t, np.asarray(band.iloc[:, 1 if upper else 0], float), sf
 
 
 def half_binomial_cdf(k: int, n: int) -> float:
@@ -258,21 +348,22 @@ def kaplan_meier(durations: Sequence[float], observed: Sequence[bool],
                  level: float = LEVEL) -> Survival:
     """Kaplan-Meier fit of steps to convergence.
 
-    The curve and its exponential Greenwood band come from lifelines. The median is
-    taken from the exact product limit (:func:`product_limit`), not from lifelines'
-    floating-point curve: lifelines builds the curve as ``exp(sum(log(...)))``, so "3 of 6
-    converged" evaluates to 0.5000000000000001, which is not at most 0.5, and its median
-    would skip to the next convergence or to infinity. The band's crossings of 0.5 count
-    values within a relative 1e-9 of 0.5 as 0.5, for the same reason.
+    The curve comes from lifelines. The median is taken from the exact product limit
+    (:func:`product_limit`), not from lifelines' floating-point curve: lifelines builds
+    the curve as ``exp(sum(log(...)))``, so "3 of 6 converged" evaluates to
+    0.5000000000000001, which is not at most 0.5, and its median would skip to the next
+    convergence or to infinity. The median's interval is exact where every censored seed
+    is censored at the budget (:meth:`Survival.upper_end`); Greenwood's band, which
+    undershoots its level at 10-30 seeds, is used only where a seed was cut short.
 
     Args:
       durations: (N,) steps to convergence or censoring.
       observed: (N,) True where the seed converged.
-      level: coverage of the median's interval.
+      level: coverage of the median's interval (equal tails).
 
     >>> s = kaplan_meier([100, 200, 300, 1000, 1000, 1000], [1, 1, 1, 0, 0, 0])
-    >>> s.median, round(s.converged_by_budget, 4)
-    (300.0, 0.5)
+    >>> s.median, round(s.converged_by_budget, 4), s.median_ci   # ranks 1 and 6 of 6
+    (300.0, 0.5, (100.0, inf))
     >>> kaplan_meier([1000, 1000], [0, 0]).median
     inf
     """
@@ -285,47 +376,46 @@ def kaplan_meier(durations: Sequence[float], observed: Sequence[bool],
                          f"got {d.shape} and {e.shape}")
     if not 0 < level < 1:
         raise ValueError(f"level must be in (0, 1), got {level}")
-    km = KaplanMeierFitter(alpha=1 - level).fit(d, e)
+    km = KaplanMeierFitter().fit(d, e)
     exact = product_limit(d, e)
     median = next((t for t, s in exact if s <= Fraction(1, 2)), math.inf)
-    band = km.confidence_interval_
-    t = np.asarray(band.index, float)
-    lo, hi = (_first_crossing(t, np.asarray(band.iloc[:, j], float)) for j in (0, 1))
     sf = km.survival_function_
-    return Survival(
-        durations=d, observed=e, median=float(median), median_ci=(lo, hi),
+    fit = Survival(
+        durations=d, observed=e, median=float(median), median_ci=(math.nan, math.nan),
         converged_by_budget=float(1 - exact[-1][1]) if exact else 0.0,
         timeline=np.asarray(sf.index, float), not_converged=np.asarray(sf.iloc[:, 0], float),
-        level=level,
+        level=level, common_budget=bool(np.all(d[~e] == d.max())),
     )
+    tail = (1 - level) / 2
+    return dataclasses.replace(fit, median_ci=(fit.lower_end(tail)[0], fit.upper_end(tail)[0]))
 
 
-def hazard_ratio(a: Survival, b: Survival, level: float = LEVEL):
-    """Cox proportional-hazards ratio (lifelines) of converging, ``a`` against ``b``, with
-    its interval: ``(hr, low, high)``; > 1 means ``a`` converges sooner. ``None`` when a
-    side has no event (the partial likelihood has no finite maximum; use
-    :func:`speedup`'s bound instead), or when the fit has no finite interval (groups
-    perfectly separated in time)."""
-    import pandas as pd
-    from lifelines import CoxPHFitter
+def clopper_pearson(k: int, n: int, level: float = LEVEL) -> tuple[float, float]:
+    """The exact (Clopper-Pearson) interval of a fraction ``k`` of ``n`` (seeds that
+    converged, layouts solved): the beta quantiles ``B(a/2; k, n-k+1)`` and
+    ``B(1-a/2; k+1, n-k)``, 0 and 1 at the extremes. Coverage is at least ``level``.
 
-    if a.events == 0 or b.events == 0:
-        return None
-    df = pd.DataFrame({"T": np.r_[a.durations, b.durations],
-                       "E": np.r_[a.observed, b.observed].astype(int),
-                       "a": np.r_[np.ones(a.n), np.zeros(b.n)]})
-    with warnings.catch_warnings(), np.errstate(all="ignore"):
-        warnings.simplefilter("ignore")
-        try:
-            cph = CoxPHFitter(alpha=1 - level).fit(df, "T", "E")
-        except Exception:  # noqa: BLE001 -- lifelines' ConvergenceError and kin
-            return None
-        lo, hi = np.exp(np.asarray(cph.confidence_intervals_, float)[0])
-        hr = float(cph.hazard_ratios_.iloc[0])
-    # Perfectly separated groups drive the coefficient to infinity: no finite interval.
-    if not all(map(math.isfinite, (hr, lo, hi))) or lo == 0:
-        return None
-    return hr, float(lo), float(hi)
+    >>> [round(v, 3) for v in clopper_pearson(9, 10)], [round(v, 3) for v in clopper_pearson(8, 10)]
+    ([0.555, 0.997], [0.444, 0.975])
+    """
+    from scipy.stats import beta
+
+    if not (isinstance(k, (int, np.integer)) and isinstance(n, (int, np.integer)) and 0 <= k <= n and n > 0):
+        raise ValueError(f"need integers 0 <= k <= n, n > 0; got k={k!r}, n={n!r}")
+    a = 1 - level
+    lo = 0.0 if k == 0 else float(beta.ppf(a / 2, k, n - k + 1))
+    hi = 1.0 if k == n else float(beta.ppf(1 - a / 2, k + 1, n - k))
+    return lo, hi
+
+
+def fmt_fraction(k: int, n: int, level: float = LEVEL) -> str:
+    """``"9/10 [0.555, 0.997]"``: a count with its exact interval (:func:`clopper_pearson`).
+
+    >>> fmt_fraction(9, 10), fmt_fraction(0, 6)
+    ('9/10 [0.555, 0.997]', '0/6 [0, 0.459]')
+    """
+    lo, hi = clopper_pearson(k, n, level)
+    return f"{k}/{n} [{lo:.3g}, {hi:.3g}]"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -351,14 +441,15 @@ class Speedup:
 def speedup(cell: Survival, base: Survival, level: float | None = None) -> Speedup:
     """The speed-up of ``cell`` over ``base`` in median steps to convergence.
 
-    The interval divides the baseline's median interval by the cell's:
-    ``[base_low / cell_high, base_high / cell_low]``, each median interval taken at
-    coverage ``1 - (1 - level) / 2`` so that both hold together with probability at least
-    ``level`` (Bonferroni). A median beyond its budget has an open upper end; its lower
-    end is its interval's where that is finite (some seeds converged), else the budget,
-    but only when "the median lies beyond the budget" itself holds at one-sided
-    ``(1 - level) / 2`` by the exact binomial (:meth:`Survival.beyond_budget_p`: 6 seeds
-    with none converged suffice, 2 do not); else it is 0 and the bound says nothing.
+    The interval is ``[base_low / cell_high, base_high / cell_low]``. Each of its two
+    ends may be missed with probability at most ``(1 - level) / 2``, and each end's share
+    is split between the two medians by a rule fixed in advance: the baseline's median
+    end (:meth:`Survival.lower_end` or :meth:`~Survival.upper_end`) gets at most half,
+    and the cell's end gets what the baseline's exact binomial leaves unspent (its ranks
+    attain only discrete tails, such as 2^-10 for 10 seeds; the attained tail depends on
+    the seed counts, never on the curves). So with no baseline seed converged, its median
+    lies beyond its budget when ``0.5^N`` is at most a quarter of ``1 - level``. A median
+    beyond its budget has an open upper end.
 
     Args:
       cell, base: the two cells' fits.
@@ -370,49 +461,50 @@ def speedup(cell: Survival, base: Survival, level: float | None = None) -> Speed
     >>> s = speedup(fast, never)
     >>> s.kind, s.low
     ('lower bound', 16.0)
-    >>> speedup(fast, kaplan_meier([1600] * 2, [0] * 2)).low   # 0.5^2 > 0.025: no bound
+    >>> speedup(fast, kaplan_meier([1600] * 5, [0] * 5)).low   # 0.5^5 > 0.0125: no bound
     0.0
     >>> speedup(kaplan_meier([0] * 8, [1] * 8), never).kind
     'none'
     """
     level = cell.level if level is None else level
-    alpha = (1 - level) / 2
-    c, b = cell.at_level(1 - alpha), base.at_level(1 - alpha)
-    c_reached, b_reached = math.isfinite(c.median), math.isfinite(b.median)
-    if c_reached and c.median == 0:
+    end = (1 - level) / 2
+    c_reached, b_reached = math.isfinite(cell.median), math.isfinite(base.median)
+    if c_reached and cell.median == 0:
         # Converged at the first evaluation, before any training: no ratio to speak of.
         return Speedup("none", math.nan, 0.0, math.inf)
-    c_hi, b_hi = c.median_ci[1], b.median_ci[1]
-    c_lo, b_lo = c.median_low(alpha), b.median_low(alpha)
+    b_lo, spent = base.lower_end(end / 2)
+    c_hi = cell.upper_end(end - spent)[0]
+    b_hi, spent = base.upper_end(end / 2)
+    c_lo = cell.lower_end(end - spent)[0]
     low = b_lo / c_hi if math.isfinite(c_hi) else 0.0
     high = b_hi / c_lo if c_lo > 0 else math.inf
     if c_reached and b_reached:
-        return Speedup("interval", b.median / c.median, low, high)
+        return Speedup("interval", base.median / cell.median, low, high)
 
-    def why(s: Survival, who: str) -> str:
-        if math.isfinite(s.median_ci[0]) or s.median_low(alpha) > 0:
+    def why(s: Survival, who: str, lo: float) -> str:
+        if lo > 0:
             return ""
         return (f"{who}'s median is not shown to lie beyond its budget ({s.events}/{s.n} "
-                f"seeds converged: P = {s.beyond_budget_p():.2g} > {alpha:.3g})")
+                f"seeds converged: P = {s.beyond_budget_p():.2g} > {end / 2:.3g})")
 
     if c_reached:
-        return Speedup("lower bound", math.inf, low, math.inf, why(b, "the baseline"))
+        return Speedup("lower bound", math.inf, low, math.inf, why(base, "the baseline", b_lo))
     if b_reached:
-        return Speedup("upper bound", 0.0, 0.0, high, why(c, "the cell"))
+        return Speedup("upper bound", 0.0, 0.0, high, why(cell, "the cell", c_lo))
     return Speedup("none", math.nan, 0.0, math.inf)
 
 
 # ------------------------------------------------------------------ the verdict rule
 
 
-def verdict(low: float, high: float, claimed: float, null: float = 0.0,
-            at_least: bool = True) -> str:
+def verdict(low: float, high: float, claimed: float, null: float = 0.0) -> str:
     """The graded verdict on a claimed effect from an interval ``[low, high]`` of ours.
 
     ``claimed`` is the paper's effect and ``null`` the value of no effect, both on the
     interval's scale (e.g. % change: null 0; speed-up ratio: null 1), with the claimed
-    effect above the null. A one-sided bound is the half-line it bounds (``[L, inf]``
-    for a lower bound) and is judged by the same rule. For an "at least" claim:
+    effect above the null; every claim of the paper is an "at least" claim. A one-sided
+    bound is the half-line it bounds (``[L, inf]`` for a lower bound) and is judged by the
+    same rule:
 
     * reproduced in size: ``low >= claimed`` (an effect at least as large as claimed);
     * contradicted: ``high < claimed`` (the claimed size is excluded: the effect is
@@ -420,9 +512,6 @@ def verdict(low: float, high: float, claimed: float, null: float = 0.0,
     * direction only: ``low > null`` (a real effect in the claimed direction; its size
       is neither shown nor excluded);
     * inconclusive: otherwise (the interval spans both the claim and no effect).
-
-    For a point claim (``at_least=False``) "contradicted" is also ``low > claimed``, and
-    "reproduced in size" is an interval holding the claim and excluding no effect.
 
     >>> verdict(250, 400, claimed=200), verdict(50, 250, claimed=200)
     ('reproduced in size', 'direction only')
@@ -433,9 +522,9 @@ def verdict(low: float, high: float, claimed: float, null: float = 0.0,
     """
     if any(map(math.isnan, (low, high))):
         return "inconclusive"
-    if high < claimed or (not at_least and low > claimed):
+    if high < claimed:
         return "contradicted"
-    if low >= claimed or (not at_least and null < low <= claimed <= high):
+    if low >= claimed:
         return "reproduced in size"
     if low > null:
         return "direction only"
@@ -454,6 +543,8 @@ def combine(verdicts: Sequence[str]) -> str:
         return "inconclusive"
     if "contradicted" in verdicts:
         return "contradicted"
+    if NOT_WITHIN in verdicts and "inconclusive" not in verdicts:
+        return NOT_WITHIN
     if all(v == "reproduced in size" for v in verdicts):
         return "reproduced in size"
     if all(v in ("reproduced in size", "direction only") for v in verdicts):
