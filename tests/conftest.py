@@ -10,10 +10,12 @@ _CACHE = os.environ.setdefault(
 
 # The suite is bound by XLA compile time, not run time: LLVM at -O0 compiled the scene-A
 # tests 23% faster (measured 2026-12-14, jax 0.9.2: 67.7 s -> 52.2 s for two of them, cold
-# cache). Floats may differ from the default level's in the last bits, so every comparison
-# in the suite is between runs at one level (the pre-layout checkpoint test runs a child at
-# the default level, which wrote its fixture). Benchmarks and real runs keep XLA's default;
-# MJXREWARD_TEST_XLA_OPT=1 runs the suite at the default level.
+# cache). Floats may differ from the default level's in the last bits, so every bit-exact
+# comparison in the suite is between runs of one process tree, at one level (children
+# inherit XLA_FLAGS). Stored floats, computed elsewhere (the pre-layout checkpoint of
+# tests/test_layout.py), are compared within a tolerance that covers both another CPU and
+# another level. Benchmarks and real runs keep XLA's default; MJXREWARD_TEST_XLA_OPT=1 runs
+# the suite at the default level.
 if os.environ.get("MJXREWARD_TEST_XLA_OPT") != "1" and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import ast
 import importlib
 import json
-import os
+import math
 import subprocess
 import sys
 import warnings
@@ -173,54 +173,138 @@ def test_the_package_root_holds_only_the_face_and_the_old_paths_are_gone():
 _RESUME_OLD = """
 import json, shutil, sys
 from pathlib import Path
+import jax
+import numpy as np
 from mjxreward.envs import make_toy, register_scene
-from mjxreward.runner import TrainConfig, train
+from mjxreward.runner import TrainConfig, make_program, train
+from mjxreward.runner.checkpoint import Checkpointer, tree_digest
 from mjxreward.runner.rundir import CLOCK_COLUMNS
-
-def meta(run_dir, step):
-    for f in (run_dir / "checkpoints" / str(step) / "meta").rglob("*"):
-        if f.is_file() and f.name != "commit_success.txt":
-            return json.loads(f.read_text())
 
 register_scene("toy", make_toy)
 tmp, data = Path(sys.argv[1]), Path(sys.argv[2])
-old = tmp / "old"
-shutil.copytree(data, old)
-raw = json.loads((old / "config.json").read_text())
-cfg = TrainConfig.from_dict(raw["config"]).replace(timesteps=raw["config"]["timesteps"] * 2)
-resumed = train(cfg, run_dir=old, resume=True, verbose=False)
-fresh = train(cfg, run_dir=tmp / "fresh", verbose=False)
+for name in ("old", "fixture"):  # "fixture" keeps checkpoint 2, which resuming "old" deletes
+    shutil.copytree(data, tmp / name)
+raw = json.loads((data / "config.json").read_text())
+short = TrainConfig.from_dict(raw["config"])
+cfg = short.replace(timesteps=short.timesteps * 2)
+program = make_program(cfg)
+fingerprint = cfg.checkpoint_fingerprint(program.obs_size, program.action_size,
+                                         program.episode_length)
+
+def restore(run_dir, step):  # the full training state, checked against its stored digest
+    c = Checkpointer(run_dir / "checkpoints", fingerprint, keep=1)
+    state, meta = c.restore(program.abstract_state, step)
+    c.close()
+    return state, meta
+
+states, metas = {}, {}
+states["fixture2"], metas["fixture"] = restore(tmp / "fixture", 2)
+train(short, run_dir=tmp / "here", verbose=False)
+states["here2"], _ = restore(tmp / "here", 2)
+runs = {"here": train(cfg, run_dir=tmp / "here", resume=True, verbose=False),
+        "old": train(cfg, run_dir=tmp / "old", resume=True, verbose=False),
+        "fresh": train(cfg, run_dir=tmp / "fresh", verbose=False)}
+for name in runs:
+    states[name + "4"], metas[name] = restore(tmp / name, 4)
+np.savez(tmp / "states.npz", **{f"{name}_{i:03d}": np.asarray(leaf)
+                                 for name, state in states.items()
+                                 for i, leaf in enumerate(jax.tree.leaves(state))})
 strip = lambda rows: [{k: v for k, v in r.items() if k not in CLOCK_COLUMNS} for r in rows]
-print(json.dumps({"version": raw["versions"]["mjxreward"], "iterations_before": raw["iterations"],
-                  "iterations": [resumed.iterations, fresh.iterations],
-                  "meta": [meta(old, 4), meta(tmp / "fresh", 4)],
-                  "same_history": strip(resumed.history) == strip(fresh.history),
-                  "cpu_rows": [sum("cpu_time" in r for r in h) for h in (resumed.history, fresh.history)],
-                  "rows": len(fresh.history)}))
+print(json.dumps({
+    "version": raw["versions"]["mjxreward"], "iterations_before": raw["iterations"],
+    "iterations": {n: r.iterations for n, r in runs.items()},
+    "fixture_digest": [metas["fixture"]["state_sha256"], tree_digest(states["fixture2"])],
+    "sha256": {n: m["state_sha256"] for n, m in metas.items()},
+    "structure": {n: m["state_structure"] for n, m in metas.items()},
+    "history": {n: strip(r.history) for n, r in runs.items()},
+    "cpu_rows": {n: sum("cpu_time" in row for row in r.history) for n, r in runs.items()},
+    "paths": [jax.tree_util.keystr(p) for p, _ in
+              jax.tree_util.tree_flatten_with_path(program.abstract_state)[0]]}))
 """
 
+#: How far the fixture's floats may lie from this machine's, as a share of each state leaf's
+#: largest magnitude (and relative, per number, in the evaluation rows). The fixture was
+#: computed on another CPU, and XLA's CPU code rounds differently in the last bits from one
+#: processor model (vector width, dot kernels) and one optimisation level to another: the
+#: bit-for-bit version of this test failed on an AMD EPYC, and fails on an Intel Xeon under
+#: --xla_cpu_max_isa=SSE4_2. Measured there (2026-12-18, jax 0.9.2) against the fixture: XLA
+#: at -O0, at SSE4_2, at --xla_cpu_prefer_vector_width=128 and at -O0 with AVX2 left the
+#: states at most 1.7e-6 of a leaf apart (about 14 float32 ulps) and the rows 2e-7; 1e-4
+#: leaves 60 times that. Training moves further: the two iterations from 2 to 4 move the
+#: network kernels by 1.1e-3 to 1.7e-3 of their scale and the optimiser moments by ~1, and a
+#: fixture trained with a 1% larger learning rate (a 10% larger entropy cost) lies 1e-2
+#: (4e-4) from a fresh run at iteration 2, so a resume that lost or changed any part of the
+#: state (moments, normaliser, keys, config) would still fail.
+FIXTURE_RTOL = 1e-4
 
-def test_a_checkpoint_written_before_the_move_resumes_bit_identically(tmp_path):
+
+def _leaf_gaps(got, want, paths):
+    """``{path: gap}`` of the leaves that differ: max |got - want| over the leaf's largest
+    |want| for float leaves; inf for integer leaves (counters, PRNG keys: integer arithmetic,
+    no rounding to differ in) that differ at all."""
+    import numpy as np
+
+    gaps = {}
+    for path, g, w in zip(paths, got, want):
+        if np.issubdtype(w.dtype, np.floating):
+            scale = float(np.max(np.abs(w))) if w.size else 0.0
+            gap = float(np.max(np.abs(g.astype(np.float64) - w))) if w.size else 0.0
+            gap = gap / scale if scale else gap
+        else:
+            gap = 0.0 if np.array_equal(g, w) else float("inf")
+        if gap:
+            gaps[path] = gap
+    return gaps
+
+
+def test_a_checkpoint_written_before_the_move_restores_and_continues_training(tmp_path):
     """tests/data/pre_layout_run was trained 2 iterations by the flat-module layout (see
-    make_pre_layout_run.py). Resumed to 4 with this code, its state equals a fresh
-    4-iteration run's, and it records no ``cpu_time``. In a child at XLA's default optimisation level, the level the fixture
-    was written at (the suite's -O0 rounds differently in the last bits)."""
-    env = dict(os.environ, MJXREWARD_TEST_XLA_OPT="1")
-    env["XLA_FLAGS"] = " ".join(f for f in env.get("XLA_FLAGS", "").split()
-                                if "xla_backend_optimization_level" not in f)
+    make_pre_layout_run.py), on another machine. This code reads its checkpoint back bit
+    for bit (its stored digest), resumes it to 4 iterations without ``cpu_time``, and its
+    state and evaluation rows match a fresh 4-iteration run here within
+    :data:`FIXTURE_RTOL` (not bit for bit: its floats are another CPU's). That resuming
+    itself is exact is checked on this machine alone: a run trained 2 iterations here,
+    checkpointed and resumed to 4, equals the fresh run bit for bit."""
+    import numpy as np
+
     p = subprocess.run([sys.executable, "-c", _RESUME_OLD, str(tmp_path),
                         str(Path(__file__).parent / "data" / "pre_layout_run")],
-                       capture_output=True, text=True, timeout=600, env=env)
+                       capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
     got = json.loads(p.stdout.strip().splitlines()[-1])
     assert got["version"] == "0.1.0" and got["iterations_before"] == 2
-    assert got["iterations"] == [4, 4] and got["same_history"]
+    assert got["iterations"] == {"here": 4, "old": 4, "fresh": 4}
+    # Reading arrays back does no arithmetic: the 0.1 code's digest holds on any CPU.
+    stored, read = got["fixture_digest"]
+    assert stored is not None and read == stored
+    # Structure ids hash key paths, shapes and dtypes: no floats in them.
+    assert len(set(got["structure"].values())) == 1, got["structure"]
+    # Both sides computed here: resuming is bit-identical to not stopping.
+    history = got["history"]
+    assert history["here"] == history["fresh"]
+    assert got["sha256"]["here"] == got["sha256"]["fresh"]
     # Its checkpoint predates the CPU clock: the resumed run records none rather than one
     # that leaves out the CPU spent before it; a fresh run records it in every row.
-    assert got["cpu_rows"] == [0, got["rows"]]
-    old, fresh = got["meta"]
-    assert old["state_sha256"] == fresh["state_sha256"]
-    assert old["state_structure"] == fresh["state_structure"]
+    rows = len(history["fresh"])
+    assert got["cpu_rows"] == {"here": rows, "old": 0, "fresh": rows}
+    # The fixture against this machine, within the tolerance: its rows (the 2 iterations
+    # it was trained, and the 2 trained here from its checkpoint) and its states at 2 and 4.
+    assert len(history["old"]) == rows and all(a.keys() == b.keys() for a, b in
+                                               zip(history["old"], history["fresh"]))
+    far = [(i, k, a[k], b[k]) for i, (a, b) in enumerate(zip(history["old"], history["fresh"]))
+           for k in a if not math.isclose(a[k], b[k], rel_tol=FIXTURE_RTOL)]
+    assert far == []
+    with np.load(tmp_path / "states.npz") as z:
+        leaves = lambda name: [z[f"{name}_{i:03d}"] for i in range(len(got["paths"]))]  # noqa: E731
+        fixture2, here2, old4, fresh4 = map(leaves, ("fixture2", "here2", "old4", "fresh4"))
+    for name, (a, b) in {"at 2": (fixture2, here2), "at 4": (old4, fresh4)}.items():
+        gaps = _leaf_gaps(a, b, got["paths"])
+        assert all(g <= FIXTURE_RTOL for g in gaps.values()), (name, gaps)
+    # And the tolerance is finer than training: 2 iterations move every network kernel
+    # by more than 5 times it (so the comparisons above could fail).
+    moved = _leaf_gaps(here2, fresh4, got["paths"])
+    kernels = [k for k in got["paths"] if k.startswith(".params") and "kernel" in k]
+    assert kernels and min(moved.get(k, 0.0) for k in kernels) > 5 * FIXTURE_RTOL, moved
 
 
 def test_version_is_pyproject_version():

@@ -4,6 +4,10 @@ then-current ``mjxreward.training``). tests/test_layout.py resumes it with the c
 
 Run from the repository root of a checkout of that commit (its ``mjxreward.training`` and
 ``mjxreward.train_toy`` were removed in 0.3): ``python tests/data/make_pre_layout_run.py``.
+
+Its floats are those of the CPU that ran it (XLA's default level): XLA's CPU code rounds
+differently in the last bits on other processor models, so the test compares them with a
+fresh run within a stated tolerance, never bit for bit.
 """
 
 import shutil
