@@ -117,6 +117,9 @@ def test_workspace_heldout_set_is_fixed_valid_interleaved_and_a_prefix_stream():
     assert not np.allclose(other.target, b.target)
     # Pinned: a JAX release that changed threefry's stream, or a change of the layout
     # rules, would move the benchmark (the capsule start-clearance rule moved it once).
+    # Not bit for bit: the draw's float32 trigonometry is XLA's, whose last bit differs
+    # between CPUs and levels (1 ulp, 3e-8, between -O0 and the default here); 1e-6 is ~30
+    # ulps, and a different draw or rule moves a coordinate by centimetres or more.
     np.testing.assert_allclose(a.target[0], [0.2078655, 0.41840833, 0.36041439], atol=1e-6)
     assert heldout_for("A", {"randomize": "workspace"}, 6).target.shape == (6, 3)
     assert heldout_for("A", {}, 6).obstacles.shape == (6, 1, 3)
