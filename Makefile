@@ -1,4 +1,4 @@
-# Quick start: `make train` (trains scene A with the SA reward on CPU) and `make test`.
+# Quick start: `make train` (trains scene A with the subtask reward on CPU) and `make test`.
 # Each target creates the virtual environment it needs from a fresh clone.
 PYTHON ?= python3
 VENV ?= .venv
@@ -22,8 +22,12 @@ test: venv
 	$(PY) -m pytest -n 2 --dist loadgroup -q --durations=15 --nbmake --nbmake-timeout=1800 notebooks tests mjxreward
 
 # Two XLA CPU devices (one per core) shard the two seeds: 1.47x the training steps/s of one.
+# The setting (subtask reward, n = 3, PPO) is chosen in docs/protocol.md ("The quick
+# start's setting"); the paper's SA setting is --reward sa --reward-param sequence_length=9.
 train: venv
-	XLA_FLAGS="$(XLA_FLAGS) --xla_force_host_platform_device_count=2" $(VENV)/bin/mjxreward train --scene A --reward sa --algo ppo --seeds 2 --out runs/quickstart
+	XLA_FLAGS="$(XLA_FLAGS) --xla_force_host_platform_device_count=2" $(VENV)/bin/mjxreward train --scene A --reward subtask --reward-param sequence_length=3 --algorithm ppo --seeds 2 --out runs/quickstart
+	$(VENV)/bin/mjxreward render runs/quickstart --out runs/quickstart/rollout.gif --width 320 --height 240 \
+	  || echo "no video: rendering needs EGL or OSMesa (docs/install.md)"
 
 bench: venv
 	$(PY) -m mjxreward.bench all

@@ -158,7 +158,27 @@ def train(
                "interrupted": result.interrupted,
                "final": [{k: v for k, v in m.items() if not k.startswith("reward_")}
                          for m in result.metrics]}
-    print(json.dumps(summary, default=float))
+    (run_dir / "summary.json").write_text(json.dumps(summary, default=float, indent=1) + "\n")
+    print(_train_table(run_dir, cfg))
+    print(f"run directory:  {run_dir}\nlearning curve: {run_dir / 'learning_curve.png'}\n"
+          f"summary:        {run_dir / 'summary.json'}")
+
+
+def _train_table(run_dir: pathlib.Path, cfg) -> str:
+    """Per seed (per population member, if any): converged or not, the steps to the
+    threshold, and the failure anatomy's class (docs/results.md, "Why seeds fail")."""
+    from mjxreward.experiments import anatomy
+    from mjxreward.runner.rundir import read_jsonl
+
+    rows = read_jsonl(run_dir / "metrics.jsonl")
+    d0 = anatomy.start_distance(cfg.scene, cfg.env_overrides)
+    members = sorted({int(r.get("member", 0)) for r in rows})
+    tables = []
+    for m in members:
+        table = anatomy.format_train_summary(
+            anatomy.classify_seeds([r for r in rows if int(r.get("member", 0)) == m], d0), run_dir)
+        tables.append(table if len(members) == 1 else f"member {m}:\n{table}")
+    return "\n".join(tables)
 
 
 def _need_run_dir(run_dir: pathlib.Path, flag: str = "") -> None:

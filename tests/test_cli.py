@@ -116,8 +116,15 @@ def _rows(run_dir: pathlib.Path) -> list[dict]:
 @pytest.mark.xdist_group("cli")
 def test_tiny_train_then_eval(tiny_run, tmp_path, capsys):
     out, p = tiny_run
-    summary = json.loads(p.stdout.strip().splitlines()[-1])
+    summary = json.loads((out / "summary.json").read_text())
     assert len(summary["final"]) == 2 and summary["env_steps"] >= 400
+    # The run ends with a table, a line per seed, then the run's paths (not a JSON line).
+    lines = p.stdout.strip().splitlines()
+    head = lines.index("seed  converged  steps to 0.9  outcome")
+    assert [line.split()[0] for line in lines[head + 1:head + 3]] == ["0", "1"]
+    assert all(line.split()[1] in ("yes", "no") for line in lines[head + 1:head + 3])
+    assert lines[-3:] == [f"run directory:  {out}", f"learning curve: {out / 'learning_curve.png'}",
+                          f"summary:        {out / 'summary.json'}"]
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["config"]["reward_overrides"] == {"sequence_length": 5}
     rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]

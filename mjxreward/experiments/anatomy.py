@@ -123,6 +123,49 @@ def convergence_profile(outcomes: Sequence[SeedOutcome], budgets: Sequence[float
             "by_budget": {float(b): sum(a <= b for a in at) for b in budgets}}
 
 
+def describe(o: SeedOutcome) -> str:
+    """One seed's outcome in words, with the figure the rule read.
+
+    >>> describe(SeedOutcome(0, "parked", None, 0.0, 0.0, 0.136, 0.5))
+    'parked 0.136 m from the target'
+    >>> describe(SeedOutcome(1, "collided", None, 0.0, 0.75, 0.3, 0.5))
+    'collided (contact in 75% of the last evaluation)'
+    """
+    if o.outcome == "converged":
+        return "converged"
+    if o.outcome == "collided":
+        return f"collided (contact in {100 * o.final_collision:.0f}% of the last evaluation)"
+    return f"{o.outcome} {o.final_distance:.3f} m from the target"
+
+
+def format_train_summary(outcomes: Sequence[SeedOutcome], run_dir: str | pathlib.Path,
+                         threshold: float = 0.9) -> str:
+    """The table ``mjxreward train`` ends with: per seed, converged or not, the env steps
+    to ``threshold`` and, for a seed that did not converge, how it failed; then a plain
+    word on any failure.
+
+    >>> o = [SeedOutcome(0, "converged", 512_000, 1.0, 0.0, 0.03, 0.5),
+    ...      SeedOutcome(1, "parked", None, 0.0, 0.0, 0.136, 0.5)]
+    >>> print(format_train_summary(o, "runs/quickstart"))  # doctest: +NORMALIZE_WHITESPACE
+    seed  converged  steps to 0.9  outcome
+       0  yes        0.51 M        converged
+       1  no         -             parked 0.136 m from the target
+    1 of 2 seeds did not converge: `mjxreward eval runs/quickstart --diagnose` shows how (docs/results.md, "Why seeds fail").
+    """
+    lines = [f"seed  converged  steps to {threshold:g}  outcome"]
+    for o in outcomes:
+        at = "-" if o.converged_at is None else f"{o.converged_at / 1e6:.2f} M"
+        lines.append(f"{o.seed:>4}  {'yes' if o.converged_at is not None else 'no':<9}  "
+                     f"{at:<12}  {describe(o)}")
+    failed = sum(o.converged_at is None for o in outcomes)
+    if failed:
+        lines.append(f"{failed} of {len(outcomes)} seeds did not converge: `mjxreward eval "
+                     f"{run_dir} --diagnose` shows how (docs/results.md, \"Why seeds fail\").")
+    else:
+        lines.append(f"every seed converged ({len(outcomes)} of {len(outcomes)}).")
+    return "\n".join(lines)
+
+
 def format_outcomes(outcomes: Sequence[SeedOutcome]) -> str:
     """A table, one line per seed, and the tally."""
     lines = ["seed  outcome    converged at   final success  contact  distance (m)  start (m)"]
