@@ -172,7 +172,7 @@ def eval(  # noqa: A001 - the subcommand's name
     episodes: int = 100,
     seed_index: int = 0,
     seed: int = 12345,
-    layouts: Literal["run", "heldout"] = "run",
+    layouts: Literal["run", "heldout", "fresh"] = "run",
     heldout_n: Optional[int] = None,
     figure: Optional[pathlib.Path] = None,
     diagnose: bool = False,
@@ -184,14 +184,16 @@ def eval(  # noqa: A001 - the subcommand's name
       episodes: number of evaluation episodes (fresh random starts; layouts=run).
       seed_index: which of the run's seeds to evaluate.
       seed: RNG seed of the evaluation episodes.
-      layouts: run (the run's own layouts) or heldout (one episode on each of the
+      layouts: run (the run's own layouts), heldout (one episode on each of the
         scene's seeded held-out layouts, or the workspace set for a run trained with
-        randomize=workspace; docs/environments.md).
-      heldout_n: how many held-out layouts (layouts=heldout; default 1000, or for a
-        workspace-level run 3000: 1000 per obstacle count).
-      figure: layouts=heldout: write a top view of the failures here (default
-        RUN_DIR/heldout.png); with --diagnose, the diagnosis figure (default
-        RUN_DIR/diagnosis.png).
+        randomize=workspace: the set the tuning stages were chosen on) or fresh (the same
+        on the fresh held-out set, drawn alike under its own seed and never used for a
+        choice; refused for a cell of a tuning experiment; docs/environments.md).
+      heldout_n: how many held-out layouts (layouts=heldout or fresh; default 1000, or for
+        a workspace-level run 3000: 1000 per obstacle count).
+      figure: layouts=heldout or fresh: write a top view of the failures here (default
+        RUN_DIR/heldout.png, or RUN_DIR/heldout_fresh.png); with --diagnose, the diagnosis
+        figure (default RUN_DIR/diagnosis.png).
       diagnose: instead, classify every seed (converged, parked near the target,
         collided, stalled far away; docs/results.md) from its evaluations, play one
         episode of each seed's last policy and draw its distance to the target and where
@@ -206,9 +208,10 @@ def eval(  # noqa: A001 - the subcommand's name
         if path is not None:
             print(f"figure: {path}")
         return
-    if layouts == "heldout":
+    if layouts in ("heldout", "fresh"):
         _need_run_dir(run_dir, "")
-        return _eval_heldout(run_dir, heldout_n, seed_index, seed, figure or run_dir / "heldout.png")
+        default = run_dir / ("heldout.png" if layouts == "heldout" else "heldout_fresh.png")
+        return _eval_heldout(run_dir, heldout_n, seed_index, seed, figure or default, layouts)
     from mjxreward import runner
 
     _need_run_dir(run_dir)
@@ -217,12 +220,12 @@ def eval(  # noqa: A001 - the subcommand's name
 
 
 def _eval_heldout(run_dir: pathlib.Path, n: Optional[int], seed_index: int, seed: int,
-                  figure: pathlib.Path) -> None:
+                  figure: pathlib.Path, layouts: str = "heldout") -> None:
     from mjxreward.experiments.heldout_scores import score_seed
 
     if n is not None and n < 1:
         raise UsageError(f"--heldout-n must be >= 1, got {n}")
-    print(json.dumps(score_seed(run_dir, seed_index, n, figure, seed), indent=2))
+    print(json.dumps(score_seed(run_dir, seed_index, n, figure, seed, layouts), indent=2))
 
 
 def experiment(
@@ -253,7 +256,9 @@ def experiment(
         Ctrl-C or SIGTERM checkpoints the running cells and exits (status 128 + signal).
       workers: cells trained at a time, one process each (2 on a 2-core CPU: ~1.7x faster).
       publish: also copy report.md, curves.csv, provenance.json and the figures here
-        (e.g. results/table5).
+        (e.g. results/table5). Refused, before anything trains, from a git tree that is not
+        clean (a tracked file changed, or an untracked file git does not ignore), and for an
+        --out any part of which ran from such a tree.
       only: run a slice of the grid, KEY=VALUE, repeatable (--only scene=A --only
         reward=sa --only reward=sparse); the report covers that slice.
       status: train nothing; print where the experiment in --out stands (each cell done,
@@ -305,8 +310,12 @@ def experiment(
         if n_heldout is not None:  # scored after training, not in the estimate
             from mjxreward.experiments.heldout_scores import heldout_progress
 
-            print(heldout_progress(out, [experiments.cell_name(c) for c in spec.cells()], n_heldout))
+            names = [experiments.cell_name(c) for c in spec.cells()]
+            for layouts in spec.heldout_sets(scale):
+                print(heldout_progress(out, names, n_heldout, layouts))
         return
+    if publish is not None:
+        _check_publish_tree(out, publish)
     for src in share_from:
         if not (src / "cells").is_dir():
             raise UsageError(f"--share-from {str(src)!r} is not an experiment folder (no "
@@ -335,6 +344,23 @@ def experiment(
     if publish is not None:
         experiments.publish(report.parent, publish)
         print(f"published: {publish}")
+
+
+def _check_publish_tree(out: pathlib.Path, dest: pathlib.Path) -> None:
+    """``--publish`` refused up front, not after hours of training: from this tree when it
+    is not clean, and for an ``--out`` that a part from such a tree already wrote to."""
+    from mjxreward.experiments import run as run_mod
+
+    git = run_mod.git_revision()
+    if run_mod.tree_clean(git) is not True:
+        raise UsageError(f"--publish {str(dest)!r} is refused: this tree is not clean "
+                         f"({run_mod.unclean_reason(git)}); commit first (runs/ is ignored), or "
+                         "run without --publish")
+    try:
+        prov = json.loads((out / "provenance.json").read_text())
+    except (OSError, ValueError):
+        return  # a new --out: this part is the first
+    run_mod.check_publishable(prov, out)
 
 
 def render(

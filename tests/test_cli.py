@@ -285,6 +285,75 @@ def test_input_errors_are_one_line_with_exit_status_2(args, message, tmp_path, m
     assert "Traceback" not in err and not (tmp_path / "never").exists()
 
 
+def _tuning_spec_naming_the_fresh_set(tmp_path, monkeypatch):
+    path = tmp_path / "tuning_fresh.toml"
+    path.write_text('name = "tuning_fresh"\ntuning = true\n[grid]\nscene = ["A"]\nreward = ["sa"]\n'
+                    'algorithm = ["ppo"]\n[scales.smoke]\nseeds = 1\ntimesteps = 1000\n'
+                    'heldout_layouts = 6\nheldout_sets = ["heldout", "fresh"]\n')
+    return ["experiment", str(path), "--out", str(tmp_path / "never")]
+
+
+def _tuning_cell_on_the_fresh_set(tmp_path, monkeypatch):
+    cell = tmp_path / "exp" / "cells" / "scene-A_reward-subtask_algorithm-ppo"
+    cell.mkdir(parents=True)
+    (cell / "config.json").write_text("{}")
+    (tmp_path / "exp" / "provenance.json").write_text(json.dumps({"experiment": "tuning_workspace_ramp_60m",
+                                                                  "tuning": True}))
+    return ["eval", str(cell), "--layouts", "fresh"]
+
+
+def _dirty_git(monkeypatch, **state):
+    from mjxreward.experiments import run as run_mod
+
+    git = {"revision": "0123456789abcdef", "dirty": False, "untracked": False, **state}
+    monkeypatch.setattr(run_mod, "git_revision", lambda: dict(git))
+
+
+def _publish_from_a_changed_tree(tmp_path, monkeypatch):
+    _dirty_git(monkeypatch, dirty=True)
+    return ["experiment", "table5", "--out", str(tmp_path / "never"), "--publish", str(tmp_path / "pub")]
+
+
+def _publish_from_a_tree_with_untracked_files(tmp_path, monkeypatch):
+    _dirty_git(monkeypatch, untracked=True)
+    return ["experiment", "table5", "--out", str(tmp_path / "never"), "--publish", str(tmp_path / "pub")]
+
+
+def _publish_onto_a_part_from_a_changed_tree(tmp_path, monkeypatch):
+    _dirty_git(monkeypatch)  # this tree is clean; the run's first part was not
+    out = tmp_path / "out"
+    out.mkdir()
+    part = {"started": "2026-12-18T07:08:00+00:00", "git": {"revision": "9397a93aee69", "dirty": True}}
+    (out / "provenance.json").write_text(json.dumps({"experiment": "table5", "parts": [part]}))
+    return ["experiment", "table5", "--out", str(out), "--publish", str(tmp_path / "pub")]
+
+
+@pytest.mark.parametrize("setup, message", [
+    (_tuning_spec_naming_the_fresh_set, "tuning_fresh.toml: [scales.smoke] heldout_sets names 'fresh', "
+     "which a tuning spec (tuning = true) may not score on; allowed: ['heldout']"),
+    (_tuning_cell_on_the_fresh_set, "a cell of the tuning experiment 'tuning_workspace_ramp_60m' "
+     "(tuning never sees the fresh set); allowed: --layouts heldout or run"),
+    (_publish_from_a_changed_tree, "is refused: this tree is not clean (git 0123456, tracked files "
+     "changed); commit first (runs/ is ignored), or run without --publish"),
+    (_publish_from_a_tree_with_untracked_files, "is refused: this tree is not clean (git 0123456, "
+     "untracked files)"),
+    (_publish_onto_a_part_from_a_changed_tree, "its part started 2026-12-18T07:08:00+00:00 ran from a "
+     "tree that was not clean (git 9397a93, tracked files changed); commit first and run the "
+     "experiment again into a fresh --out"),
+], ids=lambda v: v.__name__.strip("_") if callable(v) else None)
+def test_fresh_layouts_and_publish_refusals_are_one_line_errors(setup, message, tmp_path, monkeypatch,
+                                                                main):
+    """Refused before anything traces or trains: no cells/ folder, nothing published."""
+    args = setup(tmp_path, monkeypatch)
+    code, _, err = main(*args)
+    assert code == 2, err[-2000:]
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mjxreward: error: "), err[-2000:]
+    assert message in lines[0] and "Traceback" not in err
+    assert not (tmp_path / "never").exists() and not (tmp_path / "out" / "cells").exists()
+    assert not (tmp_path / "pub").exists()
+
+
 def test_debug_shows_the_traceback_of_an_input_error(main):
     with pytest.raises(Exception, match="sequence_length must be"):
         main("train", "--reward-param", "sequence_length=0", "--out", "/tmp/never-written", "--debug")

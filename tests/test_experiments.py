@@ -69,6 +69,18 @@ def parallel_trainer(cell, scale, run_dir):
 
 
 @pytest.fixture
+def clean_tree(monkeypatch):
+    """The git state a run records, set to a clean tree: publishing refuses a run from a
+    tree that is not clean, and the tests must not depend on this checkout's state."""
+    from mjxreward.experiments import run as run_mod
+
+    state = {"revision": "0123456789abcdef0123456789abcdef01234567", "dirty": False,
+             "untracked": False}
+    monkeypatch.setattr(run_mod, "git_revision", lambda: dict(state))
+    return state
+
+
+@pytest.fixture
 def spec(tmp_path):
     (tmp_path / "synthetic.toml").write_text(SPEC)
     return ex.load_spec("synthetic", spec_dir=tmp_path)
@@ -626,7 +638,7 @@ def test_extending_a_cell_trains_only_the_new_seeds_and_equals_the_union(tmp_pat
     assert calls == [] and again.read_text() == fresh.read_text()
 
 
-def test_importing_a_published_table_trains_only_the_cells_the_spec_changed(tmp_path):
+def test_importing_a_published_table_trains_only_the_cells_the_spec_changed(tmp_path, clean_tree):
     spec = _spec_with(tmp_path, "synthetic", SPEC)
     first = tmp_path / "first"
     ex.run_experiment(spec, "smoke", first, train_cell=seeded_trainer([]), log=lambda s: None)
@@ -826,7 +838,7 @@ def _heldout_trainer(cell, scale, run_dir):
 
 
 def test_a_scale_with_heldout_layouts_scores_each_seed_once_reports_and_publishes_them(
-        tmp_path, monkeypatch, capsys):
+        tmp_path, monkeypatch, capsys, clean_tree):
     """`heldout_layouts = 7`: after training, every seed of each trained cell is scored once
     (a rerun at the same budget scores nothing; a longer budget scores again); the report's
     section counts seeds at the threshold and takes the median seed, worked out by hand;
@@ -843,7 +855,8 @@ def test_a_scale_with_heldout_layouts_scores_each_seed_once_reports_and_publishe
     rates = {("sparse", 0): 0.5, ("sparse", 1): 0.95, ("sa", 0): 0.9, ("sa", 1): 0.8999}
     scored = []
 
-    def fake_score(run_dir, seed_index, n, figure):
+    def fake_score(run_dir, seed_index, n, figure, layouts):
+        assert layouts == "heldout"  # the default set, alone
         scored.append((run_dir.name, seed_index, n))
         figure.write_bytes(b"\x89PNG")
         reward = "sparse" if "sparse" in run_dir.name else "sa"
@@ -906,7 +919,7 @@ def test_a_stop_signal_during_heldout_scoring_finishes_the_seed_then_stops(tmp_p
     names = [ex.cell_name(c) for c in spec.cells()]
     scored, kill = [], [True]
 
-    def fake_score(run_dir, seed_index, n, figure):
+    def fake_score(run_dir, seed_index, n, figure, layouts):
         scored.append((run_dir.name, seed_index))
         if kill:  # once, mid-seed
             kill.pop()
@@ -936,6 +949,252 @@ def test_a_bad_heldout_layout_count_is_refused_at_load(tmp_path, value):
     with pytest.raises(ValueError, match=rf"^bad.toml: \[scales.smoke\] heldout_layouts must be a "
                                          rf"layout count >= 1, got {value!r}".replace("(", r"\(")):
         ex.load_spec("bad", spec_dir=tmp_path)
+
+
+def test_a_scale_on_both_heldout_sets_scores_each_reports_them_side_by_side_and_publishes(
+        tmp_path, monkeypatch, capsys, clean_tree):
+    """`heldout_sets = ["heldout", "fresh"]`: each seed is scored on both sets, into
+    heldout/ and heldout_fresh/, once each; the report gives each set its rows (worked out
+    by hand below) and each seed's two successes side by side; publish and rebuild keep
+    both; --status says where each set stands."""
+    from mjxreward import cli
+    from mjxreward.experiments import heldout_scores
+
+    _heldout_spec(tmp_path)  # writes ho.toml
+    (tmp_path / "both.toml").write_text((tmp_path / "ho.toml").read_text().replace(
+        "heldout_layouts = 7", 'heldout_layouts = 7\nheldout_sets = ["heldout", "fresh"]'))
+    spec = ex.load_spec("both", spec_dir=tmp_path)
+    assert spec.heldout_sets("smoke") == ("heldout", "fresh")
+    assert "heldout_sets" not in spec.cell_settings("smoke", spec.cells()[0])
+    rates = {("heldout", "sparse"): (0.5, 0.95), ("heldout", "sa"): (0.9, 0.8999),
+             ("fresh", "sparse"): (0.45, 0.93), ("fresh", "sa"): (0.92, 0.88)}
+    scored = []
+
+    def fake_score(run_dir, seed_index, n, figure, layouts):
+        scored.append((run_dir.name, seed_index, layouts))
+        figure.write_bytes(b"\x89PNG")
+        reward = "sparse" if "sparse" in run_dir.name else "sa"
+        return {"set": "workspace", "layouts": n, "layout_set": layouts,
+                "success_rate": rates[layouts, reward][seed_index],
+                "collision_rate": 0.01 if layouts == "heldout" else 0.02, "figure": str(figure)}
+
+    monkeypatch.setattr(heldout_scores, "score_seed", fake_score)
+    out = tmp_path / "out"
+    text = ex.run_experiment(spec, "smoke", out, train_cell=_heldout_trainer,
+                             log=lambda s: None).read_text()
+    names = [ex.cell_name(c) for c in spec.cells()]
+    assert sorted(scored) == sorted((n, i, s) for n in names for i in (0, 1)
+                                    for s in ("heldout", "fresh"))
+    doc = json.loads((out / "heldout_fresh" / names[1] / "seed0.json").read_text())
+    assert doc["layout_set"] == "fresh" and doc["success_rate"] == 0.92
+    assert "| cell | set | layouts | seeds at the threshold | median seed |" in text
+    # sparse, fresh: 0.45 and 0.93 -> 1 of 2 at 0.9, median 0.69; sa, fresh: 0.92 and 0.88.
+    assert f"| {names[0]} | held-out | 7 | 1/2 | 0.725 | 0.500 | 0.500, 0.950 | 0.010, 0.010 |" in text
+    assert f"| {names[0]} | fresh held-out | 7 | 1/2 | 0.690 | 0.450 | 0.450, 0.930 | 0.020, 0.020 |" in text
+    assert f"| {names[1]} | fresh held-out | 7 | 1/2 | 0.900 | 0.880 | 0.920, 0.880 |" in text
+    # Side by side, fresh minus held-out: 0.45 - 0.5, 0.93 - 0.95, 0.92 - 0.9, 0.88 - 0.8999.
+    for row in (f"| {names[0]} | 0 | 0.500 | 0.450 | -0.050 |", f"| {names[0]} | 1 | 0.950 | 0.930 | -0.020 |",
+                f"| {names[1]} | 0 | 0.900 | 0.920 | +0.020 |", f"| {names[1]} | 1 | 0.900 | 0.880 | -0.020 |"):
+        assert row in text, row
+    assert "seed 20261218" in text and "seed 20191114" in text
+    scored.clear()  # a rerun at the same budget scores neither set again
+    ex.run_experiment(spec, "smoke", out, train_cell=_heldout_trainer, log=lambda s: None)
+    assert scored == []
+    cli.main(["experiment", str(tmp_path / "both.toml"), "--out", str(out), "--status"])
+    assert capsys.readouterr().out.splitlines()[-2:] == [
+        f"held-out scores (7 layouts): {names[0]}: 2 of 2 seeds scored; {names[1]}: 2 of 2 seeds scored",
+        f"fresh held-out scores (7 layouts): {names[0]}: 2 of 2 seeds scored; {names[1]}: 2 of 2 "
+        "seeds scored"]
+    dest = tmp_path / "published"
+    ex.publish(out, dest)
+    assert (dest / "heldout_fresh" / names[0] / "failures_seed1.png").exists()
+    assert ex.rebuild(spec, dest, command="test").read_text() == text
+
+
+def test_the_fresh_set_is_refused_by_a_tuning_spec_before_anything_runs(tmp_path):
+    base = SPEC.split("[[claims]]")[0].replace("sequence_length = [3, 9]\n", "")
+    sets = 'heldout_layouts = 7\nheldout_sets = ["heldout", "fresh"]'
+    tuning = base.replace('title = "Synthetic check"', 'title = "Synthetic check"\ntuning = true')
+    (tmp_path / "tune.toml").write_text(tuning.replace("timesteps = 1000", f"timesteps = 1000\n{sets}"))
+    with pytest.raises(ValueError, match=r"^tune.toml: \[scales.smoke\] heldout_sets names 'fresh', "
+                                         r"which a tuning spec \(tuning = true\) may not score on; "
+                                         r"allowed: \['heldout'\]$"):
+        ex.load_spec("tune", spec_dir=tmp_path)
+    # The held-out set alone is allowed, and a tuning spec's default is that set.
+    (tmp_path / "tune.toml").write_text(tuning.replace("timesteps = 1000", "timesteps = 1000\n"
+                                                       'heldout_layouts = 7\nheldout_sets = ["heldout"]'))
+    assert ex.load_spec("tune", spec_dir=tmp_path).heldout_sets("smoke") == ("heldout",)
+    # A spec that extends a tuning spec is one, unless it says otherwise.
+    (tmp_path / "tune.toml").write_text(tuning)
+    (tmp_path / "child.toml").write_text(f'extends = "tune"\nname = "child"\n[scales.smoke]\n{sets}\n')
+    with pytest.raises(ValueError, match=r"^child.toml: \[scales.smoke\] heldout_sets names 'fresh'"):
+        ex.load_spec("child", spec_dir=tmp_path)
+    (tmp_path / "child.toml").write_text(f'extends = "tune"\nname = "child"\ntuning = false\n'
+                                         f'[scales.smoke]\n{sets}\n')
+    assert ex.load_spec("child", spec_dir=tmp_path).heldout_sets("smoke") == ("heldout", "fresh")
+    # Built in memory around the file's check: refused by run_experiment before any cell trains.
+    import dataclasses
+
+    sneaky = dataclasses.replace(ex.load_spec("child", spec_dir=tmp_path), tuning=True)
+    calls = []
+    with pytest.raises(ValueError, match=r"^child: \[scales.smoke\] heldout_sets names 'fresh'"):
+        ex.run_experiment(sneaky, "smoke", tmp_path / "out", train_cell=fake_trainer(calls),
+                          log=lambda s: None)
+    assert calls == [] and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("line, message", [
+    ('heldout_sets = ["heldout", "tuning"]', "heldout_sets must be a list of distinct held-out sets "
+                                             "from ['heldout', 'fresh'], got ['heldout', 'tuning']"),
+    ('heldout_sets = ["fresh", "fresh"]', "got ['fresh', 'fresh']"),
+    ('heldout_sets = []', "got []"),
+    ('heldout_sets = "fresh"', "got 'fresh'"),
+])
+def test_a_bad_heldout_set_list_is_refused_at_load(tmp_path, line, message):
+    text = SPEC.replace("timesteps = 1000", f"timesteps = 1000\nheldout_layouts = 7\n{line}")
+    (tmp_path / "bad.toml").write_text(text)
+    with pytest.raises(ValueError) as e:
+        ex.load_spec("bad", spec_dir=tmp_path)
+    assert str(e.value).startswith("bad.toml: [scales.smoke] ") and message in str(e.value)
+
+
+def test_heldout_sets_without_a_layout_count_and_a_non_boolean_tuning_are_refused(tmp_path):
+    (tmp_path / "bad.toml").write_text(SPEC.replace("timesteps = 1000", 'timesteps = 1000\nheldout_sets = ["fresh"]'))
+    with pytest.raises(ValueError, match=r"^bad.toml: \[scales.smoke\] heldout_sets needs "
+                                         r"heldout_layouts \(the layouts per seed\) beside it$"):
+        ex.load_spec("bad", spec_dir=tmp_path)
+    (tmp_path / "bad.toml").write_text('tuning = "yes"\n' + SPEC)
+    with pytest.raises(ValueError, match=r"^bad.toml: tuning must be true or false, got 'yes'$"):
+        ex.load_spec("bad", spec_dir=tmp_path)
+
+
+def test_every_tuning_spec_is_marked_tuning_and_no_other_is():
+    tuning = {n for n in ex.list_specs() if ex.load_spec(n).tuning}
+    assert tuning == {"tuning_b", "tuning_b_a2c", "tuning_b_population", "tuning_workspace",
+                      "tuning_workspace_30m", "tuning_workspace_curriculum",
+                      "tuning_workspace_curriculum_30m", "tuning_workspace_ramp",
+                      "tuning_workspace_ramp_60m"}
+    assert tuning == {n for n in ex.list_specs() if n.startswith("tuning_")}
+
+
+def test_the_fresh_set_is_refused_for_a_cell_of_a_tuning_experiment(tmp_path):
+    from mjxreward.experiments.heldout_scores import refuse_fresh_for_tuning, score_seed
+
+    cell = tmp_path / "exp" / "cells" / "scene-A_reward-subtask_algorithm-ppo"
+    cell.mkdir(parents=True)
+    (cell / "config.json").write_text("{}")
+    prov = tmp_path / "exp" / "provenance.json"
+    prov.write_text(json.dumps({"experiment": "tuning_workspace_ramp_60m"}))  # before "tuning"
+    message = (f"--layouts 'fresh' is refused for {cell}, a cell of the tuning experiment "
+               "'tuning_workspace_ramp_60m' (tuning never sees the fresh set); allowed: "
+               "--layouts heldout or run")
+    with pytest.raises(ValueError) as e:
+        score_seed(cell, n=6, layouts="fresh")
+    assert str(e.value) == message
+    prov.write_text(json.dumps({"experiment": "renamed", "tuning": True}))
+    with pytest.raises(ValueError, match="a cell of the tuning experiment 'renamed'"):
+        refuse_fresh_for_tuning(cell)
+    for doc in ({"experiment": "dependable_workspace", "tuning": False},
+                {"experiment": "dependable_workspace"}, {"experiment": "gone", "tuning": None}):
+        prov.write_text(json.dumps(doc))
+        assert refuse_fresh_for_tuning(cell) is None
+    prov.write_text(json.dumps({"experiment": "tuning_b", "tuning": True}))
+    assert refuse_fresh_for_tuning(tmp_path / "exp" / "elsewhere") is None  # not OUT/cells/<cell>
+
+
+def test_provenance_records_the_specs_sha256_and_whether_the_tree_was_clean(tmp_path, clean_tree):
+    import hashlib
+
+    from mjxreward.runner.rundir import git_revision as real_git_revision
+
+    path = tmp_path / "synthetic.toml"
+    path.write_text(SPEC)
+    spec = ex.load_spec("synthetic", spec_dir=tmp_path)
+    out = tmp_path / "out"
+    ex.run_experiment(spec, "smoke", out, train_cell=fake_trainer([]), log=lambda s: None)
+    doc = json.loads((out / "provenance.json").read_text())
+    first = doc["parts"][0]
+    assert first["spec_sha256"] == hashlib.sha256(SPEC.encode()).hexdigest()
+    assert first["spec_file"] == str(path.resolve()) and "spec_extends_sha256" not in first
+    assert first["tree_clean"] is True and first["git"] == clean_tree and doc["tuning"] is False
+    # A second part from a tree with an untracked file, the spec's file edited in between.
+    clean_tree["untracked"] = True
+    path.write_text(SPEC + "# edited\n")
+    spec = ex.load_spec("synthetic", spec_dir=tmp_path)
+    ex.run_experiment(spec, "smoke", out, train_cell=fake_trainer([]), log=lambda s: None)
+    parts = json.loads((out / "provenance.json").read_text())["parts"]
+    assert parts[0] == first  # the earlier part as it was
+    assert parts[1]["tree_clean"] is False
+    assert parts[1]["spec_sha256"] == hashlib.sha256(path.read_bytes()).hexdigest() != first["spec_sha256"]
+    # A spec written over another: its bases' files are hashed too, nearest first.
+    (tmp_path / "child.toml").write_text('extends = "synthetic"\nname = "child"\n')
+    rec = ex.run.spec_hashes(ex.load_spec("child", spec_dir=tmp_path))
+    assert rec["spec_sha256"] == hashlib.sha256(b'extends = "synthetic"\nname = "child"\n').hexdigest()
+    assert rec["spec_extends_sha256"] == {"synthetic.toml": hashlib.sha256(path.read_bytes()).hexdigest()}
+    assert ex.run.spec_hashes(ex.ExperimentSpec("mem", "t", {"scene": ["A"]}, {})) == {}
+    assert set(real_git_revision()) == {"revision", "dirty", "untracked"}
+
+
+def test_publish_is_refused_for_a_run_any_part_of_which_ran_from_a_tree_not_clean(tmp_path, clean_tree):
+    spec = _spec_with(tmp_path, "synthetic", SPEC)
+    out, dest = tmp_path / "out", tmp_path / "pub"
+    ex.run_experiment(spec, "smoke", out, train_cell=fake_trainer([]), log=lambda s: None)
+    clean_tree["dirty"] = True  # the second part: a tracked file changed
+    ex.run_experiment(spec, "smoke", out, train_cell=fake_trainer([]), log=lambda s: None)
+    started = json.loads((out / "provenance.json").read_text())["parts"][1]["started"]
+    with pytest.raises(ValueError) as e:
+        ex.publish(out, dest)
+    assert str(e.value) == (f"cannot publish {out}: its part started {started} ran from a tree "
+                            "that was not clean (git 0123456, tracked files changed); commit first "
+                            "and run the experiment again into a fresh --out")
+    assert not dest.exists()
+    # Written before tree_clean was kept: judged by git's "dirty"; unknown git is refused;
+    # a part imported from a published folder was judged when that was published.
+    git = {"revision": "9397a93aee69", "dirty": False}
+    old = {"started": "2026-12-18T07:08:00+00:00", "git": git}
+    assert ex.check_publishable({"parts": [old]}) is None
+    with pytest.raises(ValueError, match=r"\(git 9397a93, tracked files changed\)"):
+        ex.check_publishable({"parts": [{**old, "git": {**git, "dirty": True}}]})
+    with pytest.raises(ValueError, match=r"\(git state unknown: not a git checkout\)"):
+        ex.check_publishable({"parts": [{**old, "git": {"revision": None, "dirty": None}}]})
+    imported = {**old, "git": {**git, "dirty": True}, "imported_from": "results/table5"}
+    assert ex.check_publishable({"parts": [imported, old]}) is None
+    with pytest.raises(ValueError, match="records no part"):
+        ex.check_publishable({}, "runs/x")
+
+
+def test_git_revision_tells_a_clean_tree_from_changed_tracked_and_new_untracked_files(
+        tmp_path, tmp_path_factory):
+    import subprocess
+
+    from mjxreward.runner.rundir import git_revision, tree_clean
+
+    def git(*args):
+        return subprocess.run(["git", "-C", str(tmp_path), "-c", "user.name=t", "-c",
+                               "user.email=t@example.org", *args], check=True,
+                              capture_output=True, text=True).stdout.strip()
+
+    git("init", "-q")
+    assert git_revision(tmp_path) == {"revision": None, "dirty": None, "untracked": None}  # no commit
+    (tmp_path / ".gitignore").write_text("runs/\n")
+    (tmp_path / "stats.py").write_text("x = 1\n")
+    git("add", ".")
+    git("commit", "-qm", "first")
+    rev = git("rev-parse", "HEAD")
+    assert git_revision(tmp_path) == {"revision": rev, "dirty": False, "untracked": False}
+    (tmp_path / "runs").mkdir()
+    (tmp_path / "runs" / "metrics.jsonl").write_text("{}\n")  # a run's output: ignored
+    assert tree_clean(git_revision(tmp_path)) is True
+    (tmp_path / "sizing.py").write_text("y = 2\n")  # a new module, not committed
+    assert git_revision(tmp_path) == {"revision": rev, "dirty": False, "untracked": True}
+    assert tree_clean(git_revision(tmp_path)) is False
+    (tmp_path / "sizing.py").unlink()
+    (tmp_path / "stats.py").write_text("x = 2\n")  # a tracked file changed
+    assert git_revision(tmp_path) == {"revision": rev, "dirty": True, "untracked": False}
+    assert tree_clean(git_revision(tmp_path)) is False
+    plain = tmp_path_factory.mktemp("no-git")  # under the system's temp folder: no checkout
+    assert git_revision(plain) == {"revision": None, "dirty": None, "untracked": None}
+    assert tree_clean(git_revision(plain)) is None
 
 
 def test_a_spec_written_over_another_with_extends(tmp_path):

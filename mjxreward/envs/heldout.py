@@ -4,7 +4,7 @@ Training draws its layouts (``randomize=True``) from JAX's PRNG inside the env, 
 the run's seed. The held-out set comes from NumPy's PCG64 generator under a seed of its
 own (:data:`HELDOUT_SEED`), so it is the same on every machine and for every version of
 JAX, and a training draw equals a held-out layout with probability zero (the coordinates
-are continuous); ``tests/test_heldout.py`` checks both against real training draws.
+are continuous); ``tests/test_planners.py`` checks both against real training draws.
 
 The ranges and the rejection rules are the scene's (:mod:`mjxreward.envs.scene`): target
 within ``TARGET_HALF_RANGE`` and obstacle centres within ``OBSTACLE_HALF_RANGE`` of the
@@ -16,6 +16,12 @@ workspace sampler (:mod:`mjxreward.envs.workspace`) from JAX's threefry PRNG und
 derived from :data:`HELDOUT_SEED` alone (threefry gives the same bits on every platform;
 ``tests/test_workspace_env.py`` pins the first layout, so a JAX release that changed the stream
 would fail there rather than silently move the benchmark).
+
+There are two such sets, drawn alike under two seeds (:data:`LAYOUT_SETS`): the held-out
+set (:data:`HELDOUT_SEED`), on which the tuning stages of ``docs/protocol.md`` were scored
+and chosen, and the fresh set (:data:`FRESH_SEED`), added 2026-12-18 and never used for a
+choice: a spec marked ``tuning = true`` may not score on it
+(:mod:`mjxreward.experiments.spec`). Each has the same layouts per obstacle count.
 """
 
 from __future__ import annotations
@@ -32,8 +38,32 @@ from mjxreward.envs.scene import (OBSTACLE_HALF_RANGE, TARGET_HALF_RANGE, ArmSce
 #: The seed of the held-out set (not a training seed: training seeds key JAX's PRNG).
 HELDOUT_SEED = 20_191_114
 
+#: The seed of the fresh held-out set: drawn as the held-out set is, never used for a choice
+#: (the date it was added, 2026-12-18; no training run uses it as a seed).
+FRESH_SEED = 20_261_218
+
+#: The held-out sets by name (``mjxreward eval RUN --layouts NAME``), each with its seed.
+LAYOUT_SETS = {"heldout": HELDOUT_SEED, "fresh": FRESH_SEED}
+
 #: Layouts per scene in the held-out set.
 HELDOUT_SIZE = 1000
+
+
+def layout_set_seed(name: str) -> int:
+    """The seed of the held-out set ``name`` (a key of :data:`LAYOUT_SETS`).
+
+    Raises:
+      ValueError: an unknown set.
+
+    >>> layout_set_seed("fresh") == FRESH_SEED, layout_set_seed("heldout") == HELDOUT_SEED
+    (True, True)
+    >>> layout_set_seed("tuning")
+    Traceback (most recent call last):
+    ValueError: unknown held-out layout set 'tuning'; choose one of ['heldout', 'fresh']
+    """
+    if not isinstance(name, str) or name not in LAYOUT_SETS:
+        raise ValueError(f"unknown held-out layout set {name!r}; choose one of {list(LAYOUT_SETS)}")
+    return LAYOUT_SETS[name]
 
 
 def heldout_layouts(scene: str | ArmScene = "A", n: int = HELDOUT_SIZE,
@@ -143,13 +173,20 @@ def is_workspace(env_overrides) -> bool:
     return isinstance(value, str) and value.lower() == "workspace"
 
 
-def heldout_for(scene: str, env_overrides=None, n: int | None = None):
-    """The held-out set a run is judged on: the workspace set for a workspace-level run
-    (default 3,000 layouts), else the scene's (default 1,000).
+def heldout_for(scene: str, env_overrides=None, n: int | None = None, layouts: str = "heldout"):
+    """The held-out layouts a run is judged on: the workspace set for a workspace-level run
+    (default 3,000 layouts), else the scene's (default 1,000); ``layouts`` picks the held-out
+    set or the fresh one (:data:`LAYOUT_SETS`).
+
+    Raises:
+      ValueError: an unknown ``layouts``.
 
     >>> heldout_for("A", {"randomize": "workspace"}, n=3).active.sum(-1).tolist()
     [1, 2, 3]
+    >>> bool(np.all(heldout_for("A", n=2, layouts="fresh").target == heldout_for("A", n=2).target))
+    False
     """
+    seed = layout_set_seed(layouts)
     if is_workspace(env_overrides):
-        return heldout_workspace_layouts(MAX_OBSTACLES * HELDOUT_SIZE if n is None else n)
-    return heldout_layouts(scene, HELDOUT_SIZE if n is None else n)
+        return heldout_workspace_layouts(MAX_OBSTACLES * HELDOUT_SIZE if n is None else n, seed)
+    return heldout_layouts(scene, HELDOUT_SIZE if n is None else n, seed)

@@ -29,8 +29,9 @@ from mjxreward.experiments.claims import (VERDICT_RULE, ClaimResult, claim_match
                                           fmt_steps, judge_claims)
 from mjxreward.experiments.report import (CURVE_COLUMNS, read_curves, rebuild_report,
                                           write_report)
-from mjxreward.experiments.run import (PUBLISHED, CellInterrupted, default_train_cell, publish,
-                                       published_slice, rebuild, run_experiment, write_provenance)
+from mjxreward.experiments.run import (PUBLISHED, CellInterrupted, check_publishable,
+                                       default_train_cell, publish, published_slice, rebuild,
+                                       run_experiment, write_provenance)
 from mjxreward.experiments.spec import (CLAIM_METRICS, DONE, SCALES, SPEC_DIR, CellRun, Claim,
                                         ExperimentSpec, available_algorithms, cell_config,
                                         cell_name, list_specs, load_spec, read_cell_run,
@@ -42,7 +43,7 @@ __all__ = [
     "CellInterrupted", "CellProgress", "CellRun", "CellStats", "Claim", "ClaimResult", "Comparison",
     "Executor", "ExperimentSpec", "LocalExecutor", "RayExecutor", "SlurmExecutor", "Task",
     "available_algorithms", "executor_for", "baseline_for", "cell_config", "cell_name",
-    "cell_stats", "claim_matches", "compare", "comparisons", "default_train_cell",
+    "cell_stats", "check_publishable", "claim_matches", "compare", "comparisons", "default_train_cell",
     "experiment_progress", "exploration", "heldout_summary", "read_scores", "score_cell",
     "score_seed", "import_published", "share_cells", "merge_extensions", "plan_extension", "plan_longer_budget", "fmt_ratio", "fmt_steps", "format_progress", "judge_claims",
     "list_specs", "load_spec", "publish", "published_slice", "read_cell_run", "read_curves", "read_rows", "rebuild", "rebuild_report",

@@ -3,7 +3,10 @@
 
 Cells whose folder holds a ``DONE`` marker are not trained again; a cell interrupted
 mid-way resumes from its last checkpoint. ``provenance.json`` records, per part of a run
-that was resumed, the command, the machine, the versions and the git revision.
+that was resumed, the command, the machine, the versions, the git revision, whether the
+tree was clean (``tree_clean``: no tracked file changed, no untracked file that git does
+not ignore) and the sha256 of the spec's file (``spec_sha256``). :func:`publish` refuses a
+run any part of which was made from a tree that was not clean.
 """
 
 from __future__ import annotations
@@ -21,13 +24,13 @@ from mjxreward.experiments.report import rebuild_report, write_report
 from mjxreward.experiments.spec import (DONE, ExperimentSpec, available_algorithms, cell_config,
                                         cell_name, load_spec, read_cell_run)
 from mjxreward.runner.loop import train
-from mjxreward.runner.rundir import command_line, git_revision, machine, versions
+from mjxreward.runner.rundir import command_line, git_revision, machine, tree_clean, versions
 from mjxreward.runner.signals import defer_stop_signals, stop_requested
 from mjxreward.experiments.executors import CellInterrupted, Executor, LocalExecutor, Task
-from mjxreward.experiments.heldout_scores import HELDOUT_DIR, score_cell
+from mjxreward.experiments.heldout_scores import SET_DIRS, score_cell
 
-__all__ = ["CellInterrupted", "PUBLISHED", "default_train_cell", "publish", "rebuild",
-           "run_experiment", "write_provenance"]
+__all__ = ["CellInterrupted", "PUBLISHED", "check_publishable", "default_train_cell", "publish",
+           "rebuild", "run_experiment", "spec_hashes", "unclean_reason", "write_provenance"]
 
 
 def default_train_cell(cell: Mapping, scale: Mapping, run_dir: pathlib.Path) -> None:
@@ -91,6 +94,7 @@ def run_experiment(
     executor = executor if executor is not None else LocalExecutor(workers)
     workers = executor.workers
     spec.scale(scale)  # unknown scale: fail before anything runs
+    spec.heldout_sets(scale)  # so is a held-out set the spec may not score on
     out = pathlib.Path(out)
     (out / "cells").mkdir(parents=True, exist_ok=True)
     cells = spec.cells()
@@ -126,18 +130,20 @@ def run_experiment(
     started = time.time()
 
     revision = git_revision()  # the code this part starts with
+    spec_record = spec_hashes(spec)  # the file as it was when this part started
     trained = [ex[1] for ex in todo]
     where = executor.describe()
     # Recorded before training, so a part that is killed still appears (as "killed").
     write_provenance(out, spec, scale, cells, trained, started, None, workers, command, revision,
-                     executor=where)
+                     executor=where, spec_record=spec_record)
     try:
         failed = executor.run([Task(*t) for t in todo], train_cell, log, out,
                               _part_id(started))
     except CellInterrupted:
         # A deliberate stop: the part's end is known, unlike a kill's.
         write_provenance(out, spec, scale, cells, trained, started, time.time(),
-                         workers, command, revision, status="stopped", executor=where)
+                         workers, command, revision, status="stopped", executor=where,
+                         spec_record=spec_record)
         raise
     for name in split_populations(spec, scale, out):
         log(f"{name}: written from its population's run")
@@ -148,13 +154,14 @@ def run_experiment(
     n_heldout = spec.heldout_layouts(scale)
     if n_heldout is not None:
         try:
-            _score_heldout(cells, out, n_heldout, log)
+            _score_heldout(cells, out, n_heldout, log, spec.heldout_sets(scale))
         except CellInterrupted:
             write_provenance(out, spec, scale, cells, trained, started, time.time(),
-                             workers, command, revision, status="stopped", executor=where)
+                             workers, command, revision, status="stopped", executor=where,
+                         spec_record=spec_record)
             raise
     write_provenance(out, spec, scale, cells, trained, started, time.time(),
-                     workers, command, revision, executor=where)
+                     workers, command, revision, executor=where, spec_record=spec_record)
     report = write_report(spec, scale, out, cells)
     if failed:
         raise RuntimeError(f"{len(failed)} cell(s) failed (see their train.log; rerun to retry "
@@ -162,9 +169,10 @@ def run_experiment(
     return report
 
 
-def _score_heldout(cells, out: pathlib.Path, n: int, log) -> None:
-    """Each finished cell's seeds on ``n`` held-out layouts (``OUT/heldout/<cell>/``); a
-    cell that holds curves without checkpoints (imported or shared) is said and skipped.
+def _score_heldout(cells, out: pathlib.Path, n: int, log, sets: Sequence[str] = ("heldout",)) -> None:
+    """Each finished cell's seeds on ``n`` layouts of each held-out set of ``sets``
+    (``OUT/heldout/<cell>/``, ``OUT/heldout_fresh/<cell>/``); a cell that holds curves
+    without checkpoints (imported or shared) is said and skipped.
 
     A stop signal (SIGINT/SIGTERM) lets the seed being scored finish (its JSON is then
     written), scores no other, and raises :class:`CellInterrupted`; a rerun scores the rest.
@@ -179,12 +187,14 @@ def _score_heldout(cells, out: pathlib.Path, n: int, log) -> None:
             if run.source is not None:
                 log(f"{name}: no held-out score (curves from {run.source}, no trained policy here)")
                 continue
-            score_cell(out / "cells" / name, out / HELDOUT_DIR / name, n, log, stop=stop_requested)
-            asked = stop_requested()
-            if asked is not None:
-                raise CellInterrupted(f"held-out scoring stopped by {asked} (the seeds scored so "
-                                      "far are kept); rerun the experiment to score the rest",
-                                      getattr(signal, asked))
+            for layouts in sets:
+                score_cell(out / "cells" / name, out / SET_DIRS[layouts] / name, n, log,
+                           stop=stop_requested, layouts=layouts)
+                asked = stop_requested()
+                if asked is not None:
+                    raise CellInterrupted(f"held-out scoring stopped by {asked} (the seeds scored "
+                                          "so far are kept); rerun the experiment to score the "
+                                          "rest", getattr(signal, asked))
     finally:
         undo()
 
@@ -194,29 +204,83 @@ PUBLISHED = ("report.md", "curves.csv", "provenance.json")
 
 def publish(out: str | pathlib.Path, dest: str | pathlib.Path) -> list[pathlib.Path]:
     """Copies what a reader needs of an experiment (``report.md``, ``curves.csv``,
-    ``provenance.json``, the figures and the held-out scores of ``heldout/``, not the cells'
-    checkpoints) from ``out`` to ``dest`` (e.g. ``results/table5``), replacing what was there.
+    ``provenance.json``, the figures and the held-out scores of ``heldout/`` and
+    ``heldout_fresh/``, not the cells' checkpoints) from ``out`` to ``dest`` (e.g.
+    ``results/table5``), replacing what was there.
 
     Raises:
       FileNotFoundError: ``out`` holds no report yet.
+      ValueError: a part of the run was made from a tree that was not clean
+        (:func:`check_publishable`).
     """
     import shutil
 
     out, dest = pathlib.Path(out), pathlib.Path(dest)
     if not (out / "report.md").exists():
         raise FileNotFoundError(f"{out} holds no report.md to publish; run the experiment first")
+    try:
+        prov = json.loads((out / "provenance.json").read_text())
+    except (OSError, ValueError):
+        prov = {}
+    check_publishable(prov, out)
     dest.mkdir(parents=True, exist_ok=True)
     for old in dest.glob("*.png"):
         old.unlink()
     files = [out / n for n in PUBLISHED if (out / n).exists()] + sorted(out.glob("*.png"))
     copied = [pathlib.Path(shutil.copy2(f, dest / f.name)) for f in files]
-    for cell in sorted(p for p in (out / HELDOUT_DIR).glob("*") if p.is_dir()):
-        to = dest / HELDOUT_DIR / cell.name
-        shutil.rmtree(to, ignore_errors=True)
-        to.mkdir(parents=True)
-        copied += [pathlib.Path(shutil.copy2(f, to / f.name)) for f in sorted(cell.iterdir())
-                   if f.suffix in (".json", ".png")]
+    for folder in SET_DIRS.values():
+        for cell in sorted(p for p in (out / folder).glob("*") if p.is_dir()):
+            to = dest / folder / cell.name
+            shutil.rmtree(to, ignore_errors=True)
+            to.mkdir(parents=True)
+            copied += [pathlib.Path(shutil.copy2(f, to / f.name)) for f in sorted(cell.iterdir())
+                       if f.suffix in (".json", ".png")]
     return copied
+
+
+def check_publishable(prov: Mapping, where: str | os.PathLike = "the run") -> None:
+    """Refuses to publish a run made, in any part, from a tree that was not clean (a tracked
+    file changed, or an untracked file git does not ignore; :func:`~mjxreward.runner.rundir.tree_clean`),
+    or whose cleanliness is unknown: what is published must be traceable to commits. Parts
+    imported from a published folder (``imported_from``, by ``--import-from``) were judged
+    when that folder was published and are not judged again.
+
+    Raises:
+      ValueError: such a part (the first is named), or a provenance without parts.
+
+    >>> part = {"started": "2026-12-18T07:08:00+00:00", "git": {"revision": "9397a93", "dirty": True}}
+    >>> check_publishable({"parts": [part]}, "runs/t5")
+    Traceback (most recent call last):
+    ValueError: cannot publish runs/t5: its part started 2026-12-18T07:08:00+00:00 ran from a tree that was not clean (git 9397a93, tracked files changed); commit first and run the experiment again into a fresh --out
+    """
+    parts = prov.get("parts") or []
+    if not parts:
+        raise ValueError(f"cannot publish {where}: its provenance.json records no part (was it "
+                         "run with mjxreward experiment?)")
+    for p in parts:
+        if p.get("imported_from") is not None:
+            continue
+        git = p.get("git") or {}
+        if p.get("tree_clean", tree_clean(git)) is not True:
+            raise ValueError(f"cannot publish {where}: its part started {p.get('started')} ran "
+                             f"from a tree that was not clean ({unclean_reason(git)}); commit "
+                             "first and run the experiment again into a fresh --out")
+
+
+def unclean_reason(git: Mapping | None) -> str:
+    """What a :func:`~mjxreward.runner.rundir.git_revision` record says is not committed.
+
+    >>> unclean_reason({"revision": "0123456789ab", "dirty": False, "untracked": True})
+    'git 0123456, untracked files'
+    >>> unclean_reason({"revision": None, "dirty": None})
+    'git state unknown: not a git checkout'
+    """
+    git = git or {}
+    if git.get("revision") is None or git.get("dirty") is None:
+        return "git state unknown: not a git checkout"
+    what = [w for w, flag in (("tracked files changed", git.get("dirty")),
+                              ("untracked files", git.get("untracked"))) if flag]
+    return f"git {git['revision'][:7]}, " + " and ".join(what or ["clean"])
 
 
 def rebuild(spec: ExperimentSpec, out: str | pathlib.Path, scale: str | None = None,
@@ -274,6 +338,30 @@ def _attempts(run_dir: pathlib.Path) -> dict:
     return {"attempts": read_attempts(run_dir)} if (run_dir / ATTEMPTS).exists() else {}
 
 
+def spec_hashes(spec: ExperimentSpec) -> dict:
+    """The part's record of the spec it ran: ``spec_file`` (its path), ``spec_sha256`` (the
+    sha256 of that file's bytes) and, for a spec that ``extends`` others,
+    ``spec_extends_sha256`` (each base file's name and sha256, nearest first); ``{}`` for a
+    spec built in memory.
+
+    >>> import hashlib
+    >>> rec = spec_hashes(load_spec("table5"))
+    >>> rec["spec_sha256"] == hashlib.sha256(open(rec["spec_file"], "rb").read()).hexdigest()
+    True
+    >>> list(spec_hashes(load_spec("tuning_workspace_ramp_60m"))["spec_extends_sha256"])
+    ['tuning_workspace_ramp.toml']
+    """
+    import hashlib
+
+    if not spec.files:
+        return {}
+    sha = [hashlib.sha256(f.read_bytes()).hexdigest() for f in spec.files]
+    rec = {"spec_file": str(spec.files[0]), "spec_sha256": sha[0]}
+    if len(spec.files) > 1:
+        rec["spec_extends_sha256"] = {f.name: h for f, h in zip(spec.files[1:], sha[1:])}
+    return rec
+
+
 def _part_id(started: float) -> str:
     """The id of the part this process started at ``started`` (provenance, stop files)."""
     return f"{started:.6f}-{os.getpid()}"
@@ -290,9 +378,12 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
                      cells: Sequence[Mapping], trained: Sequence[Mapping], started: float,
                      finished: float | None, workers: int, command: str | None = None,
                      git: dict | None = None, status: str = "finished",
-                     executor: Mapping | None = None) -> pathlib.Path:
+                     executor: Mapping | None = None,
+                     spec_record: Mapping | None = None) -> pathlib.Path:
     """Adds this invocation as a part to ``out/provenance.json``: command, dates, wall time,
-    git revision (at the part's start), package versions, machine, and every cell's seeds,
+    git revision and whether the tree was clean (``tree_clean``; both at the part's start),
+    the spec's file and its sha256 (``spec_record``, taken at the part's start by
+    :func:`spec_hashes`; hashed now when not given), package versions, machine, and every cell's seeds,
     budget, training seconds and the git revision it was started with (its config.json).
     A table run in parts (killed and resumed, or several sittings) lists each part.
 
@@ -327,6 +418,7 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
             old = {**old, "status": "killed", "finished": iso(end), "wall_seconds": round(end - t0, 1),
                    "wall_seconds_estimated": True, "cells_trained": sorted(wrote)}
         parts.append(old)
+    git = git or git_revision()
     names = [cell_name(c) for c in trained]
     if status == "stopped":  # the cells it reached, not the ones it would have trained
         names = [c for c in names if _last_write(out / "cells" / c, started) is not None]
@@ -335,7 +427,8 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
             "started": iso(started), "finished": None if finished is None else iso(finished),
             "wall_seconds": None if finished is None else round(finished - started, 1),
             "workers": workers, "executor": dict(executor or {"name": "local", "workers": workers}),
-            "cells_trained": names, "git": git or git_revision(),
+            "cells_trained": names, "git": git, "tree_clean": tree_clean(git),
+            **dict(spec_hashes(spec) if spec_record is None else spec_record),
             "versions": versions(), "machine": machine()}
     parts.append(part)
     budgets = {}
@@ -354,7 +447,8 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
     ended = [p for p in parts if p["wall_seconds"] is not None]
     # The grid it ran (a slice, with --only, covers fewer cells than the spec's file), so
     # a rebuild of a published slice reports the same cells.
-    doc = {"experiment": spec.name, "scale": scale, "grid": {k: list(v) for k, v in spec.grid.items()},
+    doc = {"experiment": spec.name, "tuning": spec.tuning, "scale": scale,
+           "grid": {k: list(v) for k, v in spec.grid.items()},
            "parts": parts,
            "wall_seconds_total": round(sum(p["wall_seconds"] for p in ended), 1),
            # Trained in parts: more than one invocation trained cells (a rerun that only

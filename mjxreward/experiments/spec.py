@@ -59,7 +59,15 @@ values, and the entry's other keys are TrainConfig fields::
 A scale's ``heldout_layouts = N`` (not a TrainConfig field) scores every seed of each
 finished cell on the first ``N`` layouts of the held-out set that judges it, into
 ``OUT/heldout/<cell>/`` (:mod:`mjxreward.experiments.heldout_scores`); the report gains a
-section on them.
+section on them. ``heldout_sets = ["heldout", "fresh"]`` beside it scores each seed on the
+fresh held-out set as well (``OUT/heldout_fresh/<cell>/``; :data:`mjxreward.envs.heldout.FRESH_SEED`),
+and the report shows the two side by side; the default is ``["heldout"]``.
+
+A top-level ``tuning = true`` marks a spec whose results decide a choice (the
+``tuning_*`` stages of ``docs/protocol.md``). Such a spec may not name the fresh set: it is
+refused when the spec is read, before anything is traced or trained, so the fresh set stays
+unseen by every choice. A spec that ``extends`` a tuning spec is one too, unless it says
+``tuning = false``.
 """
 
 from __future__ import annotations
@@ -115,6 +123,10 @@ class ExperimentSpec:
     threshold: float = 0.9
     exclude: tuple[Mapping[str, Any], ...] = ()
     population: tuple[str, ...] = ()
+    tuning: bool = False
+    # The spec's file, then the files it extends (provenance hashes them); () when built
+    # in memory.
+    files: tuple[pathlib.Path, ...] = dataclasses.field(default=(), compare=False)
 
     def cells(self) -> list[dict]:
         """Every cell of the grid, as a dict of grid key -> value, in a stable order, less
@@ -155,7 +167,8 @@ class ExperimentSpec:
         if name not in self.scales:
             raise ValueError(f"unknown scale {name!r} for {self.name}; choose one of {sorted(self.scales)}")
         raw = self.scales[name]
-        out = {k: v for k, v in raw.items() if not _is_sub_table(k, v) and k != HELDOUT_KEY}
+        out = {k: v for k, v in raw.items()
+               if not _is_sub_table(k, v) and k not in (HELDOUT_KEY, HELDOUT_SETS_KEY)}
         if algorithm is not None:
             out.update(raw.get(algorithm, {}))
         return out
@@ -169,6 +182,24 @@ class ExperimentSpec:
         """
         self.scale(name)  # an unknown scale is refused as there
         return self.scales[name].get(HELDOUT_KEY)
+
+    def heldout_sets(self, name: str) -> tuple[str, ...]:
+        """The held-out sets each seed of scale ``name`` is scored on (its ``heldout_sets``,
+        default ``("heldout",)``; () without ``heldout_layouts``).
+
+        Raises:
+          ValueError: an unknown set, or the fresh set in a tuning spec.
+
+        >>> load_spec("dependable_workspace").heldout_sets("default")
+        ('heldout',)
+        >>> load_spec("table5").heldout_sets("default")
+        ()
+        """
+        if self.heldout_layouts(name) is None:
+            return ()
+        sets = self.scales[name].get(HELDOUT_SETS_KEY, DEFAULT_HELDOUT_SETS)
+        _check_heldout_sets(f"{self.name}: [scales.{name}]", sets, self.tuning)
+        return tuple(sets)
 
     def cell_settings(self, name: str, cell: Mapping[str, Any]) -> dict:
         """The scale's fields for one cell: its algorithm's sub-table, then its reward's
@@ -187,6 +218,28 @@ OVERRIDE = "override"
 
 #: A scale's held-out layout count (scores after training), not a TrainConfig field.
 HELDOUT_KEY = "heldout_layouts"
+
+#: A scale's list of held-out sets to score on (names of mjxreward.envs.heldout.LAYOUT_SETS).
+HELDOUT_SETS_KEY = "heldout_sets"
+DEFAULT_HELDOUT_SETS = ("heldout",)
+
+#: The held-out sets a tuning spec may score on: never the fresh one.
+TUNING_HELDOUT_SETS = ("heldout",)
+
+
+def _check_heldout_sets(where: str, sets, tuning: bool) -> None:
+    """Refuses a ``heldout_sets`` that is not a list of distinct set names, or one naming a
+    set a tuning spec may not see."""
+    from mjxreward.envs.heldout import LAYOUT_SETS
+
+    if (not isinstance(sets, (list, tuple)) or not sets or len(set(map(str, sets))) != len(sets)
+            or any(s not in LAYOUT_SETS for s in sets)):
+        raise ValueError(f"{where} {HELDOUT_SETS_KEY} must be a list of distinct held-out sets "
+                         f"from {list(LAYOUT_SETS)}, got {sets!r}")
+    bad = [s for s in sets if s not in TUNING_HELDOUT_SETS]
+    if tuning and bad:
+        raise ValueError(f"{where} {HELDOUT_SETS_KEY} names {bad[0]!r}, which a tuning spec "
+                         f"(tuning = true) may not score on; allowed: {list(TUNING_HELDOUT_SETS)}")
 
 
 def _matches(where: Mapping[str, Any], cell: Mapping[str, Any]) -> bool:
@@ -261,6 +314,9 @@ def load_spec(name_or_path: str | pathlib.Path, spec_dir: pathlib.Path = SPEC_DI
     if not path.exists():
         raise ValueError(f"unknown experiment {str(name_or_path)!r}; choose one of {list_specs(spec_dir)}")
     raw = _read_toml(path)
+    tuning = raw.get("tuning", False)
+    if not isinstance(tuning, bool):
+        raise ValueError(f"{path.name}: tuning must be true or false, got {tuning!r}")
     try:
         grid = {k: list(v) if isinstance(v, list) else [v] for k, v in raw["grid"].items()}
         for k in _BASE_KEYS:
@@ -280,6 +336,12 @@ def load_spec(name_or_path: str | pathlib.Path, spec_dir: pathlib.Path = SPEC_DI
             if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
                 raise ValueError(f"{path.name}: [scales.{scale_name}] {HELDOUT_KEY} must be "
                                  f"a layout count >= 1, got {n!r}")
+            if HELDOUT_SETS_KEY in fields:
+                if n is None:
+                    raise ValueError(f"{path.name}: [scales.{scale_name}] {HELDOUT_SETS_KEY} "
+                                     f"needs {HELDOUT_KEY} (the layouts per seed) beside it")
+                _check_heldout_sets(f"{path.name}: [scales.{scale_name}]",
+                                    fields[HELDOUT_SETS_KEY], tuning)
             for k, v in fields.items():
                 if k == OVERRIDE:
                     continue
@@ -298,9 +360,22 @@ def load_spec(name_or_path: str | pathlib.Path, spec_dir: pathlib.Path = SPEC_DI
             threshold=float(raw.get("threshold", 0.9)),
             exclude=tuple(_check_exclude(path.name, grid, raw.get("exclude", []))),
             population=tuple(_check_population(path.name, grid, raw.get("population", []))),
+            tuning=tuning,
+            files=_spec_files(path),
         )
     except (KeyError, TypeError) as e:
         raise ValueError(f"malformed experiment spec {path}: {e}") from e
+
+
+def _spec_files(path: pathlib.Path) -> tuple[pathlib.Path, ...]:
+    """``path`` and the files its ``extends`` chain reads, in that order (cycles and missing
+    bases were refused by :func:`_read_toml` already)."""
+    files = [path.resolve()]
+    while True:
+        base = tomllib.loads(files[-1].read_text()).get(EXTENDS)
+        if not isinstance(base, str):
+            return tuple(files)
+        files.append((files[-1].parent / f"{base}.toml").resolve())
 
 
 def _check_overrides(where: str, scale: str, grid: Mapping, entries) -> None:

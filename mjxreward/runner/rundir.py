@@ -12,6 +12,7 @@ Layout of a run directory (checkpoints are :mod:`mjxreward.runner.checkpoint`'s)
 from __future__ import annotations
 
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -48,7 +49,6 @@ def versions() -> dict:
 
 def machine() -> dict:
     """The machine a result was measured on: ``{"cores", "cpu", ...}``."""
-    import os
     import platform
 
     model = None
@@ -64,18 +64,49 @@ def machine() -> dict:
             "platform": platform.platform(), "python": platform.python_version()}
 
 
-def git_revision() -> dict:
-    """``{"revision": HEAD or None, "dirty": tracked files changed, or None}`` of the
-    checkout this package runs from."""
-    root = Path(__file__).resolve().parents[2]
+def git_revision(root: str | os.PathLike | None = None) -> dict:
+    """``{"revision": HEAD or None, "dirty": tracked files changed, "untracked": files git
+    neither tracks nor ignores}`` of the checkout this package runs from (or of ``root``);
+    the two flags are None where that is unknown (no git, or not a checkout).
+
+    Ignored files (``runs/``, ``.venv/``: see ``.gitignore``) count as neither, so a run's own
+    outputs do not make its tree look changed; a new, uncommitted module does.
+
+    >>> sorted(git_revision())
+    ['dirty', 'revision', 'untracked']
+    """
+    root = Path(__file__).resolve().parents[2] if root is None else Path(root)
     try:
-        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
-                             text=True, timeout=10).stdout.strip() or None
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10).stdout.strip() != ""
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                              text=True, timeout=10)
+        rev = head.stdout.strip() if head.returncode == 0 else None  # no commit yet: unknown
+        status = subprocess.run(["git", "-C", str(root), "status", "--porcelain"],
+                                capture_output=True, text=True, timeout=10).stdout.splitlines()
     except Exception:  # noqa: BLE001 -- no git, or not a checkout: unknown, not an error
-        return {"revision": None, "dirty": None}
-    return {"revision": rev, "dirty": dirty if rev else None}
+        return {"revision": None, "dirty": None, "untracked": None}
+    if not rev:
+        return {"revision": None, "dirty": None, "untracked": None}
+    return {"revision": rev, "dirty": any(not line.startswith("??") for line in status),
+            "untracked": any(line.startswith("??") for line in status)}
+
+
+def tree_clean(git: dict | None) -> bool | None:
+    """Whether a :func:`git_revision` record shows a committed tree: no tracked file changed
+    and no untracked, unignored file. A record written before ``"untracked"`` was kept
+    judges by ``"dirty"`` alone; None where git was unknown.
+
+    >>> tree_clean({"revision": "ab12", "dirty": False, "untracked": False})
+    True
+    >>> tree_clean({"revision": "ab12", "dirty": False, "untracked": True})
+    False
+    >>> tree_clean({"revision": "ab12", "dirty": False}), tree_clean({"revision": None, "dirty": None})
+    (True, None)
+    """
+    git = git or {}
+    flags = [git.get("dirty"), git.get("untracked", False)]
+    if git.get("revision") is None or any(f is None for f in flags):
+        return None
+    return not any(flags)
 
 
 def command_line() -> str:
