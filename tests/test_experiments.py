@@ -888,8 +888,9 @@ def test_a_scale_with_heldout_layouts_scores_each_seed_once_reports_and_publishe
     assert doc["figure"] == "failures_seed1.png"
     text = report.read_text()
     # sparse: 0.5 and 0.95 -> 1 of 2 at 0.9, median 0.725; sa: 0.9 counts, 0.8999 does not.
-    assert f"| {names[0]} | 7 | 1/2 | 0.725 | 0.500 | 0.500, 0.950 | 0.010, 0.010 |" in text
-    assert f"| {names[1]} | 7 | 1/2 | 0.900 | 0.900 | 0.900, 0.900 |" in text
+    # 1 of 2 seeds with its exact interval: [1 - sqrt(0.975), sqrt(0.975)].
+    assert f"| {names[0]} | 7 | 1/2 [0.0126, 0.987] | 0.725 | 0.500 | 0.500, 0.950 | 0.010, 0.010 |" in text
+    assert f"| {names[1]} | 7 | 1/2 [0.0126, 0.987] | 0.900 | 0.900 | 0.900, 0.900 |" in text
     assert f"| {names[1]} | 0 | 1.000 | 0.250 |" in text  # by count: 1 and 3 obstacles
     assert f"| {names[1]} | 0 | 1 / 2 / 0 | – | 1 / 2 / 0 |" in text  # how they failed
     scored.clear()
@@ -917,7 +918,7 @@ def test_a_scale_with_heldout_layouts_scores_each_seed_once_reports_and_publishe
     assert scored == [] and f"{names[0]}: no held-out score (curves from results/x, no " \
         "trained policy here)" in logs
     ex.rebuild(spec, dest, command="test")
-    assert f"| {names[0]} | 7 | 1/2 | 0.725 |" in (dest / "report.md").read_text()
+    assert f"| {names[0]} | 7 | 1/2 [0.0126, 0.987] | 0.725 |" in (dest / "report.md").read_text()
 
 def test_a_stop_signal_during_heldout_scoring_finishes_the_seed_then_stops(tmp_path, monkeypatch):
     """SIGTERM while seed 0 of the first cell is scored: that seed's JSON is written, no
@@ -999,9 +1000,9 @@ def test_a_scale_on_both_heldout_sets_scores_each_reports_them_side_by_side_and_
     assert doc["layout_set"] == "fresh" and doc["success_rate"] == 0.92
     assert "| cell | set | layouts | seeds at the threshold | median seed |" in text
     # sparse, fresh: 0.45 and 0.93 -> 1 of 2 at 0.9, median 0.69; sa, fresh: 0.92 and 0.88.
-    assert f"| {names[0]} | held-out | 7 | 1/2 | 0.725 | 0.500 | 0.500, 0.950 | 0.010, 0.010 |" in text
-    assert f"| {names[0]} | fresh held-out | 7 | 1/2 | 0.690 | 0.450 | 0.450, 0.930 | 0.020, 0.020 |" in text
-    assert f"| {names[1]} | fresh held-out | 7 | 1/2 | 0.900 | 0.880 | 0.920, 0.880 |" in text
+    assert f"| {names[0]} | held-out | 7 | 1/2 [0.0126, 0.987] | 0.725 | 0.500 | 0.500, 0.950 | 0.010, 0.010 |" in text
+    assert f"| {names[0]} | fresh held-out | 7 | 1/2 [0.0126, 0.987] | 0.690 | 0.450 | 0.450, 0.930 | 0.020, 0.020 |" in text
+    assert f"| {names[1]} | fresh held-out | 7 | 1/2 [0.0126, 0.987] | 0.900 | 0.880 | 0.920, 0.880 |" in text
     # Side by side, fresh minus held-out: 0.45 - 0.5, 0.93 - 0.95, 0.92 - 0.9, 0.88 - 0.8999.
     for row in (f"| {names[0]} | 0 | 0.500 | 0.450 | -0.050 |", f"| {names[0]} | 1 | 0.950 | 0.930 | -0.020 |",
                 f"| {names[1]} | 0 | 0.900 | 0.920 | +0.020 |", f"| {names[1]} | 1 | 0.900 | 0.880 | -0.020 |"):

@@ -28,6 +28,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from mjxreward.experiments.spec import read_rows
+from mjxreward.experiments.stats import fmt_fraction
 
 #: Where the scores live, under an experiment's directory (and a published copy of it).
 HELDOUT_DIR = "heldout"
@@ -337,7 +338,8 @@ def heldout_section(out: pathlib.Path, names: Sequence[str], threshold: float = 
              f"Each seed's last policy, one deterministic episode on each held-out layout "
              f"(`{HELDOUT_DIR}/<cell>/seed<i>.json`; `mjxreward eval CELL --layouts heldout "
              f"--seed-index i` gives the same figures). Seeds at {threshold}: those whose "
-             f"held-out success reaches it.", ""]
+             f"held-out success reaches it, with the exact (Clopper-Pearson) 95% interval of "
+             f"their share.", ""]
     if multi:
         from mjxreward.envs.heldout import FRESH_SEED, HELDOUT_SEED
 
@@ -353,7 +355,7 @@ def heldout_section(out: pathlib.Path, names: Sequence[str], threshold: float = 
         coll = ", ".join(f"{x['collision_rate']:.3f}" for x in scores)
         sizes = sorted({int(x["layouts"]) for x in scores})
         lines.append(f"| {name} | {set_col(label)}{'/'.join(f'{v:,}' for v in sizes)} | "
-                     f"{s['at_threshold']}/{s['seeds']} | {s['median']:.3f} | {s['worst']:.3f} | "
+                     f"{fmt_fraction(s['at_threshold'], s['seeds'])} | {s['median']:.3f} | {s['worst']:.3f} | "
                      f"{per} | {coll} |")
     if multi:
         lines += ["", "Each seed on both sets:", "",
