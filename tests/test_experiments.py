@@ -182,11 +182,14 @@ def test_run_report_and_resume(spec, tmp_path):
     # One verdict per n (a grid key beyond scene, reward and algorithm).
     lines = {line.split(" | ")[0]: line for line in text.splitlines() if line.startswith("| SA converges")}
     for n in (3, 9):
+        # Exactly 2x, but 2 seeds a side bound no median at 1.25% (each order statistic is
+        # missed 1/4 of the time): [0x, inf] decides neither claim (with 7 seeds a side the
+        # bound decides: test_never_converged_baseline_beaten_gives_a_bound_judged_by_the_rule).
         at50 = lines[f"| SA converges at least 50% faster (sequence_length = {n})"]
-        assert at50.endswith("| **reproduced in size** |")
-        assert "2× [2×, 2×] (+100%); 2/2 seeds by 1 k; sparse 2/2 by 1 k" in at50
+        assert at50.endswith("| **inconclusive** |")
+        assert "2× [0×, ∞] (+100%); 2/2 seeds by 1 k; sparse 2/2 by 1 k" in at50
         assert lines[f"| SA converges at least 500% faster (sequence_length = {n})"].endswith(
-            "| **contradicted** |")
+            "| **inconclusive** |")
     assert ex.VERDICT_RULE in text
     assert (out / "n_sweep.png").exists() and (out / "curves.csv").exists()
     assert len((out / "curves.csv").read_text().splitlines()) == 1 + 4 * 2 * 11
@@ -596,9 +599,10 @@ def test_probability_of_improvement_uses_the_common_horizon():
     assert ex.compare(cell, base).poi[0] == 0.5
 
 
-def seeded_trainer(calls):
+def seeded_trainer(calls, git=False):
     """A trainer whose curve of seed s depends on s alone (as a real run's seed i uses
-    PRNGKey(seed + i)), writing the config.json a real run writes."""
+    PRNGKey(seed + i)), writing the config.json a real run writes (with ``git``, a
+    revision named after the run's folder)."""
 
     def train_cell(cell, settings, run_dir):
         cfg = ex.cell_config(cell, settings)
@@ -611,7 +615,8 @@ def seeded_trainer(calls):
         (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
         (run_dir / "config.json").write_text(json.dumps(
             {"config": cfg.to_dict(), "iterations": cfg.iterations,
-             "steps_per_iteration": cfg.steps_per_iteration}))
+             "steps_per_iteration": cfg.steps_per_iteration,
+             **({"git": {"revision": f"rev-{run_dir.name}"}} if git else {})}))
 
     return train_cell
 
@@ -625,10 +630,18 @@ def test_extending_a_cell_trains_only_the_new_seeds_and_equals_the_union(tmp_pat
     two = _spec_with(tmp_path, "synthetic", SPEC)
     four = _spec_with(tmp_path, "synthetic", SPEC.replace("seeds = 2", "seeds = 4"))
     out, calls = tmp_path / "out", []
-    ex.run_experiment(two, "smoke", out, train_cell=seeded_trainer(calls), log=lambda s: None)
+    ex.run_experiment(two, "smoke", out, train_cell=seeded_trainer(calls, git=True), log=lambda s: None)
     assert {c[2] for c in calls} == {2} and len(calls) == 4
     calls.clear()
-    report = ex.run_experiment(four, "smoke", out, train_cell=seeded_trainer(calls), log=lambda s: None)
+    report = ex.run_experiment(four, "smoke", out, train_cell=seeded_trainer(calls, git=True),
+                               log=lambda s: None)
+    # The provenance names both revisions of an extended cell: its first part's and the
+    # extension's.
+    prov = json.loads((out / "provenance.json").read_text())["cells"]
+    for cell in four.cells():
+        rec = prov[ex.cell_name(cell)]
+        assert rec["git"] == {"revision": f"rev-{ex.cell_name(cell)}"}
+        assert rec["extensions"] == {"extend-seeds-2-4": {"revision": "rev-extend-seeds-2-4"}}
     # Only seeds 2 and 3 of each cell were trained, in a folder of their own, then merged.
     assert sorted(c[1:] for c in calls) == [("extend-seeds-2-4", 2, 2)] * 4
     for cell in four.cells():
@@ -799,7 +812,8 @@ def population_trainer(calls):
         (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
         (run_dir / "config.json").write_text(json.dumps(
             {"config": cfg.to_dict(), "iterations": cfg.iterations,
-             "steps_per_iteration": cfg.steps_per_iteration}))
+             "steps_per_iteration": cfg.steps_per_iteration,
+             **({"git": {"revision": f"rev-{run_dir.name}"}} if git else {})}))
 
     return train_cell
 

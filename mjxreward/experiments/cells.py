@@ -186,6 +186,8 @@ def merge_extensions(run_dir: pathlib.Path) -> int:
         new = int(_config_json(ext)["config"]["seeds"])
         conf["config"]["seeds"] = int(conf["config"]["seeds"]) + new
         conf.setdefault("extended_by", []).append(ext.name)
+        # The extension's own revision: the cell's "git" names only its first part's.
+        conf.setdefault("extension_git", {})[ext.name] = _config_json(ext).get("git")
         (run_dir / "config.json").write_text(json.dumps(conf, indent=2) + "\n")
         (ext / MERGED).write_text("ok\n")
         added += new

@@ -442,6 +442,7 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
                    if run.train_cpu_seconds is not None else {}),
                 "done": run.done, "git": run.git,
                 **({"source": run.source} if run.source is not None else {}),
+                **({"extensions": run.extensions} if run.extensions else {}),
                 **({"config": run.config} if run.config is not None else {}),
                 **_attempts(out / "cells" / cell_name(c))}
     ended = [p for p in parts if p["wall_seconds"] is not None]

@@ -449,6 +449,8 @@ class CellRun(NamedTuple):
         where the run did not record them.
       seconds_per_step: its steady pace, wall seconds per env step per seed, compiling and
         pauses left out (:attr:`mjxreward.runner.rundir.RunRecord.seconds_per_step`).
+      extensions: for a cell extended by new seeds, each merged extension folder's name
+        and the git revision it was started with (``git`` is the first part's only).
     """
 
     seeds: int
@@ -463,6 +465,7 @@ class CellRun(NamedTuple):
     config: dict | None = None
     train_cpu_seconds: float | None = None
     seconds_per_step: float | None = None
+    extensions: dict | None = None
 
 
 def read_cell_run(run_dir: pathlib.Path) -> CellRun | None:
@@ -488,7 +491,8 @@ def read_cell_run(run_dir: pathlib.Path) -> CellRun | None:
                    done=(run_dir / DONE).exists(), git=conf.get("git"),
                    source=conf.get("shared_from") or conf.get("imported_from"),
                    config=conf["config"] if isinstance(conf["config"], dict) else None,
-                   train_cpu_seconds=run.train_cpu_seconds, seconds_per_step=run.seconds_per_step)
+                   train_cpu_seconds=run.train_cpu_seconds, seconds_per_step=run.seconds_per_step,
+                   extensions=conf.get("extension_git"))
 
 
 def cell_config(cell: Mapping, settings: Mapping):
