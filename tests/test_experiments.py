@@ -812,8 +812,7 @@ def population_trainer(calls):
         (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
         (run_dir / "config.json").write_text(json.dumps(
             {"config": cfg.to_dict(), "iterations": cfg.iterations,
-             "steps_per_iteration": cfg.steps_per_iteration,
-             **({"git": {"revision": f"rev-{run_dir.name}"}} if git else {})}))
+             "steps_per_iteration": cfg.steps_per_iteration}))
 
     return train_cell
 
