@@ -136,6 +136,7 @@ def train(
     """
     del preset  # expanded into the options above before parsing (presets.expand_preset)
     from mjxreward import runner
+    from mjxreward.experiments.anatomy import train_table
 
     if resume is not None:
         _need_run_dir(resume, "--resume ")
@@ -154,31 +155,12 @@ def train(
             )
         result = runner.train(cfg, run_dir=out, verbose=not quiet)
         run_dir = out
-    summary = {"run_dir": str(run_dir), "env_steps": result.env_steps,
-               "interrupted": result.interrupted,
-               "final": [{k: v for k, v in m.items() if not k.startswith("reward_")}
-                         for m in result.metrics]}
+    summary = {"run_dir": str(run_dir), "env_steps": result.env_steps, "interrupted": result.interrupted,
+               "final": [{k: v for k, v in m.items() if not k.startswith("reward_")} for m in result.metrics]}
     (run_dir / "summary.json").write_text(json.dumps(summary, default=float, indent=1) + "\n")
-    print(_train_table(run_dir, cfg))
+    print(train_table(run_dir, cfg))
     print(f"run directory:  {run_dir}\nlearning curve: {run_dir / 'learning_curve.png'}\n"
           f"summary:        {run_dir / 'summary.json'}")
-
-
-def _train_table(run_dir: pathlib.Path, cfg) -> str:
-    """Per seed (per population member, if any): converged or not, the steps to the
-    threshold, and the failure anatomy's class (docs/results.md, "Why seeds fail")."""
-    from mjxreward.experiments import anatomy
-    from mjxreward.runner.rundir import read_jsonl
-
-    rows = read_jsonl(run_dir / "metrics.jsonl")
-    d0 = anatomy.start_distance(cfg.scene, cfg.env_overrides)
-    members = sorted({int(r.get("member", 0)) for r in rows})
-    tables = []
-    for m in members:
-        table = anatomy.format_train_summary(
-            anatomy.classify_seeds([r for r in rows if int(r.get("member", 0)) == m], d0), run_dir)
-        tables.append(table if len(members) == 1 else f"member {m}:\n{table}")
-    return "\n".join(tables)
 
 
 def _need_run_dir(run_dir: pathlib.Path, flag: str = "") -> None:
@@ -335,7 +317,7 @@ def experiment(
                 print(heldout_progress(out, names, n_heldout, layouts))
         return
     if publish is not None:
-        _check_publish_tree(out, publish)
+        experiments.run.check_publish_tree(out, publish)
     for src in share_from:
         if not (src / "cells").is_dir():
             raise UsageError(f"--share-from {str(src)!r} is not an experiment folder (no "
@@ -364,23 +346,6 @@ def experiment(
     if publish is not None:
         experiments.publish(report.parent, publish)
         print(f"published: {publish}")
-
-
-def _check_publish_tree(out: pathlib.Path, dest: pathlib.Path) -> None:
-    """``--publish`` refused up front, not after hours of training: from this tree when it
-    is not clean, and for an ``--out`` that a part from such a tree already wrote to."""
-    from mjxreward.experiments import run as run_mod
-
-    git = run_mod.git_revision()
-    if run_mod.tree_clean(git) is not True:
-        raise UsageError(f"--publish {str(dest)!r} is refused: this tree is not clean "
-                         f"({run_mod.unclean_reason(git)}); commit first (runs/ is ignored), or "
-                         "run without --publish")
-    try:
-        prov = json.loads((out / "provenance.json").read_text())
-    except (OSError, ValueError):
-        return  # a new --out: this part is the first
-    run_mod.check_publishable(prov, out)
 
 
 def render(

@@ -189,3 +189,40 @@ def mean_interval(samples: Sequence[float], level: float = LEVEL, seed: int = 0)
             {"x": x}, lambda s: np.array([np.mean(s)]), reps=REPS,
             confidence_interval_size=level, random_state=_rs(seed))
     return float(point["x"][0]), float(ci["x"][0, 0]), float(ci["x"][1, 0])
+
+
+def percent_change(new: float | None, base: float | None, lower_is_better: bool = False):
+    """Improvement of ``new`` over ``base`` in percent (positive = better).
+
+    For steps (``lower_is_better``) the paper's "convergence rate" is the inverse of the
+    steps, so the change is ``base / new - 1``: converging in half the steps is +100%.
+    For means it is ``new / base - 1``.
+
+    Returns:
+      The percentage, or ``None`` when either value is missing or a divisor is 0.
+
+    >>> percent_change(50.0, 100.0, lower_is_better=True)
+    100.0
+    >>> round(percent_change(1.1, 1.0), 6)
+    10.0
+    """
+    if new is None or base is None:
+        return None
+    if lower_is_better:
+        return None if new == 0 else 100.0 * (base / new - 1.0)
+    return None if base == 0 else 100.0 * (new / base - 1.0)
+
+
+def std_reduction(new: float | None, base: float | None):
+    """How much lower ``new``'s std is than ``base``'s, in percent (the paper's "std
+    -28.7%" is a reduction of 28.7): ``100 (1 - new / base)``; ``None`` when ``base`` is
+    0 or missing. Finite when ``new`` is 0 (a 100% reduction), unlike ``base / new - 1``.
+
+    >>> std_reduction(0.5, 2.0)
+    75.0
+    >>> std_reduction(0.0, 2.0), std_reduction(1.0, 0.0)
+    (100.0, None)
+    """
+    if new is None or base is None or base == 0:
+        return None
+    return 100.0 * (1.0 - new / base)

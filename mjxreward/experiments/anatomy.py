@@ -166,6 +166,23 @@ def format_train_summary(outcomes: Sequence[SeedOutcome], run_dir: str | pathlib
     return "\n".join(lines)
 
 
+def train_table(run_dir: str | pathlib.Path, cfg) -> str:
+    """The table ``mjxreward train`` ends with, for the run in ``run_dir`` trained with
+    ``cfg`` (a :class:`~mjxreward.runner.TrainConfig`): :func:`format_train_summary` per
+    seed, one table per population member when there are several."""
+    from mjxreward.runner.rundir import read_jsonl
+
+    rows = read_jsonl(pathlib.Path(run_dir) / "metrics.jsonl")
+    d0 = start_distance(cfg.scene, cfg.env_overrides)
+    members = sorted({int(r.get("member", 0)) for r in rows})
+    tables = []
+    for m in members:
+        table = format_train_summary(
+            classify_seeds([r for r in rows if int(r.get("member", 0)) == m], d0), run_dir)
+        tables.append(table if len(members) == 1 else f"member {m}:\n{table}")
+    return "\n".join(tables)
+
+
 def format_outcomes(outcomes: Sequence[SeedOutcome]) -> str:
     """A table, one line per seed, and the tally."""
     lines = ["seed  outcome    converged at   final success  contact  distance (m)  start (m)"]

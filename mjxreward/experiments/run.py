@@ -459,3 +459,20 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
     return path
 
 
+def check_publish_tree(out: pathlib.Path, dest: pathlib.Path) -> None:
+    """``--publish DEST`` refused up front, not after hours of training: from this tree
+    when it is not clean, and for an ``out`` that a part from such a tree already wrote to.
+
+    Raises:
+      ValueError: naming what is not committed, or the unclean part (:func:`check_publishable`).
+    """
+    git = git_revision()
+    if tree_clean(git) is not True:
+        raise ValueError(f"--publish {str(dest)!r} is refused: this tree is not clean "
+                         f"({unclean_reason(git)}); commit first (runs/ is ignored), or "
+                         "run without --publish")
+    try:
+        prov = json.loads((out / "provenance.json").read_text())
+    except (OSError, ValueError):
+        return  # a new --out: this part is the first
+    check_publishable(prov, out)

@@ -76,8 +76,9 @@ import dataclasses
 import itertools
 import pathlib
 import tomllib
-from typing import Any, Mapping, NamedTuple, Sequence
+from typing import Any, Mapping, Sequence
 
+from mjxreward.experiments.cellrun import DONE, CellRun, read_cell_run  # noqa: F401
 from mjxreward.rewards import RewardParams
 from mjxreward.runner.config import ALGORITHMS, TrainConfig
 
@@ -91,7 +92,6 @@ def _spec_dir() -> pathlib.Path:
 
 SPEC_DIR = _spec_dir()
 SCALES = ("smoke", "default", "paper")
-DONE = "DONE"
 _BASE_KEYS = ("scene", "reward", "algorithm")
 # % changes against the baseline reward, and the best sequence length of an n sweep.
 CLAIM_METRICS = ("convergence", "mean", "std", "best_n", "converges")
@@ -425,74 +425,6 @@ def read_rows(run_dir: pathlib.Path) -> list[dict]:
     from mjxreward.runner.rundir import read_jsonl
 
     return read_jsonl(run_dir / "metrics.jsonl")
-
-
-class CellRun(NamedTuple):
-    """What a cell's run directory records about its training (its ``config.json`` and
-    the clock of its last evaluation row).
-
-    Attributes:
-      seeds: seeds trained side by side.
-      num_envs: environments per seed.
-      steps_per_iteration: env steps per seed per training iteration.
-      budget: env steps per seed the cell trains to (whole iterations).
-      train_seconds: the cell's own clock at its last evaluation (s; carried across
-        resumes), ``None`` before its first.
-      timed_steps: env steps per seed at that evaluation (0 before the first).
-      done: whether the cell is marked finished (:data:`DONE`).
-      git: the git revision the cell was started with (``None`` when unknown).
-      source: where a cell not trained in this folder came from (``config.json``'s
-        ``shared_from`` or ``imported_from``), else ``None``.
-      config: the cell's ``TrainConfig`` as a dict (``None`` when not recorded).
-      train_cpu_seconds: CPU seconds (all threads) at the last evaluation, carried across
-        resumes like ``train_seconds`` but not counting time stopped or waiting; ``None``
-        where the run did not record them.
-      seconds_per_step: its steady pace, wall seconds per env step per seed, compiling and
-        pauses left out (:attr:`mjxreward.runner.rundir.RunRecord.seconds_per_step`).
-      extensions: for a cell extended by new seeds, each merged extension folder's name
-        and the git revision it was started with (``git`` is the first part's only).
-    """
-
-    seeds: int
-    num_envs: int
-    steps_per_iteration: int
-    budget: int
-    train_seconds: float | None
-    timed_steps: int
-    done: bool
-    git: dict | None
-    source: Any = None
-    config: dict | None = None
-    train_cpu_seconds: float | None = None
-    seconds_per_step: float | None = None
-    extensions: dict | None = None
-
-
-def read_cell_run(run_dir: pathlib.Path) -> CellRun | None:
-    """The :class:`CellRun` of ``run_dir``, or ``None`` before its ``config.json`` exists
-    (or when that file cannot be read).
-
-    >>> import pathlib, tempfile
-    >>> read_cell_run(pathlib.Path(tempfile.mkdtemp())) is None
-    True
-    """
-    from mjxreward.runner.rundir import read_run
-
-    run = read_run(run_dir)
-    conf = run.conf
-    try:
-        seeds, num_envs = int(conf["config"]["seeds"]), int(conf["config"]["num_envs"])
-        per_iteration = int(conf["steps_per_iteration"])
-        budget = int(conf["iterations"]) * per_iteration
-    except (ValueError, KeyError, TypeError):
-        return None
-    return CellRun(seeds=seeds, num_envs=num_envs, steps_per_iteration=per_iteration,
-                   budget=budget, train_seconds=run.train_seconds, timed_steps=run.timed_steps,
-                   done=(run_dir / DONE).exists(), git=conf.get("git"),
-                   source=conf.get("shared_from") or conf.get("imported_from"),
-                   config=conf["config"] if isinstance(conf["config"], dict) else None,
-                   train_cpu_seconds=run.train_cpu_seconds, seconds_per_step=run.seconds_per_step,
-                   extensions=conf.get("extension_git"))
 
 
 def cell_config(cell: Mapping, settings: Mapping):

@@ -35,9 +35,11 @@ import numpy as np
 # The aggregates and the permutation tests live in their own modules; their names are
 # this module's too (``stats.iqm``, ``stats.logrank_test``, ...).
 from mjxreward.experiments.aggregates import (LEVEL, REPS, exact_iqm, iqm,  # noqa: F401
-                                              iqm_point,
+                                              iqm_point, percent_change, std_reduction,
                                               mean_interval, probability_of_improvement,
                                               two_sample_interval)
+from mjxreward.experiments.exact import (clopper_pearson, fmt_fraction,  # noqa: F401
+                                         half_binomial_cdf, upper_rank)
 from mjxreward.experiments.permutation import (_REL_TIE, EXACT_LIMIT,  # noqa: F401
                                                PERMUTATIONS, PValue, holm, logrank_p,
                                                logrank_test, mann_whitney_test)
@@ -94,43 +96,6 @@ def after_convergence(steps, values, success, threshold: float = 0.9) -> np.ndar
         return np.array([])
     s = np.asarray(steps, float)
     return np.asarray(values, float)[s > c]
-
-
-def percent_change(new: float | None, base: float | None, lower_is_better: bool = False):
-    """Improvement of ``new`` over ``base`` in percent (positive = better).
-
-    For steps (``lower_is_better``) the paper's "convergence rate" is the inverse of the
-    steps, so the change is ``base / new - 1``: converging in half the steps is +100%.
-    For means it is ``new / base - 1``.
-
-    Returns:
-      The percentage, or ``None`` when either value is missing or a divisor is 0.
-
-    >>> percent_change(50.0, 100.0, lower_is_better=True)
-    100.0
-    >>> round(percent_change(1.1, 1.0), 6)
-    10.0
-    """
-    if new is None or base is None:
-        return None
-    if lower_is_better:
-        return None if new == 0 else 100.0 * (base / new - 1.0)
-    return None if base == 0 else 100.0 * (new / base - 1.0)
-
-
-def std_reduction(new: float | None, base: float | None):
-    """How much lower ``new``'s std is than ``base``'s, in percent (the paper's "std
-    -28.7%" is a reduction of 28.7): ``100 (1 - new / base)``; ``None`` when ``base`` is
-    0 or missing. Finite when ``new`` is 0 (a 100% reduction), unlike ``base / new - 1``.
-
-    >>> std_reduction(0.5, 2.0)
-    75.0
-    >>> std_reduction(0.0, 2.0), std_reduction(1.0, 0.0)
-    (100.0, None)
-    """
-    if new is None or base is None or base == 0:
-        return None
-    return 100.0 * (1.0 - new / base)
 
 
 # ------------------------------------------------------------ censored convergence
@@ -292,21 +257,6 @@ class Survival:
         return bound, half_binomial_cdf(l - 1, self.n)
 
 
-def upper_rank(n: int, tail: float) -> int:
-    """The smallest rank ``u`` in 1..n+1 with ``P(Bin(n, 1/2) >= u) <= tail``: the order
-    statistic ``X_(u)`` of ``n`` seeds is an upper bound on their median missed with
-    probability at most ``tail`` (``n + 1``: no order statistic is). By symmetry
-    ``n + 1 - u`` is the lower rank.
-
-    >>> upper_rank(6, 0.025), upper_rank(6, 0.0156), upper_rank(10, 0.0125), upper_rank(20, 0.025)
-    (6, 7, 9, 15)
-    """
-    u = n + 1
-    while u > 1 and half_binomial_cdf(n - (u - 1), n) <= tail:
-        u -= 1
-    return u
-
-
 def _greenwood(s: "Survival", level: float, upper: bool):
     """``(times, band, curve)``: lifelines' exponential Greenwood band at ``level`` (the
     upper or the lower one) and the KM curve on the band's times, for seeds censored
@@ -318,15 +268,6 @@ def _greenwood(s: "Survival", level: float, upper: bool):
     t = np.asarray(band.index, float)
     sf = np.asarray(km.survival_function_at_times(t), float)
     return t, np.asarray(band.iloc[:, 1 if upper else 0], float), sf
-
-
-def half_binomial_cdf(k: int, n: int) -> float:
-    """``P(X <= k)`` for ``X ~ Binomial(n, 1/2)``, exactly: ``sum C(n, i), i <= k`` over 2^n.
-
-    >>> half_binomial_cdf(0, 6), half_binomial_cdf(1, 10)
-    (0.015625, 0.0107421875)
-    """
-    return sum(math.comb(n, i) for i in range(k + 1)) / 2 ** n
 
 
 def censor(conv_steps: Sequence[float | None], budgets: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
@@ -388,34 +329,6 @@ def kaplan_meier(durations: Sequence[float], observed: Sequence[bool],
     )
     tail = (1 - level) / 2
     return dataclasses.replace(fit, median_ci=(fit.lower_end(tail)[0], fit.upper_end(tail)[0]))
-
-
-def clopper_pearson(k: int, n: int, level: float = LEVEL) -> tuple[float, float]:
-    """The exact (Clopper-Pearson) interval of a fraction ``k`` of ``n`` (seeds that
-    converged, layouts solved): the beta quantiles ``B(a/2; k, n-k+1)`` and
-    ``B(1-a/2; k+1, n-k)``, 0 and 1 at the extremes. Coverage is at least ``level``.
-
-    >>> [round(v, 3) for v in clopper_pearson(9, 10)], [round(v, 3) for v in clopper_pearson(8, 10)]
-    ([0.555, 0.997], [0.444, 0.975])
-    """
-    from scipy.stats import beta
-
-    if not (isinstance(k, (int, np.integer)) and isinstance(n, (int, np.integer)) and 0 <= k <= n and n > 0):
-        raise ValueError(f"need integers 0 <= k <= n, n > 0; got k={k!r}, n={n!r}")
-    a = 1 - level
-    lo = 0.0 if k == 0 else float(beta.ppf(a / 2, k, n - k + 1))
-    hi = 1.0 if k == n else float(beta.ppf(1 - a / 2, k + 1, n - k))
-    return lo, hi
-
-
-def fmt_fraction(k: int, n: int, level: float = LEVEL) -> str:
-    """``"9/10 [0.555, 0.997]"``: a count with its exact interval (:func:`clopper_pearson`).
-
-    >>> fmt_fraction(9, 10), fmt_fraction(0, 6)
-    ('9/10 [0.555, 0.997]', '0/6 [0, 0.459]')
-    """
-    lo, hi = clopper_pearson(k, n, level)
-    return f"{k}/{n} [{lo:.3g}, {hi:.3g}]"
 
 
 @dataclasses.dataclass(frozen=True)
