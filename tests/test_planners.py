@@ -134,8 +134,11 @@ s = load_scene("B")
 lays = heldout_layouts("B", 2)
 h = hashlib.sha256()
 for i in range(2):
-    r = ompl_adapter.plan(s, type(lays)(*[np.asarray(f)[i] for f in lays]), time_limit=2.0, seed=i)
-    h.update(np.asarray(r.joint_path if r.joint_path is not None else []).tobytes())
+    # A generous limit: each query solves in under a second on an idle core, and a query
+    # cut short by a loaded machine would change the digest for a reason that is not seeding.
+    r = ompl_adapter.plan(s, type(lays)(*[np.asarray(f)[i] for f in lays]), time_limit=60.0, seed=i)
+    assert r.success, f"query {i}: {r.reason}"
+    h.update(np.asarray(r.joint_path).tobytes())
 print(h.hexdigest())
 """
 
