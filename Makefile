@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 export JAX_COMPILATION_CACHE_DIR ?= $(CURDIR)/.jax_cache
 export JAX_PLATFORMS ?= cpu
 
-.PHONY: venv test train bench clean
+.PHONY: venv test test-fast train bench clean
 
 venv: $(VENV)/.installed
 
@@ -18,8 +18,22 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 # Notebooks first: the longest items start early, the many short doctests fill the tail.
+# Prints its wall time at the end (and keeps pytest's exit status).
 test: venv
-	$(PY) -m pytest -n 2 --dist loadgroup -q --durations=15 --nbmake --nbmake-timeout=1800 notebooks tests mjxreward
+	@start=$$(date +%s); \
+	$(PY) -m pytest -n 2 --dist loadgroup -q --durations=15 --nbmake --nbmake-timeout=1800 notebooks tests mjxreward; \
+	status=$$?; echo "make test: $$(( $$(date +%s) - start )) s wall, pytest exit status $$status"; exit $$status
+
+# The edit loop: the rewards, statistics, layout, docs and scene tests and every doctest,
+# none of which trains. CI runs the full `make test`.
+FAST := tests/test_rewards.py tests/test_stats.py tests/test_layout.py tests/test_docs.py \
+	tests/test_curriculum.py tests/test_heldout.py tests/test_scenes.py tests/test_plots.py \
+	tests/test_render.py tests/test_workspace.py tests/test_bench.py tests/test_landscape.py \
+	tests/test_notebooks_clean.py mjxreward
+test-fast: venv
+	@start=$$(date +%s); \
+	$(PY) -m pytest -n 2 -q $(FAST); \
+	status=$$?; echo "make test-fast: $$(( $$(date +%s) - start )) s wall, pytest exit status $$status"; exit $$status
 
 # Two XLA CPU devices (one per core) shard the two seeds: 1.47x the training steps/s of one.
 # The setting (subtask reward, n = 3, PPO) is chosen in docs/protocol.md ("The quick

@@ -1,7 +1,9 @@
-"""The cluster executors (Ray; SLURM through submitit's local executor): the smoke table
-gives byte-identical curves and reports on every executor; on the toy task, a killed task
-is retried and resumes from its checkpoint, and a stop signal checkpoints the tasks."""
+"""The cluster executors (Ray; SLURM through submitit's local executor): on the toy task,
+the smoke table gives byte-identical curves and reports on every executor, a killed task
+is retried and resumes from its checkpoint, and a stop signal checkpoints the tasks; a
+real scene-A cell trains in a SLURM task."""
 
+import csv
 import json
 import os
 import pathlib
@@ -78,10 +80,25 @@ def ray_cluster():
     ray.shutdown()
 
 
+def _check_cluster_provenance(out, name):
+    """Every cell of ``out`` is done, trained once by a task of ``name`` in another process."""
+    prov = json.loads((out / "provenance.json").read_text())
+    assert prov["parts"][-1]["executor"]["name"] == name
+    for cell, info in prov["cells"].items():
+        assert info["done"], (name, cell)
+        if name != "local":  # the cell's node and clock, from the task that trained it
+            (attempt,) = info["attempts"]
+            assert attempt["event"] == "done" and attempt["node"] and attempt["finished"]
+            assert attempt["pid"] != os.getpid()
+            assert not (out / "cells" / cell / celltask.LEASE).exists()
+    assert not list(out.glob(".storage-check-*"))
+
+
 def test_the_smoke_table_is_byte_identical_on_local_ray_and_slurm(tmp_path, request):
-    """Table 5's scene-A SA cell at the smoke scale (the real MJX scene; notebook 03 trains
-    the same cell, so the persistent compilation cache usually holds its program)."""
-    spec = ex.load_spec("table5").restrict(scene="A", reward="sa")
+    """The toy task's two-cell table (PPO and A2C): the same curves and report, byte for
+    byte, in this process, on Ray and through SLURM's executor. The executors carry cells,
+    not scenes: the scene-A test below shows a real MJX cell trained by a task."""
+    spec = _spec(tmp_path, timesteps=256 * 20, algorithms=("ppo", "a2c"))
     outs = {}
     executors = {"local": LocalExecutor,
                  "ray": cluster.RayExecutor,
@@ -90,27 +107,38 @@ def test_the_smoke_table_is_byte_identical_on_local_ray_and_slurm(tmp_path, requ
         if name == "ray":  # Ray starts after the local run: its start-up would share the core
             request.getfixturevalue("ray_cluster")
         out = outs[name] = tmp_path / name
-        executor = executor()
-        ex.run_experiment(spec, "smoke", out, log=lambda _: None, executor=executor)
-        prov = json.loads((out / "provenance.json").read_text())
-        assert prov["parts"][-1]["executor"]["name"] == name
-        for cell, info in prov["cells"].items():
-            assert info["done"], (name, cell)
-            if name != "local":  # the cell's node and clock, from the task that trained it
-                (attempt,) = info["attempts"]
-                assert attempt["event"] == "done" and attempt["node"] and attempt["finished"]
-                assert attempt["pid"] != os.getpid()
-                assert not (out / "cells" / cell / celltask.LEASE).exists()
-        assert not list(out.glob(".storage-check-*"))
-    for f in ("curves.csv", "report.md"):
-        local = (outs["local"] / f).read_bytes()
-        assert b"| A | sa | ppo |" in local or f == "curves.csv"
-        assert (outs["ray"] / f).read_bytes() == local, f
-        assert (outs["slurm"] / f).read_bytes() == local, f
-    # A rerun skips the finished cell on the cluster too (its DONE, written by the task).
+        ex.run_experiment(spec, "smoke", out, train_cell=toy_cell, log=lambda _: None,
+                          executor=executor())
+        _check_cluster_provenance(out, name)
+    local = {f: (outs["local"] / f).read_bytes() for f in ("curves.csv", "report.md")}
+    assert b"| toy | position | ppo |" in local["report.md"]
+    assert b"| toy | position | a2c |" in local["report.md"]
+    for name in ("ray", "slurm"):
+        for f, want in local.items():
+            assert (outs[name] / f).read_bytes() == want, (name, f)
+    # A rerun skips the finished cells on the cluster too (their DONE, written by the task).
     logs = []
-    ex.run_experiment(spec, "smoke", outs["ray"], log=logs.append, executor=cluster.RayExecutor())
-    assert sum("done earlier, skipped" in line for line in logs) == 1
+    ex.run_experiment(spec, "smoke", outs["ray"], train_cell=toy_cell, log=logs.append,
+                      executor=cluster.RayExecutor())
+    assert sum("done earlier, skipped" in line for line in logs) == 2
+
+
+def test_table5s_scene_a_cell_trains_in_a_slurm_task(tmp_path):
+    """Table 5's scene-A SA cell at the smoke scale (the real MJX scene and the runner's own
+    cell trainer, in a process of submitit's), with its curves for both seeds to the
+    budget and its row in the report."""
+    spec = ex.load_spec("table5").restrict(scene="A", reward="sa")
+    out = tmp_path / "slurm"
+    ex.run_experiment(spec, "smoke", out, log=lambda _: None,
+                      executor=cluster.SlurmExecutor(cluster="local", time_min=10))
+    _check_cluster_provenance(out, "slurm")
+    assert "| A | sa | ppo |" in (out / "report.md").read_text()
+    last: dict[str, float] = {}
+    with (out / "curves.csv").open() as f:
+        for row in csv.DictReader(f):
+            last[row["seed"]] = max(last.get(row["seed"], 0.0), float(row["env_steps"]))
+    budget = spec.scale("smoke")["timesteps"]
+    assert sorted(last) == ["0", "1"] and all(v >= budget for v in last.values()), last
 
 
 def _kill_after_first_checkpoint(run_dir: pathlib.Path, signum: int, target=None):

@@ -183,13 +183,15 @@ def test_scripted_path_over_the_obstacle_reaches_the_target(env_a):
 # ------------------------------------------------------------------ rewards
 
 
-# The paper's six: each variant costs one MJX compile. The potential-based forms take the
-# same path through the env (RewardInput in, total out); tests/test_rewards.py checks them.
+# The paper's six. The potential-based forms take the same path through the env
+# (RewardInput in, total out); tests/test_rewards.py checks them. SA runs the compiled
+# step; the others step eagerly, op by op: a compile of the whole step costs about 28 s
+# a reward here, eager steps about 10 s (their ops compiled once, shared by the rewards).
 @pytest.mark.xdist_group("env")
 @pytest.mark.parametrize("reward", sorted(set(R.REWARDS) - set(R.PBRS_REWARDS)))
 def test_env_reward_equals_library(reward, env_a):
     env = env_a[0] if reward == "sa" else make("A", reward)
-    step = env_a[1] if reward == "sa" else jax.jit(env.step)
+    step = env_a[1] if reward == "sa" else env.step
     p = env.params
     fn = R.get_reward(reward)
     state = env.reset(jax.random.PRNGKey(0))
