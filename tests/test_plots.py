@@ -55,3 +55,42 @@ def test_plots_write_png(tmp_path):
     assert _is_png(plots.discipline_bits_png(bits, tmp_path / "bits.png", active=t > 0.5))
     with pytest.raises(ValueError, match="shape"):
         plots.discipline_bits_png(bits[0], tmp_path / "bad.png")
+
+
+def test_the_diagnosis_draws_each_seed_on_its_own_layout_labelled_by_its_episode(tmp_path, monkeypatch):
+    """Small multiples: a panel per seed with that seed's target, titled by its training
+    outcome and by what its episode did; a flat episode is not called converged."""
+    figs = []
+    monkeypatch.setattr(plots, "_save", lambda fig, path, dpi=100: figs.append(fig) or str(path))
+    T = 5
+    path = np.linspace([0.0, 0.0, 0.3], [0.4, 0.1, 0.3], T)
+    traces = [
+        {"distance": np.linspace(0.4, 0.03, T), "ee": path, "success": np.r_[np.zeros(T - 1), 1],
+         "collision": np.zeros(T), "target": np.array([0.4, 0.1, 0.3]),
+         "obstacles": np.array([[0.2, 0.2, 0.3]])},
+        {"distance": np.full(T, 0.48), "ee": np.repeat(path[:1], T, axis=0), "success": np.zeros(T),
+         "collision": np.zeros(T), "target": np.array([-0.3, 0.4, 0.2]),
+         "obstacles": np.array([[-0.1, 0.3, 0.2]])},
+        {"distance": np.linspace(0.4, 0.2, T), "ee": path, "success": np.zeros(T),
+         "collision": np.r_[np.zeros(T - 1), 1], "target": np.array([0.1, -0.5, 0.3]),
+         "obstacles": np.array([[0.1, -0.2, 0.3]])},
+    ]
+    plots.diagnosis_png(traces, ["converged", "converged", "collided"], tmp_path / "d.png",
+                        obstacle_radii=[0.05])
+    (fig,) = figs
+    panels, ax_d = fig.axes[1:], fig.axes[0]
+    assert [ax.get_title() for ax in panels] == [
+        "seed 0: converged\nreached the target",
+        "seed 1: converged\nended 0.48 m from the target",
+        "seed 2: collided\ncollided"]
+    for ax, tr in zip(panels, traces):  # each panel's star is its own seed's target
+        (star,) = [ln for ln in ax.lines if ln.get_marker() == "*"]
+        np.testing.assert_allclose(star.get_xydata()[0], tr["target"][:2])
+        assert len(ax.patches) == 1  # its obstacle, drawn to scale
+    assert [ln.get_label() for ln in ax_d.lines] == [
+        "seed 0: reached the target", "seed 1: ended 0.48 m from the target", "seed 2: collided"]
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    monkeypatch.undo()  # and a real PNG
+    assert _is_png(plots.diagnosis_png(traces, ["converged"] * 3, tmp_path / "real.png"))

@@ -212,7 +212,8 @@ def diagnose_run(run_dir: str | pathlib.Path, out: str | pathlib.Path | None = N
     run_dir = pathlib.Path(run_dir)
     conf = json.loads((run_dir / "config.json").read_text())["config"]
     rows = read_jsonl(run_dir / "metrics.jsonl")
-    traces, identical = (_episodes(run_dir) if checkpoint_steps(run_dir) else (None, False))
+    traces, identical, radii = (_episodes(run_dir) if checkpoint_steps(run_dir)
+                                else (None, False, None))
     # A fixed layout without start noise: every episode starts where the recorded ones did.
     d0 = (float(np.mean([t["distance"][0] for t in traces])) if identical
           else start_distance(conf["scene"], conf.get("env_overrides")))
@@ -222,14 +223,16 @@ def diagnose_run(run_dir: str | pathlib.Path, out: str | pathlib.Path | None = N
     from mjxreward.viz.plots import diagnosis_png
 
     path = diagnosis_png(traces, [o.outcome for o in outcomes],
-                         out or run_dir / "diagnosis.png", title=run_dir.name)
+                         out or run_dir / "diagnosis.png", title=run_dir.name,
+                         obstacle_radii=radii)
     return outcomes, path
 
 
-def _episodes(run_dir: pathlib.Path) -> tuple[list[dict], bool]:
+def _episodes(run_dir: pathlib.Path) -> tuple[list[dict], bool, np.ndarray]:
     """One deterministic episode of every seed's last policy, in one compiled program:
-    per seed the distance per step, the hand's path, the target and the obstacles (host
-    arrays); and whether the env's episodes are all alike (a fixed layout)."""
+    per seed the distance per step, the success and collision flags, the hand's path, the
+    target and the obstacles (host arrays); whether the env's episodes are all alike (a
+    fixed layout); and the obstacles' radii (None where each episode draws its own)."""
     import jax
 
     from mjxreward.envs import make_env
@@ -253,9 +256,14 @@ def _episodes(run_dir: pathlib.Path) -> tuple[list[dict], bool]:
     for i in range(config.runs):
         mocap = r["mocap_pos"][i, 0]
         traces.append({"distance": r["metrics"]["distance"][i], "ee": r["ee"][i],
+                       "success": r["metrics"]["success"][i],
+                       "collision": r["metrics"]["collision"][i],
                        "target": mocap[int(env.scene.target_mocap)],
                        "obstacles": mocap[np.asarray(env.scene.obstacle_mocap)]})
-    return traces, bool(getattr(env, "identical_episodes", False))
+    # Workspace layouts draw each obstacle's radius per episode: markers, not circles.
+    workspace = (config.env_overrides or {}).get("randomize") == "workspace"
+    radii = None if workspace else np.asarray(env.scene.obstacle_radii)
+    return traces, bool(getattr(env, "identical_episodes", False)), radii
 
 
 def diagnose_published(folder: str | pathlib.Path) -> dict[str, list[SeedOutcome]]:

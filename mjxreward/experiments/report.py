@@ -300,7 +300,7 @@ def _figures(spec, cells, all_rows, table, out, plots) -> list[pathlib.Path]:
             plt.close(fig)
             continue
         for ax, metric in zip(axes, ("success rate", "return")):
-            ax.set_xlabel("environment steps")
+            plots.steps_in_millions(ax)
             ax.set_ylabel(metric)
             ax.grid(alpha=0.3)
         axes[0].legend(fontsize=7)
@@ -363,7 +363,7 @@ def _km_figure(spec, groups, table, out, plots) -> pathlib.Path | None:
             label = c.cell["reward"] + (f" n={c.cell['sequence_length']}" if "sequence_length" in c.cell else "")
             plots.km_curve(ax, c.survival, label=f"{label} ({c.converged}/{c.seeds})", color=f"C{i % 10}")
         ax.set_title(", ".join(f"{k}={v}" for k, v in key), fontsize=9)
-        ax.set_xlabel("environment steps")
+        plots.steps_in_millions(ax)
         ax.set_ylabel("fraction not yet converged")
         ax.set_ylim(-0.03, 1.03)
         ax.grid(alpha=0.3)

@@ -25,6 +25,23 @@ def _save(fig, path, dpi: int = 100) -> str:
     return str(path)
 
 
+def steps_in_millions(ax) -> None:
+    """Labels ``ax``'s x axis in millions of environment steps (``0.5``, ``1``, ``1.5``),
+    not matplotlib's ``1e6`` offset, which a reader misses.
+
+    >>> fig, ax = plt.subplots()
+    >>> _ = ax.plot([0, 2_000_000], [0, 1])
+    >>> steps_in_millions(ax)
+    >>> ax.get_xlabel(), ax.xaxis.get_major_formatter()(1_500_000)
+    ('environment steps (millions)', '1.5')
+    >>> plt.close(fig)
+    """
+    from matplotlib.ticker import FuncFormatter
+
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1e6:g}"))
+    ax.set_xlabel("environment steps (millions)")
+
+
 def curves_by_seed(rows: Iterable[Mapping], metric: str):
     """Groups evaluation rows into one (steps, values) curve per seed.
 
@@ -108,7 +125,7 @@ def learning_curve_png(
         if metric.endswith("_rate"):  # a rate's band stays in [0, 1]
             lo, hi = np.clip(lo, 0, 1), np.clip(hi, 0, 1)
         ax.fill_between(grid, lo, hi, color="C0", alpha=0.25, label="±1 std")
-        ax.set_xlabel("environment steps")
+        steps_in_millions(ax)
         ax.set_ylabel(metric.replace("_", " "))
         if metric.endswith("_rate"):
             ax.set_ylim(-0.02, 1.02)
@@ -320,33 +337,68 @@ def heldout_failures_png(targets: np.ndarray, obstacles: np.ndarray, success: np
     return _save(fig, path)
 
 
+def episode_label(trace: Mapping) -> str:
+    """What one recorded episode did: ``reached the target``, ``collided``, or ``ended
+    0.21 m from the target`` (its last distance).
+
+    >>> episode_label({"distance": [0.4, 0.2], "success": [0, 1], "collision": [0, 0]})
+    'reached the target'
+    >>> episode_label({"distance": [0.4, 0.213], "success": [0, 0], "collision": [0, 0]})
+    'ended 0.21 m from the target'
+    """
+    if np.any(np.asarray(trace.get("success", [0])) > 0):
+        return "reached the target"
+    if np.any(np.asarray(trace.get("collision", [0])) > 0):
+        return "collided"
+    return f"ended {float(np.asarray(trace['distance'])[-1]):.2f} m from the target"
+
+
 def diagnosis_png(traces: Sequence[Mapping], outcomes: Sequence[str], path: str | os.PathLike,
-                  title: str = "") -> str:
-    """Per seed: the distance to the target over one episode, and a top view of the hand's
-    path and where it ends, coloured by the seed's outcome.
+                  title: str = "", obstacle_radii: Sequence[float] | None = None) -> str:
+    """One panel per seed (small multiples): a top view of the hand's path in that seed's
+    own episode and layout (its target, its obstacles), titled by what the training run
+    did (the seed's outcome) and labelled by what this episode did; below them, every
+    seed's distance to its target over its episode.
 
     Args:
       traces: one dict per seed: ``distance`` (T,), m; ``ee`` (T, 3), m; ``target`` (3,);
-        ``obstacles`` (K, 3) centres.
-      outcomes: the seeds' outcomes (``mjxreward.experiments.anatomy.OUTCOMES``).
+        ``obstacles`` (K, 3) centres; optionally ``success`` and ``collision`` (T,) flags.
+      outcomes: the seeds' training outcomes (``mjxreward.experiments.anatomy.OUTCOMES``).
       path: the PNG to write.
       title: the figure's title.
+      obstacle_radii: (K,) radii in m, drawn to scale (default: markers).
     """
+    from matplotlib.patches import Circle
+
     colors = {"converged": "C2", "parked": "C1", "collided": "C3", "stalled": "C7"}
-    fig, (ax_d, ax_xy) = plt.subplots(1, 2, figsize=(11, 4.5))
+    n = max(len(traces), 1)
+    cols = min(n, 5)
+    rows = -(-n // cols)
+    fig = plt.figure(figsize=(2.6 * cols, 2.6 * rows + 2.8))
+    grid = fig.add_gridspec(rows + 1, cols, height_ratios=[2.6] * rows + [2.6])
+    ax_d = fig.add_subplot(grid[rows, :])
     for i, (tr, outcome) in enumerate(zip(traces, outcomes)):
         c = colors.get(outcome, "C0")
-        ax_d.plot(np.asarray(tr["distance"]), color=c, lw=1.2, label=f"seed {i}: {outcome}")
+        what = episode_label(tr)
+        ax = fig.add_subplot(grid[i // cols, i % cols])
         ee = np.asarray(tr["ee"])
-        ax_xy.plot(ee[:, 0], ee[:, 1], color=c, lw=0.8, alpha=0.7)
-        ax_xy.plot(ee[-1, 0], ee[-1, 1], "o", color=c, ms=6)
-    t = np.asarray(traces[0]["target"]) if traces else np.zeros(3)
-    ax_xy.plot(t[0], t[1], "*", color="k", ms=14, label="target")
-    for o in (np.asarray(traces[0]["obstacles"]).reshape(-1, 3) if traces else []):
-        ax_xy.plot(o[0], o[1], "s", color="0.3", ms=9)
-    ax_d.set(xlabel="control step", ylabel="distance to target (m)", title="one episode per seed")
-    ax_xy.set(xlabel="x (m)", ylabel="y (m)", title="top view: path and end (o), obstacles (■)")
-    ax_xy.set_aspect("equal", adjustable="datalim")
-    ax_d.legend(fontsize=7)
-    fig.suptitle(title)
+        ax.plot(ee[:, 0], ee[:, 1], color=c, lw=1.0)
+        ax.plot(ee[0, 0], ee[0, 1], "^", color="0.4", ms=5)
+        ax.plot(ee[-1, 0], ee[-1, 1], "o", color=c, ms=6)
+        t = np.asarray(tr["target"])
+        ax.plot(t[0], t[1], "*", color="k", ms=12)
+        for k, o in enumerate(np.asarray(tr["obstacles"]).reshape(-1, 3)):
+            if obstacle_radii is not None:
+                ax.add_patch(Circle((o[0], o[1]), float(obstacle_radii[k]), color="0.45", alpha=0.6))
+            else:
+                ax.plot(o[0], o[1], "s", color="0.3", ms=9)
+        ax.set_title(f"seed {i}: {outcome}\n{what}", fontsize=8, color=c)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.tick_params(labelsize=6)
+        ax_d.plot(np.asarray(tr["distance"]), color=c, lw=1.2, label=f"seed {i}: {what}")
+    ax_d.set(xlabel="control step", ylabel="distance to target (m)",
+             title="each seed's episode: distance to its own target")
+    ax_d.legend(fontsize=6, ncol=2)
+    fig.suptitle((title + "\n" if title else "") + "one episode per seed on its own layout, "
+                 "top view:\nstart ^, end o, target *, obstacles grey", fontsize=9)
     return _save(fig, path)
