@@ -81,3 +81,24 @@ def test_sizing_rule_on_table5_under_the_exact_median_ends():
     assert surv.upper_end(0.0125 - 2 ** -10)[0] == 614_400.0
     sparse = spec.cell_settings("default", {**cell, "reward": "sparse"})
     assert sparse["timesteps"] == 2_304_000 == 1.25 * 3 * 614_400
+
+def test_a_rebuild_records_the_tree_as_it_was_before_it_wrote_its_figures(tmp_path, monkeypatch):
+    """A rebuild into a tracked folder rewrites figures there: the git state it records is
+    read before that, so a rebuild from a clean tree is recorded as clean."""
+    from mjxreward.experiments import run as run_mod
+
+    order = []
+    monkeypatch.setattr(run_mod, "git_revision", lambda: order.append("git") or {
+        "revision": "0123abc", "dirty": False, "untracked": False})
+    real = run_mod.rebuild_report
+    monkeypatch.setattr(run_mod, "rebuild_report",
+                        lambda *a, **k: order.append("report") or real(*a, **k))
+    table = RESULTS / "table5"
+    for name in ("curves.csv", "provenance.json"):
+        shutil.copy(table / name, tmp_path / name)
+    prov = json.loads((table / "provenance.json").read_text())
+    run_mod.rebuild(ex.published_slice(ex.load_spec(prov["experiment"]), prov), tmp_path,
+                    command="mjxreward experiment --rebuild")
+    assert order == ["git", "report"]
+    last = json.loads((tmp_path / "provenance.json").read_text())["rebuilds"][-1]
+    assert last["git"] == {"revision": "0123abc", "dirty": False, "untracked": False}

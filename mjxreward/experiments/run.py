@@ -305,11 +305,12 @@ def rebuild(spec: ExperimentSpec, out: str | pathlib.Path, scale: str | None = N
     except (OSError, ValueError):
         prov = None
     scale = (prov or {}).get("scale") or scale or "default"
+    git = git_revision()  # before the rebuild writes its own figures into a tracked folder
     report = rebuild_report(published_slice(spec, prov), scale, out)
     if prov is not None:
         prov.setdefault("rebuilds", []).append({
             "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-            "command": command or command_line(), "git": git_revision(), "versions": versions()})
+            "command": command or command_line(), "git": git, "versions": versions()})
         path.write_text(json.dumps(prov, indent=2) + "\n")
     return report
 
