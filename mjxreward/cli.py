@@ -199,16 +199,16 @@ def eval(  # noqa: A001 - the subcommand's name
       diagnose: instead, classify every seed (converged, parked near the target,
         collided, stalled far away; docs/results.md) from its evaluations, play one
         episode of each seed's last policy and draw its distance to the target and where
-        the hand ends.
+        the hand ends; for a DDPG run, also its critic against Monte Carlo returns,
+        exploration, saturation and replay per checkpoint (experiments/ddpg_diagnosis.py).
     """
     if diagnose:
-        from mjxreward.experiments import anatomy
+        from mjxreward.experiments import anatomy, ddpg_diagnosis
 
         _need_run_dir(run_dir)
         outcomes, path = anatomy.diagnose_run(run_dir, figure)
-        print(anatomy.format_outcomes(outcomes))
-        if path is not None:
-            print(f"figure: {path}")
+        print(anatomy.format_outcomes(outcomes) + ("" if path is None else f"\nfigure: {path}"))
+        print(ddpg_diagnosis.diagnose_text(run_dir))
         return
     if layouts in ("heldout", "fresh"):
         _need_run_dir(run_dir, "")

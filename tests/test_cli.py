@@ -152,7 +152,10 @@ def test_tiny_train_then_eval(tiny_run, tmp_path, capsys):
     cli.eval(out, diagnose=True, figure=tmp_path / "diag.png")
     lines = capsys.readouterr().out.strip().splitlines()
     assert sum(line.split()[0] in ("0", "1") for line in lines if line[:4].strip().isdigit()) == 2
-    assert lines[-2].startswith("converged: ") and lines[-1] == f"figure: {tmp_path / 'diag.png'}"
+    assert lines[-3].startswith("converged: ") and lines[-2] == f"figure: {tmp_path / 'diag.png'}"
+    # The DDPG measurements (experiments.ddpg_diagnosis) do not apply to a PPO run.
+    assert lines[-1] == ("DDPG diagnosis (critic bias, exploration, saturation, replay): n/a "
+                         "for a ppo run")
     assert (tmp_path / "diag.png").read_bytes()[:4] == b"\x89PNG"
 
 

@@ -48,3 +48,15 @@ def test_ppo_init_samples_the_untrained_tanh_gaussian():
 def test_bad_arguments_are_refused_before_tracing():
     with pytest.raises(ValueError, match="episodes must be an integer >= 1, got 0"):
         exploration.exploration_probe("A", episodes=0)
+
+
+def test_ddpg_init_is_the_untrained_actor_plus_its_preset_noise():
+    # DDPG's behaviour before learning: tanh(mu(s)) + N(0, 0.1^2), clipped to [-1, 1].
+    env = make("A", reward="sparse")
+    sample = exploration._policy_sampler(env, "ddpg-init", jax.random.PRNGKey(0))
+    obs = jnp.zeros((4096, env.observation_size))
+    a = np.asarray(sample(obs, jax.random.PRNGKey(1)))
+    assert a.shape == (4096, env.action_size) and np.all(np.abs(a) <= 1)
+    # Same observation in every row: one deterministic mean, spread by the noise alone.
+    np.testing.assert_allclose(a.std(axis=0), 0.1, rtol=0.1)
+    assert np.all(np.abs(a.mean(axis=0)) < 0.9)

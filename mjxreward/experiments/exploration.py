@@ -9,7 +9,12 @@ how close they came. Two policies:
 - ``"ppo-init"``: PPO's own stochastic policy at initialisation (the preset's networks,
   Brax's tanh-Gaussian, a fresh init per probe seed), sampled every control step: what
   PPO's first rollouts collect.
-- ``"uniform"``: actions drawn uniformly from [-1, 1]^6 every step (normalised torques).
+- ``"ddpg-init"``: DDPG's behaviour at initialisation (its preset's networks): the
+  deterministic actor ``tanh(mu(s))`` plus ``N(0, 0.1^2)`` (the preset's
+  ``exploration_noise``), clipped to [-1, 1]: what DDPG collects once its buffer is
+  prefilled and before its first useful gradient step.
+- ``"uniform"``: actions drawn uniformly from [-1, 1]^6 every step (normalised torques):
+  DDPG's prefill (its first ``min_replay_size`` transitions).
 
 Run ``python -m mjxreward.experiments.exploration`` for the table of ``docs/results.md``.
 """
@@ -26,7 +31,7 @@ import numpy as np
 from mjxreward.runner.rollout import EPISODE_BATCH, in_batches, masked_episodes
 
 #: The policies :func:`exploration_probe` can play.
-POLICIES = ("ppo-init", "uniform")
+POLICIES = ("ppo-init", "ddpg-init", "uniform")
 #: Episodes stepped at once (MJX on CPU deadlocked intermittently on larger batches).
 BATCH = EPISODE_BATCH
 
@@ -63,11 +68,13 @@ def _policy_sampler(env, policy: str, key: jax.Array):
     from mjxreward.runner.config import TrainConfig
     from mjxreward.runner.program import get_agent, make_network
 
-    config = TrainConfig(algorithm="ppo")  # the preset's networks
+    algo = policy.split("-")[0]
+    config = TrainConfig(algorithm=algo)  # the preset's networks (and DDPG's noise)
     network = make_network(config, env.observation_size, env.action_size)
     params = (running_statistics.init_state(specs.Array((env.observation_size,), jnp.float32)),
               network.policy_network.init(key))
-    act = get_agent("ppo").make_inference_fn(network)(params, deterministic=False)
+    extra = {"noise": config.exploration_noise} if algo == "ddpg" else {}
+    act = get_agent(algo).make_inference_fn(network)(params, deterministic=False, **extra)
     return lambda obs, k: act(obs, k)[0]
 
 
@@ -82,7 +89,8 @@ def exploration_probe(scene: str = "A", policy: str = "ppo-init", episodes: int 
       scene: "A" or "B".
       policy: one of :data:`POLICIES`.
       episodes: how many, >= 1.
-      seed: the probe's PRNG seed (the network init for "ppo-init", and the actions).
+      seed: the probe's PRNG seed (the network init for "ppo-init" and "ddpg-init", and
+        the actions).
       **env_overrides: passed to :func:`mjxreward.make` (e.g. ``goal_tolerance``).
 
     Returns:
@@ -94,7 +102,7 @@ def exploration_probe(scene: str = "A", policy: str = "ppo-init", episodes: int 
     >>> exploration_probe("A", policy="greedy")
     Traceback (most recent call last):
     ...
-    ValueError: policy must be one of ['ppo-init', 'uniform'], got 'greedy'
+    ValueError: policy must be one of ['ppo-init', 'ddpg-init', 'uniform'], got 'greedy'
     """
     if policy not in POLICIES:
         raise ValueError(f"policy must be one of {list(POLICIES)}, got {policy!r}")
