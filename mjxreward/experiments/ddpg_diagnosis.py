@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["behaviour_episodes", "critic_vs_returns", "diagnose_checkpoints",
+__all__ = ["behaviour_episodes", "critic_vs_returns", "diagnose_checkpoints", "summarize",
            "diagnose_text", "discounted_returns", "format_diagnosis", "replay_figures",
            "saturation_fraction"]
 
@@ -387,3 +387,51 @@ def diagnose_text(run_dir, write: bool = True) -> str:
         path = pathlib.Path(run_dir) / "ddpg_diagnosis.json"
         path.write_text(json.dumps(d, indent=1) + "\n")
     return format_diagnosis(d)
+
+
+def summarize(d: dict) -> dict:
+    """One run's measurements in a line: means over its seeds at the checkpoints of the
+    first and the second half of training (``early`` / ``late``), and the largest
+    ``Q(s0)`` seen.
+
+    >>> rows = [{"env_steps": s, "seed": 0, "bias": b, "q0": q, "ret0": 0.0,
+    ...          "eval_saturation": 0.5, "saturation": 0.25, "reached": 0.0,
+    ...          "replay_stored_saturation": 0.25, "eval_success": 0.0}
+    ...         for s, b, q in ((1, 10.0, 20.0), (2, 30.0, 40.0))]
+    >>> s = summarize({"rows": rows})
+    >>> s["early"]["bias"], s["late"]["bias"], s["q0_max"]
+    (10.0, 30.0, 40.0)
+    """
+    rows = d["rows"]
+    half = max(r["env_steps"] for r in rows) / 2
+    keys = ("bias", "q0", "ret0", "eval_saturation", "saturation", "replay_stored_saturation",
+            "reached", "eval_success")
+
+    def mean(part):
+        return {k: float(np.mean([r[k] for r in part])) if part else float("nan") for k in keys}
+
+    return {"early": mean([r for r in rows if r["env_steps"] <= half]),
+            "late": mean([r for r in rows if r["env_steps"] > half]),
+            "q0_max": float(max(r["q0"] for r in rows)),
+            "checkpoints": len({r["env_steps"] for r in rows}), "seeds": len({r["seed"] for r in rows})}
+
+
+def main(argv=None) -> None:
+    """``python -m mjxreward.experiments.ddpg_diagnosis RUN...``: :func:`summarize` of each
+    run's ``ddpg_diagnosis.json`` (written by ``mjxreward eval RUN --diagnose``), one line
+    per run and half."""
+    import sys
+
+    print("run  half  bias  Q(s0)  ret(s0)  sat eval  sat beh  sat replay  reach  eval ok")
+    for run in (sys.argv[1:] if argv is None else argv):
+        s = summarize(json.loads((pathlib.Path(run) / "ddpg_diagnosis.json").read_text()))
+        for half in ("early", "late"):
+            x = s[half]
+            print(f"{run}  {half}  {x['bias']:.1f}  {x['q0']:.1f}  {x['ret0']:.1f}  "
+                  f"{x['eval_saturation']:.2f}  {x['saturation']:.2f}  "
+                  f"{x['replay_stored_saturation']:.2f}  {x['reached']:.2f}  {x['eval_success']:.2f}")
+        print(f"{run}  max Q(s0) {s['q0_max']:.1f} over {s['checkpoints']} checkpoints x {s['seeds']} seeds")
+
+
+if __name__ == "__main__":
+    main()
