@@ -228,7 +228,7 @@ def diagnose_run(run_dir: str | pathlib.Path, out: str | pathlib.Path | None = N
     return outcomes, path
 
 
-def _episodes(run_dir: pathlib.Path) -> tuple[list[dict], bool, np.ndarray]:
+def _episodes(run_dir: pathlib.Path) -> tuple[list[dict], bool, np.ndarray | None]:
     """One deterministic episode of every seed's last policy, in one compiled program:
     per seed the distance per step, the success and collision flags, the hand's path, the
     target and the obstacles (host arrays); whether the env's episodes are all alike (a
