@@ -1095,7 +1095,7 @@ def test_heldout_sets_without_a_layout_count_and_a_non_boolean_tuning_are_refuse
 def test_every_tuning_spec_is_marked_tuning_and_no_other_is():
     tuning = {n for n in ex.list_specs() if ex.load_spec(n).tuning}
     assert tuning == {"tuning_b", "tuning_b_a2c", "tuning_b_population", "tuning_ddpg_noise",
-                      "tuning_workspace",
+                      "tuning_ddpg_nstep", "tuning_ppo_levers", "tuning_workspace",
                       "tuning_workspace_30m", "tuning_workspace_curriculum",
                       "tuning_workspace_curriculum_30m", "tuning_workspace_ramp",
                       "tuning_workspace_ramp_60m"}

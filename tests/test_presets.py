@@ -98,7 +98,7 @@ def test_the_fresh_seed_cell_is_the_preset_on_seeds_no_tuning_run_used():
 
     assert _default_config("dependable_b") == presets.preset("dependable-B", seeds=10, seed=1000)
     for name in ("tuning_b", "tuning_b_population", "tuning_b_a2c", "tuning_ddpg_noise",
-                 "tuning_workspace",
+                 "tuning_ddpg_nstep", "tuning_ppo_levers", "tuning_workspace",
                  "tuning_workspace_curriculum", "tuning_workspace_30m",
                  "tuning_workspace_curriculum_30m", "tuning_workspace_ramp",
                  "tuning_workspace_ramp_60m"):

@@ -128,4 +128,4 @@ register_agent(Agent(
     validate=validate, replay=True, summary="DDPG, the paper's third row",
     preset=dict(learning_rate=1e-4, critic_learning_rate=1e-3, batch_size=256,
                 max_replay_size=2**18, min_replay_size=8192, tau=0.005, exploration_noise=0.1,
-                grad_updates_per_step=32)))
+                grad_updates_per_step=32, n_step=1)))

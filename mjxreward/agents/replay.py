@@ -48,6 +48,18 @@ Truncated transitions (time limit, ``info["truncation"]``) are masked out of the
 loss, as in Brax (their auto-reset ``next_observation`` is not the true successor);
 terminal ones (``done`` from the env, e.g. success) bootstrap with discount 0.
 
+**n-step returns** (``n_step`` = n > 1): each env keeps its last n - 1 transitions (in
+the state, so checkpoints keep them), and what enters the buffer is the n-step transition
+of the oldest one (:func:`n_step_transition`): its reward is the discounted sum of up to n
+rewards of the same episode, its ``next_observation`` the state it then bootstraps from,
+and its ``discount`` already holds ``gamma^(m-1)`` for the m rewards it sums, so the
+agents' one-step target ``r + discount * gamma * Q'(s')`` becomes the n-step one
+unchanged. A sum stops at the episode's end: at a terminal step it bootstraps with 0, and
+before a truncated step it bootstraps from that step's observation (a real state), so only
+a transition that is itself truncated is masked, as with n = 1. The first n - 1 actor
+steps of a run insert nothing. With n = 1 (or ``None``) the buffer receives the env's
+transitions exactly as before.
+
 **Checkpoints keep the replay buffer**: the full state -- parameters, target networks,
 optimiser states, normaliser, env batch, RNG keys and each seed's buffer (its storage,
 positions and sampling key) -- is saved, so ``resume=True`` continues bit-identically (the
@@ -76,12 +88,12 @@ from flax import struct
 from mjxreward.runner.config import check_int, check_number, need
 from mjxreward.runner.program import CompiledProgram
 
-__all__ = ["FIELDS", "OffPolicyOptState", "OffPolicyParams", "OffPolicyState", "ReplayProgram",
-           "validate"]
+__all__ = ["FIELDS", "NStepWindow", "OffPolicyOptState", "OffPolicyParams", "OffPolicyState",
+           "ReplayProgram", "n_step_transition", "validate"]
 
 #: The TrainConfig fields the replay agents read (``exploration_noise``: DDPG's only).
 FIELDS = ("critic_learning_rate", "batch_size", "max_replay_size", "min_replay_size", "tau",
-          "grad_updates_per_step")
+          "grad_updates_per_step", "n_step")
 
 
 @struct.dataclass
@@ -104,8 +116,19 @@ class OffPolicyOptState:
 
 
 @struct.dataclass
+class NStepWindow:
+    """Each env's last ``n_step - 1`` transitions (``transitions``: leading axis n - 1,
+    then ``num_envs``, oldest first) and how many actor steps have filled it (int32)."""
+
+    transitions: types.Transition
+    filled: jax.Array
+
+
+@struct.dataclass
 class OffPolicyState:
-    """The complete training state of one seed (leading seed axis when vmapped)."""
+    """The complete training state of one seed (leading seed axis when vmapped).
+    ``window`` is ``None`` for one-step targets (so its checkpoints hold what they held
+    before n-step returns existed)."""
 
     params: OffPolicyParams
     opt_state: OffPolicyOptState
@@ -115,6 +138,59 @@ class OffPolicyState:
     key: jax.Array
     eval_key: jax.Array
     iteration: jax.Array  # completed iterations (int32)
+    window: NStepWindow | None = None
+
+
+def n_step_transition(window: types.Transition, tr: types.Transition,
+                      discounting: float) -> types.Transition:
+    """The n-step transition of the oldest of ``window`` + ``tr`` (see the module docstring).
+
+    Args:
+      window: the n - 1 transitions before ``tr``, leading axis n - 1 (oldest first), then
+        any batch axes; ``extras["state_extras"]["truncation"]`` as Brax's acting gives.
+      tr: the newest transition (the batch axes only).
+      discounting: gamma.
+
+    Returns:
+      One transition per batch element: the oldest's observation, action and truncation;
+      ``reward`` = sum of ``gamma^k r_k`` over its episode's steps up to the n-th (or the
+      first terminal one, or the one before a truncated one); ``next_observation`` the
+      state after the last summed step; ``discount`` = that step's discount times
+      ``gamma^(m-1)``.
+
+    >>> import jax.numpy as jnp
+    >>> from brax.training import types
+    >>> def tr(r, d, s):  # reward, discount, next state (observations are 1-vectors)
+    ...     x = jnp.array([[s - 1.0]])
+    ...     return types.Transition(observation=x, action=x, reward=jnp.array([r]),
+    ...         discount=jnp.array([d]), next_observation=jnp.array([[s]]),
+    ...         extras={"state_extras": {"truncation": jnp.zeros(1)}, "policy_extras": {}})
+    >>> import jax
+    >>> w = jax.tree.map(lambda a, b: jnp.stack([a, b]), tr(1.0, 1.0, 1.0), tr(2.0, 1.0, 2.0))
+    >>> out = n_step_transition(w, tr(4.0, 1.0, 3.0), 0.5)  # 1 + 0.5*2 + 0.25*4
+    >>> float(out.reward[0]), float(out.discount[0]), float(out.next_observation[0, 0])
+    (3.0, 0.25, 3.0)
+    >>> out = n_step_transition(w, tr(4.0, 0.0, 3.0), 0.5)  # terminal at the third step
+    >>> float(out.reward[0]), float(out.discount[0])
+    (3.0, 0.0)
+    """
+    full = jax.tree.map(lambda w, x: jnp.concatenate([w, x[None]]), window, tr)
+    trunc = full.extras["state_extras"]["truncation"]
+    reward, discount, next_obs = full.reward[0], full.discount[0], full.next_observation[0]
+    alive = full.discount[0]  # 0 once the episode has ended (terminal or truncated)
+    for k in range(1, full.reward.shape[0]):
+        use = alive * (1.0 - trunc[k])
+        g = discounting ** k
+        reward = reward + use * g * full.reward[k]
+        on = use > 0
+        next_obs = jnp.where(on[..., None], full.next_observation[k], next_obs)
+        discount = jnp.where(on, full.discount[k] * g, discount)
+        alive = use * full.discount[k]
+    return types.Transition(
+        observation=full.observation[0], action=full.action[0], reward=reward,
+        discount=discount, next_observation=next_obs,
+        extras={"state_extras": {"truncation": trunc[0]}, "policy_extras": {}},
+    )
 
 
 # ----------------------------------------------------------------------------- program
@@ -169,6 +245,8 @@ class ReplayProgram(CompiledProgram):
             dummy_data_sample=dummy,
             sample_batch_size=c.batch_size * c.grad_updates_per_step,
         )
+        self.n_step = c.n_step
+        self._dummy = dummy
         self.setup()
         self._set_layout(devices)
 
@@ -203,12 +281,39 @@ class ReplayProgram(CompiledProgram):
             key=k_train,
             eval_key=k_eval,
             iteration=jnp.zeros((), jnp.int32),
+            window=self._empty_window(),
         )
+
+    def _empty_window(self) -> NStepWindow | None:
+        if self.n_step == 1:
+            return None
+        shape = (self.n_step - 1, self.config.num_envs)
+        return NStepWindow(
+            transitions=jax.tree.map(lambda x: jnp.zeros(shape + x.shape, x.dtype), self._dummy),
+            filled=jnp.zeros((), jnp.int32))
+
+    def _insert(self, buffer, window: NStepWindow | None, tr):
+        """Puts the actor step ``tr`` (one per env) in the buffer: as it is for one-step
+        targets, else as the oldest transition's n-step one once ``window`` is full."""
+        if window is None:
+            return self.replay_buffer.insert(buffer, tr), None
+        tr = types.Transition(
+            observation=tr.observation, action=tr.action, reward=tr.reward,
+            discount=tr.discount, next_observation=tr.next_observation,
+            extras={"state_extras": {"truncation": tr.extras["state_extras"]["truncation"]},
+                    "policy_extras": {}})
+        full = window.filled >= self.n_step - 1
+        out = n_step_transition(window.transitions, tr, self.config.discounting)
+        buffer = jax.lax.cond(full, self.replay_buffer.insert, lambda b, _: b, buffer, out)
+        shifted = jax.tree.map(lambda w, x: jnp.concatenate([w[1:], x[None]]),
+                               window.transitions, tr)
+        return buffer, NStepWindow(transitions=shifted,
+                                   filled=jnp.minimum(window.filled + 1, self.n_step - 1))
 
     # gradient steps ---------------------------------------------------------------
     def _training_step(self, carry, _):
         c = self.config
-        params, opt, normalizer, env_state, buffer, key = carry
+        params, opt, normalizer, env_state, buffer, window, key = carry
         key, k_act, k_rand, k_sgd = jax.random.split(key, 4)
         warm = self.replay_buffer.size(buffer) < c.min_replay_size
         learned = self.make_policy((normalizer, params.policy), noise=c.exploration_noise or 0.0)
@@ -226,7 +331,7 @@ class ReplayProgram(CompiledProgram):
         ep_metrics = tr.extras["state_extras"].pop("episode_metrics")
         if c.normalize_observations:
             normalizer = running_statistics.update(normalizer, tr.observation)
-        buffer = self.replay_buffer.insert(buffer, tr)
+        buffer, window = self._insert(buffer, window, tr)
         ready = self.replay_buffer.size(buffer) >= c.min_replay_size
         buffer, batch = self.replay_buffer.sample(buffer)
         batch = jax.tree.map(
@@ -251,15 +356,15 @@ class ReplayProgram(CompiledProgram):
             "success_sum": (jnp.sum(jnp.minimum(ep_metrics["success"], 1.0) * ep_done)
                             if "success" in ep_metrics else jnp.zeros(())),
         }
-        return (params, opt, normalizer, env_state, buffer, key), (m, stats)
+        return (params, opt, normalizer, env_state, buffer, window, key), (m, stats)
 
     def train_iteration(self, state: OffPolicyState):
         """``unroll_length`` training steps of one seed (see the module docstring)."""
         c = self.config
         key, k_steps = jax.random.split(state.key)
         carry = (state.params, state.opt_state, state.normalizer, state.env_state,
-                 state.buffer, k_steps)
-        (params, opt, normalizer, env_state, buffer, _), (m, st) = jax.lax.scan(
+                 state.buffer, state.window, k_steps)
+        (params, opt, normalizer, env_state, buffer, window, _), (m, st) = jax.lax.scan(
             self._training_step, carry, None, length=c.unroll_length)
         ready = st["ready"]
         n_ready = jnp.maximum(jnp.sum(ready), 1.0)
@@ -281,6 +386,7 @@ class ReplayProgram(CompiledProgram):
         new_state = OffPolicyState(
             params=params, opt_state=opt, normalizer=normalizer, env_state=env_state,
             buffer=buffer, key=key, eval_key=state.eval_key, iteration=state.iteration + 1,
+            window=window,
         )
         return new_state, metrics
 
@@ -293,6 +399,7 @@ def validate(config) -> None:
     check_int(config, "max_replay_size", 1)
     check_int(config, "min_replay_size", 0)
     check_int(config, "grad_updates_per_step", 1)
+    check_int(config, "n_step", 1)
     if config.min_replay_size >= config.timesteps:
         import warnings
 

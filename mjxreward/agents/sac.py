@@ -112,4 +112,4 @@ register_agent(Agent(
     replay=True, summary="Brax's SAC (not a paper row)",
     preset=dict(learning_rate=3e-4, critic_learning_rate=3e-4, batch_size=256,
                 max_replay_size=2**18, min_replay_size=8192, tau=0.005,
-                grad_updates_per_step=32)))
+                grad_updates_per_step=32, n_step=1)))

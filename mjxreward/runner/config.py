@@ -29,7 +29,7 @@ from mjxreward.runner import registry
 #: ``fingerprint()``, so checkpoints written before these fields existed still match.
 LATE_FIELDS = ("critic_learning_rate", "batch_size", "max_replay_size",
                "min_replay_size", "tau", "exploration_noise", "grad_updates_per_step",
-               "population")
+               "population", "n_step")
 
 
 def __getattr__(name: str):
@@ -131,6 +131,9 @@ class TrainConfig:
       tau: off-policy: Polyak rate of the target networks, in (0, 1].
       exploration_noise: DDPG: std of the Gaussian added to the action (then clipped).
       grad_updates_per_step: off-policy: gradient steps per actor step of num_envs.
+      n_step: off-policy: rewards the critic's target sums before it bootstraps (its
+        discounted sum of up to ``n_step`` rewards of one episode, then
+        ``gamma^n Q'``); 1 is the one-step target (the presets' value).
       population: PPO/A2C: settings trained side by side in the same compiled program,
         ``{field: [values]}`` over ``learning_rate``, ``entropy_cost``,
         ``clipping_epsilon``, ``discounting``, ``gae_lambda``; the members are the
@@ -186,6 +189,7 @@ class TrainConfig:
     exploration_noise: float | None = None
     grad_updates_per_step: int | None = None
     population: dict[str, Any] | None = None
+    n_step: int | None = None
 
     def __post_init__(self):
         set_ = functools.partial(object.__setattr__, self)
@@ -306,6 +310,8 @@ class TrainConfig:
         for k in LATE_FIELDS:  # unset: as before these fields existed
             if d[k] is None:
                 d.pop(k)
+        if d.get("n_step") == 1:  # one-step targets: the runs from before n-step returns
+            d.pop("n_step")
         return d
 
     def checkpoint_fingerprint(self, obs_size: int, action_size: int, episode_length: int) -> dict:
