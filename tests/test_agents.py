@@ -52,11 +52,9 @@ class State:
 
 
 class HillProgram(CompiledProgram):
-    def __init__(self, config, env, devices=None):
-        c = self._set_env(config, env)
-        self.network = make_networks(c, self.obs_size, self.action_size)
+    def build(self):
+        self.network = make_networks(self.config, self.obs_size, self.action_size)
         self.make_policy = ppo_networks.make_inference_fn(self.network)
-        self._set_layout(devices)
 
     def init_one(self, key):
         k_pol, k_env, k_eval, k_train = jax.random.split(key, 4)
@@ -149,10 +147,11 @@ def test_the_registry_refuses_a_broken_agent_and_a_taken_name():
     with pytest.raises(ValueError, match="unknown algorithm 'td3'; choose one of"):
         runner.TrainConfig(algorithm="td3")
 
+    from mjxreward.envs import make_env
+
     class NoPolicy(runner.CompiledProgram):  # forgets make_policy
-        def __init__(self, config, env):
-            self._set_env(config, env)
-            self._set_layout()
+        def build(self):
+            pass
 
         def init_one(self, key):
             return key
@@ -160,8 +159,54 @@ def test_the_registry_refuses_a_broken_agent_and_a_taken_name():
         def train_iteration(self, state):
             return state, {}
 
-    from mjxreward.envs import make_env
-
     cfg = runner.TrainConfig(scene="A", seeds=1, num_envs=8)
-    with pytest.raises(TypeError, match="must set make_policy"):
+    with pytest.raises(TypeError, match=r"^NoPolicy.build\(\) must set make_policy"):
         NoPolicy(cfg, make_env(cfg))
+
+    class NoBuild(runner.CompiledProgram):  # the contract's three methods, less one
+        def init_one(self, key):
+            return key
+
+        def train_iteration(self, state):
+            return state, {}
+
+    with pytest.raises(TypeError, match="abstract class NoBuild with abstract method build"):
+        NoBuild(cfg, make_env(cfg))
+
+
+def test_the_base_names_the_state_fields_and_metrics_an_agent_left_out(hill):
+    """HILL less its env batch, then less a metric the run loop reads: each refused with
+    the missing names, the metrics before any compile of the program."""
+    from typing import Any, NamedTuple
+
+    from mjxreward.envs import make_env
+    hill_agent = sys.modules["hill_agent"]
+    cfg = runner.TrainConfig(algorithm="hill", **TINY)
+
+    class Partial(NamedTuple):  # HILL's state without its env batch
+        params: Any
+        normalizer: Any
+        key: Any
+        eval_key: Any
+        iteration: Any
+
+    class NoEnvState(hill_agent.HillProgram):
+        def init_one(self, key):
+            s = super().init_one(key)
+            return Partial(s.params, s.normalizer, s.key, s.eval_key, s.iteration)
+
+    with pytest.raises(TypeError, match=r"NoEnvState.init_one must return a state with "
+                                        r"fields .* missing \['env_state'\]$"):
+        NoEnvState(cfg, make_env(cfg))
+
+    class NoFiniteParams(hill_agent.HillProgram):
+        def train_iteration(self, state):
+            state, m = super().train_iteration(state)
+            return state, {k: v for k, v in m.items() if k != "finite/params"}
+
+    program = NoFiniteParams(cfg, make_env(cfg))
+    with pytest.raises(TypeError, match=r"NoFiniteParams.train_iteration must return the "
+                                        r"metrics \['finite/loss', 'finite/params'\].*"
+                                        r"missing \['finite/params'\]"):
+        program.compile()
+    assert program.compile_seconds == 0.0  # refused before XLA compiled anything

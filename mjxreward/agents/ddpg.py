@@ -75,6 +75,10 @@ class DDPGProgram(ReplayProgram):
     make_networks = staticmethod(make_networks)
     make_inference_fn = staticmethod(make_inference_fn)
 
+    def behaviour_policy(self, normalizer, policy_params):
+        """The actor plus ``N(0, exploration_noise^2)``, clipped to [-1, 1]."""
+        return self.make_policy((normalizer, policy_params), noise=self.config.exploration_noise)
+
     def init_params(self, policy, q):
         params = OffPolicyParams(policy=policy, q=q, target_q=q, target_policy=policy)
         opt = OffPolicyOptState(policy=self.policy_optimizer.init(policy),

@@ -28,11 +28,12 @@ import jax.numpy as jnp
 import optax
 from brax import envs as brax_envs
 from brax.training import acting
-from brax.training.acme import running_statistics, specs
+from brax.training.acme import running_statistics
 from brax.training.agents.ppo import losses as ppo_losses
 from brax.training.agents.ppo import networks as ppo_networks
 from flax import struct
 
+from mjxreward.agents import parts
 from mjxreward.runner.config import TrainConfig, check_bool, check_int, check_number, need
 from mjxreward.runner.program import CompiledProgram, flat_layout, seed_batched_policy, seed_keys
 from mjxreward.runner.registry import Agent, register_agent
@@ -89,29 +90,15 @@ class PPOProgram(CompiledProgram):
       compile_seconds: time spent compiling ``step`` (and ``evaluate``).
     """
 
-    def __init__(self, config: TrainConfig, env: brax_envs.Env, devices=None):
-        c = self._set_env(config, env)
+    def build(self) -> None:
+        c = self.config
         self.network = make_networks(c, self.obs_size, self.action_size)
         self.make_policy = ppo_networks.make_inference_fn(self.network)
         self.population = dict(c.population or {})
         # A learning rate that varies per run scales Adam's direction by the run's own
-        # step size (optax.adam(lr) is scale_by_adam then a scale by -lr).
-        tx = [optax.scale_by_adam() if "learning_rate" in self.population
-              else optax.adam(c.learning_rate)]
-        if c.max_grad_norm is not None:
-            tx.insert(0, optax.clip_by_global_norm(c.max_grad_norm))
-        self.optimizer = optax.chain(*tx)
-        self.loss_fn = functools.partial(
-            ppo_losses.compute_ppo_loss,
-            ppo_network=self.network,
-            entropy_cost=c.entropy_cost,
-            discounting=c.discounting,
-            reward_scaling=c.reward_scaling,
-            gae_lambda=c.gae_lambda,
-            clipping_epsilon=c.clipping_epsilon,
-            normalize_advantage=c.normalize_advantage,
-        )
-        self._set_layout(devices)
+        # step size (see parts.optimizer).
+        self.optimizer = parts.optimizer(
+            None if "learning_rate" in self.population else c.learning_rate, c.max_grad_norm)
 
     def init_inputs(self) -> tuple:
         """The seeds' keys and, with a population, each run's settings ``{field: (runs,)}``."""
@@ -137,9 +124,7 @@ class PPOProgram(CompiledProgram):
             policy=self.network.policy_network.init(k_pol),
             value=self.network.value_network.init(k_val),
         )
-        normalizer = running_statistics.init_state(
-            specs.Array((self.obs_size,), jnp.dtype("float32"))
-        )
+        normalizer = parts.init_normalizer(self.obs_size)
         env_state = self.env.reset(jax.random.split(k_env, c.num_envs))
         return TrainState(
             params=params,
@@ -216,15 +201,15 @@ class PPOProgram(CompiledProgram):
         if c.normalize_observations:
             normalizer = running_statistics.update(normalizer, data.observation)
 
-        loss_fn = self.loss_fn
-        if self.population:  # this run's settings, traced
-            loss_fn = functools.partial(
-                ppo_losses.compute_ppo_loss, ppo_network=self.network,
-                entropy_cost=self._hp(state, "entropy_cost"),
-                discounting=self._hp(state, "discounting"), reward_scaling=c.reward_scaling,
-                gae_lambda=self._hp(state, "gae_lambda"),
-                clipping_epsilon=self._hp(state, "clipping_epsilon"),
-                normalize_advantage=c.normalize_advantage)
+        # One loss for every run: a population member's settings are traced values, the
+        # others the config's floats.
+        loss_fn = functools.partial(
+            ppo_losses.compute_ppo_loss, ppo_network=self.network,
+            entropy_cost=self._hp(state, "entropy_cost"),
+            discounting=self._hp(state, "discounting"), reward_scaling=c.reward_scaling,
+            gae_lambda=self._hp(state, "gae_lambda"),
+            clipping_epsilon=self._hp(state, "clipping_epsilon"),
+            normalize_advantage=c.normalize_advantage)
 
         def minibatch_step(carry, mb):
             opt_state, params, key = carry
@@ -258,9 +243,7 @@ class PPOProgram(CompiledProgram):
             epoch, (state.opt_state, state.params, k_sgd), None, length=c.num_epochs
         )
         loss_finite = jnp.all(jnp.isfinite(m["total_loss"]))
-        params_finite = jnp.all(
-            jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(params)])
-        )
+        params_finite = parts.all_finite(params)
         metrics.update({f"loss/{k}": jnp.mean(v) for k, v in m.items()})
         metrics["finite/loss"] = loss_finite
         metrics["finite/params"] = params_finite

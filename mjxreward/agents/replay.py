@@ -79,12 +79,12 @@ from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
-import optax
 from brax import envs as brax_envs
 from brax.training import acting, replay_buffers, types
-from brax.training.acme import running_statistics, specs
+from brax.training.acme import running_statistics
 from flax import struct
 
+from mjxreward.agents import parts
 from mjxreward.runner.config import check_int, check_number, need
 from mjxreward.runner.program import CompiledProgram
 
@@ -196,25 +196,13 @@ def n_step_transition(window: types.Transition, tr: types.Transition,
 # ----------------------------------------------------------------------------- program
 
 
-def _optimizer(lr: float, max_grad_norm: float | None):
-    tx = [optax.adam(lr)]
-    if max_grad_norm is not None:
-        tx.insert(0, optax.clip_by_global_norm(max_grad_norm))
-    return optax.chain(*tx)
-
-
-def _all_finite(tree) -> jax.Array:
-    leaves = [x for x in jax.tree.leaves(tree) if jnp.issubdtype(x.dtype, jnp.floating)]
-    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
-
-
 class ReplayProgram(CompiledProgram):
     """The compiled pieces of an off-policy run (interface of ``PPOProgram``).
 
     A subclass gives ``make_networks(config, obs_size, action_size)`` and
     ``make_inference_fn(networks)`` (as static methods), :meth:`init_params` and
-    :meth:`update`; :meth:`setup` builds anything else it needs (SAC's losses) before the
-    layout is traced.
+    :meth:`update`; it may extend :meth:`build` (SAC's losses) and override
+    :meth:`behaviour_policy` (DDPG's exploration noise).
 
     Attributes:
       init, step, evaluate: compiled ``() -> state``, ``state -> (state, metrics)``,
@@ -225,12 +213,13 @@ class ReplayProgram(CompiledProgram):
       mesh, state_sharding, abstract_state, compile_seconds: as ``PPOProgram``.
     """
 
-    def __init__(self, config, env: brax_envs.Env, devices=None):
-        c = self._set_env(config, env)
+    def build(self) -> None:
+        """The networks, both optimisers and the replay buffer (a subclass extends it)."""
+        c = self.config
         self.network = self.make_networks(c, self.obs_size, self.action_size)
         self.make_policy = self.make_inference_fn(self.network)
-        self.policy_optimizer = _optimizer(c.learning_rate, c.max_grad_norm)
-        self.q_optimizer = _optimizer(c.critic_learning_rate, c.max_grad_norm)
+        self.policy_optimizer = parts.optimizer(c.learning_rate, c.max_grad_norm)
+        self.q_optimizer = parts.optimizer(c.critic_learning_rate, c.max_grad_norm)
         dummy_obs = jnp.zeros((self.obs_size,))
         dummy = types.Transition(
             observation=dummy_obs,
@@ -247,14 +236,14 @@ class ReplayProgram(CompiledProgram):
         )
         self.n_step = c.n_step
         self._dummy = dummy
-        self.setup()
-        self._set_layout(devices)
 
     make_networks: Callable = None  # staticmethod(config, obs_size, action_size) -> networks
     make_inference_fn: Callable = None  # staticmethod(networks) -> make_policy
 
-    def setup(self) -> None:
-        """Builds what a subclass needs beyond the shared parts (called before the layout)."""
+    def behaviour_policy(self, normalizer, policy_params) -> Callable:
+        """The policy that collects the transitions, ``(obs, key) -> (action, extras)``:
+        the agent's stochastic policy (SAC's samples); DDPG adds its exploration noise."""
+        return self.make_policy((normalizer, policy_params), deterministic=False)
 
     @abc.abstractmethod
     def init_params(self, policy, q) -> tuple[OffPolicyParams, OffPolicyOptState]:
@@ -274,8 +263,7 @@ class ReplayProgram(CompiledProgram):
         return OffPolicyState(
             params=params,
             opt_state=opt,
-            normalizer=running_statistics.init_state(
-                specs.Array((self.obs_size,), jnp.dtype("float32"))),
+            normalizer=parts.init_normalizer(self.obs_size),
             env_state=self.env.reset(jax.random.split(k_env, c.num_envs)),
             buffer=self.replay_buffer.init(k_buf),
             key=k_train,
@@ -316,7 +304,7 @@ class ReplayProgram(CompiledProgram):
         params, opt, normalizer, env_state, buffer, window, key = carry
         key, k_act, k_rand, k_sgd = jax.random.split(key, 4)
         warm = self.replay_buffer.size(buffer) < c.min_replay_size
-        learned = self.make_policy((normalizer, params.policy), noise=c.exploration_noise or 0.0)
+        learned = self.behaviour_policy(normalizer, params.policy)
 
         def policy(obs, k):
             a, extras = learned(obs, k)
@@ -382,7 +370,7 @@ class ReplayProgram(CompiledProgram):
         loss_ok = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v) | (ready == 0))
                                      for v in m.values()]))
         metrics["finite/loss"] = loss_ok
-        metrics["finite/params"] = _all_finite(params)
+        metrics["finite/params"] = parts.all_finite(params)
         new_state = OffPolicyState(
             params=params, opt_state=opt, normalizer=normalizer, env_state=env_state,
             buffer=buffer, key=key, eval_key=state.eval_key, iteration=state.iteration + 1,

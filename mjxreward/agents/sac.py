@@ -47,15 +47,9 @@ def make_networks(config, obs_size: int, action_size: int):
 
 
 def make_inference_fn(nets):
-    """``make_policy((normalizer, policy_params), deterministic=False, noise=0.0)``: Brax's
-    ``sac.networks.make_inference_fn`` (the mode when deterministic; ``noise`` unused)."""
-    make_sac = sac_networks.make_inference_fn(nets)
-
-    def make_policy(params, deterministic: bool = False, noise: float = 0.0):
-        del noise
-        return make_sac(params, deterministic=deterministic)
-
-    return make_policy
+    """``make_policy((normalizer, policy_params), deterministic=False)``: Brax's
+    ``sac.networks.make_inference_fn`` (the mode when deterministic, else a sample)."""
+    return sac_networks.make_inference_fn(nets)
 
 
 class SACProgram(ReplayProgram):
@@ -64,7 +58,8 @@ class SACProgram(ReplayProgram):
     make_networks = staticmethod(make_networks)
     make_inference_fn = staticmethod(make_inference_fn)
 
-    def setup(self) -> None:
+    def build(self) -> None:
+        super().build()
         c = self.config
         self.alpha_optimizer = optax.adam(ALPHA_LEARNING_RATE)
         self._sac_losses = sac_losses.make_losses(

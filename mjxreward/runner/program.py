@@ -170,25 +170,38 @@ def seed_batched_policy(policy_of: Callable, params: Any, seeds: int, n: int,
 
 
 #: Fields every agent's per-seed state has: the runner evaluates ``params.policy`` with
-#: ``normalizer``, counts ``iteration``, folds ``eval_key`` for the evaluation episodes.
-STATE_FIELDS = ("params", "normalizer", "key", "eval_key", "iteration")
+#: ``normalizer``, counts ``iteration``, folds ``eval_key`` for the evaluation episodes and
+#: shards the env batch ``env_state``.
+STATE_FIELDS = ("params", "normalizer", "env_state", "key", "eval_key", "iteration")
+
+#: Metrics every ``train_iteration`` returns: the run loop's non-finite stop reads them
+#: (booleans: the losses and the parameters after the update are finite).
+REQUIRED_METRICS = ("finite/loss", "finite/params")
 
 
 class CompiledProgram(abc.ABC):
     """Compiles an agent's per-seed ``init_one``/``train_iteration`` (vmapped over seeds) and
     the evaluation of every seed (:meth:`eval_seeds`): sharded, jitted ahead of time, once.
 
-    The contract of a subclass (checked by :meth:`_set_layout`, which names what is
-    missing):
+    The contract of a subclass is three methods; the base does the rest in order and
+    checks every part the run loop reads, naming what is missing (a ``TypeError``):
 
-    * ``__init__(config, env, devices=None)`` calls :meth:`_set_env` first (wrapped envs,
-      sizes), builds its networks and optimisers and sets ``make_policy`` (Brax's policy
-      factory, ``make_policy((normalizer, policy_params), deterministic)``), then calls
-      :meth:`_set_layout` (mesh, shardings, abstract state).
+    * :meth:`build` builds the networks, optimisers and losses from ``self.config`` and the
+      env's sizes (``self.obs_size``, ``self.action_size``, set before it is called) and sets
+      ``make_policy`` (Brax's policy factory, ``make_policy((normalizer, policy_params),
+      deterministic)``);
     * :meth:`init_one` and :meth:`train_iteration` are pure per-seed functions; the state
-      is a pytree (a ``flax.struct`` dataclass) with the fields of :data:`STATE_FIELDS`,
-      ``params.policy`` among its parameters and the env batch in ``env_state``.
-    * :meth:`train_seeds` may be overridden when an agent batches its seeds itself.
+      is a pytree (a ``flax.struct`` dataclass) with the fields of :data:`STATE_FIELDS`
+      (``params.policy`` among its parameters, the env batch in ``env_state``), and the
+      metrics include :data:`REQUIRED_METRICS`.
+
+    :meth:`train_seeds` may be overridden when an agent batches its seeds itself, and
+    :meth:`init_inputs` when ``init_one`` needs per-run values besides the keys.
+
+    Args:
+      config: the run's settings.
+      env: the raw (unwrapped) Brax env; the base wraps it for training and evaluation.
+      devices: the devices of the mesh (default all).
 
     Attributes:
       config, raw_env, env, eval_env, episode_length, obs_size, action_size: the run.
@@ -197,6 +210,16 @@ class CompiledProgram(abc.ABC):
     """
 
     _step = None
+
+    def __init__(self, config: TrainConfig, env: brax_envs.Env, devices=None):
+        self._set_env(config, env)
+        self.build()
+        self._set_layout(devices)
+
+    @abc.abstractmethod
+    def build(self) -> None:
+        """Builds what the agent trains with, from ``self.config`` and the env's sizes, and
+        sets ``self.make_policy`` (called once, by ``__init__``, before the layout)."""
 
     def _set_env(self, config: TrainConfig, env: brax_envs.Env) -> TrainConfig:
         """Wraps ``env`` for training (Brax's episode/auto-reset wrappers) and for evaluation,
@@ -233,15 +256,12 @@ class CompiledProgram(abc.ABC):
         """The mesh over ``devices`` and the shardings of the stacked state.
 
         Raises:
-          TypeError: the subclass broke the contract (no :meth:`_set_env` first, no
-            ``make_policy``, or a state without the fields of :data:`STATE_FIELDS`).
+          TypeError: the subclass broke the contract (:meth:`build` set no ``make_policy``,
+            or ``init_one``'s state lacks fields of :data:`STATE_FIELDS`).
         """
         name = type(self).__name__
-        if not hasattr(self, "config") or not hasattr(self, "eval_env"):
-            raise TypeError(f"{name}.__init__ must call _set_env(config, env) before _set_layout()")
         if not callable(getattr(self, "make_policy", None)):
-            raise TypeError(f"{name}.__init__ must set make_policy (Brax's policy factory) "
-                            "before _set_layout()")
+            raise TypeError(f"{name}.build() must set make_policy (Brax's policy factory)")
         c = self.config
         self.mesh = make_mesh(c.runs, c.num_envs, devices)
         # One vmapped function object for the shapes and the compiled init, so JAX's trace
@@ -269,16 +289,18 @@ class CompiledProgram(abc.ABC):
         inputs = self.init_inputs()
         init = jax.jit(self._init_all, out_shardings=self.state_sharding)
         self._init = lambda: init(*inputs)
-        self._step = (
-            jax.jit(
-                self._train_and_pace,
-                in_shardings=(self.state_sharding,),
-                out_shardings=(self.state_sharding, self.seed_sharding),
-                donate_argnums=0,
-            )
-            .lower(self.abstract_state)
-            .compile()
-        )
+        lowered = jax.jit(
+            self._train_and_pace,
+            in_shardings=(self.state_sharding,),
+            out_shardings=(self.state_sharding, self.seed_sharding),
+            donate_argnums=0,
+        ).lower(self.abstract_state)
+        missing = [k for k in REQUIRED_METRICS if k not in lowered.out_info[1]]
+        if missing:
+            raise TypeError(f"{type(self).__name__}.train_iteration must return the metrics "
+                            f"{list(REQUIRED_METRICS)} (the run loop's non-finite stop reads "
+                            f"them); missing {missing}")
+        self._step = lowered.compile()
         self._eval = (
             jax.jit(
                 self.eval_seeds,
