@@ -143,6 +143,13 @@ def _seed_parts(program, state, i: int):
             jax.tree.map(take, state.params.q), jax.tree.map(take, state.buffer))
 
 
+def _actor(program, normalizer, policy):
+    """One seed's noise-free action ``tanh(mu(obs))``, from the agent's own policy factory."""
+    act = program.make_policy((normalizer, policy), deterministic=True)
+    key = jax.random.PRNGKey(0)  # unused by a deterministic policy
+    return lambda obs: act(obs, key)[0]
+
+
 @functools.lru_cache(maxsize=32)
 def _critic_program(program, episodes: int):
     c, env, nets = program.config, program.eval_env, program.network
@@ -150,7 +157,7 @@ def _critic_program(program, episodes: int):
 
     @jax.jit
     def run(normalizer, policy, q, key):
-        act = lambda obs: jnp.tanh(nets.policy_network.apply(normalizer, policy, obs))  # noqa: E731
+        act = _actor(program, normalizer, policy)
         s0 = env.reset(jax.random.split(key, episodes))
 
         def body(carry, _):
@@ -201,18 +208,19 @@ def critic_vs_returns(program, normalizer, policy, q, key, episodes: int = 1) ->
 
 @functools.lru_cache(maxsize=32)
 def _behaviour_program(program, episodes: int, sigma: float):
-    env, nets, A = program.eval_env, program.network, program.action_size
+    env = program.eval_env
 
     @jax.jit
     def run(normalizer, policy, key):
         k_reset, k_act = jax.random.split(key)
         s0 = env.reset(jax.random.split(k_reset, episodes))
-        mean = lambda obs: jnp.tanh(nets.policy_network.apply(normalizer, policy, obs))  # noqa: E731
+        mean = _actor(program, normalizer, policy)
+        behave = program.make_policy((normalizer, policy), noise=sigma)  # DDPG's own noise
 
         def body(carry, k):
             s, alive, best, reached, collided, n_on, n_sat, n_msat = carry
             m = mean(s.obs)
-            a = jnp.clip(m + sigma * jax.random.normal(k, (episodes, A)), -1.0, 1.0)
+            a = behave(s.obs, k)[0]
             ns = env.step(s, a)
             w = alive[:, None]
             return (ns, alive & (ns.done == 0),
@@ -258,7 +266,7 @@ def _replay_program(program):
     @jax.jit
     def run(normalizer, policy, q, buffer):
         _, tr = program.replay_buffer.sample(buffer)
-        pi = lambda obs: jnp.tanh(nets.policy_network.apply(normalizer, policy, obs))  # noqa: E731
+        pi = _actor(program, normalizer, policy)
         qv = nets.q_network.apply(normalizer, q, tr.observation, tr.action)[..., 0]
         nq = nets.q_network.apply(normalizer, q, tr.next_observation,
                                   pi(tr.next_observation))[..., 0]
@@ -276,7 +284,8 @@ def replay_batch(program, normalizer, policy, q, buffer) -> dict:
     """One training draw (``batch_size * grad_updates_per_step`` transitions) from a seed's
     buffer, as training samples it: the saturation of the stored (behaviour) actions and
     of the actor's ``tanh(mu(s))`` at those states, the critic's mean ``Q(s, a)`` and its
-    one-step target's mean (critic units; the online networks stand in for the targets),
+    target's mean (n-step with ``n_step`` > 1; critic units; the online networks stand in
+    for the targets),
     and the share of transitions with discount 0 (terminal or cut by the time limit)."""
     out = jax.device_get(_replay_program(program)(normalizer, policy, q, buffer))
     return dict(zip(("stored_saturation", "actor_saturation", "q_mean", "target_mean",
