@@ -55,8 +55,8 @@ class CliTrainConfig(TrainConfig):
         orientation (eqs. 4-7), azimuth (eqs. 8-9), subtask (eqs. 10-11) or sa
         (azimuth + subtask); azimuth_pbrs, subtask_pbrs and sa_pbrs are their
         potential-based forms (not the paper's); see docs/rewards.md.
-      algorithm: ppo (the paper's DPPO row), a2c (its A3C row), ddpg (its DDPG row) or
-        sac (Brax's SAC).
+      algorithm: ppo (the paper's DPPO row), a2c (its A3C row), ddpg (its DDPG row),
+        sac (Brax's SAC) or td3 (DDPG with twin critics, a delayed actor).
     """
 
     scene: _literal(scenes()) = "A"  # type: ignore[valid-type]

@@ -144,8 +144,9 @@ def test_the_registry_refuses_a_broken_agent_and_a_taken_name():
     with pytest.raises(ValueError, match=r"names fields TrainConfig does not have: \['nope'\]"):
         registry.register_agent(registry.Agent(name="x", program=object, make_networks=None,
                                                make_inference_fn=None, fields=("nope",)))
-    with pytest.raises(ValueError, match="unknown algorithm 'td3'; choose one of"):
-        runner.TrainConfig(algorithm="td3")
+    with pytest.raises(ValueError, match=r"unknown algorithm 'trpo'; choose one of \['a2c', "
+                                         r"'ddpg', 'ppo', 'sac', 'td3'\]"):
+        runner.TrainConfig(algorithm="trpo")
 
     from mjxreward.envs import make_env
 

@@ -397,7 +397,7 @@ def test_help_is_plain_prose_with_choices(main):
     assert p.returncode == 0
     for raw in ("``", ":func:", ":data:", ":mod:", "__tyro"):
         assert raw not in p.stdout, raw
-    assert "--scene {A,B}" in p.stdout and "{a2c,ddpg,ppo,sac}" in p.stdout
+    assert "--scene {A,B}" in p.stdout and "{a2c,ddpg,ppo,sac,td3}" in p.stdout
     flat = " ".join(line.strip("│ ") for line in p.stdout.splitlines())  # the box wraps lines
     assert "{azimuth,azimuth_pbrs,orientation,position,sa,sa_pbrs,sparse, subtask,subtask_pbrs}" in flat
 

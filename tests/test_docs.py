@@ -125,7 +125,7 @@ def module_table(text: str) -> dict[str, set[str]]:
             continue
         where = re.findall(r"`(mjxreward/[\w/.]*)`", cells[1])
         # A bare name is a module of the row's folders; a path (`tests/...`, `runner/x.py`) is not.
-        rows[" ".join(where)] = set(re.findall(r"(?<![\w/])([a-z_]+\.py)\b", cells[2]))
+        rows[" ".join(where)] = set(re.findall(r"(?<![\w/])([a-z_][a-z0-9_]*\.py)\b", cells[2]))
     return rows
 
 

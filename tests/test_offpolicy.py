@@ -94,9 +94,9 @@ def test_presets_and_on_policy_fingerprints_unchanged():
     for algo in ("ppo", "a2c"):
         fp = runner.TrainConfig(scene="toy", algorithm=algo).fingerprint()
         assert not set(runner.LATE_FIELDS) & set(fp)
-    assert set(runner.OFF_POLICY) == {n for n, a in runner.agents().items() if a.replay} == {"ddpg", "sac"}
+    assert set(runner.OFF_POLICY) == {n for n, a in runner.agents().items() if a.replay} == {"ddpg", "sac", "td3"}
     # A field another agent owns is refused, naming its owners.
-    with pytest.raises(ValueError, match=r"batch_size is not read by algorithm 'ppo' \(it is a field of ddpg, sac\)"):
+    with pytest.raises(ValueError, match=r"batch_size is not read by algorithm 'ppo' \(it is a field of ddpg, sac, td3\)"):
         runner.TrainConfig(scene="toy", algorithm="ppo", batch_size=64)
     with pytest.warns(UserWarning, match="never learns"):
         runner.TrainConfig(**{**BASE, "algorithm": "ddpg", "timesteps": 100})

@@ -69,7 +69,7 @@ def test_a_refused_combination_of_options_is_one_line_and_exit_2(capsys):
         cli.main(["train", "--batch-size", "128"])
     assert e.value.code == 2
     assert capsys.readouterr().err == ("mjxreward: error: batch_size is not read by algorithm "
-                                       "'ppo' (it is a field of ddpg, sac); leave it unset, got 128\n")
+                                       "'ppo' (it is a field of ddpg, sac, td3); leave it unset, got 128\n")
 
 
 def test_repeated_only_slices_an_experiment_by_every_pair(tmp_path, capsys):

@@ -31,8 +31,9 @@ class DDPGNetworks:
     q_network: networks.FeedForwardNetwork
 
 
-def make_networks(config, obs_size: int, action_size: int):
-    """DDPG's networks: a deterministic actor and one Q critic."""
+def make_networks(config, obs_size: int, action_size: int, n_critics: int = 1):
+    """DDPG's networks: a deterministic actor and one Q critic (``n_critics`` for TD3's
+    twins: one network whose output has a column per critic)."""
     normalize = (
         running_statistics.normalize if config.normalize_observations else (lambda x, y: x)
     )
@@ -44,7 +45,7 @@ def make_networks(config, obs_size: int, action_size: int):
     )
     q = networks.make_q_network(
         obs_size, action_size, preprocess_observations_fn=normalize,
-        hidden_layer_sizes=config.value_hidden, n_critics=1,
+        hidden_layer_sizes=config.value_hidden, n_critics=n_critics,
     )
     return DDPGNetworks(policy_network=policy, q_network=q)
 
@@ -85,24 +86,35 @@ class DDPGProgram(ReplayProgram):
                                 q=self.q_optimizer.init(q))
         return params, opt
 
-    def update(self, params, opt, normalizer, tr, key):
+    def target_value(self, normalizer, target_policy, target_q, next_obs, key) -> jax.Array:
+        """What the critic's target bootstraps from, ``(B,)``: ``Q'(s', mu'(s'))``."""
         del key
+        pi, qn = self.network.policy_network, self.network.q_network
+        next_a = jnp.tanh(pi.apply(normalizer, target_policy, next_obs))
+        return qn.apply(normalizer, target_q, next_obs, next_a)[..., 0]
+
+    def actor_step_now(self, opt) -> bool | jax.Array:
+        """Whether this gradient step also moves the actor and the targets: always."""
+        return True
+
+    def update(self, params, opt, normalizer, tr, key):
         c, pi, qn = self.config, self.network.policy_network, self.network.q_network
-        truncation = tr.extras["state_extras"]["truncation"]
+        keep = 1.0 - tr.extras["state_extras"]["truncation"]
 
         def critic_loss(q_params, target_policy, target_q):
-            q = qn.apply(normalizer, q_params, tr.observation, tr.action)[..., 0]
-            next_a = jnp.tanh(pi.apply(normalizer, target_policy, tr.next_observation))
-            next_q = qn.apply(normalizer, target_q, tr.next_observation, next_a)[..., 0]
+            q = qn.apply(normalizer, q_params, tr.observation, tr.action)  # (B, critics)
+            next_v = self.target_value(normalizer, target_policy, target_q,
+                                       tr.next_observation, key)
             target = jax.lax.stop_gradient(
-                tr.reward * c.reward_scaling + tr.discount * c.discounting * next_q)
-            err = (q - target) * (1.0 - truncation)
-            return 0.5 * jnp.mean(jnp.square(err))
+                tr.reward * c.reward_scaling + tr.discount * c.discounting * next_v)
+            err = (q - target[:, None]) * keep[:, None]
+            return 0.5 * jnp.sum(jnp.mean(jnp.square(err), axis=0))  # summed over critics
 
-        def actor_loss(policy_params, q_params):
+        def actor_loss(policy_params, q_params):  # the first critic's
             a = jnp.tanh(pi.apply(normalizer, policy_params, tr.observation))
             return -jnp.mean(qn.apply(normalizer, q_params, tr.observation, a)[..., 0])
 
+        now = self.actor_step_now(opt)
         q_loss, q_params, q_opt = gradients.gradient_update_fn(
             critic_loss, self.q_optimizer, pmap_axis_name=None
         )(params.q, params.target_policy, params.target_q, optimizer_state=opt.q)
@@ -110,13 +122,21 @@ class DDPGProgram(ReplayProgram):
             actor_loss, self.policy_optimizer, pmap_axis_name=None
         )(params.policy, q_params, optimizer_state=opt.policy)
         polyak = lambda t, x: t * (1.0 - c.tau) + x * c.tau  # noqa: E731
+
+        def when_now(new, old):
+            if now is True:
+                return new
+            return jax.tree.map(lambda a, b: jnp.where(now, a, b), new, old)
+
         new = params.replace(
-            policy=pol_params, q=q_params,
-            target_q=jax.tree.map(polyak, params.target_q, q_params),
-            target_policy=jax.tree.map(polyak, params.target_policy, pol_params),
+            q=q_params,
+            policy=when_now(pol_params, params.policy),
+            target_q=when_now(jax.tree.map(polyak, params.target_q, q_params), params.target_q),
+            target_policy=when_now(jax.tree.map(polyak, params.target_policy, pol_params),
+                                   params.target_policy),
         )
-        return new, opt.replace(policy=pi_opt, q=q_opt), {
-            "critic_loss": q_loss, "actor_loss": pi_loss}
+        new_opt = opt.replace(policy=when_now(pi_opt, opt.policy), q=q_opt)
+        return new, new_opt, {"critic_loss": q_loss, "actor_loss": pi_loss}
 
 
 def validate(config) -> None:

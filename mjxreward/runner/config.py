@@ -29,7 +29,7 @@ from mjxreward.runner import registry
 #: ``fingerprint()``, so checkpoints written before these fields existed still match.
 LATE_FIELDS = ("critic_learning_rate", "batch_size", "max_replay_size",
                "min_replay_size", "tau", "exploration_noise", "grad_updates_per_step",
-               "population", "n_step")
+               "population", "n_step", "policy_delay", "target_noise", "target_noise_clip")
 
 
 def __getattr__(name: str):
@@ -131,9 +131,12 @@ class TrainConfig:
       tau: off-policy: Polyak rate of the target networks, in (0, 1].
       exploration_noise: DDPG: std of the Gaussian added to the action (then clipped).
       grad_updates_per_step: off-policy: gradient steps per actor step of num_envs.
-      n_step: off-policy: rewards the critic's target sums before it bootstraps (its
-        discounted sum of up to ``n_step`` rewards of one episode, then
-        ``gamma^n Q'``); 1 is the one-step target (the presets' value).
+      n_step: off-policy: rewards the critic's target sums before it bootstraps (the
+        discounted sum of up to n_step rewards of one episode, then gamma^n times the
+        target critic); 1 is the one-step target (the presets' value).
+      policy_delay: TD3: critic steps per actor (and target) step.
+      target_noise: TD3: std of the Gaussian added to the target action.
+      target_noise_clip: TD3: the bound of that noise.
       population: PPO/A2C: settings trained side by side in the same compiled program,
         ``{field: [values]}`` over ``learning_rate``, ``entropy_cost``,
         ``clipping_epsilon``, ``discounting``, ``gae_lambda``; the members are the
@@ -190,6 +193,9 @@ class TrainConfig:
     grad_updates_per_step: int | None = None
     population: dict[str, Any] | None = None
     n_step: int | None = None
+    policy_delay: int | None = None
+    target_noise: float | None = None
+    target_noise_clip: float | None = None
 
     def __post_init__(self):
         set_ = functools.partial(object.__setattr__, self)
