@@ -51,12 +51,17 @@ def test_bad_arguments_are_refused_before_tracing():
 
 
 def test_ddpg_init_is_the_untrained_actor_plus_its_preset_noise():
-    # DDPG's behaviour before learning: tanh(mu(s)) + N(0, 0.1^2), clipped to [-1, 1].
+    # DDPG's behaviour before learning: tanh(mu(s)) + N(0, sigma^2), clipped to [-1, 1],
+    # sigma the preset's exploration_noise (0.3).
+    from mjxreward.runner import TrainConfig
+
+    sigma = TrainConfig(algorithm="ddpg").exploration_noise
+    assert sigma == 0.3
     env = make("A", reward="sparse")
     sample = exploration._policy_sampler(env, "ddpg-init", jax.random.PRNGKey(0))
     obs = jnp.zeros((4096, env.observation_size))
     a = np.asarray(sample(obs, jax.random.PRNGKey(1)))
     assert a.shape == (4096, env.action_size) and np.all(np.abs(a) <= 1)
     # Same observation in every row: one deterministic mean, spread by the noise alone.
-    np.testing.assert_allclose(a.std(axis=0), 0.1, rtol=0.1)
+    np.testing.assert_allclose(a.std(axis=0), sigma, rtol=0.1)
     assert np.all(np.abs(a.mean(axis=0)) < 0.9)

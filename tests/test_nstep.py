@@ -32,7 +32,7 @@ BASE = dict(
     policy_hidden=(32, 32), value_hidden=(32, 32), episode_length=30, eval_episodes=16,
     eval_interval=5, checkpoint_interval=5, checkpoint_keep=2, batch_size=128,
     max_replay_size=4096, min_replay_size=256, grad_updates_per_step=4,
-    learning_rate=1e-3, critic_learning_rate=1e-3, algorithm="ddpg",
+    learning_rate=1e-3, critic_learning_rate=1e-3, algorithm="ddpg", n_step=1,
 )
 
 
@@ -128,7 +128,7 @@ def test_the_buffer_of_a_three_step_run_holds_the_n_step_sums_of_a_one_step_run(
 
 def test_a_three_step_ddpg_learns_and_resumes_bit_identically(tmp_path):
     iters = 40
-    cfg = runner.TrainConfig(**BASE, n_step=3, timesteps=128 * iters)
+    cfg = runner.TrainConfig(**{**BASE, "n_step": 3}, timesteps=128 * iters)
     full = runner.train(cfg, run_dir=tmp_path / "full", verbose=False)
     first = np.mean([r["final_distance"] for r in full.history if r["iteration"] == 0])
     last = np.mean([r["final_distance"] for r in full.history if r["iteration"] == iters])
@@ -159,6 +159,7 @@ def test_a_three_step_ddpg_learns_and_resumes_bit_identically(tmp_path):
 def test_one_step_is_the_old_state_and_fingerprint_and_bad_n_is_refused():
     cfg = runner.TrainConfig(**BASE, timesteps=128 * 3)
     assert cfg.n_step == 1 and "n_step" not in cfg.fingerprint()
+    assert runner.TrainConfig(scene="toy", algorithm="ddpg").n_step == 3  # the preset's
     assert cfg.replace(n_step=3).fingerprint()["n_step"] == 3
     # no window: the checkpointed state has exactly the leaves it had before n-step
     state = jax.eval_shape(runner.make_program(cfg).init_one, jax.random.PRNGKey(0))

@@ -87,7 +87,7 @@ def test_presets_and_on_policy_fingerprints_unchanged():
         for k in runner.get_agent(c.algorithm).fields:  # its own fields: all set by its preset
             assert getattr(c, k) is not None, (c.algorithm, k)
         assert c.num_minibatches is None  # on-policy-only fields stay unset
-    assert (ddpg.tau, ddpg.exploration_noise, ddpg.batch_size) == (0.005, 0.1, 256)
+    assert (ddpg.tau, ddpg.exploration_noise, ddpg.batch_size, ddpg.n_step) == (0.005, 0.3, 256, 3)
     assert runner.TrainConfig(scene="toy", algorithm="ddpg", tau=0.1).tau == 0.1
     # PPO/A2C: the off-policy fields are unset and absent from the fingerprint, so
     # checkpoints written before they existed still match.
@@ -225,7 +225,13 @@ def test_two_devices_give_the_per_seed_results_of_one(tmp_path):
     """One seed, its env batch sharded over 2 CPU devices (mesh seed 1 x env 2): the
     env-sharded transitions go into the seed's (replicated) replay buffer, and the result
     equals one device's up to float rounding. (The seed-sharded layout keeps each seed's
-    buffer on its own device; test_training.py's device test covers that mesh.)"""
+    buffer on its own device; test_training.py's device test covers that mesh.)
+
+    One-step targets and 3-step ones (the n-step window beside the sharded env batch),
+    both at noise 0.1. The layouts round differently in the last bit; at the preset's
+    noise 0.3 with n = 3 that flips one toy episode's end in iteration 3 (measured
+    2026-12-23: a 6.8e-5 difference, against 6e-8 at noise 0.5 or n = 5), a discrete
+    branch of the task, not of the layout, so the noise is pinned here."""
     import os
     import subprocess
     import sys
@@ -242,9 +248,11 @@ def test_two_devices_give_the_per_seed_results_of_one(tmp_path):
         register_scene("toy", make_toy)
         assert len(jax.devices()) == 2, jax.devices()
         out = []
-        for seeds in (1,):
+        for n in (1, 3):
+            seeds = 1
             cfg = runner.TrainConfig(**{{**{BASE!r}, "algorithm": "ddpg", "seeds": seeds,
-                                          "timesteps": 128 * 3}})
+                                          "timesteps": 128 * 3, "exploration_noise": 0.1,
+                                          "n_step": n}})
             one = runner.train(cfg, verbose=False, devices=jax.devices()[:1])
             two = runner.train(cfg, verbose=False)
             diff = max(float(np.max(np.abs(a - b)))
@@ -261,6 +269,6 @@ def test_two_devices_give_the_per_seed_results_of_one(tmp_path):
                           timeout=240, cwd=tmp_path)
     line = [x for x in proc.stdout.splitlines() if x.startswith("RESULT")]
     assert line, proc.stdout + proc.stderr[-3000:]
-    [(mesh, diff)] = json.loads(line[0].split(" ", 1)[1])
-    assert mesh == {"seed": 1, "env": 2}
-    assert diff < 1e-5, diff
+    for mesh, diff in json.loads(line[0].split(" ", 1)[1]):
+        assert mesh == {"seed": 1, "env": 2}
+        assert diff < 1e-5, diff

@@ -108,6 +108,30 @@ def test_the_fresh_seed_cell_is_the_preset_on_seeds_no_tuning_run_used():
             assert t.seed + t.seeds <= 1000, (name, c)
 
 
+def test_the_fresh_ddpg_cells_are_the_chosen_preset_on_seeds_no_run_used():
+    """train/experiments/dependable_ddpg.toml trains DDPG's preset as stage 1 chose it
+    (noise 0.3, 3-step returns) on seeds 1200-1209 in A and B; every other spec's default
+    scale stays off those seeds."""
+    from mjxreward import experiments as ex
+
+    spec = ex.load_spec("dependable_ddpg")
+    cells = spec.cells()
+    assert [c["scene"] for c in cells] == ["A", "B"]
+    for c in cells:
+        cfg = ex.cell_config(c, spec.cell_settings("default", c))
+        assert cfg == TrainConfig(scene=c["scene"], reward="subtask", algorithm="ddpg",
+                                  seeds=10, seed=1200, timesteps=3_000_000, num_envs=512,
+                                  eval_interval=10, checkpoint_interval=20)
+        assert (cfg.exploration_noise, cfg.n_step) == (0.3, 3)
+    for name in ex.list_specs():
+        if name == "dependable_ddpg":
+            continue
+        other = ex.load_spec(name)
+        for c in other.cells():
+            o = ex.cell_config(c, other.cell_settings("default", c))
+            assert o.seed + o.seeds <= 1200 or o.seed >= 1210, (name, c)
+
+
 @pytest.mark.parametrize("short, long", [("tuning_workspace", "tuning_workspace_30m"),
                                          ("tuning_workspace_curriculum",
                                           "tuning_workspace_curriculum_30m")])

@@ -145,11 +145,13 @@ def validate(config) -> None:
 
 
 # Paper row "DDPG": replay buffer, Polyak targets, Gaussian noise. learning_rate is the
-# actor's Adam step, critic_learning_rate the critic's.
+# actor's Adam step, critic_learning_rate the critic's. Exploration noise 0.3 and 3-step
+# returns were chosen on tuning seeds (docs/protocol.md, "A DDPG that learns"); the
+# paper-era preset had 0.1 and one-step targets (pass them to train it).
 register_agent(Agent(
     name="ddpg", program=DDPGProgram, make_networks=make_networks,
     make_inference_fn=make_inference_fn, fields=replay.FIELDS + ("exploration_noise",),
     validate=validate, replay=True, summary="DDPG, the paper's third row",
     preset=dict(learning_rate=1e-4, critic_learning_rate=1e-3, batch_size=256,
-                max_replay_size=2**18, min_replay_size=8192, tau=0.005, exploration_noise=0.1,
-                grad_updates_per_step=32, n_step=1)))
+                max_replay_size=2**18, min_replay_size=8192, tau=0.005, exploration_noise=0.3,
+                grad_updates_per_step=32, n_step=3)))

@@ -71,8 +71,9 @@ def validate(config) -> None:
 
 
 # Not a paper row: DDPG's answer to its own overestimation (docs/protocol.md, "A DDPG that
-# learns", lever 3). The preset is DDPG's with lever (1)'s noise 0.3 and the TD3 paper's
-# own settings (delay 2, target noise 0.2 clipped at 0.5).
+# learns", lever 3, whose condition did not hold: not chosen there). The preset is DDPG's
+# (noise 0.3, 3-step returns) with the TD3 paper's own settings (delay 2, target noise 0.2
+# clipped at 0.5).
 register_agent(Agent(
     name="td3", program=TD3Program, make_networks=make_networks,
     make_inference_fn=ddpg.make_inference_fn,
@@ -80,5 +81,5 @@ register_agent(Agent(
     validate=validate, replay=True, summary="TD3 (not a paper row): DDPG with twin critics",
     preset=dict(learning_rate=1e-4, critic_learning_rate=1e-3, batch_size=256,
                 max_replay_size=2**18, min_replay_size=8192, tau=0.005, exploration_noise=0.3,
-                grad_updates_per_step=32, n_step=1, policy_delay=2, target_noise=0.2,
+                grad_updates_per_step=32, n_step=3, policy_delay=2, target_noise=0.2,
                 target_noise_clip=0.5)))
