@@ -6,8 +6,6 @@ All on the pure-JAX reaching task of :mod:`mjxreward.envs.toy`.
 
 from __future__ import annotations
 
-import json
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -21,7 +19,7 @@ from mjxreward.agents import replay
 from mjxreward.envs import register_scene
 from mjxreward.envs.toy import make_toy
 from mjxreward.runner import checkpoint as ckpt_lib
-from mjxreward.runner.rundir import CLOCK_COLUMNS
+from toy_runs import train_learns_and_resumes
 
 pytestmark = pytest.mark.xdist_group("offpolicy")
 
@@ -129,24 +127,7 @@ def test_the_buffer_of_a_three_step_run_holds_the_n_step_sums_of_a_one_step_run(
 def test_a_three_step_ddpg_learns_and_resumes_bit_identically(tmp_path):
     iters = 40
     cfg = runner.TrainConfig(**{**BASE, "n_step": 3}, timesteps=128 * iters)
-    full = runner.train(cfg, run_dir=tmp_path / "full", verbose=False)
-    first = np.mean([r["final_distance"] for r in full.history if r["iteration"] == 0])
-    last = np.mean([r["final_distance"] for r in full.history if r["iteration"] == iters])
-    assert last < 0.5 * first, (first, last)
-
-    def crash(it, m):
-        if it == 12:
-            raise RuntimeError("simulated crash")
-
-    d = tmp_path / "crash"
-    with pytest.raises(RuntimeError, match="simulated crash"):
-        runner.train(cfg, run_dir=d, verbose=False, callback=crash)
-    resumed = runner.train(cfg, run_dir=d, resume=True, verbose=False)
-    leaves = lambda t: jax.tree.leaves(t)  # noqa: E731
-    assert all(np.array_equal(a, b) for a, b in zip(leaves(resumed.params), leaves(full.params)))
-    strip = lambda r: {k: v for k, v in r.items() if k not in CLOCK_COLUMNS}  # noqa: E731
-    rows = [json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()]
-    assert [strip(r) for r in rows] == [strip(r) for r in full.history]
+    _, d = train_learns_and_resumes(cfg, tmp_path, iters)
     # the window is in the checkpoint: the restored state carries it
     program = runner.make_program(cfg)
     fp = cfg.checkpoint_fingerprint(4, 2, 30)

@@ -14,7 +14,7 @@ from mjxreward import cli, runner
 from mjxreward.agents import ddpg, td3
 from mjxreward.envs import register_scene
 from mjxreward.envs.toy import make_toy
-from mjxreward.runner.rundir import CLOCK_COLUMNS
+from toy_runs import train_learns_and_resumes
 
 pytestmark = pytest.mark.xdist_group("offpolicy")
 
@@ -95,24 +95,7 @@ def test_td3_learns_resumes_bit_identically_and_trains_from_the_cli(tmp_path, ca
     cfg = runner.TrainConfig(**BASE, timesteps=128 * iters)
     assert (cfg.policy_delay, cfg.target_noise, cfg.target_noise_clip) == (2, 0.2, 0.5)
     assert cfg.exploration_noise == 0.3  # DDPG's stage-1 lever (1), docs/protocol.md
-    full = runner.train(cfg, run_dir=tmp_path / "full", verbose=False)
-    first = np.mean([r["final_distance"] for r in full.history if r["iteration"] == 0])
-    last = np.mean([r["final_distance"] for r in full.history if r["iteration"] == iters])
-    assert last < 0.5 * first, (first, last)
-
-    def crash(it, m):
-        if it == 12:
-            raise RuntimeError("simulated crash")
-
-    d = tmp_path / "crash"
-    with pytest.raises(RuntimeError, match="simulated crash"):
-        runner.train(cfg, run_dir=d, verbose=False, callback=crash)
-    resumed = runner.train(cfg, run_dir=d, resume=True, verbose=False)
-    assert all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(resumed.params),
-                                                    jax.tree.leaves(full.params)))
-    strip = lambda r: {k: v for k, v in r.items() if k not in CLOCK_COLUMNS}  # noqa: E731
-    rows = [json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()]
-    assert [strip(r) for r in rows] == [strip(r) for r in full.history]
+    train_learns_and_resumes(cfg, tmp_path, iters)
     # Its own settings from the command line; DDPG refuses them.
     out = tmp_path / "cli"
     cli.main(["train", "--scene", "toy", "--reward", "position", "--algorithm", "td3",
