@@ -85,7 +85,7 @@ from mjxreward.rewards import (
 from mjxreward.envs.scene import (SCENES, ArmScene, Layout, point_segment_distance, load_scene,
                                   resolve_scene)
 from mjxreward.envs.curriculum import Curriculum, parse_curriculum
-from mjxreward.envs.layouts import LAYOUT_MODES, layout_mode
+from mjxreward.envs.layouts import LAYOUT_MODES, make_layout_mode
 from mjxreward.envs.workspace import WORKSPACE_XML
 
 #: Env overrides accepted by :func:`make`, with their defaults.
@@ -157,11 +157,12 @@ class ArmEnv(Env):
         self.physics_dt = float(physics_dt)
         self.n_substeps = int(round(control_dt / physics_dt))
         self.episode_length = int(episode_length)
-        self.layout_mode = layout_mode(randomize)  # the layout's draws, radii, observation
+        # The layout's draws, radii and observation (built from the scene's data alone).
+        self.layout_mode = make_layout_mode(randomize, scene, layout)
         self.randomize_level = randomize
         self.init_noise = float(init_noise)
         self.identical_episodes = not self.layout_mode.draws and self.init_noise == 0.0
-        self.layout = Layout(np.asarray(layout.target, np.float32), np.asarray(layout.obstacles, np.float32))
+        self.layout = self.layout_mode.layout
         self.curriculum = curriculum  # training draws widen with success (envs.curriculum)
 
         model = scene.model
@@ -176,7 +177,6 @@ class ArmEnv(Env):
         self._ee = int(scene.ee_site)
         self._target_mocap = int(scene.target_mocap)
         self._obstacle_mocap = np.asarray(scene.obstacle_mocap)
-        self._obstacle_radii = np.asarray(scene.obstacle_radii, np.float32)
         self._ctrl_limit = np.asarray(scene.ctrl_limit, np.float32)
         self._home_qpos = np.asarray(scene.home_qpos, np.float32)
         self._arm_geoms = np.asarray(scene.arm_geoms)
@@ -184,7 +184,6 @@ class ArmEnv(Env):
         self._has_floor = scene.floor_z is not None
         self._floor_z = scene.floor_z if self._has_floor else 0.0
         self._obs_size = 21 + self.layout_mode.per_obstacle_obs * self.num_obstacles
-        self.layout_mode.check_model(model, self.num_obstacles)
 
     # ------------------------------------------------------------ Brax interface
 
@@ -214,7 +213,7 @@ class ArmEnv(Env):
 
     def _radii(self, d):
         """(K,) obstacle radii of the episode, m (the layout mode's)."""
-        return self.layout_mode.radii(self, d)
+        return self.layout_mode.radii(d)
 
     def _geometry(self, d):
         ee = d.site_xpos[self._ee]
@@ -264,7 +263,7 @@ class ArmEnv(Env):
     def _fresh_data(self, rng, layout=None, level=None):
         k_layout, k_q = jax.random.split(rng)
         mode = self.layout_mode
-        layout, radii = mode.draw(self, k_layout, level) if layout is None else mode.given(layout)
+        layout, radii = mode.draw(k_layout, level) if layout is None else mode.given(layout)
         qpos = jnp.asarray(self._home_qpos)
         if self.init_noise > 0:
             qpos = qpos + self.init_noise * jax.random.uniform(k_q, qpos.shape, minval=-1.0, maxval=1.0)

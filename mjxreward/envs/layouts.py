@@ -2,16 +2,19 @@
 
 ``randomize`` picks one (:data:`LAYOUT_MODES`): ``"none"`` (the env's fixed layout),
 ``"local"`` (a new draw around it at every reset) and ``"workspace"`` (workspace-wide
-draws with per-episode obstacle radii and a varying obstacle count). The env asks its mode
-for the episode's layout and radii, the radii of a state, the observation of the
-obstacles, and whether the physics must check penetration itself; it never branches on the
-mode's name.
+draws with per-episode obstacle radii and a varying obstacle count). A mode is built from
+the scene's data alone -- :func:`make_layout_mode` ``(name, scene, layout)`` -- and knows
+no env; the env asks it for the episode's layout and radii, the radii of a state, the
+observation of the obstacles, and whether the physics must check penetration itself, and
+never branches on the mode's name.
 """
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+
+import numpy as np
 
 from mjxreward.envs.scene import Layout
 from mjxreward.envs.workspace import (WorkspaceLayout, default_workspace_layout,
@@ -34,18 +37,28 @@ class FixedLayout:
     per_obstacle_obs = 4
     exact_contacts = False
 
-    def check_model(self, model, num_obstacles: int) -> None:
+    def __init__(self, scene, layout: Layout):
+        """``scene``: the :class:`~mjxreward.envs.scene.ArmScene`; ``layout``: the fixed
+        layout (the ``"none"`` mode's every episode, the ``"local"`` draws' centre)."""
+        self.scene = scene
+        self.layout = Layout(np.asarray(layout.target, np.float32),
+                             np.asarray(layout.obstacles, np.float32))
+        self.num_obstacles = int(scene.num_obstacles)
+        self._radii = np.asarray(scene.obstacle_radii, np.float32)
+
+    def check_model(self, model) -> None:
         """Raises ``ValueError`` when the MuJoCo model cannot hold this mode's state."""
 
-    def radii(self, env, d):
-        """(K,) obstacle radii of the episode in ``d``, m."""
-        return env._obstacle_radii
+    def radii(self, d):
+        """(K,) obstacle radii of the episode in ``d`` (MJX data), m."""
+        del d
+        return self._radii
 
-    def draw(self, env, key, level=None) -> tuple[Layout, jax.Array | None]:
+    def draw(self, key, level=None) -> tuple[Layout, jax.Array | None]:
         """The episode's layout (and per-episode radii, or ``None``) for a reset; ``level``:
         the curriculum level of a training draw (the workspace mode's; others ignore it)."""
         del key, level
-        return Layout(jnp.asarray(env.layout.target), jnp.asarray(env.layout.obstacles)), None
+        return Layout(jnp.asarray(self.layout.target), jnp.asarray(self.layout.obstacles)), None
 
     def given(self, layout) -> tuple[Layout, jax.Array | None]:
         """A caller's layout (``reset_to``) as the episode's layout and radii."""
@@ -64,8 +77,9 @@ class LocalLayouts(FixedLayout):
     name = "local"
     draws = True
 
-    def draw(self, env, key, level=None):
-        return env.scene.sample_layout(key, env.layout), None
+    def draw(self, key, level=None):
+        del level
+        return self.scene.sample_layout(key, self.layout), None
 
 
 class WorkspaceLayouts(FixedLayout):
@@ -77,19 +91,20 @@ class WorkspaceLayouts(FixedLayout):
     per_obstacle_obs = 5
     exact_contacts = True
 
-    def check_model(self, model, num_obstacles: int) -> None:
-        if model.nuserdata < num_obstacles:
+    def check_model(self, model) -> None:
+        if model.nuserdata < self.num_obstacles:
             raise ValueError(f"randomize='workspace' needs a model with nuserdata >= "
-                             f"{num_obstacles} (the per-episode radii), got {model.nuserdata}")
+                             f"{self.num_obstacles} (the per-episode radii), got "
+                             f"{model.nuserdata}")
 
-    def radii(self, env, d):
-        return d.userdata[: env.num_obstacles]
+    def radii(self, d):
+        return d.userdata[: self.num_obstacles]
 
-    def draw(self, env, key, level=None):
+    def draw(self, key, level=None):
         """A workspace layout (at a curriculum ``level``: narrowed ranges); the default one
         (obstacle 0 only) when no draw is valid."""
-        lay = sample_workspace_layout(env.scene, key, level=level)
-        default = default_workspace_layout(env.scene)
+        lay = sample_workspace_layout(self.scene, key, level=level)
+        default = default_workspace_layout(self.scene)
         return self.given(jax.tree.map(lambda a, b: jnp.where(lay.found, a, b), lay, default))
 
     def given(self, layout):
@@ -107,12 +122,12 @@ class WorkspaceLayouts(FixedLayout):
             axis=-1).reshape(-1)
 
 
-#: The modes by their ``randomize`` name.
-LAYOUT_MODES = {m.name: m for m in (FixedLayout(), LocalLayouts(), WorkspaceLayouts())}
+#: The modes by their ``randomize`` name (classes: :func:`make_layout_mode` builds one).
+LAYOUT_MODES = {m.name: m for m in (FixedLayout, LocalLayouts, WorkspaceLayouts)}
 
 
-def layout_mode(name: str) -> FixedLayout:
-    """The mode called ``name``.
+def layout_mode(name: str) -> type[FixedLayout]:
+    """The mode called ``name`` (its class).
 
     >>> layout_mode("workspace").per_obstacle_obs
     5
@@ -122,4 +137,20 @@ def layout_mode(name: str) -> FixedLayout:
     return LAYOUT_MODES[name]
 
 
-__all__ = ["FixedLayout", "LAYOUT_MODES", "LocalLayouts", "WorkspaceLayouts", "layout_mode"]
+def make_layout_mode(name: str, scene, layout: Layout) -> FixedLayout:
+    """The mode ``name`` of ``scene`` around its fixed ``layout``; checks that the scene's
+    model can hold the mode's state (``ValueError`` otherwise).
+
+    >>> from mjxreward.envs.scene import load_scene
+    >>> scene = load_scene("A")
+    >>> mode = make_layout_mode("none", scene, scene.default_layout)
+    >>> mode.radii(None).tolist() == scene.obstacle_radii.tolist(), mode.draws
+    (True, False)
+    """
+    mode = layout_mode(name)(scene, layout)
+    mode.check_model(scene.model)
+    return mode
+
+
+__all__ = ["FixedLayout", "LAYOUT_MODES", "LocalLayouts", "WorkspaceLayouts", "layout_mode",
+           "make_layout_mode"]
