@@ -214,3 +214,37 @@ def test_masked_episodes_until_done_gives_the_scan_and_stops_with_the_last_episo
     np.testing.assert_array_equal(tot_loop, tot_scan)
     np.testing.assert_array_equal(tot_loop, [0 * 1 + 1 * 2, 0 + 2 + 6 + 12, 0 + 2 + 6])
     assert (int(n_scan), int(n_loop)) == (10, 4)
+
+
+def test_the_runner_calls_an_envs_iteration_hooks_and_knows_no_arm(tmp_path):
+    """Any Brax env may offer ``between_iterations`` (once per training iteration, per
+    seed) and ``iteration_metrics`` (logged with each evaluation): a toy env counts its
+    iterations in its state, and the rows carry the count. Nothing arm-specific is
+    needed, which is how the arm's layout curriculum reaches the runner."""
+    import jax.numpy as jnp
+
+    from mjxreward import runner
+    from mjxreward.envs import register_scene
+    from mjxreward.envs.toy import ToyReach
+
+    class Counting(ToyReach):
+        def reset(self, rng):
+            s = super().reset(rng)
+            return s.replace(info={**s.info, "paced": jnp.zeros(())})
+
+        def between_iterations(self, env_state, env_steps):
+            info = {**env_state.info, "paced": env_state.info["paced"] + 1.0}
+            assert env_steps.shape == ()  # one seed's
+            return env_state.replace(info=info), {"paced": info["paced"][0]}
+
+        def iteration_metrics(self, env_state):
+            return {"paced": env_state.info["paced"][0]}
+
+    register_scene("toy_counting", lambda reward="position", reward_overrides=None, **kw:
+                   Counting(reward, **kw))
+    cfg = TrainConfig(scene="toy_counting", reward="position", seeds=2, num_envs=8,
+                      unroll_length=4, num_minibatches=2, timesteps=32 * 4, eval_interval=2,
+                      eval_episodes=2, episode_length=50, policy_hidden=(8,), value_hidden=(8,))
+    run = runner.train(cfg, run_dir=tmp_path / "run", verbose=False)
+    assert [(r["iteration"], r["paced"]) for r in run.history if r["seed"] == 1] == [
+        (0, 0.0), (2, 2.0), (4, 4.0)]

@@ -119,6 +119,21 @@ class Curriculum(NamedTuple):
                 "curriculum_successes": keep(info["curriculum_successes"])}
 
 
+    def pace_state(self, env_state, env_steps=0):
+        """:meth:`pace` on one seed's (batched) Brax env state, between training
+        iterations: ``-> (env_state, {"curriculum_level": scalar})``. The env offers it to
+        the runner as its ``between_iterations`` hook."""
+        info = dict(env_state.info)
+        info.update(self.pace({k: info[k] for k in INFO_KEYS}, env_steps))
+        return env_state.replace(info=info), self.level_of(env_state.replace(info=info))
+
+    @staticmethod
+    def level_of(env_state) -> dict:
+        """``{"curriculum_level": scalar}`` of one seed's (batched) env state: the level its
+        training draws are at (the env's ``iteration_metrics`` hook)."""
+        return {"curriculum_level": env_state.info["curriculum_level"][0]}
+
+
 def parse_curriculum(value, randomize: str) -> Curriculum | None:
     """The env override ``curriculum`` as a :class:`Curriculum` (``None``: off).
 

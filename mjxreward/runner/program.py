@@ -30,7 +30,6 @@ from brax import envs as brax_envs
 from brax.envs.wrappers import training as brax_wrappers
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
-from mjxreward.envs.curriculum import INFO_KEYS
 from mjxreward.envs.registry import make_env, scene_factory
 from mjxreward.runner.checkpoint import stable_json
 from mjxreward.runner.config import TrainConfig
@@ -314,19 +313,16 @@ class CompiledProgram(abc.ABC):
         return self
 
     def _train_and_pace(self, state):
-        """:meth:`train_seeds`, then the env's layout curriculum, when it has one
-        (:mod:`mjxreward.envs.curriculum`): one decision per seed over its envs, its level
-        logged as the metric ``curriculum_level``."""
+        """:meth:`train_seeds`, then the env's ``between_iterations`` hook when it has one
+        (``(one seed's env_state, env_steps) -> (env_state, metrics)``; the arm's layout
+        curriculum, :mod:`mjxreward.envs.curriculum`), per seed."""
         state, metrics = self.train_seeds(state)
-        curriculum = getattr(self.raw_env, "curriculum", None)
-        if curriculum is None:
+        hook = getattr(self.raw_env, "between_iterations", None)
+        if hook is None:
             return state, metrics
-        env_state = state.env_state
-        info = dict(env_state.info)
         steps = state.iteration.astype(jnp.float32) * float(self.config.steps_per_iteration)
-        info.update(jax.vmap(curriculum.pace)({k: info[k] for k in INFO_KEYS}, steps))
-        metrics = {**metrics, "curriculum_level": info["curriculum_level"][:, 0]}
-        return state.replace(env_state=env_state.replace(info=info)), metrics
+        env_state, extra = jax.vmap(hook)(state.env_state, steps)
+        return state.replace(env_state=env_state), {**metrics, **extra}
 
     def train_seeds(self, state):
         """One iteration of every seed of a stacked state: ``vmap(train_iteration)`` unless
@@ -362,8 +358,9 @@ class CompiledProgram(abc.ABC):
         per_ep = eval_rollout(self.eval_env, lambda obs: act(obs, keys), keys[0],
                               seeds * episodes, self.episode_length, starts=starts)
         out = summarize_eval({k: lay.per_seed(v) for k, v in per_ep.items()})
-        if getattr(self.raw_env, "curriculum", None) is not None:  # the training draws' level
-            out["curriculum_level"] = state.env_state.info["curriculum_level"][:, 0]
+        metrics_of = getattr(self.raw_env, "iteration_metrics", None)
+        if metrics_of is not None:  # e.g. the curriculum level of the training draws
+            out.update(jax.vmap(metrics_of)(state.env_state))
         return out
 
     def init(self) -> Any:
