@@ -98,6 +98,14 @@ def test_checkpoints_give_every_measurement(toy_run):
     assert len(text.splitlines()) == 3 + 4
 
 
+def test_a_td3_run_gets_the_same_measurements_from_its_first_critic(tmp_path):
+    out = tmp_path / "td3"
+    runner.train(TOY.replace(algorithm="td3"), run_dir=out, verbose=False)
+    d = dd.diagnose_checkpoints(out, behaviour=8)
+    assert [(r["iteration"], r["seed"]) for r in d["rows"]] == [(2, 0), (2, 1), (4, 0), (4, 1)]
+    assert all(np.isfinite([r["bias"], r["q0"], r["replay_q_mean"]]).all() for r in d["rows"])
+
+
 def test_critic_returns_are_the_episode_rewards_discounted(toy_run):
     # The recorded return is the discounted sum of the toy's rewards, which are
     # -distance per step (plus its bonus): negative, and bounded by the episode's length.

@@ -42,6 +42,10 @@ __all__ = ["behaviour_episodes", "critic_vs_returns", "diagnose_checkpoints", "s
            "diagnose_text", "discounted_returns", "format_diagnosis", "replay_figures",
            "saturation_fraction"]
 
+#: The agents these figures apply to: DDPG and TD3 (its first critic: the one its actor
+#: ascends), whose behaviour is the deterministic actor plus Gaussian noise.
+AGENTS = ("ddpg", "td3")
+
 #: ``|a|`` at or above this counts as saturated (tanh of about 2.65).
 SATURATED = 0.99
 
@@ -320,8 +324,9 @@ def diagnose_checkpoints(run_dir, steps=None, behaviour: int = 64, seed: int = 0
 
     run_dir = pathlib.Path(run_dir)
     cfg, raw = read_run_config(run_dir)
-    if cfg.algorithm != "ddpg":
-        raise ValueError(f"{str(run_dir)!r} is a {cfg.algorithm} run; these figures are DDPG's")
+    if cfg.algorithm not in AGENTS:
+        raise ValueError(f"{str(run_dir)!r} is a {cfg.algorithm} run; these figures are for "
+                         f"{' and '.join(AGENTS)}")
     kept = checkpoint_steps(run_dir)
     if not kept:
         raise ValueError(f"{str(run_dir)!r} has no checkpoints to read the critic from")
@@ -386,7 +391,7 @@ def diagnose_text(run_dir, write: bool = True) -> str:
     from mjxreward.runner.rundir import checkpoint_steps, read_run_config
 
     cfg, _ = read_run_config(pathlib.Path(run_dir))
-    if cfg.algorithm != "ddpg":
+    if cfg.algorithm not in AGENTS:
         return (f"DDPG diagnosis (critic bias, exploration, saturation, replay): n/a for a "
                 f"{cfg.algorithm} run")
     if not checkpoint_steps(pathlib.Path(run_dir)):
