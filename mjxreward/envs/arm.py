@@ -164,10 +164,8 @@ class ArmEnv(Env):
         self.identical_episodes = not self.layout_mode.draws and self.init_noise == 0.0
         self.layout = self.layout_mode.layout
         self.curriculum = curriculum  # training draws widen with success (envs.curriculum)
-        # The runner's hooks for any env (None: nothing to do): the curriculum's decision
-        # once per training iteration, and the level it logs.
-        self.between_iterations = None if curriculum is None else curriculum.pace_state
-        self.iteration_metrics = None if curriculum is None else curriculum.level_of
+        self.between_iterations = curriculum and curriculum.pace_state  # the runner's hooks
+        self.iteration_metrics = curriculum and curriculum.level_of  # (None: no curriculum)
 
         model = scene.model
         model.opt.timestep = self.physics_dt
