@@ -14,19 +14,13 @@ from mjxreward import cli, runner
 from mjxreward.agents import ddpg, td3
 from mjxreward.envs import register_scene
 from mjxreward.envs.toy import make_toy
-from toy_runs import train_learns_and_resumes
+from toy_runs import OFF_POLICY, train_learns_and_resumes
 
 pytestmark = pytest.mark.xdist_group("offpolicy")
 
 register_scene("toy", make_toy)
 
-BASE = dict(
-    scene="toy", reward="position", seeds=2, num_envs=16, unroll_length=8,
-    policy_hidden=(32, 32), value_hidden=(32, 32), episode_length=30, eval_episodes=16,
-    eval_interval=5, checkpoint_interval=5, checkpoint_keep=2, batch_size=128,
-    max_replay_size=4096, min_replay_size=256, grad_updates_per_step=4,
-    learning_rate=1e-3, critic_learning_rate=1e-3, algorithm="td3",
-)
+BASE = dict(OFF_POLICY, algorithm="td3")
 
 
 def _batch(program, key, n=64):

@@ -12,6 +12,15 @@ import pytest
 from mjxreward import runner
 from mjxreward.runner.rundir import CLOCK_COLUMNS
 
+#: A small off-policy setting on the toy task that learns within 40 iterations.
+OFF_POLICY = dict(
+    scene="toy", reward="position", seeds=2, num_envs=16, unroll_length=8,
+    policy_hidden=(32, 32), value_hidden=(32, 32), episode_length=30, eval_episodes=16,
+    eval_interval=5, checkpoint_interval=5, checkpoint_keep=2, batch_size=128,
+    max_replay_size=4096, min_replay_size=256, grad_updates_per_step=4,
+    learning_rate=1e-3, critic_learning_rate=1e-3,
+)
+
 
 def train_learns_and_resumes(cfg, tmp_path, iters: int, crash_at: int = 12):
     """Trains ``cfg`` (``iters`` iterations) and asserts that the final distance halves;
