@@ -285,11 +285,6 @@ class ReplayProgram(CompiledProgram):
         targets, else as the oldest transition's n-step one once ``window`` is full."""
         if window is None:
             return self.replay_buffer.insert(buffer, tr), None
-        tr = types.Transition(
-            observation=tr.observation, action=tr.action, reward=tr.reward,
-            discount=tr.discount, next_observation=tr.next_observation,
-            extras={"state_extras": {"truncation": tr.extras["state_extras"]["truncation"]},
-                    "policy_extras": {}})
         full = window.filled >= self.n_step - 1
         out = n_step_transition(window.transitions, tr, self.config.discounting)
         buffer = jax.lax.cond(full, self.replay_buffer.insert, lambda b, _: b, buffer, out)

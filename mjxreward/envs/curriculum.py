@@ -125,7 +125,8 @@ class Curriculum(NamedTuple):
         the runner as its ``between_iterations`` hook."""
         info = dict(env_state.info)
         info.update(self.pace({k: info[k] for k in INFO_KEYS}, env_steps))
-        return env_state.replace(info=info), self.level_of(env_state.replace(info=info))
+        paced = env_state.replace(info=info)
+        return paced, self.level_of(paced)
 
     @staticmethod
     def level_of(env_state) -> dict:
