@@ -57,7 +57,7 @@ agents' one-step target ``r + discount * gamma * Q'(s')`` becomes the n-step one
 unchanged. A sum stops at the episode's end: at a terminal step it bootstraps with 0, and
 before a truncated step it bootstraps from that step's observation (a real state), so only
 a transition that is itself truncated is masked, as with n = 1. The first n - 1 actor
-steps of a run insert nothing. With n = 1 (or ``None``) the buffer receives the env's
+steps of a run insert nothing. With n = 1 (SAC's preset) the buffer receives the env's
 transitions exactly as before.
 
 **Checkpoints keep the replay buffer**: the full state -- parameters, target networks,
@@ -174,7 +174,16 @@ def n_step_transition(window: types.Transition, tr: types.Transition,
     >>> float(out.reward[0]), float(out.discount[0])
     (3.0, 0.0)
     """
-    full = jax.tree.map(lambda w, x: jnp.concatenate([w, x[None]]), window, tr)
+    return _n_step_of(_stack(window, tr), discounting)
+
+
+def _stack(window, tr):
+    """``window`` with ``tr`` appended along its leading (time) axis."""
+    return jax.tree.map(lambda w, x: jnp.concatenate([w, x[None]]), window, tr)
+
+
+def _n_step_of(full: types.Transition, discounting: float) -> types.Transition:
+    """:func:`n_step_transition` of the stacked n transitions ``full`` (oldest first)."""
     trunc = full.extras["state_extras"]["truncation"]
     reward, discount, next_obs = full.reward[0], full.discount[0], full.next_observation[0]
     alive = full.discount[0]  # 0 once the episode has ended (terminal or truncated)
@@ -234,7 +243,6 @@ class ReplayProgram(CompiledProgram):
             dummy_data_sample=dummy,
             sample_batch_size=c.batch_size * c.grad_updates_per_step,
         )
-        self.n_step = c.n_step
         self._dummy = dummy
 
     make_networks: Callable = None  # staticmethod(config, obs_size, action_size) -> networks
@@ -273,9 +281,9 @@ class ReplayProgram(CompiledProgram):
         )
 
     def _empty_window(self) -> NStepWindow | None:
-        if self.n_step == 1:
+        if self.config.n_step == 1:
             return None
-        shape = (self.n_step - 1, self.config.num_envs)
+        shape = (self.config.n_step - 1, self.config.num_envs)
         return NStepWindow(
             transitions=jax.tree.map(lambda x: jnp.zeros(shape + x.shape, x.dtype), self._dummy),
             filled=jnp.zeros((), jnp.int32))
@@ -285,13 +293,13 @@ class ReplayProgram(CompiledProgram):
         targets, else as the oldest transition's n-step one once ``window`` is full."""
         if window is None:
             return self.replay_buffer.insert(buffer, tr), None
-        full = window.filled >= self.n_step - 1
-        out = n_step_transition(window.transitions, tr, self.config.discounting)
-        buffer = jax.lax.cond(full, self.replay_buffer.insert, lambda b, _: b, buffer, out)
-        shifted = jax.tree.map(lambda w, x: jnp.concatenate([w[1:], x[None]]),
-                               window.transitions, tr)
-        return buffer, NStepWindow(transitions=shifted,
-                                   filled=jnp.minimum(window.filled + 1, self.n_step - 1))
+        n = self.config.n_step
+        stacked = _stack(window.transitions, tr)  # the n transitions, oldest first
+        out = _n_step_of(stacked, self.config.discounting)
+        buffer = jax.lax.cond(window.filled >= n - 1, self.replay_buffer.insert,
+                              lambda b, _: b, buffer, out)
+        return buffer, NStepWindow(transitions=jax.tree.map(lambda x: x[1:], stacked),
+                                   filled=jnp.minimum(window.filled + 1, n - 1))
 
     # gradient steps ---------------------------------------------------------------
     def _training_step(self, carry, _):
