@@ -125,7 +125,9 @@ base = runner.TrainConfig(scene="A", reward="sa", seeds=2, num_envs=4, num_minib
 ids = {name: checkpoint.structure_id(runner.make_program(cfg, cache=False).abstract_state)
        for name, cfg in [("base", base), ("again", base),
                          ("hidden", base.replace(policy_hidden=(16,))),
-                         ("seeds", base.replace(seeds=3))]}
+                         ("seeds", base.replace(seeds=3)),
+                         ("curriculum", base.replace(env_overrides={
+                             "randomize": "workspace", "curriculum": {"threshold": 0.5}}))]}
 print("IDS", json.dumps(ids))
 """
 
@@ -134,7 +136,8 @@ print("IDS", json.dumps(ids))
 def test_scene_a_structure_id_is_the_same_in_two_processes(tmp_path):
     """The MJX state of one config gets one id across processes with different allocation
     histories (format 1 hashed addresses here), and another id for another network or
-    seed count."""
+    seed count. The workspace curriculum's state (its level in the env's info) too: its
+    crash-and-resume test in tests/test_workspace_env.py resumes in the process that wrote."""
     import subprocess
     import sys
 
@@ -149,4 +152,4 @@ def test_scene_a_structure_id_is_the_same_in_two_processes(tmp_path):
     first, second = out
     assert first == second
     assert first["base"] == first["again"]
-    assert len({first["base"], first["hidden"], first["seeds"]}) == 3
+    assert len({first["base"], first["hidden"], first["seeds"], first["curriculum"]}) == 4

@@ -85,11 +85,21 @@ TINY = ["--scene", "A", "--reward", "sa", "--seeds", "2", "--num-envs", "8",
 
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
-    """The uninterrupted reference run of ``TINY`` through the console script."""
+    """The uninterrupted reference run of ``TINY``, through the console script's entry
+    point in this process (its output captured): the tests below that resume or evaluate
+    it in this process reuse its traced programs (``runner.make_program``'s cache). The
+    console script itself runs the killed run below and the refusals above."""
+    import contextlib
+    import io
+    import types
+
+    from mjxreward import cli
+
     out = tmp_path_factory.mktemp("cli") / "run"
-    p = run("train", *TINY, "--out", str(out))
-    assert p.returncode == 0, p.stderr[-3000:]
-    return out, p
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        cli.main(["train", *TINY, "--out", str(out)])
+    return out, types.SimpleNamespace(stdout=stdout.getvalue(), stderr=stderr.getvalue())
 
 
 def _checkpoint_meta(run_dir: pathlib.Path, step: int) -> dict:
@@ -162,17 +172,18 @@ def test_tiny_train_then_eval(tiny_run, tmp_path, capsys):
 @pytest.mark.slow
 @pytest.mark.xdist_group("cli")
 def test_resume_after_sigkill_on_scene_a_equals_uninterrupted_run(tiny_run, tmp_path,
-                                                                 killed_after_checkpoint):
+                                                                 killed_after_checkpoint, main):
     """Scene A (MJX state, whose treedef repr holds memory addresses): a CLI run SIGKILLed
-    right after checkpoint 4, resumed in a fresh process with ``--resume``, ends with the
-    bit-identical state and the same evaluation rows as the uninterrupted run."""
+    right after checkpoint 4 in a child process, resumed with ``--resume`` in another
+    process (this one), ends with the bit-identical state and the same evaluation rows as
+    the uninterrupted run."""
     ref, _ = tiny_run
     killed = tmp_path / "killed"
     p = killed_after_checkpoint(4, ["train", *TINY, "--out", str(killed)])
     assert p.returncode == -9 and "NOT KILLED" not in p.stdout, p.stderr[-3000:]
     assert sorted(int(d.name) for d in (killed / "checkpoints").iterdir() if d.name.isdigit()) == [2, 4]
-    p = run("train", "--resume", str(killed), "--quiet")
-    assert p.returncode == 0, p.stderr[-3000:]
+    code, _, err = main("train", "--resume", str(killed), "--quiet")
+    assert code == 0, err[-3000:]
     want, got = _checkpoint_meta(ref, 10), _checkpoint_meta(killed, 10)
     assert got["state_sha256"] == want["state_sha256"]  # every array of the full state
     assert got["state_structure"] == want["state_structure"]
@@ -404,24 +415,26 @@ def test_help_is_plain_prose_with_choices(main):
 
 @pytest.mark.slow
 @pytest.mark.xdist_group("cli")
-def test_refused_checkpoints_are_one_line_errors(tiny_run, tmp_path):
-    """A corrupted and a foreign checkpoint, through --resume: one line, exit status 2."""
+def test_refused_checkpoints_are_one_line_errors(tiny_run, tmp_path, main):
+    """A corrupted and a foreign checkpoint, through --resume: one line, exit status 2
+    (the entry point in this process; the console script's own exit status 2 is
+    test_bad_option_is_refused_before_training's)."""
     ref, _ = tiny_run
     broken = tmp_path / "broken"
     shutil.copytree(ref, broken)
     for f in (broken / "checkpoints" / "10" / "meta").rglob("*"):
         if f.is_file():
             f.write_text("{not json")
-    p = run("train", "--resume", str(broken), "--quiet")
-    lines = p.stderr.strip().splitlines()
-    assert p.returncode == 2 and len(lines) == 1, p.stderr[-2000:]
+    code, _, err = main("train", "--resume", str(broken), "--quiet")
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1, err[-2000:]
     assert lines[0].startswith("mjxreward: error: checkpoint ") and "corrupted" in lines[0]
     foreign = tmp_path / "foreign"
     shutil.copytree(ref, foreign)
     conf = json.loads((foreign / "config.json").read_text())
     conf["config"]["reward"] = "sparse"  # the checkpoints were written by reward sa
     (foreign / "config.json").write_text(json.dumps(conf))
-    p = run("train", "--resume", str(foreign), "--quiet")
-    lines = p.stderr.strip().splitlines()
-    assert p.returncode == 2 and len(lines) == 1, p.stderr[-2000:]
+    code, _, err = main("train", "--resume", str(foreign), "--quiet")
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1, err[-2000:]
     assert "reward: checkpoint has 'sa', this run has 'sparse'" in lines[0]

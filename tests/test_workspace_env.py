@@ -12,6 +12,7 @@ from mjxreward.envs import workspace as W
 from mjxreward.envs.heldout import HELDOUT_SEED, heldout_for, heldout_workspace_layouts, is_workspace
 from mjxreward.planners import ompl_adapter
 from mjxreward.planners.kinematics import ArmKinematics
+from mjxreward.runner.rundir import checkpoint_steps
 
 # Observation slots of obstacle k at the workspace level: vector [19+5k : 22+5k], D_EO at
 # 22+5k, radius at 23+5k (the module doc of mjxreward.envs.arm).
@@ -162,12 +163,22 @@ def test_ompl_adapter_solves_an_easy_workspace_layout():
     assert np.linalg.norm(exact.ee(r.joint_path[-1]) - lay.target) < 0.05
 
 
+class _Crash(BaseException):
+    """Stands for a kill: nothing in the runner catches it."""
+
+
 @pytest.mark.slow
-def test_workspace_curriculum_trains_from_the_cli_resumes_after_sigkill_and_is_judged_per_count(
-        tmp_path, capsys, killed_after_checkpoint):
+def test_workspace_curriculum_trains_from_the_cli_resumes_after_a_crash_and_is_judged_per_count(
+        tmp_path, capsys, monkeypatch):
     """`mjxreward train --env-param randomize=workspace --env-param curriculum=...` (tiny),
-    SIGKILLed after checkpoint 4 and resumed in this (fresh) process; then `mjxreward eval
-    RUN --layouts heldout` on the workspace set: figures overall and per obstacle count.
+    crashed right after writing checkpoint 4 and resumed from disk with `--resume`; then
+    `mjxreward eval RUN --layouts heldout` on the workspace set: figures overall and per
+    obstacle count.
+
+    The crash and the resume are in this process, so the resume reuses the traced program
+    and the level can only come back through the checkpoint. A SIGKILL and a resume in a
+    fresh process are tests/test_cli.py's (scene A); that the workspace curriculum state
+    gets the same checkpoint structure in two processes is tests/test_checkpoint.py's.
 
     The curriculum's rule with threshold 0 raises the level at every decision. Every env's
     episode is truncated at 10 steps (2 iterations of 5), so each of iterations 3, 5, 7 and
@@ -179,6 +190,7 @@ def test_workspace_curriculum_trains_from_the_cli_resumes_after_sigkill_and_is_j
     import json
 
     from mjxreward import cli
+    from mjxreward.runner import checkpoint
 
     out = tmp_path / "ws"
     curriculum = {"threshold": 0.0, "step": 0.25, "min_episodes": 8, "ramp_steps": 800}
@@ -188,8 +200,18 @@ def test_workspace_curriculum_trains_from_the_cli_resumes_after_sigkill_and_is_j
             "--eval-episodes", "2", "--episode-length", "10", "--checkpoint-interval", "2",
             "--quiet", "--env-param", "randomize=workspace",
             "--env-param", f"curriculum={curriculum!r}", "--out", str(out)]
-    p = killed_after_checkpoint(4, args)
-    assert p.returncode == -9, p.stderr[-3000:]
+    save = checkpoint.Checkpointer.save
+
+    def save_then_crash(self, step, *a, **k):
+        save(self, step, *a, **k)
+        if step == 4:
+            raise _Crash
+
+    with monkeypatch.context() as m:
+        m.setattr(checkpoint.Checkpointer, "save", save_then_crash)
+        with pytest.raises(_Crash):
+            cli.main(args)
+    assert checkpoint_steps(out) == [2, 4]
     cli.main(["train", "--resume", str(out), "--quiet"])
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["config"]["env_overrides"] == {"randomize": "workspace", "curriculum": curriculum}
