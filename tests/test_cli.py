@@ -281,7 +281,7 @@ def test_sigterm_stops_an_experiment_worker_on_scene_a(tmp_path):
     (["render", "/"], "'/' is not a run directory"),
     (["render", "/", "--out", "clip.avi"], "unknown video format '.avi'; choose one of ['.gif', '.mp4']"),
     (["render", "/", "--episodes", "0"], "episodes must be an integer >= 1, got 0"),
-    (["experiment", "table9"], "unknown experiment 'table9'; choose one of ['dependable_b', 'dependable_ddpg', 'dependable_workspace', 'table2', 'table3', 'table4', 'table5', 'tuning_b', 'tuning_b_a2c', 'tuning_b_population', 'tuning_ddpg_noise', 'tuning_ddpg_nstep', 'tuning_ppo_levers', 'tuning_workspace', 'tuning_workspace_30m', 'tuning_workspace_curriculum', 'tuning_workspace_curriculum_30m', 'tuning_workspace_ramp', 'tuning_workspace_ramp_60m', 'workspace']"),
+    (["experiment", "table9"], "unknown experiment 'table9'; choose one of ['dependable_b', 'dependable_ddpg', 'dependable_ppo', 'dependable_workspace', 'table2', 'table3', 'table4', 'table5', 'tuning_b', 'tuning_b_a2c', 'tuning_b_population', 'tuning_ddpg_noise', 'tuning_ddpg_nstep', 'tuning_ppo_levers', 'tuning_workspace', 'tuning_workspace_30m', 'tuning_workspace_curriculum', 'tuning_workspace_curriculum_30m', 'tuning_workspace_ramp', 'tuning_workspace_ramp_60m', 'workspace']"),
     (["experiment", "table5", "--only", "scene=C"], "table5 has no scene='C'; its grid lists scene = ['A', 'B']"),
     (["experiment", "table5", "--only", "scene"], "bad --only 'scene': write NAME=VALUE, e.g. scene=A"),
     (["eval", "/", "--layouts", "heldout"], "'/' is not a run directory (it has no config.json)"),

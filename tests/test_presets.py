@@ -132,6 +132,26 @@ def test_the_fresh_ddpg_cells_are_the_chosen_preset_on_seeds_no_run_used():
             assert o.seed + o.seeds <= 1200 or o.seed >= 1210, (name, c)
 
 
+def test_the_fresh_ppo_cells_are_the_changed_preset_on_seeds_no_run_used():
+    """train/experiments/dependable_ppo.toml trains PPO as stage 1 changed it (one
+    minibatch) on scene-B seeds 1100-1109; every other spec's default scale stays off them."""
+    from mjxreward import experiments as ex
+
+    spec = ex.load_spec("dependable_ppo")
+    (cell,) = spec.cells()
+    cfg = ex.cell_config(cell, spec.cell_settings("default", cell))
+    assert cfg == TrainConfig(scene="B", reward="subtask", algorithm="ppo", seeds=10, seed=1100,
+                              timesteps=3_000_000, num_envs=512, num_minibatches=1,
+                              eval_interval=10, checkpoint_interval=20)
+    for name in ex.list_specs():
+        if name == "dependable_ppo":
+            continue
+        other = ex.load_spec(name)
+        for c in other.cells():
+            o = ex.cell_config(c, other.cell_settings("default", c))
+            assert o.seed + o.seeds <= 1100 or o.seed >= 1110, (name, c)
+
+
 @pytest.mark.parametrize("short, long", [("tuning_workspace", "tuning_workspace_30m"),
                                          ("tuning_workspace_curriculum",
                                           "tuning_workspace_curriculum_30m")])
