@@ -146,7 +146,7 @@ def test_bad_config_raises_before_compiling(kwargs, match):
 def test_presets_fill_unset_fields():
     ppo = runner.TrainConfig(scene="toy")
     a2c = runner.TrainConfig(scene="toy", algorithm="a2c")
-    assert (ppo.num_epochs, ppo.num_minibatches, ppo.clipping_epsilon) == (4, 4, 0.2)
+    assert (ppo.num_epochs, ppo.num_minibatches, ppo.clipping_epsilon) == (4, 1, 0.2)
     assert (a2c.num_epochs, a2c.num_minibatches, a2c.gae_lambda) == (1, 1, 1.0)
     assert a2c.clipping_epsilon >= 1e9
     assert runner.TrainConfig(scene="toy", algorithm="a2c", learning_rate=0.1).learning_rate == 0.1

@@ -305,11 +305,13 @@ class _Field:
 
 _COMMON = dict(program=PPOProgram, make_networks=make_networks,
                make_inference_fn=ppo_networks.make_inference_fn, fields=FIELDS, validate=validate)
-# Paper row "DPPO": clipped surrogate, several epochs of minibatches per batch. Four
-# minibatches, not eight: the same passes over the data in half the SGD steps (on CPU,
-# 20% instead of 33% training overhead at 512 envs; both seeds of `make train` converged).
+# Paper row "DPPO": clipped surrogate, several epochs per batch. One minibatch (four epochs
+# over the whole batch), not four: docs/protocol.md, "Why PPO parks in scene B where A2C
+# does not", stage 1 (2026-12-23): of the six settings in which PPO and A2C differ, only
+# minibatches 4 -> 1 converged on 4 of 4 scene-B tuning seeds (the four-minibatch preset: 2
+# of 4). Runs before that date were trained with four (their config.json says so).
 register_agent(Agent(name="ppo", **_COMMON, summary="PPO, the paper's DPPO row", preset=dict(
-    num_minibatches=4, num_epochs=4, clipping_epsilon=0.2, gae_lambda=0.95,
+    num_minibatches=1, num_epochs=4, clipping_epsilon=0.2, gae_lambda=0.95,
     normalize_advantage=True, learning_rate=3e-4)))
 # Paper row "A3C", as synchronous A2C: one step per batch, no clipping, n-step returns.
 register_agent(Agent(name="a2c", **_COMMON, summary="synchronous A2C, the paper's A3C row",

@@ -147,8 +147,9 @@ register_preset(Preset(
 # Its fresh-seed cell is train/experiments/dependable_workspace.toml.
 register_preset(Preset(
     name="dependable-workspace",
+    # Four minibatches: PPO's preset when this was chosen and shown (it changed after).
     config=TrainConfig(scene="A", reward="subtask", algorithm="ppo", timesteps=60_000_000,
-                       num_envs=512, eval_interval=50, eval_episodes=128,
+                       num_envs=512, num_minibatches=4, eval_interval=50, eval_episodes=128,
                        checkpoint_interval=100,
                        env_overrides={"randomize": "workspace",
                                       "curriculum": {"ramp_steps": 17_400_000}}),
