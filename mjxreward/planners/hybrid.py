@@ -2,9 +2,10 @@
 
 For each query the policy's episode (its joint path, from
 :func:`mjxreward.runner.policy.evaluate_layouts` with ``joint_paths=True``) is checked the
-way an OMPL path is: densely interpolated in joint space, every state at margin 0 by the
-env's collision rule (:class:`~mjxreward.planners.kinematics.ArmKinematics`), and its last
-state within the success radius of the target. A proposal that passes is the answer. One
+way an OMPL path is: each straight joint-space segment certified collision-free at margin
+0 by the env's collision rule (:mod:`mjxreward.planners.certify`, with
+:class:`~mjxreward.planners.kinematics.ArmKinematics`), every state inside the joint
+limits, and its last state within the success radius of the target. A proposal that passes is the answer. One
 that fails, or a query the policy did not solve, goes to OMPL with the full time limit
 (:func:`mjxreward.planners.ompl_adapter.plan`): the very call OMPL alone makes for that
 query, with the same configuration, seed and time limit. So the hybrid's success is at
@@ -20,6 +21,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from mjxreward.envs.scene import ArmScene
+from mjxreward.planners.certify import certify_path
 from mjxreward.planners.kinematics import ArmKinematics
 from mjxreward.planners.ompl_adapter import DENSITY, plan
 
@@ -60,13 +62,15 @@ def dense_path(joint_path: np.ndarray, density: float = DENSITY) -> np.ndarray:
 
 
 def verify(kin: ArmKinematics, joint_path: np.ndarray, target, goal_tolerance: float = 0.05) -> str:
-    """Why ``joint_path`` is not a solution ("" when it is): a dense state in collision at
-    ``kin``'s margin, or a last state outside the goal region."""
-    dense = dense_path(joint_path)
-    for q in dense:
-        if kin.in_collision(q):
-            return "the proposal collides when checked densely"
-    if np.linalg.norm(kin.ee(dense[-1]) - np.asarray(target)) >= goal_tolerance:
+    """Why ``joint_path`` is not a solution ("" when it is): a state outside the joint
+    limits, a segment not certified collision-free at ``kin``'s margin
+    (:func:`mjxreward.planners.certify.certify_path`: sound, where a fixed sampling
+    density can miss a contact between its states), or a last state outside the goal
+    region."""
+    why = certify_path(kin, joint_path)
+    if why:
+        return why.replace("the path", "the proposal")
+    if np.linalg.norm(kin.ee(np.asarray(joint_path)[-1]) - np.asarray(target)) >= goal_tolerance:
         return "the proposal ends outside the goal region"
     return ""
 

@@ -108,6 +108,53 @@ class ArmKinematics:
         return s.floor_z is not None and bool(
             np.any(np.minimum(a[:, 2], b[:, 2]) - s.arm_radius < s.floor_z + self.margin))
 
+    def clearance(self, q) -> float:
+        """The smallest distance, m, from an arm capsule to an obstacle surface or the floor
+        at configuration ``q``, less ``margin`` (negative: ``in_collision``; the same rule)."""
+        self._forward(q)
+        if self.checker == "mujoco":
+            m, d, ft = self.model, self.data, self._fromto
+            return min(mujoco.mj_geomDistance(m, d, a, o, 10.0, ft) for a, o in self._pairs) - self.margin
+        s = self.scene
+        centre = self.data.geom_xpos[s.arm_geoms]
+        axis = self.data.geom_xmat[s.arm_geoms].reshape(-1, 3, 3)[:, :, 2]
+        a, b = centre - s.arm_half[:, None] * axis, centre + s.arm_half[:, None] * axis
+        dist = point_segment_distance(self.obstacles[:, None, :], a[None], b[None])
+        c = float(np.min(dist - s.arm_radius[None] - self.radii[:, None]))
+        if s.floor_z is not None:
+            c = min(c, float(np.min(np.minimum(a[:, 2], b[:, 2]) - s.arm_radius)) - s.floor_z)
+        return c - self.margin
+
+    def joint_reach(self) -> np.ndarray:
+        """(6,) for each arm joint, a bound, m per rad (m per m for a slide joint), on the
+        speed of any arm capsule point per unit of that joint's velocity, in every
+        configuration: the distances down the chain of joint anchors to the capsule's
+        farther axis end, plus its radius (each a rigid distance; the triangle inequality).
+        ``mjxreward.planners.certify`` walks segments by it."""
+        m, d, s = self.model, self.data, self.scene
+        self._forward(s.home_qpos[:6])
+        joints = [j for j in range(m.njnt) if m.jnt_qposadr[j] < 6]
+        reach = np.zeros(6)
+        for g, half, r in zip(s.arm_geoms, s.arm_half, s.arm_radius):
+            chain, b = [], int(m.geom_bodyid[g])  # the joints that move geom g, root first
+            while b > 0:
+                chain = [j for j in joints if m.jnt_bodyid[j] == b] + chain
+                b = int(m.body_parentid[b])
+            centre, axis = d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3)[:, 2]
+            ends = (centre - half * axis, centre + half * axis)
+            tail = 0.0  # the bound from the chain's last anchor back to joint j's, built outward
+            for i in range(len(chain) - 1, -1, -1):
+                j = chain[i]
+                if i + 1 < len(chain):
+                    tail += float(np.linalg.norm(d.xanchor[chain[i + 1]] - d.xanchor[j]))
+                last = d.xanchor[chain[-1]]
+                bound = tail + max(float(np.linalg.norm(e - last)) for e in ends) + float(r)
+                if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE:
+                    bound = 1.0
+                k = int(m.jnt_qposadr[j])
+                reach[k] = max(reach[k], bound)
+        return reach
+
     def solve_ik(self, target, q0, iterations: int = 200, tolerance: float = 0.01,
                  damping: float = 0.05) -> np.ndarray | None:
         """Joint angles (6,) putting the end effector within ``tolerance`` of ``target``,

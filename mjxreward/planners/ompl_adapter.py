@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 from mjxreward.envs.scene import ArmScene, Layout
+from mjxreward.planners.certify import certify_path
 from mjxreward.planners.kinematics import ArmKinematics
 
 #: Fraction of the joint space's extent between checked states of a segment: the 12.6 rad
@@ -264,12 +265,15 @@ def plan(scene: ArmScene, layout: Layout, time_limit: float = 5.0, goal_toleranc
     else:
         ss.simplifySolution(float(config.simplify_seconds))
     path = ss.getSolutionPath()
+    waypoints = np.array([[path.getState(k)[i] for i in range(6)] for k in range(path.getStateCount())])
+    # The same final check as the hybrid's proposals, inside the query's time.
+    exact = ArmKinematics(scene, layout, margin=0.0)
+    why = certify_path(exact, waypoints)
     path.interpolate(max(2, int(np.ceil(path.length() * DENSITY))))
     dense = np.array([[path.getState(k)[i] for i in range(6)] for k in range(path.getStateCount())])
     seconds = time.perf_counter() - t0
-    exact = ArmKinematics(scene, layout, margin=0.0)
-    if any(exact.in_collision(q) for q in dense):
-        return PlanResult(False, float("nan"), seconds, dense, "path collides when checked densely")
+    if why:
+        return PlanResult(False, float("nan"), seconds, dense, why)
     if np.linalg.norm(exact.ee(dense[-1]) - np.asarray(layout.target)) >= goal_tolerance:
         return PlanResult(False, float("nan"), seconds, dense, "path ends outside the goal region")
     return PlanResult(True, exact.ee_path_length(dense), seconds, dense)
