@@ -123,13 +123,20 @@ def test_the_fresh_ddpg_cells_are_the_chosen_preset_on_seeds_no_run_used():
                                   seeds=10, seed=1200, timesteps=3_000_000, num_envs=512,
                                   eval_interval=10, checkpoint_interval=20)
         assert (cfg.exploration_noise, cfg.n_step) == (0.3, 3)
+    _other_specs_stay_off("dependable_ddpg", 1200, 1210)
+
+
+def _other_specs_stay_off(spec_name: str, first: int, end: int) -> None:
+    """Every spec but ``spec_name`` trains its default scale on seeds outside [first, end)."""
+    from mjxreward import experiments as ex
+
     for name in ex.list_specs():
-        if name == "dependable_ddpg":
+        if name == spec_name:
             continue
         other = ex.load_spec(name)
         for c in other.cells():
             o = ex.cell_config(c, other.cell_settings("default", c))
-            assert o.seed + o.seeds <= 1200 or o.seed >= 1210, (name, c)
+            assert o.seed + o.seeds <= first or o.seed >= end, (name, c)
 
 
 def test_the_fresh_ppo_cells_are_the_changed_preset_on_seeds_no_run_used():
@@ -143,13 +150,7 @@ def test_the_fresh_ppo_cells_are_the_changed_preset_on_seeds_no_run_used():
     assert cfg == TrainConfig(scene="B", reward="subtask", algorithm="ppo", seeds=10, seed=1100,
                               timesteps=3_000_000, num_envs=512, num_minibatches=1,
                               eval_interval=10, checkpoint_interval=20)
-    for name in ex.list_specs():
-        if name == "dependable_ppo":
-            continue
-        other = ex.load_spec(name)
-        for c in other.cells():
-            o = ex.cell_config(c, other.cell_settings("default", c))
-            assert o.seed + o.seeds <= 1100 or o.seed >= 1110, (name, c)
+    _other_specs_stay_off("dependable_ppo", 1100, 1110)
 
 
 @pytest.mark.parametrize("short, long", [("tuning_workspace", "tuning_workspace_30m"),

@@ -114,7 +114,8 @@ class ArmKinematics:
         self._forward(q)
         if self.checker == "mujoco":
             m, d, ft = self.model, self.data, self._fromto
-            return min(mujoco.mj_geomDistance(m, d, a, o, 10.0, ft) for a, o in self._pairs) - self.margin
+            return min((mujoco.mj_geomDistance(m, d, a, o, 10.0, ft) for a, o in self._pairs),
+                       default=np.inf) - self.margin  # nothing to hit: no active obstacle, no floor
         s = self.scene
         centre = self.data.geom_xpos[s.arm_geoms]
         axis = self.data.geom_xmat[s.arm_geoms].reshape(-1, 3, 3)[:, :, 2]
