@@ -5,8 +5,8 @@ For each query the policy's episode (its joint path, from
 way an OMPL path is: each straight joint-space segment certified collision-free at margin
 0 by the env's collision rule (:mod:`mjxreward.planners.certify`, with
 :class:`~mjxreward.planners.kinematics.ArmKinematics`), every state inside the joint
-limits, and its last state within the success radius of the target. A proposal that passes is the answer. One
-that fails, or a query the policy did not solve, goes to OMPL with the full time limit
+limits, and its last state within the success radius of the target. A proposal that
+passes is the answer. One that fails, or a query the policy did not solve, goes to OMPL with the full time limit
 (:func:`mjxreward.planners.ompl_adapter.plan`): the very call OMPL alone makes for that
 query, with the same configuration, seed and time limit. So the hybrid's success is at
 least OMPL's alone, up to OMPL's own run-to-run randomness (its sampler is not seeded:

@@ -5,7 +5,8 @@ configuration whose end effector lies within ``goal_tolerance`` of the target (t
 success radius), given to OMPL as a few collision-free inverse-kinematics solutions
 (``ompl.base.GoalStates``). States are checked by the env's collision rule with a small
 ``margin`` (segments between states are checked at a finite resolution); the simplified
-path is then checked densely at margin 0, so "success" means the same as in the env.
+path is then certified at margin 0 (:mod:`mjxreward.planners.certify`, inside the query's
+seconds), so "success" means the same as in the env.
 
 OMPL is optional (``pip install -e ".[planners]"``, the ``ompl`` 2.0 wheel; its nanobind API
 differs from the 1.x tutorials: states come from ``StateSpace.allocState()`` and are set by
