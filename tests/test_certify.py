@@ -18,10 +18,8 @@ def scene():
 
 
 def _capsule_ends(kin, q):
-    kin._forward(q)
-    s, d = kin.scene, kin.data
-    centre, axis = d.geom_xpos[s.arm_geoms], d.geom_xmat[s.arm_geoms].reshape(-1, 3, 3)[:, :, 2]
-    return np.concatenate([centre - s.arm_half[:, None] * axis, centre + s.arm_half[:, None] * axis])
+    kin.ee(q)  # sets the configuration
+    return np.concatenate(kin.capsule_axes())
 
 
 def test_no_capsule_point_moves_faster_than_the_reach_bound(scene):

@@ -90,6 +90,14 @@ class ArmKinematics:
         self._forward(q)
         return self.data.site_xpos[self.scene.ee_site].copy()
 
+    def capsule_axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Both (n, 3) end points of each arm capsule's axis, m, in the configuration last
+        set by ``ee``, ``in_collision`` or ``clearance``."""
+        s = self.scene
+        centre = self.data.geom_xpos[s.arm_geoms]
+        axis = self.data.geom_xmat[s.arm_geoms].reshape(-1, 3, 3)[:, :, 2]
+        return centre - s.arm_half[:, None] * axis, centre + s.arm_half[:, None] * axis
+
     def in_collision(self, q) -> bool:
         """True when configuration ``q`` puts an arm capsule within ``margin`` of an
         obstacle surface or of the floor."""
@@ -99,9 +107,7 @@ class ArmKinematics:
             return any(mujoco.mj_geomDistance(m, d, a, o, reach, ft) < self.margin
                        for a, o in self._pairs)
         s = self.scene
-        centre = self.data.geom_xpos[s.arm_geoms]
-        axis = self.data.geom_xmat[s.arm_geoms].reshape(-1, 3, 3)[:, :, 2]
-        a, b = centre - s.arm_half[:, None] * axis, centre + s.arm_half[:, None] * axis
+        a, b = self.capsule_axes()
         dist = point_segment_distance(self.obstacles[:, None, :], a[None], b[None])  # (K, n)
         if np.any(dist < s.arm_radius[None] + self.radii[:, None] + self.margin):
             return True
@@ -117,9 +123,7 @@ class ArmKinematics:
             return min((mujoco.mj_geomDistance(m, d, a, o, 10.0, ft) for a, o in self._pairs),
                        default=np.inf) - self.margin  # nothing to hit: no active obstacle, no floor
         s = self.scene
-        centre = self.data.geom_xpos[s.arm_geoms]
-        axis = self.data.geom_xmat[s.arm_geoms].reshape(-1, 3, 3)[:, :, 2]
-        a, b = centre - s.arm_half[:, None] * axis, centre + s.arm_half[:, None] * axis
+        a, b = self.capsule_axes()
         dist = point_segment_distance(self.obstacles[:, None, :], a[None], b[None])
         c = float(np.min(dist - s.arm_radius[None] - self.radii[:, None]))
         if s.floor_z is not None:
@@ -143,13 +147,14 @@ class ArmKinematics:
                 b = int(m.body_parentid[b])
             centre, axis = d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3)[:, 2]
             ends = (centre - half * axis, centre + half * axis)
+            last = d.xanchor[chain[-1]]  # the geom is rigid from here on
+            own = max(float(np.linalg.norm(e - last)) for e in ends) + float(r)
             tail = 0.0  # the bound from the chain's last anchor back to joint j's, built outward
             for i in range(len(chain) - 1, -1, -1):
                 j = chain[i]
                 if i + 1 < len(chain):
                     tail += float(np.linalg.norm(d.xanchor[chain[i + 1]] - d.xanchor[j]))
-                last = d.xanchor[chain[-1]]
-                bound = tail + max(float(np.linalg.norm(e - last)) for e in ends) + float(r)
+                bound = tail + own
                 if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE:
                     bound = 1.0
                 k = int(m.jnt_qposadr[j])
