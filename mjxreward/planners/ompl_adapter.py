@@ -2,8 +2,11 @@
 
 A query is one layout. The start is the scene's home pose; the goal region is every
 configuration whose end effector lies within ``goal_tolerance`` of the target (the env's
-success radius), given to OMPL as a few collision-free inverse-kinematics solutions
-(``ompl.base.GoalStates``). States are checked by the env's collision rule with a small
+success radius). OMPL is given it in one of two ways (:class:`PlannerConfig`'s ``goal``):
+``"states"``, a few collision-free inverse-kinematics solutions aimed at the target itself
+(``ompl.base.GoalStates``; the published figures' way), or ``"region"``, goals drawn from
+the whole success region by :class:`~mjxreward.planners.goals.GoalRegion` and added while
+the planner runs, between slices of its time limit. States are checked by the env's collision rule with a small
 ``margin`` (segments between states are checked at a finite resolution); the simplified
 path is then certified at margin 0 (:mod:`mjxreward.planners.certify`, inside the query's
 seconds), so "success" means the same as in the env.
@@ -22,6 +25,7 @@ import numpy as np
 
 from mjxreward.envs.scene import ArmScene, Layout
 from mjxreward.planners.certify import certify_path
+from mjxreward.planners.goals import GoalRegion
 from mjxreward.planners.kinematics import ArmKinematics
 
 #: Fraction of the joint space's extent between checked states of a segment: the 12.6 rad
@@ -57,6 +61,13 @@ class PlannerConfig:
         single pass.
       checker: the collision checker (``"auto"``: MuJoCo's distances where they apply;
         :class:`~mjxreward.planners.kinematics.ArmKinematics`).
+      goal: ``"states"`` (the IK settings above, aimed at the target, at ``margin``) or
+        ``"region"`` (the env's whole success region, at the env's margin: see the module
+        doc; ``ik_*``, ``near_start_spread``, ``goals`` and ``nearest_goal_first`` unused).
+      region_slice: with ``goal="region"``, seconds of planning between two rounds of goal
+        draws.
+      region_draws: with ``goal="region"``, IK draws per round (the first round repeats
+        until a goal is found or the time limit is spent).
     """
 
     name: str
@@ -69,19 +80,24 @@ class PlannerConfig:
     nearest_goal_first: bool = False
     simplify_seconds: float | None = None
     checker: str = "auto"
+    goal: str = "states"
+    region_slice: float = 0.05
+    region_draws: int = 4
 
 
 #: The configurations: ``baseline`` is the adapter as its published figures were measured
 #: (results/workspace/heldout/planner.txt; its collision decisions are the same with either
 #: checker, only its time differs: ``checker="numpy"`` reproduces that too); ``tuned`` is
 #: RRT-Connect as a careful user runs it; ``rrtstar`` is the tuned setup with an
-#: asymptotically optimal planner for path length.
+#: asymptotically optimal planner for path length; ``region`` is the tuned setup given the
+#: env's whole success region as its goal (the policy's goal).
 CONFIGS = {c.name: c for c in (
     PlannerConfig("baseline", margin=MARGIN, checker="numpy"),
     PlannerConfig("tuned", margin=0.005, ik_near_start=8, goals=8, nearest_goal_first=True,
                   simplify_seconds=1.0),
     PlannerConfig("rrtstar", planner="rrtstar", margin=0.005, ik_near_start=8, goals=8,
                   nearest_goal_first=True, simplify_seconds=1.0),
+    PlannerConfig("region", margin=0.005, simplify_seconds=1.0, goal="region"),
 )}
 
 
@@ -197,7 +213,8 @@ def plan(scene: ArmScene, layout: Layout, time_limit: float = 5.0, goal_toleranc
       scene: the loaded scene.
       layout: the target (3,) and obstacle centres (K, 3), m; or one ``WorkspaceLayout``
         (radii and active slots too; plan on the workspace model's scene).
-      time_limit: seconds OMPL may plan (an asymptotically optimal planner uses all of it).
+      time_limit: seconds OMPL may plan (an asymptotically optimal planner uses all of it);
+        with ``goal="region"``, seconds for drawing goals and planning together.
       goal_tolerance: the success radius around the target, m.
       seed: seeds the IK restarts, and OMPL itself where nothing in this process has
         (:func:`seed_ompl`).
@@ -213,6 +230,8 @@ def plan(scene: ArmScene, layout: Layout, time_limit: float = 5.0, goal_toleranc
         config = CONFIGS[config]
     if config.planner not in PLANNERS:
         raise ValueError(f"unknown planner {config.planner!r}; choose one of {sorted(PLANNERS)}")
+    if config.goal not in ("states", "region"):
+        raise ValueError(f"unknown goal {config.goal!r}; choose 'states' or 'region'")
     import ompl.base as ob
     import ompl.geometric as og
     import ompl.util as ou
@@ -229,9 +248,17 @@ def plan(scene: ArmScene, layout: Layout, time_limit: float = 5.0, goal_toleranc
 
     if kin.in_collision(start_q):
         return fail("start pose in collision")
-    goals = _goals(kin, layout.target, start_q, goal_tolerance, np.random.default_rng(seed),
-                   config.ik_tries if ik_tries is None else ik_tries, config.ik_near_start,
-                   config.near_start_spread, config.goals, config.nearest_goal_first)
+    exact = ArmKinematics(scene, layout, margin=0.0)
+    region = None
+    if config.goal == "region":
+        region = GoalRegion(exact, start_q, goal_tolerance, np.random.default_rng(seed))
+        while not region.goals and time.perf_counter() - t0 < time_limit:
+            region.draw(config.region_draws)
+        goals = region.goals
+    else:
+        goals = _goals(kin, layout.target, start_q, goal_tolerance, np.random.default_rng(seed),
+                       config.ik_tries if ik_tries is None else ik_tries, config.ik_near_start,
+                       config.near_start_spread, config.goals, config.nearest_goal_first)
     if not goals:
         return fail("no collision-free inverse-kinematics solution")
 
@@ -242,7 +269,14 @@ def plan(scene: ArmScene, layout: Layout, time_limit: float = 5.0, goal_toleranc
         bounds.setHigh(i, float(kin.upper[i]))
     space.setBounds(bounds)
     ss = og.SimpleSetup(space)
-    ss.setStateValidityChecker(lambda s: not kin.in_collision([s[i] for i in range(6)]))
+    if region is None:
+        ss.setStateValidityChecker(lambda s: not kin.in_collision([s[i] for i in range(6)]))
+    else:  # the planning margin everywhere but in the goal region, which is the env's
+        def valid(s):
+            q = [s[i] for i in range(6)]
+            return not kin.in_collision(q) or region.contains(q)
+
+        ss.setStateValidityChecker(valid)
     si = ss.getSpaceInformation()
     si.setStateValidityCheckingResolution(CHECK_RESOLUTION)
 
@@ -258,7 +292,20 @@ def plan(scene: ArmScene, layout: Layout, time_limit: float = 5.0, goal_toleranc
         goal.addState(state(q))
     ss.setGoal(goal)
     ss.setPlanner(getattr(og, PLANNERS[config.planner])(si))
-    ss.solve(float(time_limit))
+    if region is None:
+        ss.solve(float(time_limit))
+    else:
+        # OMPL's GoalLazySamples would call Python from its own thread, which waits for the
+        # GIL while the planner's thread holds it; so goals are drawn here between slices,
+        # and the planner's trees carry over from one slice to the next.
+        while not ss.haveExactSolutionPath():
+            left = time_limit - (time.perf_counter() - t0)
+            if left <= 0:
+                break
+            ss.solve(float(min(config.region_slice, left)))
+            if not ss.haveExactSolutionPath():
+                for q in region.draw(config.region_draws):
+                    goal.addState(state(q))
     if not ss.haveExactSolutionPath():
         return fail(f"no path within {time_limit} s")
     if config.simplify_seconds is None:
@@ -268,7 +315,6 @@ def plan(scene: ArmScene, layout: Layout, time_limit: float = 5.0, goal_toleranc
     path = ss.getSolutionPath()
     waypoints = np.array([[path.getState(k)[i] for i in range(6)] for k in range(path.getStateCount())])
     # The same final check as the hybrid's proposals, inside the query's time.
-    exact = ArmKinematics(scene, layout, margin=0.0)
     why = certify_path(exact, waypoints)
     path.interpolate(max(2, int(np.ceil(path.length() * DENSITY))))
     dense = np.array([[path.getState(k)[i] for i in range(6)] for k in range(path.getStateCount())])
