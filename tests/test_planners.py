@@ -315,7 +315,8 @@ def test_bench_planner_hybrid_charges_each_query_its_own_rollout(monkeypatch, tm
     monkeypatch.setattr(H, "plan", fake_plan)
     monkeypatch.setattr(policy_mod, "evaluate_layouts", fake_rollout)
     planner.main(["--run", str(tmp_path), "--layouts", "2", "--config", "tuned", "--hybrid",
-                  "--ompl-seed", "7", "--json", str(tmp_path / "hy.json")])
+                  "--ompl-seed", "7", "--json", str(tmp_path / "hy.json"),
+                  "--records", str(tmp_path / "hy.log")])
     doc = json.loads((tmp_path / "hy.json").read_text())
     assert seeds == [7] and doc["ompl_seed"] == 7  # seeded once, before the queries
     h = doc["hybrid"]
@@ -327,6 +328,21 @@ def test_bench_planner_hybrid_charges_each_query_its_own_rollout(monkeypatch, tm
     out = capsys.readouterr().out
     assert "policy alone, one query at a time: latency median 0.2000 s" in out
     assert "hybrid (tuned OMPL fallback): success 1.000 (1 from the policy, 1 from OMPL)" in out
+    # The per-query records: every planner charged its whole query, a failure its reason.
+    from mjxreward.bench.records import read_log
+
+    recs = {(r.planner, r.layout): r for r in read_log(tmp_path / "hy.log")}
+    assert sorted(recs) == [("hybrid", 0), ("hybrid", 1), ("ompl-tuned", 0), ("ompl-tuned", 1),
+                            ("policy", 0), ("policy", 1)]
+    assert [recs["ompl-tuned", i].time for i in (0, 1)] == [0.25, 0.25]
+    assert recs["policy", 0].solved and 0.1 <= recs["policy", 0].time < 0.2
+    assert recs["policy", 0].joint_path_length == 0.0 and recs["policy", 0].clearance > 0
+    assert not recs["policy", 1].solved and recs["policy", 1].reason == "did not reach the target"
+    assert 0.3 <= recs["policy", 1].time < 0.4
+    assert recs["hybrid", 1].solved and recs["hybrid", 1].ee_path_length == 0.7
+    assert recs["hybrid", 1].time >= 0.3 and recs["hybrid", 1].obstacles == 1
+    assert "policy vs hybrid: both 1, only policy 0, only hybrid 1, neither 0" in out
+    assert f"records: {tmp_path / 'hy.log'}" in out
 
 
 @pytest.mark.parametrize("flag, value, message", [

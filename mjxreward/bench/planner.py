@@ -13,6 +13,7 @@ overall and per obstacle count.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import pathlib
 
@@ -37,6 +38,9 @@ def _args(argv):
                    help="only time one collision check per checker on the held-out layouts")
     p.add_argument("--ompl-seed", type=_seed, default=0,
                    help="OMPL's seed for this process (an integer >= 0; ompl_adapter.seed_ompl)")
+    p.add_argument("--records", type=pathlib.Path, default=None,
+                   help="also write one record per (planner, layout) here, in OMPL's benchmark "
+                        "log format (mjxreward.bench.records), and print the tables derived from them")
     return p.parse_args(argv)
 
 
@@ -158,21 +162,26 @@ def main(argv=None) -> None:
               f"{n} layouts x 2,000 random configurations: "
               + ", ".join(f"{k} {v:.1f} us" for k, v in cost.items()))
         return
+    import time
+
+    started = time.perf_counter()
     ompl_adapter.seed_ompl(a.ompl_seed)  # before the first query: its paths repeat with the seed
     rows = [ompl_adapter.plan(s, _one(lay, i), a.time_limit, seed=i, config=a.config) for i in range(n)]
-    policy = None
+    policy = single = hy = None
     if a.run is not None:
         from mjxreward.runner.policy import evaluate_layouts
 
-        policy = evaluate_layouts(a.run, lay, seed_index=a.seed_index, joint_paths=a.hybrid)
+        policy = evaluate_layouts(a.run, lay, seed_index=a.seed_index,
+                                  joint_paths=a.hybrid or a.records is not None)
     c = compare(rows, policy)
+    if policy is not None and (a.hybrid or a.records is not None):
+        # One query alone: each is charged its own batch-1 rollout, compile excluded.
+        single = evaluate_layouts(a.run, lay, seed_index=a.seed_index, batch=1)["batch_seconds"]
     if a.hybrid and policy is not None:
         from mjxreward.planners import hybrid as hybrid_lib
 
         hy = hybrid_lib.hybrid(s, [_one(lay, i) for i in range(n)], policy, a.time_limit,
                                config=a.config)
-        # One query alone: each is charged its own batch-1 rollout, compile excluded.
-        single = evaluate_layouts(a.run, lay, seed_index=a.seed_index, batch=1)["batch_seconds"]
         c["policy_latency"] = latency_figures(single)
         c["hybrid"] = hybrid_lib.summarize(hy, policy_seconds=single)
         c["hybrid"]["reasons"] = _count(r.reason for r in hy if r.source != "policy")
@@ -199,6 +208,18 @@ def main(argv=None) -> None:
               f"from the policy, {h['from_ompl']} from OMPL), median path {path}, latency median "
               f"{h['seconds_median']:.4f} s, p95 {h['seconds_p95']:.4f} s (one query at a time: "
               "its batch-1 rollout, the check and any fallback)")
+    if a.records is not None:
+        from mjxreward.bench.records import write_log
+        from mjxreward.planners.ompl_adapter import CONFIGS
+
+        recs = query_records(s, lay, rows, a.config, policy, single, hy)
+        cmd = "mjxreward bench planner " + " ".join(argv or [])
+        write_log(a.records, recs, "planner", a.time_limit, a.ompl_seed,
+                  f"{cmd}\n{which}: {n} held-out layouts", properties={"layouts": n},
+                  settings={f"ompl-{a.config}": dataclasses.asdict(CONFIGS[a.config])},
+                  total_seconds=time.perf_counter() - started)
+        _records_tables(recs)
+        print(f"records: {a.records}")
     if a.json is not None:
         from mjxreward.runner.rundir import stamp
 
@@ -206,6 +227,70 @@ def main(argv=None) -> None:
                                       "seed_index": a.seed_index if a.run is not None else None,
                                       "ompl_failures": reasons, "ompl_seed": a.ompl_seed,
                                       "provenance": stamp()}, indent=2) + "\n")
+
+
+def query_records(scene, layouts, ompl_rows=None, config: str = "", policy=None,
+                  single=None, hybrid_rows=None) -> list:
+    """One :class:`~mjxreward.bench.records.QueryRecord` per (planner, layout), every
+    planner charged its whole query: OMPL its ``seconds`` (IK, planning, simplification and
+    the certified check); the policy its batch-1 rollout (``single``, one per query) and the
+    certified check of its path (``hybrid.verify``: a success is one the check passes); the
+    hybrid its rollout, check and any fallback."""
+    import time
+
+    from mjxreward.bench.records import QueryRecord, path_measures
+    from mjxreward.planners import hybrid as hybrid_lib
+    from mjxreward.planners.kinematics import ArmKinematics
+
+    n = len(np.asarray(layouts.target))
+    counts = (np.asarray(layouts.active).sum(-1) if hasattr(layouts, "active")
+              else np.full(n, np.asarray(layouts.obstacles).shape[-2]))
+    out = []
+    for i in range(n):
+        lay = _one(layouts, i)
+        kin = ArmKinematics(scene, lay, margin=0.0)
+        k = int(counts[i])
+        if ompl_rows is not None:
+            r = ompl_rows[i]
+            jl, cl = path_measures(kin, r.joint_path if r.success else None)
+            out.append(QueryRecord(f"ompl-{config}", i, k, bool(r.success), float(r.seconds),
+                                   float(r.path_length), jl, cl, r.reason))
+        if policy is not None:
+            t0 = time.perf_counter()
+            path = hybrid_lib.proposal(policy["qpos"][i], policy["success"][i])
+            if path is None:
+                why = "collided" if policy["collision"][i] > 0 else "did not reach the target"
+            else:
+                why = hybrid_lib.verify(kin, path, lay.target)
+            spent = time.perf_counter() - t0 + float(single[i])
+            ok = path is not None and not why
+            jl, cl = path_measures(kin, hybrid_lib.dense_path(path) if ok else None)
+            ee = kin.ee_path_length(hybrid_lib.dense_path(path)) if ok else float("nan")
+            out.append(QueryRecord("policy", i, k, ok, spent, ee, jl, cl, why))
+        if hybrid_rows is not None:
+            h = hybrid_rows[i]
+            jl, cl = path_measures(kin, hybrid_lib.dense_path(h.joint_path) if h.success else None)
+            out.append(QueryRecord("hybrid", i, k, bool(h.success), float(h.seconds) + float(single[i]),
+                                   float(h.path_length), jl, cl, h.reason))
+    return out
+
+
+def _records_tables(records) -> None:
+    """Prints the per-planner table and the paired comparisons derived from ``records``."""
+    from mjxreward.bench.records import paired, summarize
+
+    print(f"{'from the per-query records':28}{'queries':>8}{'success':>9}{'path (m)':>10}"
+          f"{'time median (s)':>17}{'p95 (s)':>10}")
+    for p, f in summarize(records).items():
+        path = "–" if f["ee_path_median"] is None else f"{f['ee_path_median']:.3f}"
+        print(f"  {p:26}{f['queries']:>8}{f['success']:>9.3f}{path:>10}{f['time_median']:>17.4f}"
+              f"{f['time_p95']:>10.4f}")
+    names = list(dict.fromkeys(r.planner for r in records))
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            c = paired(records, a, b)
+            print(f"  {a} vs {b}: both {c['both']}, only {a} {c['only_a']}, only {b} {c['only_b']}, "
+                  f"neither {c['neither']} (exact McNemar p = {c['mcnemar_p']:.3g})")
 
 
 def _count(reasons) -> dict:

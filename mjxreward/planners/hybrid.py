@@ -37,6 +37,7 @@ class HybridResult(NamedTuple):
       seconds: this query's wall time here: verifying the proposal, plus OMPL's when it
         fell back (the policy's own rollout time is the caller's to add: batched or not).
       reason: why the proposal was refused ("" when it passed), then OMPL's failure reason.
+      joint_path: (N, 6) the answer's joint path, rad (``None`` without one).
     """
 
     success: bool
@@ -44,6 +45,7 @@ class HybridResult(NamedTuple):
     path_length: float
     seconds: float
     reason: str
+    joint_path: np.ndarray | None = None
 
 
 def dense_path(joint_path: np.ndarray, density: float = DENSITY) -> np.ndarray:
@@ -112,11 +114,12 @@ def hybrid(scene: ArmScene, layouts: Sequence, policy: dict, time_limit: float =
             reason = verify(kin, path, lay.target, goal_tolerance)
             if not reason:
                 out.append(HybridResult(True, "policy", kin.ee_path_length(dense_path(path)),
-                                        time.perf_counter() - t0, ""))
+                                        time.perf_counter() - t0, "", path))
                 continue
         r = plan(scene, lay, time_limit, goal_tolerance, seed=seed + i, config=config)
         out.append(HybridResult(r.success, "ompl" if r.success else "none", r.path_length,
-                                time.perf_counter() - t0, "; ".join(x for x in (reason, r.reason) if x)))
+                                time.perf_counter() - t0, "; ".join(x for x in (reason, r.reason) if x),
+                                r.joint_path if r.success else None))
     return out
 
 

@@ -1,0 +1,215 @@
+"""Per-query records of a planner benchmark, in OMPL's benchmark log format.
+
+One record is one (planner, layout) query: solved or not, its wall time, the end
+effector's and the joints' path lengths, the path's smallest clearance and, for a failure,
+the reason. The planner benchmark writes every planner's records into one log
+(:func:`write_log`) in the format that OMPL's ``ompl_benchmark_statistics.py`` reads into
+an SQLite database (the one Planner Arena shows); :func:`read_log` reads it back, and
+every table of the benchmark is derived from the records (:func:`summarize`,
+:func:`paired`).
+
+The log's layout, as that parser reads it: a version line, the experiment's name and
+properties, host, date, the setup and CPU as ``<<<| ... |>>>`` blocks, the seed, the time
+and memory limits, the run count, the total time, the enum types (here: ``reason``, the
+failure reasons), then per planner its name, its settings, the property names with their
+SQL types, and one line of values per run (``v; v; ...; ``), ending with ``.``.
+"""
+
+from __future__ import annotations
+
+import datetime
+import math
+import platform
+from typing import NamedTuple, Sequence
+
+import numpy as np
+
+
+class QueryRecord(NamedTuple):
+    """One planner's outcome on one held-out layout.
+
+    Attributes:
+      planner: the planner's name (``ompl-tuned``, ``policy``, ``hybrid``, ...).
+      layout: the layout's index in the held-out set.
+      obstacles: the layout's obstacle count.
+      solved: a path certified collision-free that ends in the goal region.
+      time: the query's wall time, s (everything the planner is charged).
+      ee_path_length: the end effector's path length, m (NaN unsolved).
+      joint_path_length: the joint-space path length, rad (NaN unsolved).
+      clearance: the smallest clearance along the path's checked states, m (NaN unsolved).
+      reason: why it failed ("" when solved).
+    """
+
+    planner: str
+    layout: int
+    obstacles: int
+    solved: bool
+    time: float
+    ee_path_length: float = math.nan
+    joint_path_length: float = math.nan
+    clearance: float = math.nan
+    reason: str = ""
+
+
+# Property names and SQL types in the log, in record order after ``planner``.
+_PROPS = (("layout", "INTEGER"), ("obstacles", "INTEGER"), ("solved", "BOOLEAN"), ("time", "REAL"),
+          ("ee path length", "REAL"), ("joint path length", "REAL"), ("clearance", "REAL"),
+          ("reason", "ENUM"))
+
+
+def _fmt(v) -> str:
+    if isinstance(v, (bool, np.bool_)):
+        return str(int(v))
+    if isinstance(v, float) and math.isnan(v):
+        return "nan"
+    return repr(float(v)) if isinstance(v, float) else str(v)
+
+
+def write_log(path, records: Sequence[QueryRecord], experiment: str, time_limit: float,
+              seed: int, setup: str, properties: dict | None = None,
+              settings: dict | None = None, total_seconds: float = 0.0) -> None:
+    """Writes ``records`` (any planners, any order) as one OMPL benchmark log.
+
+    Args:
+      path: the file to write.
+      records: the queries.
+      experiment: the experiment's name (one word: no spaces).
+      time_limit: the planners' time limit per query, s.
+      seed: the benchmark's seed.
+      setup: a free-text description of the problem (the command, the layout set).
+      properties: experiment properties, ``{name: value}`` (written as REAL, INTEGER or
+        VARCHAR by the value's type).
+      settings: per planner, ``{planner: {setting: value}}`` (its common properties).
+      total_seconds: wall time spent collecting the data, s.
+
+    >>> import tempfile, os
+    >>> f = os.path.join(tempfile.mkdtemp(), "b.log")
+    >>> write_log(f, [QueryRecord("p", 0, 1, True, 0.5, 1.0, 2.0, 0.01),
+    ...               QueryRecord("p", 1, 2, False, 1.0, reason="timeout")], "demo", 1.0, 0, "two")
+    >>> [(r.layout, r.solved, r.reason) for r in read_log(f)]
+    [(0, True, ''), (1, False, 'timeout')]
+    """
+    if not experiment or any(c.isspace() for c in experiment):
+        raise ValueError(f"experiment must be one word, got {experiment!r}")
+    bad = [k for k in (properties or {}) if not k.isidentifier()]
+    bad += [p for p in {r.planner for r in records} if not p or "\n" in p]
+    if bad:
+        raise ValueError(f"property and planner names must be identifiers / one line, got {bad!r}")
+    reasons = [""] + sorted({r.reason for r in records if r.reason})
+    planners = list(dict.fromkeys(r.planner for r in records))
+    runs = {p: [r for r in records if r.planner == p] for p in planners}
+    lines = ["mjxreward version 1", f"Experiment {experiment}"]
+    props = properties or {}
+    lines.append(f"{len(props)} experiment properties")
+    for k, v in props.items():
+        kind = "REAL" if isinstance(v, float) else "INTEGER" if isinstance(v, int) else "VARCHAR(512)"
+        lines.append(f"{k} {kind} = {v}")
+    lines += [f"Running on {platform.node() or 'unknown'}",
+              f"Starting at {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M:%S}",
+              "<<<|", setup.rstrip("\n"), "|>>>",
+              "<<<|", f"{platform.machine()} {platform.processor() or ''}".strip(), "|>>>",
+              f"{int(seed)} is the random seed", f"{float(time_limit)} seconds per run",
+              "0 MB per run", f"{max((len(v) for v in runs.values()), default=0)} runs per planner",
+              f"{float(total_seconds)} seconds spent to collect the data",
+              "1 enum types", "|".join(["reason", "solved", *[r.replace("|", "/") for r in reasons[1:]]]),
+              f"{len(planners)} planners"]
+    for p in planners:
+        common = (settings or {}).get(p, {})
+        lines += [p, f"{len(common)} common properties"]
+        lines += [f"{k} = {v}" for k, v in common.items()]
+        lines.append(f"{len(_PROPS)} properties for each run")
+        lines += [f"{name} {kind}" for name, kind in _PROPS]
+        lines.append(f"{len(runs[p])} runs")
+        for r in runs[p]:
+            vals = [r.layout, r.obstacles, bool(r.solved), float(r.time), float(r.ee_path_length),
+                    float(r.joint_path_length), float(r.clearance), reasons.index(r.reason)]
+            lines.append("".join(_fmt(v) + "; " for v in vals))
+        lines.append(".")
+    with open(path, "w") as f:
+        f.write("\n".join(lines) + "\n")
+
+
+def read_log(path) -> list[QueryRecord]:
+    """The records of a log that :func:`write_log` wrote, in its order."""
+    with open(path) as f:
+        lines = f.read().splitlines()
+    i = lines.index("1 enum types") + 1
+    reasons = [""] + lines[i].split("|")[2:]
+    n_planners = int(lines[i + 1].split()[0])
+    i += 2
+    out = []
+    for _ in range(n_planners):
+        name = lines[i]
+        i += 2 + int(lines[i + 1].split()[0])
+        i += 1 + int(lines[i].split()[0])
+        n = int(lines[i].split()[0])
+        for line in lines[i + 1:i + 1 + n]:
+            v = line.split("; ")[:-1]
+            out.append(QueryRecord(name, int(v[0]), int(v[1]), v[2] == "1", float(v[3]), float(v[4]),
+                                   float(v[5]), float(v[6]), reasons[int(v[7])]))
+        i += n + 2  # the runs, then "."
+    return out
+
+
+def path_measures(kin, joint_path) -> tuple[float, float]:
+    """``(joint-space length, rad; smallest clearance over its states, m)`` of a joint path
+    (N, 6), the clearance by ``kin`` (an :class:`~mjxreward.planners.kinematics.ArmKinematics`
+    at margin 0); ``(nan, nan)`` for ``None``.
+
+    >>> from mjxreward.envs import load_scene
+    >>> from mjxreward.planners.kinematics import ArmKinematics
+    >>> s = load_scene("A")
+    >>> q = s.home_qpos[:6].astype(float)
+    >>> length, clear = path_measures(ArmKinematics(s, s.default_layout), np.stack([q, q + [0.3, 0.4, 0, 0, 0, 0]]))
+    >>> round(length, 6), clear > 0
+    (0.5, True)
+    """
+    if joint_path is None:
+        return math.nan, math.nan
+    q = np.asarray(joint_path, np.float64)
+    length = float(np.linalg.norm(np.diff(q, axis=0), axis=-1).sum())
+    return length, float(min(kin.clearance(x) for x in q))
+
+
+def summarize(records: Sequence[QueryRecord]) -> dict:
+    """Per planner: queries, success fraction, the median end-effector path over its solved
+    queries, and the median and 95th percentile of the per-query wall time.
+
+    >>> rs = [QueryRecord("a", 0, 1, True, 0.1, 1.0), QueryRecord("a", 1, 1, False, 0.3)]
+    >>> summarize(rs)["a"]
+    {'queries': 2, 'success': 0.5, 'ee_path_median': 1.0, 'time_median': 0.2, 'time_p95': 0.29}
+    """
+    out = {}
+    for p in dict.fromkeys(r.planner for r in records):
+        rs = [r for r in records if r.planner == p]
+        t = np.array([r.time for r in rs], float)
+        solved = [r.ee_path_length for r in rs if r.solved]
+        out[p] = {"queries": len(rs), "success": float(np.mean([r.solved for r in rs])),
+                  "ee_path_median": float(np.median(solved)) if solved else None,
+                  "time_median": float(np.median(t)), "time_p95": round(float(np.percentile(t, 95)), 12)}
+    return out
+
+
+def paired(records: Sequence[QueryRecord], a: str, b: str) -> dict:
+    """On the layouts both planners were given: how many each alone solved, both solved,
+    and neither; the exact two-sided McNemar p-value of the discordant pairs.
+
+    >>> rs = [QueryRecord("a", i, 1, s, 0.1) for i, s in enumerate([1, 1, 0, 1])]
+    >>> rs += [QueryRecord("b", i, 1, s, 0.1) for i, s in enumerate([1, 0, 0, 0])]
+    >>> paired(rs, "a", "b")
+    {'layouts': 4, 'both': 1, 'only_a': 2, 'only_b': 0, 'neither': 1, 'mcnemar_p': 0.5}
+    """
+    from scipy.stats import binomtest
+
+    sa = {r.layout: bool(r.solved) for r in records if r.planner == a}
+    sb = {r.layout: bool(r.solved) for r in records if r.planner == b}
+    common = sorted(set(sa) & set(sb))
+    both = sum(sa[k] and sb[k] for k in common)
+    only_a = sum(sa[k] and not sb[k] for k in common)
+    only_b = sum(sb[k] and not sa[k] for k in common)
+    p = binomtest(only_a, only_a + only_b, 0.5).pvalue if only_a + only_b else 1.0
+    return {"layouts": len(common), "both": both, "only_a": only_a, "only_b": only_b,
+            "neither": len(common) - both - only_a - only_b, "mcnemar_p": float(p)}
+
+
+__all__ = ["QueryRecord", "paired", "path_measures", "read_log", "summarize", "write_log"]

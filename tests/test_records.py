@@ -1,0 +1,98 @@
+"""Per-query planner records: OMPL's benchmark log format, read back and by OMPL's parser."""
+
+import math
+import sqlite3
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mjxreward.bench.records import QueryRecord, paired, read_log, summarize, write_log
+from mjxreward.planners import ompl_adapter
+
+RECS = [
+    QueryRecord("ompl-tuned", 0, 1, True, 0.5, 1.25, 2.0, 0.01),
+    QueryRecord("ompl-tuned", 1, 2, False, 1.0, reason="no path within 1.0 s"),
+    QueryRecord("ompl-tuned", 2, 3, True, 0.25, 0.75, 1.0, 0.002),
+    QueryRecord("policy", 0, 1, True, 0.005, 0.6, 1.5, 0.02),
+    QueryRecord("policy", 1, 2, True, 0.007, 0.5, 1.2, 0.03),
+    QueryRecord("policy", 2, 3, False, 0.006, reason="collided"),
+]
+
+
+def _same(a, b):
+    return all(x == y or (isinstance(x, float) and math.isnan(x) and math.isnan(y)) for x, y in zip(a, b))
+
+
+def test_a_log_reads_back_record_for_record(tmp_path):
+    f = tmp_path / "b.log"
+    write_log(f, RECS, "demo", 1.0, 3, "the command\nthe layouts", properties={"layouts": 3})
+    back = read_log(f)
+    assert len(back) == len(RECS) and all(_same(a, b) for a, b in zip(back, RECS))
+
+
+@pytest.mark.skipif(not ompl_adapter.available(),
+                    reason='OMPL is an optional extra (its wheel ships the parser): pip install -e ".[planners]"')
+def test_ompl_s_own_parser_reads_the_log(tmp_path):
+    """The independent route: ``ompl_benchmark_statistics``'s reader (shipped in the ompl
+    wheel) loads the log into the SQLite database Planner Arena shows."""
+    from ompl import _benchmark_statistics as bs
+
+    f, db = tmp_path / "b.log", tmp_path / "b.db"
+    write_log(f, RECS, "demo", 1.0, 3, "the command", properties={"layouts": 3, "time_limit": 1.0},
+              settings={"ompl-tuned": {"margin": 0.005}})
+    bs.readBenchmarkLog(str(db), [str(f)], False)
+    c = sqlite3.connect(db)
+    exp = c.execute("SELECT name, timelimit, seed, runcount, layouts, time_limit FROM experiments").fetchall()
+    assert exp == [("demo", 1.0, "3", 3, 3, 1.0)]
+    rows = c.execute("SELECT p.name, r.layout, r.obstacles, r.solved, r.time, r.ee_path_length, e.description "
+                     "FROM runs r JOIN plannerConfigs p ON r.plannerid = p.id "
+                     "JOIN enums e ON e.name = 'reason' AND e.value = r.reason ORDER BY r.id").fetchall()
+    assert rows == [("ompl-tuned", 0, 1, 1, 0.5, 1.25, "solved"),
+                    ("ompl-tuned", 1, 2, 0, 1.0, None, "no path within 1.0 s"),
+                    ("ompl-tuned", 2, 3, 1, 0.25, 0.75, "solved"),
+                    ("policy", 0, 1, 1, 0.005, 0.6, "solved"),
+                    ("policy", 1, 2, 1, 0.007, 0.5, "solved"),
+                    ("policy", 2, 3, 0, 0.006, None, "collided")]
+    assert c.execute("SELECT settings FROM plannerConfigs WHERE name = 'ompl-tuned'").fetchone()[0] \
+        == "margin = 0.005\n;"
+
+
+def test_tables_from_records_by_hand():
+    f = summarize(RECS)
+    # OMPL: 2 of 3 solved; paths 1.25 and 0.75 -> median 1.0; times 0.25, 0.5, 1.0 ->
+    # median 0.5, p95 = 0.5 + 0.9 * (1.0 - 0.5) = 0.95 (linear interpolation).
+    assert f["ompl-tuned"] == {"queries": 3, "success": pytest.approx(2 / 3), "ee_path_median": 1.0,
+                               "time_median": 0.5, "time_p95": pytest.approx(0.95)}
+    # Layout 0 both; layout 1 only the policy; layout 2 only OMPL: 1 discordant each way,
+    # so McNemar's exact p is 1.
+    assert paired(RECS, "ompl-tuned", "policy") == {"layouts": 3, "both": 1, "only_a": 1, "only_b": 1,
+                                                    "neither": 0, "mcnemar_p": 1.0}
+
+
+def test_bad_names_are_refused(tmp_path):
+    with pytest.raises(ValueError, match=r"experiment must be one word, got 'two words'"):
+        write_log(tmp_path / "x.log", RECS, "two words", 1.0, 0, "")
+    with pytest.raises(ValueError, match=r"identifiers / one line, got \['time limit'\]"):
+        write_log(tmp_path / "x.log", RECS, "x", 1.0, 0, "", properties={"time limit": 1.0})
+
+
+reasons = st.sampled_from(["", "collided", "no path within 1.0 s", "a; b", "x|y"])
+record = st.builds(
+    QueryRecord, st.sampled_from(["a", "ompl-tuned", "hybrid"]), st.integers(0, 3000), st.integers(1, 3),
+    st.booleans(), st.floats(0, 10, allow_nan=False), st.floats(0, 5) | st.just(math.nan),
+    st.floats(0, 50) | st.just(math.nan), st.floats(-1, 1) | st.just(math.nan), reasons)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(record, max_size=12))
+def test_any_records_read_back(tmp_path_factory, recs):
+    f = tmp_path_factory.mktemp("r") / "b.log"
+    write_log(f, recs, "p", 1.0, 0, "setup")
+    back = read_log(f)
+    # Read back grouped by planner, each planner's records in their order.
+    want = [r for p in dict.fromkeys(r.planner for r in recs) for r in recs if r.planner == p]
+    want = [r._replace(reason=r.reason.replace("|", "/")) for r in want]
+    assert len(back) == len(want) and all(_same(a, b) for a, b in zip(back, want))
+    assert np.isfinite([r.time for r in back]).all()
