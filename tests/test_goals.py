@@ -94,3 +94,59 @@ def test_an_unknown_goal_kind_is_refused():
     cfg = ompl_adapter.PlannerConfig("x", goal="ball")
     with pytest.raises(ValueError, match=r"unknown goal 'ball'; choose 'states' or 'region'"):
         ompl_adapter.plan(s, s.default_layout, config=cfg)
+
+
+# ------------------------------------------------------------------ trivial baselines
+
+
+def _free(scene):
+    """Scene A's default target with its obstacle moved far out of reach."""
+    from mjxreward.envs.scene import Layout
+
+    return Layout(np.asarray(scene.default_layout.target), np.array([[0.0, -3.0, 0.5]], np.float32))
+
+
+def test_the_joint_line_is_one_certified_straight_segment_to_a_goal():
+    from mjxreward.planners.baselines import joint_line
+
+    s = load_scene("A")
+    lay = _free(s)
+    r = joint_line(s, lay)
+    assert r.success and r.reason == ""
+    kin = ArmKinematics(s, lay)
+    q = r.joint_path
+    np.testing.assert_allclose(q[0], s.home_qpos[:6], atol=1e-12)
+    # Straight: every state on the chord from the first to the last.
+    t = np.linalg.norm(q - q[0], axis=-1) / np.linalg.norm(q[-1] - q[0])
+    np.testing.assert_allclose(q, q[0] + t[:, None] * (q[-1] - q[0]), atol=1e-9)
+    assert certify_path(kin, q) == "" and np.linalg.norm(kin.ee(q[-1]) - lay.target) < 0.05
+    # Blocked where that line's hand passes mid-way: the answer, if any, avoids it.
+    mid = kin.ee(q[len(q) // 2])
+    from mjxreward.envs.scene import Layout
+
+    blocked = Layout(np.asarray(lay.target), mid[None].astype(np.float32))
+    r2 = joint_line(s, blocked)
+    if r2.success:
+        assert certify_path(ArmKinematics(s, blocked), r2.joint_path) == ""
+    else:
+        assert r2.reason in ("no straight joint-space line to a goal is free",
+                             "no collision-free inverse-kinematics solution")
+
+
+def test_the_cartesian_line_moves_the_hand_straight_to_the_ball():
+    from mjxreward.planners.baselines import cartesian_line
+
+    s = load_scene("A")
+    lay = _free(s)
+    r = cartesian_line(s, lay, step=0.01)
+    assert r.success, r.reason
+    kin = ArmKinematics(s, lay)
+    a, b = kin.ee(s.home_qpos[:6]), np.asarray(lay.target, np.float64)
+    ee = np.stack([kin.ee(q) for q in r.joint_path])
+    # The hand stays near the segment a -> b (IK points within 1 mm of it, joint-space
+    # interpolation between points 1 cm apart bulges little) and stops in the ball.
+    u = (b - a) / np.linalg.norm(b - a)
+    off = ee - a - ((ee - a) @ u)[:, None] * u
+    assert np.max(np.linalg.norm(off, axis=-1)) < 0.005
+    assert np.linalg.norm(ee[-1] - b) < 0.05
+    assert np.linalg.norm(b - a) - 0.05 <= r.path_length <= np.linalg.norm(b - a)

@@ -38,6 +38,9 @@ def _args(argv):
                    help="only time one collision check per checker on the held-out layouts")
     p.add_argument("--ompl-seed", type=_seed, default=0,
                    help="OMPL's seed for this process (an integer >= 0; ompl_adapter.seed_ompl)")
+    p.add_argument("--baselines", action="store_true",
+                   help="also the trivial planners: a straight joint-space line to the nearest goal "
+                        "and the hand's straight Cartesian line (mjxreward.planners.baselines)")
     p.add_argument("--records", type=pathlib.Path, default=None,
                    help="also write one record per (planner, layout) here, in OMPL's benchmark "
                         "log format (mjxreward.bench.records), and print the tables derived from them")
@@ -167,6 +170,13 @@ def main(argv=None) -> None:
     started = time.perf_counter()
     ompl_adapter.seed_ompl(a.ompl_seed)  # before the first query: its paths repeat with the seed
     rows = [ompl_adapter.plan(s, _one(lay, i), a.time_limit, seed=i, config=a.config) for i in range(n)]
+    trivial = {}
+    if a.baselines:
+        from mjxreward.planners import baselines
+
+        trivial = {"joint-line": [baselines.joint_line(s, _one(lay, i), seed=i) for i in range(n)],
+                   "cartesian-line": [baselines.cartesian_line(s, _one(lay, i)) for i in range(n)]}
+        c_trivial = {k: compare(v, None)["ompl"] for k, v in trivial.items()}
     policy = single = hy = None
     if a.run is not None:
         from mjxreward.runner.policy import evaluate_layouts
@@ -198,6 +208,11 @@ def main(argv=None) -> None:
     reasons = _count(r.reason for r in rows if not r.success)
     if reasons:
         print("OMPL failures:", reasons)
+    for k, v in trivial.items():
+        f = c_trivial[k]
+        print(f"trivial baseline {k}: success {f['success']:.3f}, median s / query "
+              f"{f['seconds_per_query']:.4f}, failures {_count(r.reason for r in v if not r.success)}")
+        c.setdefault("trivial", {})[k] = f
     if "hybrid" in c:
         h = c["hybrid"]
         path = "–" if h["path_length_median"] is None else f"{h['path_length_median']:.3f} m"
@@ -212,7 +227,7 @@ def main(argv=None) -> None:
         from mjxreward.bench.records import write_log
         from mjxreward.planners.ompl_adapter import CONFIGS
 
-        recs = query_records(s, lay, rows, a.config, policy, single, hy)
+        recs = query_records(s, lay, {f"ompl-{a.config}": rows, **trivial}, policy, single, hy)
         cmd = "mjxreward bench planner " + " ".join(argv or [])
         write_log(a.records, recs, "planner", a.time_limit, a.ompl_seed,
                   f"{cmd}\n{which}: {n} held-out layouts", properties={"layouts": n},
@@ -229,11 +244,12 @@ def main(argv=None) -> None:
                                       "provenance": stamp()}, indent=2) + "\n")
 
 
-def query_records(scene, layouts, ompl_rows=None, config: str = "", policy=None,
-                  single=None, hybrid_rows=None) -> list:
+def query_records(scene, layouts, planned: dict | None = None, policy=None, single=None,
+                  hybrid_rows=None) -> list:
     """One :class:`~mjxreward.bench.records.QueryRecord` per (planner, layout), every
-    planner charged its whole query: OMPL its ``seconds`` (IK, planning, simplification and
-    the certified check); the policy its batch-1 rollout (``single``, one per query) and the
+    planner charged its whole query: each of ``planned`` (``{name: [PlanResult per
+    layout]}``: OMPL, the trivial baselines) its ``seconds`` (goals or IK, planning,
+    simplification and the certified check); the policy its batch-1 rollout (``single``, one per query) and the
     certified check of its path (``hybrid.verify``: a success is one the check passes); the
     hybrid its rollout, check and any fallback."""
     import time
@@ -250,10 +266,10 @@ def query_records(scene, layouts, ompl_rows=None, config: str = "", policy=None,
         lay = _one(layouts, i)
         kin = ArmKinematics(scene, lay, margin=0.0)
         k = int(counts[i])
-        if ompl_rows is not None:
-            r = ompl_rows[i]
+        for name, rows in (planned or {}).items():
+            r = rows[i]
             jl, cl = path_measures(kin, r.joint_path if r.success else None)
-            out.append(QueryRecord(f"ompl-{config}", i, k, bool(r.success), float(r.seconds),
+            out.append(QueryRecord(name, i, k, bool(r.success), float(r.seconds),
                                    float(r.path_length), jl, cl, r.reason))
         if policy is not None:
             t0 = time.perf_counter()
