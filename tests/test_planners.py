@@ -107,6 +107,32 @@ def test_every_planner_config_solves_the_default_layout(config):
 
 @pytest.mark.skipif(not ompl_adapter.available(),
                     reason='OMPL is an optional extra: pip install -e ".[planners]"')
+def test_a_set_range_is_used_and_a_bad_one_refused():
+    import dataclasses
+
+    s = load_scene("A")
+    cfg = dataclasses.replace(ompl_adapter.CONFIGS["region"], range=0.5)
+    r = ompl_adapter.plan(s, s.default_layout, time_limit=1.0, config=cfg)
+    assert r.success, r.reason
+    for bad in (dataclasses.replace(cfg, range=0.0), dataclasses.replace(cfg, planner="bitstar")):
+        with pytest.raises(ValueError, match=r"range must be None or a number > 0 rad for RRT-Connect or RRT\*"):
+            ompl_adapter.plan(s, s.default_layout, config=bad)
+
+
+def test_the_planner_tuning_stream_is_not_the_held_out_set(capsys):
+    from mjxreward.bench import planner
+
+    a = planner.queries(None, "A", True, 6, "planner-tuning")[3]
+    b = planner.queries(None, "A", True, 6, "heldout")[3]
+    assert a.active.sum(-1).tolist() == b.active.sum(-1).tolist() == [1, 2, 3, 1, 2, 3]
+    assert not np.any(np.all(np.isclose(a.target[:, None], b.target[None]), -1))
+    with pytest.raises(SystemExit) as e:
+        planner.main(["--range", "0"])
+    assert e.value.code == 2 and "argument --range: '0' is not a number > 0" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not ompl_adapter.available(),
+                    reason='OMPL is an optional extra: pip install -e ".[planners]"')
 def test_ompl_adapter_solves_an_easy_layout():
     s = load_scene("A")
     r = ompl_adapter.plan(s, s.default_layout, time_limit=10.0)
@@ -294,7 +320,7 @@ def test_bench_planner_hybrid_charges_each_query_its_own_rollout(monkeypatch, tm
     base = s.default_layout
     lay = Layout(np.stack([s.home_ee, base.target]).astype(np.float32),
                  np.stack([base.obstacles, base.obstacles]).astype(np.float32))
-    monkeypatch.setattr(planner, "queries", lambda run, scene, ws, n: ("A", False, s, lay))
+    monkeypatch.setattr(planner, "queries", lambda run, scene, ws, n, stream: ("A", False, s, lay))
     home = np.asarray(s.home_qpos[:6], np.float64)
 
     def fake_plan(scene, layout, limit, *a, **k):

@@ -20,6 +20,13 @@ import pathlib
 import numpy as np
 
 
+#: The planner-tuning layouts' seed (docs/protocol.md, "OMPL's range"): the workspace and
+#: scene streams drawn as the held-out sets are, for choosing a planner's settings only.
+PLANNER_TUNING_SEED = 20_261_223
+#: The layout streams ``--layouts-from`` names, by seed.
+LAYOUT_STREAMS = {"heldout": 20_191_114, "fresh": 20_261_218, "planner-tuning": PLANNER_TUNING_SEED}
+
+
 def _args(argv):
     p = argparse.ArgumentParser(prog="mjxreward.bench planner")
     p.add_argument("--run", type=pathlib.Path, default=None, help="a trained run directory")
@@ -29,8 +36,13 @@ def _args(argv):
     p.add_argument("--workspace", action="store_true",
                    help="the workspace held-out set (implied by a workspace-level --run)")
     p.add_argument("--time-limit", type=float, default=5.0, help="OMPL seconds per query")
+    p.add_argument("--layouts-from", choices=sorted(LAYOUT_STREAMS), default="heldout",
+                   help="which seeded stream the layouts come from: the held-out set (reported), "
+                        "the fresh set, or the planner-tuning stream (docs/protocol.md)")
+    p.add_argument("--range", type=_positive, default=None,
+                   help="override the OMPL configuration's RRT-Connect range, rad")
     p.add_argument("--json", type=pathlib.Path, default=None, help="also write the figures here")
-    p.add_argument("--config", default="baseline",
+    p.add_argument("--config", default="baseline", choices=sorted(_configs()),
                    help="OMPL configuration (mjxreward.planners.ompl_adapter.CONFIGS)")
     p.add_argument("--hybrid", action="store_true",
                    help="with --run: also the hybrid (policy proposes, exact check, OMPL falls back)")
@@ -47,14 +59,29 @@ def _args(argv):
     return p.parse_args(argv)
 
 
-def _seed(text: str) -> int:
+def _configs():
+    from mjxreward.planners.ompl_adapter import CONFIGS
+
+    return CONFIGS
+
+
+def _checked(text: str, cast, ok, what: str):
+    """``cast(text)`` if ``ok`` of it, else argparse's one-line error naming ``what``."""
     try:
-        value = int(text)
+        value = cast(text)
     except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer >= 0")
+        value = None
+    if value is None or not ok(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not {what}")
     return value
+
+
+def _positive(text: str) -> float:
+    return _checked(text, float, lambda v: v > 0, "a number > 0")
+
+
+def _seed(text: str) -> int:
+    return _checked(text, int, lambda v: v >= 0, "an integer >= 0")
 
 
 def check_cost(scene, layouts, checks: int = 2000, seed: int = 0) -> dict:
@@ -131,12 +158,13 @@ def _one(lay, i):
     return type(lay)(*(np.asarray(f)[i] for f in lay))
 
 
-def queries(run, scene: str | None, workspace: bool, layouts: int):
+def queries(run, scene: str | None, workspace: bool, layouts: int, stream: str = "heldout"):
     """The held-out queries a planner bench runs on: ``(scene name, workspace?, loaded
-    scene, layouts)`` from ``--run`` (its scene and env settings), ``--scene`` and
-    ``--workspace``. Exits with a message when OMPL is not installed."""
+    scene, layouts)`` from ``--run`` (its scene and env settings), ``--scene``,
+    ``--workspace`` and ``--layouts-from`` (``stream``). Exits with a message when OMPL is
+    not installed."""
     from mjxreward.envs import load_scene
-    from mjxreward.envs.heldout import heldout_for, is_workspace
+    from mjxreward.envs.heldout import heldout_layouts, heldout_workspace_layouts, is_workspace
     from mjxreward.envs.workspace import WORKSPACE_XML
     from mjxreward.planners import ompl_adapter
 
@@ -150,14 +178,16 @@ def queries(run, scene: str | None, workspace: bool, layouts: int):
         scene, overrides = scene or cfg.scene, {**cfg.env_overrides, **overrides}
     scene = scene or "A"
     ws = is_workspace(overrides)
-    return scene, ws, load_scene(scene, WORKSPACE_XML if ws else None), heldout_for(scene, overrides, layouts)
+    seed = LAYOUT_STREAMS[stream]
+    lay = (heldout_workspace_layouts(layouts, seed) if ws else heldout_layouts(scene, layouts, seed))
+    return scene, ws, load_scene(scene, WORKSPACE_XML if ws else None), lay
 
 
 def main(argv=None) -> None:
     from mjxreward.planners import ompl_adapter
 
     a = _args(argv or [])
-    scene, workspace, s, lay = queries(a.run, a.scene, a.workspace, a.layouts)
+    scene, workspace, s, lay = queries(a.run, a.scene, a.workspace, a.layouts, a.layouts_from)
     n = len(lay.target)
     if a.check_cost:
         cost = check_cost(s, lay)
@@ -168,8 +198,11 @@ def main(argv=None) -> None:
     import time
 
     started = time.perf_counter()
+    cfg = ompl_adapter.CONFIGS[a.config]
+    if a.range is not None:
+        cfg = dataclasses.replace(cfg, name=f"{cfg.name}-range-{a.range:g}", range=a.range)
     ompl_adapter.seed_ompl(a.ompl_seed)  # before the first query: its paths repeat with the seed
-    rows = [ompl_adapter.plan(s, _one(lay, i), a.time_limit, seed=i, config=a.config) for i in range(n)]
+    rows = [ompl_adapter.plan(s, _one(lay, i), a.time_limit, seed=i, config=cfg) for i in range(n)]
     trivial = {}
     if a.baselines:
         from mjxreward.planners import baselines
@@ -191,7 +224,7 @@ def main(argv=None) -> None:
         from mjxreward.planners import hybrid as hybrid_lib
 
         hy = hybrid_lib.hybrid(s, [_one(lay, i) for i in range(n)], policy, a.time_limit,
-                               config=a.config)
+                               config=cfg)
         c["policy_latency"] = latency_figures(single)
         c["hybrid"] = hybrid_lib.summarize(hy, policy_seconds=single)
         c["hybrid"]["reasons"] = _count(r.reason for r in hy if r.source != "policy")
@@ -201,7 +234,8 @@ def main(argv=None) -> None:
                                              None if policy is None else _subset(policy, counts == k))
                              for k in np.unique(counts)}
     which = "workspace" if workspace else f"scene {scene}"
-    print(f"{which}: {n} held-out layouts, OMPL ({a.config}) time limit {a.time_limit} s")
+    held = "held-out layouts" if a.layouts_from == "heldout" else f"layouts of the {a.layouts_from} stream"
+    print(f"{which}: {n} {held}, OMPL ({cfg.name}) time limit {a.time_limit} s")
     _table(c, "all layouts")
     for k, ck in c.get("by_obstacles", {}).items():
         _table(ck, f"{k} obstacle(s)")
@@ -219,19 +253,18 @@ def main(argv=None) -> None:
         pl = c["policy_latency"]
         print(f"policy alone, one query at a time: latency median {pl['median']:.4f} s, p95 "
               f"{pl['p95']:.4f} s (compile excluded)")
-        print(f"hybrid ({a.config} OMPL fallback): success {h['success']:.3f} ({h['from_policy']} "
+        print(f"hybrid ({cfg.name} OMPL fallback): success {h['success']:.3f} ({h['from_policy']} "
               f"from the policy, {h['from_ompl']} from OMPL), median path {path}, latency median "
               f"{h['seconds_median']:.4f} s, p95 {h['seconds_p95']:.4f} s (one query at a time: "
               "its batch-1 rollout, the check and any fallback)")
     if a.records is not None:
         from mjxreward.bench.records import write_log
-        from mjxreward.planners.ompl_adapter import CONFIGS
 
-        recs = query_records(s, lay, {f"ompl-{a.config}": rows, **trivial}, policy, single, hy)
+        recs = query_records(s, lay, {f"ompl-{cfg.name}": rows, **trivial}, policy, single, hy)
         cmd = "mjxreward bench planner " + " ".join(argv or [])
         write_log(a.records, recs, "planner", a.time_limit, a.ompl_seed,
-                  f"{cmd}\n{which}: {n} held-out layouts", properties={"layouts": n},
-                  settings={f"ompl-{a.config}": dataclasses.asdict(CONFIGS[a.config])},
+                  f"{cmd}\n{which}: {n} layouts ({a.layouts_from})", properties={"layouts": n},
+                  settings={f"ompl-{cfg.name}": dataclasses.asdict(cfg)},
                   total_seconds=time.perf_counter() - started)
         _records_tables(recs)
         print(f"records: {a.records}")
@@ -239,6 +272,7 @@ def main(argv=None) -> None:
         from mjxreward.runner.rundir import stamp
 
         a.json.write_text(json.dumps({**c, "scene": scene, "set": which, "time_limit": a.time_limit,
+                                      "config": dataclasses.asdict(cfg), "layouts_from": a.layouts_from,
                                       "seed_index": a.seed_index if a.run is not None else None,
                                       "ompl_failures": reasons, "ompl_seed": a.ompl_seed,
                                       "provenance": stamp()}, indent=2) + "\n")

@@ -68,6 +68,8 @@ class PlannerConfig:
         draws.
       region_draws: with ``goal="region"``, IK draws per round (the first round repeats
         until a goal is found or the time limit is spent).
+      range: the longest step, rad, by which RRT-Connect or RRT* extends a tree (``None``:
+        OMPL's default, a fraction of the joint space's extent: about 5.8 rad here).
     """
 
     name: str
@@ -83,6 +85,7 @@ class PlannerConfig:
     goal: str = "states"
     region_slice: float = 0.05
     region_draws: int = 4
+    range: float | None = None
 
 
 #: The configurations: ``baseline`` is the adapter as its published figures were measured
@@ -232,6 +235,9 @@ def plan(scene: ArmScene, layout: Layout, time_limit: float = 5.0, goal_toleranc
         raise ValueError(f"unknown planner {config.planner!r}; choose one of {sorted(PLANNERS)}")
     if config.goal not in ("states", "region"):
         raise ValueError(f"unknown goal {config.goal!r}; choose 'states' or 'region'")
+    if config.range is not None and (config.planner == "bitstar" or not config.range > 0):
+        raise ValueError(f"range must be None or a number > 0 rad for RRT-Connect or RRT*, got "
+                         f"{config.range!r} for {config.planner!r}")
     import ompl.base as ob
     import ompl.geometric as og
     import ompl.util as ou
@@ -291,7 +297,10 @@ def plan(scene: ArmScene, layout: Layout, time_limit: float = 5.0, goal_toleranc
     for q in goals:
         goal.addState(state(q))
     ss.setGoal(goal)
-    ss.setPlanner(getattr(og, PLANNERS[config.planner])(si))
+    planner = getattr(og, PLANNERS[config.planner])(si)
+    if config.range is not None:
+        planner.setRange(float(config.range))
+    ss.setPlanner(planner)
     if region is None:
         ss.solve(float(time_limit))
     else:
