@@ -70,6 +70,9 @@ class PlannerConfig:
         until a goal is found or the time limit is spent).
       range: the longest step, rad, by which RRT-Connect or RRT* extends a tree (``None``:
         OMPL's default, a fraction of the joint space's extent: about 5.8 rad here).
+      anytime: after the first path, shorten it (OMPL's shortcutting and smoothing, whose
+        objective is the joint-space path length) for whatever is left of the time limit,
+        instead of ``simplify_seconds``: RRT-Connect made an anytime, optimising planner.
     """
 
     name: str
@@ -86,6 +89,7 @@ class PlannerConfig:
     region_slice: float = 0.05
     region_draws: int = 4
     range: float | None = None
+    anytime: bool = False
 
 
 #: The configurations: ``baseline`` is the adapter as its published figures were measured
@@ -93,7 +97,9 @@ class PlannerConfig:
 #: checker, only its time differs: ``checker="numpy"`` reproduces that too); ``tuned`` is
 #: RRT-Connect as a careful user runs it; ``rrtstar`` is the tuned setup with an
 #: asymptotically optimal planner for path length; ``region`` is the tuned setup given the
-#: env's whole success region as its goal (the policy's goal).
+#: env's whole success region as its goal (the policy's goal); ``region-anytime`` is
+#: ``region`` shortening its path for the rest of its time limit (an optimising baseline:
+#: joint-space path length is the objective).
 CONFIGS = {c.name: c for c in (
     PlannerConfig("baseline", margin=MARGIN, checker="numpy"),
     PlannerConfig("tuned", margin=0.005, ik_near_start=8, goals=8, nearest_goal_first=True,
@@ -101,6 +107,7 @@ CONFIGS = {c.name: c for c in (
     PlannerConfig("rrtstar", planner="rrtstar", margin=0.005, ik_near_start=8, goals=8,
                   nearest_goal_first=True, simplify_seconds=1.0),
     PlannerConfig("region", margin=0.005, simplify_seconds=1.0, goal="region"),
+    PlannerConfig("region-anytime", margin=0.005, goal="region", anytime=True),
 )}
 
 
@@ -317,7 +324,11 @@ def plan(scene: ArmScene, layout: Layout, time_limit: float = 5.0, goal_toleranc
                     goal.addState(state(q))
     if not ss.haveExactSolutionPath():
         return fail(f"no path within {time_limit} s")
-    if config.simplify_seconds is None:
+    if config.anytime:
+        left = time_limit - (time.perf_counter() - t0)
+        if left > 1e-3:  # OMPL reads a duration of 0 as "until nothing improves"
+            ss.simplifySolution(float(left))
+    elif config.simplify_seconds is None:
         ss.simplifySolution()
     else:
         ss.simplifySolution(float(config.simplify_seconds))
