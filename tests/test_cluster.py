@@ -147,7 +147,7 @@ def _kill_after_first_checkpoint(run_dir: pathlib.Path, signum: int, target=None
     def go():
         deadline = time.time() + 240
         while time.time() < deadline:
-            lease = celltask._read_lease(run_dir)
+            lease = celltask.read_lease(run_dir)
             if lease and checkpoint_steps(run_dir):  # a whole checkpoint, not one being written
                 os.kill(target if target is not None else lease["pid"], signum)
                 return
@@ -208,23 +208,23 @@ def test_a_stop_signal_checkpoints_the_ray_tasks_and_a_rerun_resumes(tmp_path, r
 
 def test_a_lease_is_waited_for_while_live_and_taken_when_stale_or_dead(tmp_path):
     node = celltask.socket.gethostname()
-    celltask._write_lease(tmp_path, node, os.getppid())  # a live process on this node
+    celltask.write_lease(tmp_path, node, os.getppid())  # a live process on this node
     t0 = time.time()
     celltask.take_lease(tmp_path, node, os.getpid(), ttl=0.6, poll=0.05)
     assert 0.5 <= time.time() - t0 < 5  # waited until its heartbeat was stale
-    assert celltask._read_lease(tmp_path)["pid"] == os.getpid()
+    assert celltask.read_lease(tmp_path)["pid"] == os.getpid()
     import subprocess
 
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
-    celltask._write_lease(tmp_path, node, dead.pid)  # fresh, but its process is gone
+    celltask.write_lease(tmp_path, node, dead.pid)  # fresh, but its process is gone
     t0 = time.time()
     celltask.take_lease(tmp_path, node, os.getpid(), ttl=60, poll=0.05)
     assert time.time() - t0 < 1
     # Another node's fresh lease cannot be checked for life: it is waited for.
     (tmp_path / celltask.LEASE).write_text(json.dumps({"node": "elsewhere", "pid": 1,
                                                      "heartbeat": time.time()}))
-    assert celltask._lease_is_live(celltask._read_lease(tmp_path), node, ttl=60)
+    assert celltask._lease_is_live(celltask.read_lease(tmp_path), node, ttl=60)
 
 
 def test_executor_options_are_refused_with_the_bad_value():

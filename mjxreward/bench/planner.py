@@ -101,7 +101,7 @@ def check_cost(scene, layouts, checks: int = 2000, seed: int = 0) -> dict:
     rng = np.random.default_rng(seed)
     out: dict[str, list] = {}
     for i in range(len(np.asarray(layouts.target))):
-        lay = _one(layouts, i)
+        lay = one_layout(layouts, i)
         for checker in ("mujoco", "numpy"):
             try:
                 kin = ArmKinematics(scene, lay, margin=0.01, checker=checker)
@@ -154,7 +154,13 @@ def compare(ompl_rows: list, policy: dict | None) -> dict:
     return out
 
 
-def _one(lay, i):
+def one_layout(lay, i):
+    """Layout ``i`` of a batch of layouts (each field's row ``i``).
+
+    >>> from mjxreward.envs.scene import Layout
+    >>> one_layout(Layout(np.zeros((2, 3)), np.ones((2, 1, 3))), 1).obstacles.shape
+    (1, 3)
+    """
     return type(lay)(*(np.asarray(f)[i] for f in lay))
 
 
@@ -202,13 +208,13 @@ def main(argv=None) -> None:
     if a.range is not None:
         cfg = dataclasses.replace(cfg, name=f"{cfg.name}-range-{a.range:g}", range=a.range)
     ompl_adapter.seed_ompl(a.ompl_seed)  # before the first query: its paths repeat with the seed
-    rows = [ompl_adapter.plan(s, _one(lay, i), a.time_limit, seed=i, config=cfg) for i in range(n)]
+    rows = [ompl_adapter.plan(s, one_layout(lay, i), a.time_limit, seed=i, config=cfg) for i in range(n)]
     trivial = {}
     if a.baselines:
         from mjxreward.planners import baselines
 
-        trivial = {"joint-line": [baselines.joint_line(s, _one(lay, i), seed=i) for i in range(n)],
-                   "cartesian-line": [baselines.cartesian_line(s, _one(lay, i)) for i in range(n)]}
+        trivial = {"joint-line": [baselines.joint_line(s, one_layout(lay, i), seed=i) for i in range(n)],
+                   "cartesian-line": [baselines.cartesian_line(s, one_layout(lay, i)) for i in range(n)]}
         c_trivial = {k: compare(v, None)["ompl"] for k, v in trivial.items()}
     policy = single = hy = None
     if a.run is not None:
@@ -223,7 +229,7 @@ def main(argv=None) -> None:
     if a.hybrid and policy is not None:
         from mjxreward.planners import hybrid as hybrid_lib
 
-        hy = hybrid_lib.hybrid(s, [_one(lay, i) for i in range(n)], policy, a.time_limit,
+        hy = hybrid_lib.hybrid(s, [one_layout(lay, i) for i in range(n)], policy, a.time_limit,
                                config=cfg)
         c["policy_latency"] = latency_figures(single)
         c["hybrid"] = hybrid_lib.summarize(hy, policy_seconds=single)
@@ -297,7 +303,7 @@ def query_records(scene, layouts, planned: dict | None = None, policy=None, sing
               else np.full(n, np.asarray(layouts.obstacles).shape[-2]))
     out = []
     for i in range(n):
-        lay = _one(layouts, i)
+        lay = one_layout(layouts, i)
         kin = ArmKinematics(scene, lay, margin=0.0)
         k = int(counts[i])
         for name, rows in (planned or {}).items():

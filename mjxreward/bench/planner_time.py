@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from mjxreward.bench.planner import _one, latency_figures
+from mjxreward.bench.planner import latency_figures, one_layout
 
 
 def _numbers(kind, ok: str, test):
@@ -73,7 +73,7 @@ def _plan_one(job) -> bool:
     from mjxreward.planners import ompl_adapter
 
     i, limit = job
-    return ompl_adapter.plan(_JOB["scene"], _one(_JOB["layouts"], i), limit, seed=i,
+    return ompl_adapter.plan(_JOB["scene"], one_layout(_JOB["layouts"], i), limit, seed=i,
                              config=_JOB["config"]).success
 
 
@@ -100,7 +100,7 @@ def ompl_sweep(scene, layouts, limits, config: str, processes: int = 1,
     rows = []
     try:
         for limit in limits:
-            res = [ompl_adapter.plan(scene, _one(layouts, i), limit, seed=i, config=config)
+            res = [ompl_adapter.plan(scene, one_layout(layouts, i), limit, seed=i, config=config)
                    for i in range(n)]
             row = {"time_limit": limit, "success": float(np.mean([r.success for r in res])),
                    "latency": latency_figures([r.seconds for r in res]),

@@ -228,7 +228,7 @@ def compare(this: CellStats, base: CellStats) -> Comparison:
     )
 
 
-_BASE = ("scene", "reward", "algorithm")
+BASE_AXES = ("scene", "reward", "algorithm")
 
 
 def _other_keys(cell: Mapping, drop: str = "reward") -> tuple:

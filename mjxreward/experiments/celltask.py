@@ -39,7 +39,13 @@ def _now() -> str:
     return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
 
 
-def _token_path(out: pathlib.Path, part: str) -> pathlib.Path:
+def token_path(out: pathlib.Path, part: str) -> pathlib.Path:
+    """The file by which part ``part`` of the experiment in ``out`` checks that its
+    workers share ``out`` (:func:`check_shared_storage`).
+
+    >>> token_path(pathlib.Path("runs/x"), "p1").as_posix()
+    'runs/x/.storage-check-p1'
+    """
     return out / f".storage-check-{part}"
 
 
@@ -53,7 +59,7 @@ def check_shared_storage(out: str | pathlib.Path, part: str) -> str:
 
     >>> import tempfile
     >>> d = pathlib.Path(tempfile.mkdtemp())
-    >>> _ = _token_path(d, "p1").write_text("p1")
+    >>> _ = token_path(d, "p1").write_text("p1")
     >>> check_shared_storage(d, "p1") == socket.gethostname()
     True
     >>> check_shared_storage(d, "p2")  # doctest: +ELLIPSIS
@@ -63,7 +69,7 @@ def check_shared_storage(out: str | pathlib.Path, part: str) -> str:
     """
     node = socket.gethostname()
     try:
-        ok = _token_path(pathlib.Path(out), part).read_text() == part
+        ok = token_path(pathlib.Path(out), part).read_text() == part
     except OSError:
         ok = False
     if not ok:
@@ -78,7 +84,18 @@ def _append(path: pathlib.Path, row: Mapping) -> None:
         f.write(json.dumps(dict(row)) + "\n")
 
 
-def _read_lease(run_dir: pathlib.Path) -> dict | None:
+def read_lease(run_dir: pathlib.Path) -> dict | None:
+    """The lease a worker holds on the cell ``run_dir`` (``node``, ``pid``, ``heartbeat``:
+    the time it last renewed it), or ``None`` when there is none or it cannot be read.
+
+    >>> import tempfile
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> read_lease(d) is None
+    True
+    >>> write_lease(d, "node-1", 42)
+    >>> {k: read_lease(d)[k] for k in ("node", "pid")}
+    {'node': 'node-1', 'pid': 42}
+    """
     try:
         return json.loads((run_dir / LEASE).read_text())
     except (OSError, ValueError):
@@ -106,15 +123,18 @@ def take_lease(run_dir: pathlib.Path, node: str, pid: int, ttl: float = LEASE_TT
     this node whose process is gone is taken at once.
     """
     while True:
-        lease = _read_lease(run_dir)
+        lease = read_lease(run_dir)
         if lease is None or lease.get("pid") == pid and lease.get("node") == node \
                 or not _lease_is_live(lease, node, ttl):
             break
         time.sleep(poll)
-    _write_lease(run_dir, node, pid)
+    write_lease(run_dir, node, pid)
 
 
-def _write_lease(run_dir: pathlib.Path, node: str, pid: int) -> None:
+def write_lease(run_dir: pathlib.Path, node: str, pid: int) -> None:
+    """Takes or renews the lease on the cell ``run_dir`` for process ``pid`` on ``node``,
+    stamped now (atomically: a reader sees the old lease or the new one; :func:`read_lease`
+    shows its use)."""
     tmp = run_dir / f".{LEASE}.{node}.{pid}"
     tmp.write_text(json.dumps({"node": node, "pid": pid, "heartbeat": time.time()}))
     os.replace(tmp, run_dir / LEASE)
@@ -149,7 +169,7 @@ def run_cell_task(train_cell: TrainCell, task: Task, out: str, part: str, execut
         beat = time.time()
         while not done.wait(1.0):
             if time.time() - beat >= _HEARTBEAT:
-                _write_lease(run_dir, node, pid)
+                write_lease(run_dir, node, pid)
                 beat = time.time()
             if (out / STOP).exists():
                 os.kill(pid, signal.SIGTERM)  # noted by the deferred handler: checkpoint, return
@@ -175,7 +195,7 @@ def run_cell_task(train_cell: TrainCell, task: Task, out: str, part: str, execut
         record.update(finished=_now(), event=outcome)
         _append(run_dir / ATTEMPTS, record)
         try:
-            if _read_lease(run_dir).get("pid") == pid:
+            if read_lease(run_dir).get("pid") == pid:
                 (run_dir / LEASE).unlink()
         except (AttributeError, OSError):
             pass

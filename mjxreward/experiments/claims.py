@@ -12,7 +12,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from mjxreward.experiments import stats
-from mjxreward.experiments.analysis import (_BASE, CellStats, Comparison,
+from mjxreward.experiments.analysis import (BASE_AXES, CellStats, Comparison,
                                             after_convergence_interval, sweep_ranking,
                                             sweep_ranks)
 
@@ -220,7 +220,7 @@ def judge_claims(claims: Sequence, table: Sequence[CellStats], comps: Sequence[C
             variants: dict[tuple, list] = {}
             for comp in comps:
                 if claim_matches(cl, comp.cell):
-                    extra = tuple((k, v) for k, v in comp.cell.items() if k not in _BASE)
+                    extra = tuple((k, v) for k, v in comp.cell.items() if k not in BASE_AXES)
                     variants.setdefault(extra, []).append(comp)
             for extra, group in variants.items():
                 # k cells test one claim: each interval at 1 - (1 - LEVEL) / k (Bonferroni).

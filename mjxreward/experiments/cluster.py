@@ -31,7 +31,7 @@ import time
 from typing import Callable, Mapping, Sequence
 
 from mjxreward.experiments.celltask import (LEASE, LEASE_TTL, STOP, StorageError,  # noqa: F401
-                                            _read_lease, _token_path, _write_lease,
+                                            read_lease, token_path, write_lease,
                                             check_shared_storage, read_attempts,
                                             run_cell_task, take_lease)
 from mjxreward.experiments.executors import CellInterrupted, Executor
@@ -100,7 +100,7 @@ class ClusterExecutor(Executor):
     def run(self, tasks, train_cell, log, out, part) -> list[str]:
         out = pathlib.Path(out).resolve()
         (out / STOP).unlink(missing_ok=True)  # an earlier stop's, not this part's
-        _token_path(out, part).write_text(part)
+        token_path(out, part).write_text(part)
         try:
             self._start(out)
             if self.probe_first:
@@ -108,7 +108,7 @@ class ClusterExecutor(Executor):
                 self._result(self._submit(check_shared_storage, str(out), part))
             return self._run(tasks, train_cell, log, out, part)
         finally:
-            _token_path(out, part).unlink(missing_ok=True)
+            token_path(out, part).unlink(missing_ok=True)
 
     def _run(self, tasks, train_cell, log, out, part) -> list[str]:
         failed, stopped = [], []

@@ -26,7 +26,7 @@ PERMUTATIONS = 100_000
 #: Two floating-point statistics this close (relative) are equal: a permutation's
 #: statistic "as extreme as" the observed one, or a confidence band "at" 0.5, must not
 #: hinge on the last bits of a sum of logarithms.
-_REL_TIE = 1e-9
+REL_TIE = 1e-9
 
 @dataclasses.dataclass(frozen=True)
 class PValue:
@@ -85,7 +85,7 @@ def _permutation_test(stat: Callable[[np.ndarray], np.ndarray], n: int, k: int,
     obs = float(stat(observed)[0])
     masks, exact = _label_assignments(n, k, seed)
     vals = stat(masks)
-    hits = int(np.sum(vals >= obs - _REL_TIE * max(abs(obs), 1e-300)))
+    hits = int(np.sum(vals >= obs - REL_TIE * max(abs(obs), 1e-300)))
     if exact:
         return PValue(hits / len(masks), "exact", len(masks))
     return PValue((hits + 1) / (len(masks) + 1), "Monte Carlo", len(masks))

@@ -40,7 +40,7 @@ from mjxreward.experiments.aggregates import (LEVEL, REPS, exact_iqm, iqm,  # no
                                               two_sample_interval)
 from mjxreward.experiments.exact import (clopper_pearson, fmt_fraction,  # noqa: F401
                                          half_binomial_cdf, upper_rank)
-from mjxreward.experiments.permutation import (_REL_TIE, EXACT_LIMIT,  # noqa: F401
+from mjxreward.experiments.permutation import (EXACT_LIMIT, REL_TIE,  # noqa: F401
                                                PERMUTATIONS, PValue, holm, logrank_p,
                                                logrank_test, mann_whitney_test)
 
@@ -102,8 +102,8 @@ def after_convergence(steps, values, success, threshold: float = 0.9) -> np.ndar
 
 
 def _at_most_half(v: float) -> bool:
-    """``v <= 0.5``, with values within :data:`_REL_TIE` of 0.5 counted as 0.5."""
-    return v <= 0.5 * (1 + _REL_TIE)
+    """``v <= 0.5``, with values within :data:`REL_TIE` of 0.5 counted as 0.5."""
+    return v <= 0.5 * (1 + REL_TIE)
 
 
 def _first_crossing(times: np.ndarray, values: np.ndarray) -> float:

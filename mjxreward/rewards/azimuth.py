@@ -10,7 +10,7 @@ import math
 
 import jax.numpy as jnp
 
-from mjxreward.rewards.params import Array, RewardParams, _safe_norm, _unit
+from mjxreward.rewards.params import Array, RewardParams, safe_norm, unit_vector
 
 # ---------------------------------------------------------- eqs. 1-3: position reward
 
@@ -66,15 +66,15 @@ def desired_direction(ee_pos, target_pos, obstacle_pos, obstacle_distances, para
     """
     e = jnp.asarray(ee_pos)
     to_target = jnp.asarray(target_pos) - e
-    d_et = _safe_norm(to_target)
+    d_et = safe_norm(to_target)
     floor = params.eps_distance
     attract = (params.charge_ee * params.charge_target / jnp.maximum(d_et, floor) ** 2)[
         ..., None
-    ] * _unit(to_target, d_et)
+    ] * unit_vector(to_target, d_et)
     away = e[..., None, :] - jnp.asarray(obstacle_pos)  # (..., K, 3), from O to E
     d_eo = jnp.maximum(jnp.asarray(obstacle_distances), floor)
-    repel = (params.charge_ee * params.charge_obstacle / d_eo**2)[..., None] * _unit(
-        away, _safe_norm(away)
+    repel = (params.charge_ee * params.charge_obstacle / d_eo**2)[..., None] * unit_vector(
+        away, safe_norm(away)
     )
     return attract + jnp.sum(repel, axis=-2)
 
@@ -97,10 +97,10 @@ def motion_angle(b: Array, c: Array, params: RewardParams) -> Array:
     c = jnp.asarray(c)
     eps = params.eps
     dot = jnp.sum(b * c, axis=-1)
-    nb, nc = _safe_norm(b), _safe_norm(c)
+    nb, nc = safe_norm(b), safe_norm(c)
     scale = nb * nc
     regular = scale >= eps
-    phi_regular = jnp.arctan2(_safe_norm(jnp.cross(b, c)), jnp.where(regular, dot, 1.0))
+    phi_regular = jnp.arctan2(safe_norm(jnp.cross(b, c)), jnp.where(regular, dot, 1.0))
     # |b||c| < eps: the spec divides by eps instead; |cos| < 1 here, so arccos is smooth.
     cos_small = jnp.clip(jnp.where(regular, 0.0, dot) / eps, -1.0, 1.0)
     phi = jnp.where(regular, phi_regular, jnp.arccos(cos_small))
@@ -176,7 +176,7 @@ def azimuth_reward(ee_pos, target_pos, obstacle_pos, obstacle_distances, motion,
     ...     position_reward(d, jnp.array(0.3), p))
     True
     """
-    d_et = _safe_norm(jnp.asarray(target_pos) - jnp.asarray(ee_pos))
+    d_et = safe_norm(jnp.asarray(target_pos) - jnp.asarray(ee_pos))
     r_loc = position_reward(obstacle_distances, d_et, params)
     r_ori = orientation_reward(ee_pos, target_pos, obstacle_pos, obstacle_distances, motion, params)
     lam_loc, lam_ori = azimuth_weights(jnp.min(jnp.asarray(obstacle_distances), axis=-1), params)

@@ -175,14 +175,23 @@ def validate_params(p: RewardParams) -> None:
 # --------------------------------------------------------------------------- helpers
 
 
-def _safe_norm(v: Array, axis: int = -1) -> Array:
-    """Euclidean norm whose gradient is finite (zero) at the zero vector."""
+def safe_norm(v: Array, axis: int = -1) -> Array:
+    """Euclidean norm along ``axis`` whose gradient is finite (zero) at the zero vector.
+
+    >>> float(safe_norm(jnp.array([3.0, 4.0]))), float(jax.grad(safe_norm)(jnp.zeros(3))[0])
+    (5.0, 0.0)
+    """
     sq = jnp.sum(v * v, axis=axis)
     pos = sq > 0
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
 
 
-def _unit(v: Array, norm: Array) -> Array:
-    """v / |v|, and the zero vector for v = 0."""
+def unit_vector(v: Array, norm: Array) -> Array:
+    """``v / norm`` (``norm``: ``v``'s norm, shape ``v.shape[:-1]``), and the zero vector
+    where ``norm`` is 0.
+
+    >>> unit_vector(jnp.array([[3.0, 4.0], [0.0, 0.0]]), jnp.array([5.0, 0.0])).tolist()
+    [[0.6000000238418579, 0.800000011920929], [0.0, 0.0]]
+    """
     pos = norm > 0
     return jnp.where(pos[..., None], v / jnp.where(pos, norm, 1.0)[..., None], 0.0)

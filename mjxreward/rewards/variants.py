@@ -11,7 +11,7 @@ from typing import Callable, NamedTuple
 import jax.numpy as jnp
 
 from mjxreward.rewards.azimuth import azimuth_weights, orientation_reward, position_reward
-from mjxreward.rewards.params import AVOID, Array, RewardParams, _safe_norm
+from mjxreward.rewards.params import AVOID, Array, RewardParams, safe_norm
 from mjxreward.rewards.shaping import azimuth_potential, shaping, subtask_potential
 from mjxreward.rewards.subtask import (RewardCarry, discipline_update, obstacle_avoidance_reward,
                                        subtask_update, target_approaching_reward)
@@ -73,7 +73,7 @@ def _advance_subtask(x: RewardInput, params, update_sequences: bool):
     active = subtask_update(x.carry.active, d_eo, params)
     if not update_sequences:
         return RewardCarry(active, x.carry.approach, x.carry.avoid)
-    d_et = _safe_norm(x.target_pos - x.ee_pos)
+    d_et = safe_norm(x.target_pos - x.ee_pos)
     approach = discipline_update(x.carry.approach, d_et)
     avoid = discipline_update(x.carry.avoid, d_eo)
     return RewardCarry(active, approach, avoid)
@@ -81,7 +81,7 @@ def _advance_subtask(x: RewardInput, params, update_sequences: bool):
 
 def _dense_terms(x: RewardInput, params, position: bool, orientation: bool, azimuth: bool):
     terms = {}
-    d_et = _safe_norm(x.target_pos - x.ee_pos)
+    d_et = safe_norm(x.target_pos - x.ee_pos)
     if position or azimuth:
         terms["position"] = position_reward(x.obstacle_distances, d_et, params)
     if orientation or azimuth:
@@ -140,7 +140,7 @@ def _make_pbrs_variant(name: str, azimuth=False, subtask=False):
     def reward_fn(x: RewardInput, params: RewardParams):
         terms = _sparse_terms(x, params)
         carry = _advance_subtask(x, params, update_sequences=True)
-        d_et = _safe_norm(x.target_pos - x.ee_pos)
+        d_et = safe_norm(x.target_pos - x.ee_pos)
         d_eo = jnp.maximum(jnp.min(x.obstacle_distances, axis=-1), 0.0)
         terminal = jnp.logical_or(x.reached, x.collided)
         phi = phi_next = jnp.zeros_like(d_et)
