@@ -12,11 +12,16 @@ import sys
 import threading
 import time
 
-import cloudpickle
 import pytest
-import ray.cloudpickle
 
-from mjxreward import experiments as ex
+# Ray and submitit are the optional cluster extra (make test installs it, so CI runs these).
+_EXTRA = "the cluster extra (Ray, submitit) is not installed: pip install -e '.[cluster]'"
+pytest.importorskip("ray", reason=_EXTRA)
+pytest.importorskip("submitit", reason=_EXTRA)
+import cloudpickle  # noqa: E402  (submitit's dependency)
+import ray.cloudpickle  # noqa: E402
+
+from mjxreward import experiments as ex  # noqa: E402
 from mjxreward.envs import register_scene
 from mjxreward.envs.toy import make_toy
 from mjxreward.experiments import celltask, cluster
