@@ -377,10 +377,16 @@ def render(
     print(f"video: {path}")
 
 
-BENCH_SUITES = ("rewards", "env", "train", "converge", "planner", "planner_time", "all")
+def _bench_suites() -> tuple:
+    from mjxreward.bench import LONG, SUITES  # the registry: never a copy of its list
+
+    return (*SUITES, *LONG, "all")
 
 
-def bench(suite: tyro.conf.Positional[Literal["rewards", "env", "train", "converge", "planner", "planner_time", "all"]] = "all") -> None:
+BENCH_SUITES = _bench_suites()
+
+
+def bench(suite: tyro.conf.Positional[Literal[BENCH_SUITES]] = "all") -> None:
     """Print benchmark figures (see mjxreward/bench/).
 
     Options of a suite follow its name and go to it unparsed, e.g.

@@ -392,6 +392,17 @@ def test_override_values_are_python_literals_or_json():
                    "length_scale": "scene", "n": None}
 
 
+def test_every_bench_suite_is_a_subcommand_of_the_one_front_door(main):
+    """The CLI's suites are the bench registry's, trace and evaluation included."""
+    from mjxreward import bench as bench_lib
+    from mjxreward import cli
+
+    assert cli.BENCH_SUITES == (*bench_lib.SUITES, *bench_lib.LONG, "all")
+    for suite in ("trace", "evaluation"):
+        code, out, err = main("bench", suite, "--help")
+        assert code == 0 and "unknown" not in err + out, err
+
+
 def test_bench_suite_options_reach_the_suite(main):
     code, out, err = main("bench", "planner", "--help")
     assert code == 0, err[-2000:]
