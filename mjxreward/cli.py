@@ -24,6 +24,7 @@ from typing import Annotated, Literal, Optional
 
 import tyro
 
+from mjxreward import bench as bench_registry
 from mjxreward.rewards import REWARDS
 from mjxreward.envs.registry import scenes
 from mjxreward.runner.config import ALGORITHMS, TrainConfig
@@ -377,13 +378,7 @@ def render(
     print(f"video: {path}")
 
 
-def _bench_suites() -> tuple:
-    from mjxreward.bench import LONG, SUITES  # the registry: never a copy of its list
-
-    return (*SUITES, *LONG, "all")
-
-
-BENCH_SUITES = _bench_suites()
+BENCH_SUITES = (*bench_registry.SUITES, *bench_registry.LONG, "all")  # the registry's, not a copy
 
 
 def bench(suite: tyro.conf.Positional[Literal[BENCH_SUITES]] = "all") -> None:
@@ -396,9 +391,7 @@ def bench(suite: tyro.conf.Positional[Literal[BENCH_SUITES]] = "all") -> None:
     Args:
       suite: which benchmark.
     """
-    from mjxreward import bench as bench_lib
-
-    bench_lib.main([suite])
+    bench_registry.main([suite])
 
 
 COMMANDS = {"train": train, "eval": eval, "experiment": experiment, "render": render,
@@ -480,9 +473,7 @@ def main(argv: list[str] | None = None) -> None:
     try:
         if len(args) >= 2 and args[0] == "bench" and args[1] in BENCH_SUITES:
             # A suite parses its own options (argparse), which tyro would refuse.
-            from mjxreward import bench as bench_lib
-
-            return bench_lib.main(args[1:])
+            return bench_registry.main(args[1:])
         if args and args[0] == "train":
             from mjxreward.runner.presets import expand_preset
 

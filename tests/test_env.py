@@ -132,7 +132,12 @@ def test_envs_of_one_scene_share_one_trace_of_the_physics(env_a, monkeypatch):
 @pytest.mark.xdist_group("env")
 def test_observation_layout(env_a):
     env, step = env_a
+    compiled = step._cache_size()
     state = step(env.reset(jax.random.PRNGKey(0)), jnp.full(6, 0.2))
+    # An eager reset's state and the step's own output share one compiled step
+    # (mjxreward.envs.scene.commit_eager): stepping on from here compiles nothing new.
+    step(state, jnp.full(6, 0.2))
+    assert step._cache_size() <= max(compiled, 1)
     obs, d = np.asarray(state.obs), state.pipeline_state
     ee, target = np.asarray(d.site_xpos[env.scene.ee_site]), env.layout.target
     np.testing.assert_allclose(obs[0:6], d.qpos, atol=1e-6)
@@ -184,14 +189,15 @@ def test_scripted_path_over_the_obstacle_reaches_the_target(env_a):
 
 
 # The paper's six. The potential-based forms take the same path through the env
-# (RewardInput in, total out); tests/test_rewards.py checks them. SA runs the compiled
-# step; the others step eagerly, op by op: a compile of the whole step costs about 28 s
-# a reward here, eager steps about 10 s (their ops compiled once, shared by the rewards).
+# (RewardInput in, total out); tests/test_rewards.py checks them. Each reward's step is
+# compiled once: stepping eagerly compiles the substeps' scan anew at every step (183 s
+# against 129 s for the six, measured 2026-12-23 on this 2-core AMD EPYC with both cores
+# busy, jax 0.9.2, at the suite's -O0).
 @pytest.mark.xdist_group("env")
 @pytest.mark.parametrize("reward", sorted(set(R.REWARDS) - set(R.PBRS_REWARDS)))
 def test_env_reward_equals_library(reward, env_a):
     env = env_a[0] if reward == "sa" else make("A", reward)
-    step = env_a[1] if reward == "sa" else env.step
+    step = env_a[1] if reward == "sa" else jax.jit(env.step)
     p = env.params
     fn = R.get_reward(reward)
     state = env.reset(jax.random.PRNGKey(0))

@@ -82,8 +82,8 @@ from mjxreward.rewards import (
     reward_carry_init,
     reward_terms,
 )
-from mjxreward.envs.scene import (SCENES, ArmScene, Layout, point_segment_distance, load_scene,
-                                  resolve_scene)
+from mjxreward.envs.scene import (SCENES, ArmScene, Layout, commit_eager, point_segment_distance,
+                                  load_scene, resolve_scene)
 from mjxreward.envs.curriculum import Curriculum, parse_curriculum
 from mjxreward.envs.layouts import LAYOUT_MODES, make_layout_mode
 from mjxreward.envs.workspace import WORKSPACE_XML
@@ -307,7 +307,7 @@ class ArmEnv(Env):
         info = {"reward_carry": carry, "path_length": zero, "rng": rng}
         if self.curriculum is not None:
             info.update(self.curriculum.init_info())
-        return State(d, obs, zero, zero, metrics, info)
+        return commit_eager(State(d, obs, zero, zero, metrics, info))
 
     def _substeps(self, d):
         """k MJX steps in ``lax.scan``; also: did any substep see a penetrating contact?"""

@@ -163,6 +163,24 @@ def validate_model(model: mujoco.MjModel, source: str = "<model>") -> None:
         raise ValueError(f"invalid scene {source}: " + "; ".join(problems))
 
 
+def commit_eager(tree):
+    """``tree`` with every array committed to its device, when called eagerly (a traced
+    ``tree`` is returned as it is).
+
+    JAX keys a jitted function's compiled programs on whether each input is committed. A
+    jitted step's outputs are, while an eager reset's ``jnp.zeros`` are not, so without this
+    ``jax.jit(env.step)`` compiled twice: once for the reset state, once for its own output.
+
+    >>> import jax.numpy as jnp
+    >>> jnp.zeros(2).committed, commit_eager({"a": jnp.zeros(2)})["a"].committed
+    (False, True)
+    """
+    leaves = jax.tree.leaves(tree)
+    if any(isinstance(x, jax.core.Tracer) for x in leaves):
+        return tree
+    return jax.tree.map(lambda x: jax.device_put(x, x.sharding) if isinstance(x, jax.Array) else x, tree)
+
+
 def point_segment_distance(p, a, b):
     """Distance from points to line segments (numpy in, numpy out; jax in, jax out).
 
