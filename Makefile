@@ -38,10 +38,10 @@ test-fast: venv
 # Two XLA CPU devices (one per core) shard the two seeds: 1.47x the training steps/s of one.
 # The setting (subtask reward, n = 3, PPO) is chosen in docs/protocol.md ("The quick
 # start's setting"); the paper's SA setting is --reward sa --reward-param sequence_length=9.
-# Four minibatches: the setting its fresh-seed check showed. PPO's preset is now one
-# minibatch; the quick start takes it only after that check is rerun with it (docs/protocol.md).
+# PPO at its preset (one minibatch since 2026-12-23, after the quick start's fresh-seed
+# check was rerun with it: docs/results.md, "The quick start on fresh seeds").
 train: venv
-	XLA_FLAGS="$(XLA_FLAGS) --xla_force_host_platform_device_count=2" $(VENV)/bin/mjxreward train --scene A --reward subtask --reward-param sequence_length=3 --algorithm ppo --num-minibatches 4 --seeds 2 --out runs/quickstart
+	XLA_FLAGS="$(XLA_FLAGS) --xla_force_host_platform_device_count=2" $(VENV)/bin/mjxreward train --scene A --reward subtask --reward-param sequence_length=3 --algorithm ppo --seeds 2 --out runs/quickstart
 	$(VENV)/bin/mjxreward render runs/quickstart --out runs/quickstart/rollout.gif --width 320 --height 240 \
 	  || echo "no video: rendering needs EGL or OSMesa (docs/install.md)"
 
