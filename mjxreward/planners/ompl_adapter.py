@@ -106,8 +106,9 @@ CONFIGS = {c.name: c for c in (
                   simplify_seconds=1.0),
     PlannerConfig("rrtstar", planner="rrtstar", margin=0.005, ik_near_start=8, goals=8,
                   nearest_goal_first=True, simplify_seconds=1.0),
-    PlannerConfig("region", margin=0.005, simplify_seconds=1.0, goal="region"),
-    PlannerConfig("region-anytime", margin=0.005, goal="region", anytime=True),
+    # The range: docs/protocol.md's rule on the planner-tuning layouts (results/planner/range_tuning).
+    PlannerConfig("region", margin=0.005, simplify_seconds=1.0, goal="region", range=0.5),
+    PlannerConfig("region-anytime", margin=0.005, goal="region", anytime=True, range=0.5),
 )}
 
 
