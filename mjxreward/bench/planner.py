@@ -4,8 +4,9 @@
 ``python -m mjxreward.bench planner ...``) plans every layout with OMPL (one query at a
 time) and rolls the run's policy out on all of them in one batch, then prints, side by
 side: success within the time limit, the end effector's path length (median over the
-layouts both solved, and their ratio), and wall time per query (the policy's: the batched
-rollout divided by the number of layouts). Without ``--run`` only OMPL runs. A run trained
+layouts both solved, and their ratio), and the median wall time per query (the policy's:
+its batch-1 rollouts; its batched rollout over the number of layouts is printed apart, as
+its throughput). Without ``--run`` only OMPL runs. A run trained
 with ``randomize=workspace`` (or ``--workspace``) is judged on the workspace held-out set,
 overall and per obstacle count.
 """
@@ -128,12 +129,20 @@ def latency_figures(seconds) -> dict:
 def compare(ompl_rows: list, policy: dict | None) -> dict:
     """The side-by-side figures from per-layout OMPL results and the policy's arrays.
 
+    Wall time per query is a median of per-query times for both: OMPL's ``seconds``, the
+    policy's batch-1 rollouts (``latency``, one per layout; without it the policy has no
+    per-query time and no latency ratio). The policy's batched time divided by the number
+    of layouts is its throughput, reported apart (``batch_seconds_per_query``).
+
     >>> from mjxreward.planners.ompl_adapter import PlanResult
     >>> rows = [PlanResult(True, 0.5, 2.0), PlanResult(False, float("nan"), 5.0)]
-    >>> pol = {"success": np.array([1.0, 1.0]), "path_length": np.array([0.6, 0.7]), "seconds": 0.02}
+    >>> pol = {"success": np.array([1.0, 1.0]), "path_length": np.array([0.6, 0.7]), "seconds": 0.02,
+    ...        "latency": np.array([0.1, 0.3])}
     >>> c = compare(rows, pol)
     >>> c["ompl"]["success"], c["policy"]["success"], c["path_ratio_median"], c["policy"]["seconds_per_query"]
-    (0.5, 1.0, 1.2, 0.01)
+    (0.5, 1.0, 1.2, 0.2)
+    >>> c["policy"]["batch_seconds_per_query"], c["latency_ratio"]  # OMPL's median 3.5 s / 0.2 s
+    (0.01, 17.5)
     """
     ok_o = np.array([r.success for r in ompl_rows])
     len_o = np.array([r.path_length for r in ompl_rows])
@@ -144,13 +153,16 @@ def compare(ompl_rows: list, policy: dict | None) -> dict:
     if policy is not None:
         ok_p = policy["success"] > 0
         both = ok_o & ok_p
+        latency = policy.get("latency")
         out["policy"] = {"success": float(ok_p.mean()),
                          "path_length_median": float(np.median(policy["path_length"][ok_p])) if ok_p.any() else None,
-                         "seconds_per_query": policy["seconds"] / len(ompl_rows)}
+                         "seconds_per_query": None if latency is None else float(np.median(latency)),
+                         "batch_seconds_per_query": policy["seconds"] / len(ompl_rows)}
         out["path_ratio_median"] = (float(np.median(policy["path_length"][both] / len_o[both]))
                                     if both.any() else None)
         out["success_ratio"] = out["policy"]["success"] / out["ompl"]["success"] if ok_o.any() else None
-        out["latency_ratio"] = out["ompl"]["seconds_per_query"] / max(out["policy"]["seconds_per_query"], 1e-12)
+        out["latency_ratio"] = (None if latency is None else
+                                out["ompl"]["seconds_per_query"] / max(out["policy"]["seconds_per_query"], 1e-12))
     return out
 
 
@@ -222,10 +234,11 @@ def main(argv=None) -> None:
 
         policy = evaluate_layouts(a.run, lay, seed_index=a.seed_index,
                                   joint_paths=a.hybrid or a.records is not None)
-    c = compare(rows, policy)
-    if policy is not None and (a.hybrid or a.records is not None):
+    if policy is not None:
         # One query alone: each is charged its own batch-1 rollout, compile excluded.
         single = evaluate_layouts(a.run, lay, seed_index=a.seed_index, batch=1)["batch_seconds"]
+        policy["latency"] = np.asarray(single)
+    c = compare(rows, policy)
     if a.hybrid and policy is not None:
         from mjxreward.planners import hybrid as hybrid_lib
 
@@ -369,13 +382,16 @@ def _subset(policy: dict, mask) -> dict:
 
 
 def _table(c: dict, title: str) -> None:
-    print(f"{title + ' (' + str(c['layouts']) + ')':24}{'success':>10}{'path (m)':>11}{'s / query':>12}")
+    print(f"{title + ' (' + str(c['layouts']) + ')':24}{'success':>10}{'path (m)':>11}{'median s':>12}")
     for name in ("ompl", "policy"):
         if name in c:
             r = c[name]
             path = "–" if r["path_length_median"] is None else f"{r['path_length_median']:.3f}"
-            print(f"  {name:22}{r['success']:>10.3f}{path:>11}{r['seconds_per_query']:>12.5f}")
+            secs = "–" if r["seconds_per_query"] is None else f"{r['seconds_per_query']:.5f}"
+            print(f"  {name:22}{r['success']:>10.3f}{path:>11}{secs:>12}")
     if "policy" in c:
         fmt = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
         print(f"  policy / OMPL: success {fmt(c['success_ratio'])}, path length (median over the "
-              f"layouts both solved) {fmt(c['path_ratio_median'])}, latency 1/{c['latency_ratio']:.0f}")
+              f"layouts both solved) {fmt(c['path_ratio_median'])}, median latency "
+              + ("–" if c["latency_ratio"] is None else f"1/{c['latency_ratio']:.0f}")
+              + f"; batched, {c['policy']['batch_seconds_per_query']:.5f} s per query (throughput)")
