@@ -333,8 +333,9 @@ def query_records(scene, layouts, planned: dict | None = None, policy=None, sing
                 why = hybrid_lib.verify(kin, path, lay.target)
             spent = time.perf_counter() - t0 + float(single[i])
             ok = path is not None and not why
-            jl, cl = path_measures(kin, hybrid_lib.dense_path(path) if ok else None)
-            ee = kin.ee_path_length(hybrid_lib.dense_path(path)) if ok else float("nan")
+            dense = hybrid_lib.dense_path(path) if ok else None
+            jl, cl = path_measures(kin, dense)
+            ee = kin.ee_path_length(dense) if ok else float("nan")
             out.append(QueryRecord("policy", i, k, ok, spent, ee, jl, cl, why))
         if hybrid_rows is not None:
             h = hybrid_rows[i]
