@@ -59,7 +59,8 @@ class GoalRegion:
         if not tolerance > 0:
             raise ValueError(f"tolerance must be > 0 m, got {tolerance!r}")
         if kin.margin != 0.0:
-            raise ValueError(f"the goal region is the env's (margin 0); got kinematics at margin {kin.margin}")
+            raise ValueError(f"the goal region is the env's (margin 0); got kinematics at "
+                             f"margin {kin.margin}")
         self.kin, self.start, self.tolerance = kin, np.asarray(start, np.float64), float(tolerance)
         self.rng, self.min_separation, self.near_spread = rng, float(min_separation), float(near_spread)
         self.goals: list[np.ndarray] = []

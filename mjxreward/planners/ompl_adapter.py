@@ -6,10 +6,11 @@ success radius). OMPL is given it in one of two ways (:class:`PlannerConfig`'s `
 ``"states"``, a few collision-free inverse-kinematics solutions aimed at the target itself
 (``ompl.base.GoalStates``; the published figures' way), or ``"region"``, goals drawn from
 the whole success region by :class:`~mjxreward.planners.goals.GoalRegion` and added while
-the planner runs, between slices of its time limit. States are checked by the env's collision rule with a small
-``margin`` (segments between states are checked at a finite resolution); the simplified
-path is then certified at margin 0 (:mod:`mjxreward.planners.certify`, inside the query's
-seconds), so "success" means the same as in the env.
+the planner runs, between slices of its time limit. States are checked by the env's
+collision rule with a small ``margin`` (segments between states are checked at a finite
+resolution); the simplified path is then certified at margin 0
+(:mod:`mjxreward.planners.certify`, inside the query's seconds), so "success" means the
+same as in the env.
 
 OMPL is optional (``pip install -e ".[planners]"``, the ``ompl`` 2.0 wheel; its nanobind API
 differs from the 1.x tutorials: states come from ``StateSpace.allocState()`` and are set by
