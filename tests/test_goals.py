@@ -89,6 +89,27 @@ def test_an_obstacle_on_the_target_is_solved_only_with_the_region():
     assert r.seconds > 0
 
 
+@needs_ompl
+@pytest.mark.parametrize("name", ["region-anytime", "region-bitstar"])
+def test_the_optimising_configs_solve_on_the_region_and_bitstar_refines_to_its_limit(name):
+    """The two optimising baselines on the region (issue: RRT* is not one): each returns a
+    certified path that ends in the ball; BIT*, once it has a path, keeps refining it for
+    the rest of the time limit instead of stopping at the first (unless the path is the
+    straight segment to its goal, which no path beats: BIT* then stops)."""
+    s = load_scene("B")
+    lay = s.default_layout
+    r = ompl_adapter.plan(s, lay, time_limit=0.5, config=name)
+    assert r.success, r.reason
+    exact = ArmKinematics(s, lay)
+    assert certify_path(exact, r.joint_path) == ""
+    assert np.linalg.norm(exact.ee(r.joint_path[-1]) - lay.target) < 0.05
+    if name == "region-bitstar":  # refined to the limit, unless its path is provably optimal
+        q = np.asarray(r.joint_path)
+        length = np.linalg.norm(np.diff(q, axis=0), axis=1).sum()
+        straight = np.linalg.norm(q[-1] - q[0])
+        assert r.seconds >= 0.5 or length == pytest.approx(straight, rel=1e-6), (r.seconds, length)
+
+
 def test_an_unknown_goal_kind_is_refused():
     s = load_scene("A")
     cfg = ompl_adapter.PlannerConfig("x", goal="ball")

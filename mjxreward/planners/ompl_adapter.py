@@ -100,7 +100,8 @@ class PlannerConfig:
 #: asymptotically optimal planner for path length; ``region`` is the tuned setup given the
 #: env's whole success region as its goal (the policy's goal); ``region-anytime`` is
 #: ``region`` shortening its path for the rest of its time limit (an optimising baseline:
-#: joint-space path length is the objective).
+#: joint-space path length is the objective); ``region-bitstar`` is BIT* (an asymptotically
+#: optimal planner, the same objective) on that region, for the whole time limit.
 CONFIGS = {c.name: c for c in (
     PlannerConfig("baseline", margin=MARGIN, checker="numpy"),
     PlannerConfig("tuned", margin=0.005, ik_near_start=8, goals=8, nearest_goal_first=True,
@@ -110,6 +111,8 @@ CONFIGS = {c.name: c for c in (
     # The range: docs/protocol.md's rule on the planner-tuning layouts (results/planner/range_tuning).
     PlannerConfig("region", margin=0.005, simplify_seconds=1.0, goal="region", range=0.5),
     PlannerConfig("region-anytime", margin=0.005, goal="region", anytime=True, range=0.5),
+    PlannerConfig("region-bitstar", planner="bitstar", margin=0.005, goal="region",
+                  simplify_seconds=0.1),
 )}
 
 
@@ -324,6 +327,9 @@ def plan(scene: ArmScene, layout: Layout, time_limit: float = 5.0, goal_toleranc
             if not ss.haveExactSolutionPath():
                 for q in region.draw(config.region_draws):
                     goal.addState(state(q))
+        left = time_limit - (time.perf_counter() - t0)
+        if config.planner != "rrtconnect" and ss.haveExactSolutionPath() and left > 1e-3:
+            ss.solve(float(left))  # an optimising planner refines for the rest of its limit
     if not ss.haveExactSolutionPath():
         return fail(f"no path within {time_limit} s")
     if config.anytime:
