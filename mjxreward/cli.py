@@ -1,15 +1,7 @@
-"""The mjxreward command line (tyro): train, eval, experiment, render, bench.
+"""The mjxreward command line (tyro): train, eval, experiment, render, bench, analyze.
 
-Examples::
-
-    mjxreward train --scene A --reward sa --algo ppo --seeds 4 --timesteps 2000000
-    mjxreward train --resume runs/quickstart          # continue a killed run
-    mjxreward eval runs/quickstart --episodes 200
-    mjxreward experiment table5 --scale smoke --out runs/table5
-    mjxreward render runs/quickstart --out runs/quickstart/rollout.mp4
-    mjxreward bench rewards
-
-``--help`` on each subcommand lists every option with its default.
+``mjxreward --help`` lists the subcommands; ``--help`` on each lists every option with its
+default (the README's "Using it" has examples).
 """
 
 from __future__ import annotations
@@ -25,6 +17,7 @@ from typing import Annotated, Literal, Optional
 import tyro
 
 from mjxreward import bench as bench_registry
+from mjxreward.experiments.analyses import ANALYSES
 from mjxreward.rewards import REWARDS
 from mjxreward.envs.registry import scenes
 from mjxreward.runner.config import ALGORITHMS, TrainConfig
@@ -260,8 +253,7 @@ def experiment(
       workers: cells trained at a time, one process each (2 on a 2-core CPU: ~1.7x faster).
       publish: also copy report.md, curves.csv, provenance.json and the figures here
         (e.g. results/table5). Refused, before anything trains, from a git tree that is not
-        clean (a tracked file changed, or an untracked file git does not ignore), and for an
-        --out any part of which ran from such a tree.
+        clean (a tracked or unignored file changed), or for an --out that ran from one.
       only: run a slice of the grid, KEY=VALUE, repeatable (--only scene=A --only
         reward=sa --only reward=sparse); the report covers that slice.
       status: train nothing; print where the experiment in --out stands (each cell done,
@@ -271,14 +263,11 @@ def experiment(
         published folder such as results/table5) from its curves.csv with this version's
         statistics, and record the rebuild in its provenance.json.
       import_from: a published folder (results/NAME): its cells that the spec at --scale
-        still trains the same way (seeds, envs, budget) are written into --out as finished
-        cells first, so only the cells the spec changed are trained (a finished cell the
-        scale gives more seeds trains only the new seeds).
-      share_from: another experiment's folder (runs/table5-default), repeatable: each of
-        its finished cells whose training configuration equals one this spec asks for (all
-        but the seed count) is copied in, checkpoints and all, so a cell two tables name
-        is trained once; its provenance says where it came from. Taken before
-        --import-from.
+        still trains the same way are written into --out as finished cells, so only the
+        cells the spec changed train (a cell given more seeds trains only the new ones).
+      share_from: another experiment's folder (runs/table5-default), repeatable: its finished
+        cells trained as this spec asks (all but the seed count) are copied in, checkpoints
+        and all, so a cell two tables name trains once. Taken before --import-from.
       executor: local (this machine, --workers processes), ray (one task per cell) or
         slurm (one job per cell, through submitit); docs/cluster.md.
       address: ray: the cluster to join (auto, ray://HEAD:10001; default: start one here).
@@ -331,13 +320,10 @@ def experiment(
         experiments.share_cells(spec, scale, share_from, out)
     if import_from is not None:
         experiments.import_published(spec, scale, import_from, out)
-    try:
-        where = executor_from_options(executor, workers=workers, address=address,
-                                      max_retries=max_retries, gpus=gpus_per_cell,
-                                      partition=partition, time_min=time_min,
-                                      cluster=slurm_cluster)
-    except ValueError as e:
-        raise UsageError(str(e)) from None
+    # a ValueError names the bad option's value: one line, exit status 2, like a UsageError
+    where = executor_from_options(executor, workers=workers, address=address, max_retries=max_retries,
+                                  gpus=gpus_per_cell, partition=partition, time_min=time_min,
+                                  cluster=slurm_cluster)
     try:
         report = experiments.run_experiment(spec, scale, out, executor=where)
     except experiments.CellInterrupted as e:  # a requested stop, not a failure: no traceback
@@ -394,18 +380,24 @@ def bench(suite: tyro.conf.Positional[Literal[BENCH_SUITES]] = "all") -> None:
     bench_registry.main([suite])
 
 
+def analyze(tool: tyro.conf.Positional[Literal[ANALYSES]]) -> None:
+    """Print the failure evidence (mjxreward/experiments/analyses.py). A tool's arguments
+    follow its name, e.g. mjxreward analyze anatomy results/table4.
+
+    Args:
+      tool: which analysis.
+    """
+    from mjxreward.experiments import analyses
+
+    analyses.main([tool])
+
+
 COMMANDS = {"train": train, "eval": eval, "experiment": experiment, "render": render,
-            "bench": bench}
+            "bench": bench, "analyze": analyze}
 
 
 #: Short spellings accepted on the command line.
 ALIASES = {"--algo": "--algorithm"}
-
-
-#: Errors that come from what the user typed or pointed at: one line, exit status 2.
-#: (The package raises ValueError, with a message naming the bad value, for bad input;
-#: checkpoint refusals are ValueErrors too.)
-USER_ERRORS = (ValueError, ConfigError, FileNotFoundError, NotADirectoryError)
 
 
 #: Each command's options that take several values: given more than once, their values add
@@ -442,6 +434,12 @@ def merge_repeated(args: list[str], flags=MULTI_FLAGS["train"]) -> list[str]:
     return [x for a in kept for x in ([a, *values[a]] if a in values else [a])]
 
 
+#: Errors that come from what the user typed or pointed at: one line, exit status 2.
+#: (The package raises ValueError, with a message naming the bad value, for bad input;
+#: checkpoint refusals are ValueErrors too.)
+USER_ERRORS = (ValueError, ConfigError, FileNotFoundError, NotADirectoryError)
+
+
 def _check_choices(args: list[str]) -> None:
     """``--scene/--reward/--algorithm`` of ``train`` checked before tyro parses, so a bad
     value gets the one-line error that names the allowed ones."""
@@ -474,6 +472,10 @@ def main(argv: list[str] | None = None) -> None:
         if len(args) >= 2 and args[0] == "bench" and args[1] in BENCH_SUITES:
             # A suite parses its own options (argparse), which tyro would refuse.
             return bench_registry.main(args[1:])
+        if len(args) >= 2 and args[0] == "analyze" and args[1] not in ("-h", "--help"):
+            from mjxreward.experiments import analyses  # a tool parses its own arguments
+
+            return analyses.main(args[1:])
         if args and args[0] == "train":
             from mjxreward.runner.presets import expand_preset
 

@@ -43,7 +43,7 @@ def main(capsys):
 def test_help_lists_subcommands_and_defaults(main):
     p = run("--help")  # through the console script once
     assert p.returncode == 0, p.stderr
-    for sub in ("train", "eval", "experiment", "render", "bench"):
+    for sub in ("train", "eval", "experiment", "render", "bench", "analyze"):
         assert sub in p.stdout
     code, out, err = main("train", "--help")
     assert code == 0, err
@@ -403,6 +403,36 @@ def test_every_bench_suite_is_a_subcommand_of_the_one_front_door(main):
         assert code == 0 and "unknown" not in err + out, err
 
 
+def test_every_analysis_tool_is_a_subcommand_and_prints_what_its_module_prints(main, capsys):
+    """`mjxreward analyze TOOL ARGS` is `python -m mjxreward.experiments.TOOL ARGS`: the
+    choices are the registry's, and a tool's output is its module's (anatomy and sizing of
+    a published table, read from the repository's results/; the sizing tool's own usage
+    error, as its full run resamples for minutes)."""
+    from mjxreward import cli
+    from mjxreward.experiments import analyses, anatomy, sizing
+
+    assert analyses.ANALYSES == ("anatomy", "ddpg_diagnosis", "exploration", "landscape", "sizing")
+    code, out, err = main("analyze", "--help")
+    assert code == 0 and all(t in out for t in analyses.ANALYSES), err
+    root = pathlib.Path(__file__).resolve().parents[1]
+    args = [str(root / "results" / "dependable_ppo")]
+    anatomy.main(args)
+    want = capsys.readouterr().out
+    code, got, err = main("analyze", "anatomy", *args)
+    assert code == 0 and got == want, err
+    assert "converged 8, parked 1, collided 0, stalled 1" in got  # PPO's stage 3 in scene B
+    with pytest.raises(SystemExit) as own:
+        sizing.main(["table4"])
+    assert own.value.code.startswith("usage: python -m mjxreward.experiments.sizing")
+    with pytest.raises(SystemExit) as through:  # the same exit, through the console script
+        cli.main(["analyze", "sizing", "table4"])
+    assert through.value.code == own.value.code
+    code, _, err = main("analyze", "nope")
+    assert code == 2 and err.strip() == ("mjxreward: error: unknown analysis 'nope'; choose one "
+                                         f"of {list(analyses.ANALYSES)}")
+    assert cli.COMMANDS["analyze"] is cli.analyze
+
+
 def test_bench_suite_options_reach_the_suite(main):
     code, out, err = main("bench", "planner", "--help")
     assert code == 0, err[-2000:]
@@ -410,7 +440,7 @@ def test_bench_suite_options_reach_the_suite(main):
 
 
 def test_help_is_plain_prose_with_choices(main):
-    for sub in ([], ["eval"], ["experiment"], ["render"], ["bench"]):
+    for sub in ([], ["eval"], ["experiment"], ["render"], ["bench"], ["analyze"]):
         code, text, _ = main(*sub, "--help")
         assert code == 0 and text, sub
         for raw in ("``", ":func:", ":data:", ":mod:", "__tyro"):
