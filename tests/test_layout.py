@@ -120,8 +120,9 @@ def test_leaves_import_nothing_of_the_package():
                           "mjxreward.viz.plots")),
     ("mjxreward.agents", ("mjxreward.rewards", "mjxreward.envs", "mjxreward.runner",
                           "mjxreward.agents")),
+    ("mjxreward.stats", ("mjxreward.stats",)),
     ("mjxreward.experiments", ("mjxreward.rewards", "mjxreward.envs", "mjxreward.runner",
-                               "mjxreward.experiments", "mjxreward.viz.plots")),
+                               "mjxreward.experiments", "mjxreward.stats", "mjxreward.viz.plots")),
     ("mjxreward.viz.plots", ("mjxreward.rewards",)),
     ("mjxreward.planners", ("mjxreward.rewards", "mjxreward.envs", "mjxreward.planners")),
 ])
@@ -158,7 +159,8 @@ def test_every_public_function_and_class_has_a_doctest_example():
 
 
 #: The 0.1 modules at the package root, removed in 0.3 (their names live in the subpackages).
-OLD_MODULES = ("training", "offpolicy", "env", "scene", "train_toy", "checkpoint", "stats",
+# (0.1's mjxreward.stats module is gone; the name is the pure statistics package now.)
+OLD_MODULES = ("training", "offpolicy", "env", "scene", "train_toy", "checkpoint",
                "analysis", "plots", "rendering")
 
 

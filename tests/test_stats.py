@@ -1,6 +1,7 @@
 """Statistics on synthetic curves with known answers."""
 
 import math
+import sys
 
 from fractions import Fraction
 
@@ -8,7 +9,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from mjxreward.experiments import permutation, stats
+from mjxreward import stats
+from mjxreward.stats import permutation
 
 
 def test_convergence_step_first_crossing():
@@ -80,8 +82,8 @@ def test_kaplan_meier_median_in_exact_arithmetic():
     assert stats.product_limit(d2, e2)[-1] == (20.0, Fraction(4, 9))
     assert stats.kaplan_meier(d2, e2).median == 20.0
     # A band value a rounding error above 0.5 counts as 0.5.
-    assert stats._first_crossing(np.array([1.0, 2.0]), np.array([0.6, 0.5000000000000001])) == 2.0
-    assert stats._first_crossing(np.array([1.0, 2.0]), np.array([0.6, 0.5001])) == math.inf
+    assert stats.curves._first_crossing(np.array([1.0, 2.0]), np.array([0.6, 0.5000000000000001])) == 2.0
+    assert stats.curves._first_crossing(np.array([1.0, 2.0]), np.array([0.6, 0.5001])) == math.inf
 
 
 def _logrank_chi2_by_hand(a, b):
@@ -471,3 +473,26 @@ def test_intervals_are_reproducible_and_leave_the_global_rng_alone():
     f = lambda a, b: a.mean() - b.mean()  # noqa: E731
     assert stats.two_sample_interval(x, x + 1, f) == stats.two_sample_interval(x, x + 1, f)
     assert np.array_equal(np.random.get_state()[1], before)
+
+
+def test_the_statistics_import_no_jax_and_nothing_else_of_the_package():
+    """mjxreward/stats/ is pure: every import of its modules is the standard library,
+    NumPy, SciPy, lifelines, rliable or mjxreward.stats itself (read from the source, as
+    importing it through the package would load JAX anyway)."""
+    import ast
+    import pathlib
+
+    allowed = {"numpy", "scipy", "lifelines", "rliable"}
+    folder = pathlib.Path(stats.__file__).parent
+    assert sorted(p.name for p in folder.glob("*.py")) == [
+        "__init__.py", "aggregates.py", "curves.py", "exact.py", "permutation.py"]
+    for path in folder.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module] if isinstance(node, ast.ImportFrom) else [])
+            for name in names:
+                root = name.split(".")[0]
+                ok = (root in sys.stdlib_module_names or root in allowed
+                      or name == "mjxreward.stats" or name.startswith("mjxreward.stats."))
+                assert ok, f"{path.name} imports {name}"
+

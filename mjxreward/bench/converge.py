@@ -20,7 +20,7 @@ import pathlib
 import subprocess
 import sys
 
-from mjxreward.experiments import stats
+from mjxreward import stats
 from mjxreward._xla import with_host_devices
 from mjxreward.experiments.spec import read_rows
 

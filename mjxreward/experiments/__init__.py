@@ -3,9 +3,9 @@
 Modules: ``spec`` (the TOML specs of ``train/experiments/``: grid, scales, claims),
 ``run`` (training every cell, in worker processes, resumable; provenance), ``report``
 (``curves.csv``, ``report.md`` and figures, rebuilt from ``curves.csv``), ``analysis``
-(per-cell statistics, comparisons, the n sweep), ``claims`` (the verdict on each claim),
-``stats`` (survival statistics with lifelines; with ``aggregates``, rliable's aggregate
-statistics, and ``permutation``, the exact tests), ``status`` (where a running or stopped
+(per-cell statistics, comparisons, the n sweep; the pure statistics are
+:mod:`mjxreward.stats`, also reached as ``experiments.stats``), ``claims`` (the verdict on
+each claim), ``status`` (where a running or stopped
 experiment stands, and the time it has left), ``cells`` (cells imported from a published
 table, and finished cells extended by new seeds) and ``sizing`` (the rule that sizes a
 baseline's budget and seeds from published cells), ``heldout_scores`` (each seed of a cell on
@@ -16,7 +16,8 @@ policy reaches the goal, the sparse reward's only signal), the evidence of the r
 discussion, are reached as ``experiments.landscape`` and ``experiments.exploration``.
 """
 
-from mjxreward.experiments import anatomy, exploration, landscape, sizing, stats
+from mjxreward import stats
+from mjxreward.experiments import anatomy, exploration, landscape, sizing
 from mjxreward.experiments.cells import (import_published, merge_extensions, plan_extension, share_cells,
                                          plan_longer_budget)
 from mjxreward.experiments.analysis import (CellStats, Comparison, baseline_for, cell_stats,

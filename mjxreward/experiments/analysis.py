@@ -4,7 +4,7 @@ Input: each cell's evaluation rows (``metrics.jsonl``: seed, env_steps, success_
 return, ...). Output: :class:`CellStats` per cell, :class:`Comparison` of each cell with
 its baseline-reward cell and the n-sweep ranking. The verdicts on the paper's claims are
 :mod:`mjxreward.experiments.claims`'s; the figures come
-from :mod:`mjxreward.experiments.stats` (lifelines, rliable).
+from :mod:`mjxreward.stats` (lifelines, rliable).
 
 Why success and not return for the "mean" and "std" claims: the paper compares returns of
 *different* reward functions (sparse pays a bonus on arrival, the dense ones pay terms on
@@ -22,7 +22,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from mjxreward.experiments import stats
+from mjxreward import stats
 
 
 # ----------------------------------------------------------------- per cell

@@ -11,7 +11,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from mjxreward.experiments import stats
+from mjxreward import stats
 from mjxreward.experiments.analysis import (BASE_AXES, CellStats, Comparison,
                                             after_convergence_interval, sweep_ranking,
                                             sweep_ranks)
@@ -44,7 +44,7 @@ VERDICT_RULE = (
 
 @dataclasses.dataclass
 class ClaimResult:
-    """The verdict on one claim: ``verdict`` in :data:`mjxreward.experiments.stats.VERDICTS`, the
+    """The verdict on one claim: ``verdict`` in :data:`mjxreward.stats.VERDICTS`, the
     paper's figure, ours (one entry per matching cell, with its interval), and the cells."""
 
     claim: Any

@@ -28,7 +28,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from mjxreward.experiments.spec import read_rows
-from mjxreward.experiments.stats import fmt_fraction
+from mjxreward.stats import fmt_fraction
 
 #: Where the scores live, under an experiment's directory (and a published copy of it).
 HELDOUT_DIR = "heldout"

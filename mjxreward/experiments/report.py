@@ -12,7 +12,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from mjxreward.experiments import stats
+from mjxreward import stats
 from mjxreward.experiments.analysis import (CellStats, cell_stats, comparisons, sweep_ranking,
                                             sweep_ranks)
 from mjxreward.experiments.claims import VERDICT_RULE, fmt_ratio, fmt_steps, judge_claims

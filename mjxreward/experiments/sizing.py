@@ -3,7 +3,7 @@ bound can reach the claimed speed-up, computed from published cells before the r
 decide (docs/statistics.md, "Sizing a baseline").
 
 When the baseline never converges, the speed-up is only bounded below, by
-``baseline budget / c_hi`` (:func:`mjxreward.experiments.stats.speedup`), where ``c_hi`` is
+``baseline budget / c_hi`` (:func:`mjxreward.stats.speedup`), where ``c_hi`` is
 the claimed cell's exact upper end on its median at the share of the claim's error that
 the baseline's binomial leaves it (the baseline is planned with ``converged`` of its
 seeds converging, and spends what that attains of its half). The bound
@@ -29,7 +29,7 @@ import sys
 
 import numpy as np
 
-from mjxreward.experiments import stats
+from mjxreward import stats
 
 #: Head-room over the bare ``T * c_hi`` (a fresh set of seeds moves ``c_hi``).
 MARGIN = 1.25

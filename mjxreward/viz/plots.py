@@ -83,7 +83,7 @@ def mean_band(curves: Mapping, num: int = 100):
 
 def km_curve(ax, survival, label: str, color: str) -> None:
     """Draws a Kaplan-Meier step curve of "not yet converged" (a
-    :class:`mjxreward.experiments.stats.Survival`) on ``ax``, extended flat to the budget, with
+    :class:`mjxreward.stats.Survival`) on ``ax``, extended flat to the budget, with
     censored seeds marked ``+``."""
     t = np.r_[survival.timeline, survival.follow_up]
     s = np.r_[survival.not_converged, survival.not_converged[-1]]

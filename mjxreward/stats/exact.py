@@ -1,6 +1,6 @@
 """Exact binomial tools: the Binomial(n, 1/2) tail behind the median's order-statistic
 ends and the "median beyond its budget" rule, and Clopper-Pearson's interval of a
-fraction. Re-exported by :mod:`mjxreward.experiments.stats`; host-side, no JAX.
+fraction. Re-exported by :mod:`mjxreward.stats`; host-side, no JAX.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from mjxreward.experiments.aggregates import LEVEL
+from mjxreward.stats.aggregates import LEVEL
 
 
 def half_binomial_cdf(k: int, n: int) -> float:

@@ -1,4 +1,5 @@
-"""Statistics of learning curves and the rule that judges each of the paper's claims.
+"""Statistics of learning curves and the rule that judges each of the paper's claims
+(re-exported, with the other modules' names, by :mod:`mjxreward.stats`).
 
 Four families, each from the field's own library where one exists:
 
@@ -32,17 +33,9 @@ from typing import Sequence
 
 import numpy as np
 
-# The aggregates and the permutation tests live in their own modules; their names are
-# this module's too (``stats.iqm``, ``stats.logrank_test``, ...).
-from mjxreward.experiments.aggregates import (LEVEL, REPS, exact_iqm, iqm,  # noqa: F401
-                                              iqm_point, percent_change, std_reduction,
-                                              mean_interval, probability_of_improvement,
-                                              two_sample_interval)
-from mjxreward.experiments.exact import (clopper_pearson, fmt_fraction,  # noqa: F401
-                                         half_binomial_cdf, upper_rank)
-from mjxreward.experiments.permutation import (EXACT_LIMIT, REL_TIE,  # noqa: F401
-                                               PERMUTATIONS, PValue, holm, logrank_p,
-                                               logrank_test, mann_whitney_test)
+from mjxreward.stats.aggregates import LEVEL
+from mjxreward.stats.exact import half_binomial_cdf, upper_rank
+from mjxreward.stats.permutation import REL_TIE
 
 #: The graded verdicts, strongest first (docs/statistics.md states the rule).
 VERDICTS = ("reproduced in size", "direction only", "contradicted", "inconclusive")

@@ -6,7 +6,7 @@ Under "no difference" the group labels of the pooled seeds are exchangeable when
 seed is followed to the same fixed budget, so the share of labellings whose statistic is
 at least as extreme as the observed one is an exact p-value; the chi-square
 approximation of the log-rank test overstates small samples, and is not used. Re-exported by
-:mod:`mjxreward.experiments.stats`.
+:mod:`mjxreward.stats`.
 """
 
 from __future__ import annotations
@@ -124,7 +124,7 @@ def logrank_test(a: "Survival", b: "Survival", seed: int = 0) -> PValue:
     small samples (at 6 against 6 no permutation p can be below 2/924, where chi-square
     reports 1e-4) and which no published cell needs.
 
-    >>> from mjxreward.experiments.stats import kaplan_meier
+    >>> from mjxreward.stats import kaplan_meier
     >>> fast = kaplan_meier([1, 2, 3, 4], [1, 1, 1, 1])
     >>> never = kaplan_meier([10, 10, 10, 10], [0, 0, 0, 0])
     >>> t = logrank_test(fast, never)
@@ -146,7 +146,7 @@ def logrank_test(a: "Survival", b: "Survival", seed: int = 0) -> PValue:
 def logrank_p(a: "Survival", b: "Survival") -> float:
     """The p-value of :func:`logrank_test`.
 
-    >>> from mjxreward.experiments.stats import kaplan_meier
+    >>> from mjxreward.stats import kaplan_meier
     >>> logrank_p(kaplan_meier([5, 5], [0, 0]), kaplan_meier([5, 5], [0, 0]))
     1.0
     """

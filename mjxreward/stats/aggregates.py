@@ -1,6 +1,6 @@
 """Aggregates over a cell's seeds (rliable): the interquartile mean (also exact, for
 ranking), the probability of improvement with Newcombe's score interval, and stratified
-bootstrap intervals. Re-exported by :mod:`mjxreward.experiments.stats`.
+bootstrap intervals. Re-exported by :mod:`mjxreward.stats`.
 """
 
 from __future__ import annotations
