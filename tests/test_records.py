@@ -8,7 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mjxreward.bench.records import QueryRecord, paired, read_log, summarize, write_log
+from mjxreward.bench.records import (QueryRecord, paired, paired_lengths, read_log, summarize,
+                                     write_log)
 from mjxreward.planners import ompl_adapter
 
 RECS = [
@@ -69,6 +70,20 @@ def test_tables_from_records_by_hand():
     # so McNemar's exact p is 1.
     assert paired(RECS, "ompl-tuned", "policy") == {"layouts": 3, "both": 1, "only_a": 1, "only_b": 1,
                                                     "neither": 0, "mcnemar_p": 1.0}
+
+
+def test_paired_path_lengths_by_hand():
+    """Only layouts both solved count; the Wilcoxon p of differences 1, 2, 3 (all of one
+    sign, no ties) is the exact 2 / 2**3; identical paths give no p at all."""
+    rec = lambda p, i, ok, ee: QueryRecord(p, i, 1, ok, 0.1, ee_path_length=ee)  # noqa: E731
+    rs = [rec("a", i, True, x) for i, x in enumerate([2.0, 3.0, 4.0, 9.0])]
+    rs += [rec("b", i, i < 3, x) for i, x in enumerate([1.0, 1.0, 1.0, 1.0])]
+    r = paired_lengths(rs, "a", "b", "ee_path_length")
+    assert (r["layouts"], r["a_longer"], r["a_shorter"], r["equal"]) == (3, 3, 0, 0)
+    assert r["a_median"] == 3.0 and r["b_median"] == 1.0 and r["ratio_median"] == 3.0
+    assert r["wilcoxon_p"] == pytest.approx(2 / 2**3)
+    same = paired_lengths([rec("a", 0, True, 1.0), rec("b", 0, True, 1.0)], "a", "b", "ee_path_length")
+    assert same["equal"] == 1 and same["wilcoxon_p"] is None
 
 
 def test_bad_names_are_refused(tmp_path):

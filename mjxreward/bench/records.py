@@ -212,4 +212,35 @@ def paired(records: Sequence[QueryRecord], a: str, b: str) -> dict:
             "neither": len(common) - both - only_a - only_b, "mcnemar_p": float(p)}
 
 
-__all__ = ["QueryRecord", "paired", "path_measures", "read_log", "summarize", "write_log"]
+def paired_lengths(records: Sequence[QueryRecord], a: str, b: str,
+                   measure: str = "joint_path_length") -> dict:
+    """On the layouts both planners solved: each one's median path (``measure``: the
+    joint-space length in rad, or ``ee_path_length`` in m), the median of the per-layout
+    ratio a / b, how often a's path is shorter, longer or equal, and the two-sided Wilcoxon
+    signed-rank p-value of the per-layout differences (ties dropped; None if all tie).
+
+    >>> rs = [QueryRecord("a", i, 1, True, 0.1, joint_path_length=x) for i, x in enumerate([1, 2, 4, 3])]
+    >>> rs += [QueryRecord("b", i, 1, s, 0.1, joint_path_length=x)
+    ...        for i, (s, x) in enumerate([(1, 2), (1, 2), (1, 5), (0, math.nan)])]
+    >>> r = paired_lengths(rs, "a", "b")
+    >>> r["layouts"], r["a_median"], r["b_median"], r["ratio_median"], r["a_shorter"], r["a_longer"], r["equal"]
+    (3, 2.0, 2.0, 0.8, 2, 0, 1)
+    """
+    from scipy.stats import wilcoxon
+
+    la = {r.layout: getattr(r, measure) for r in records if r.planner == a and r.solved}
+    lb = {r.layout: getattr(r, measure) for r in records if r.planner == b and r.solved}
+    common = sorted(set(la) & set(lb))
+    x, y = np.array([la[k] for k in common], float), np.array([lb[k] for k in common], float)
+    d = x - y
+    p = float(wilcoxon(x[d != 0], y[d != 0]).pvalue) if np.any(d != 0) else None
+    return {"layouts": len(common), "measure": measure,
+            "a_median": float(np.median(x)) if common else None,
+            "b_median": float(np.median(y)) if common else None,
+            "ratio_median": float(np.median(x / y)) if common else None,
+            "a_shorter": int(np.sum(d < 0)), "a_longer": int(np.sum(d > 0)),
+            "equal": int(np.sum(d == 0)), "wilcoxon_p": p}
+
+
+__all__ = ["QueryRecord", "paired", "paired_lengths", "path_measures", "read_log", "summarize",
+           "write_log"]
