@@ -17,7 +17,7 @@ from typing import Annotated, Literal, Optional
 import tyro
 
 from mjxreward import bench as bench_registry
-from mjxreward.experiments.analyses import ANALYSES
+from mjxreward.evidence.analyses import ANALYSES
 from mjxreward.rewards import REWARDS
 from mjxreward.envs.registry import scenes
 from mjxreward.runner.config import ALGORITHMS, TrainConfig
@@ -130,7 +130,7 @@ def train(
     """
     del preset  # expanded into the options above before parsing (presets.expand_preset)
     from mjxreward import runner
-    from mjxreward.experiments.anatomy import train_table
+    from mjxreward.evidence.anatomy import train_table
 
     if resume is not None:
         _need_run_dir(resume, "--resume ")
@@ -197,7 +197,7 @@ def eval(  # noqa: A001 - the subcommand's name
         exploration, saturation and replay per checkpoint (experiments/ddpg_diagnosis.py).
     """
     if diagnose:
-        from mjxreward.experiments import anatomy, ddpg_diagnosis
+        from mjxreward.evidence import anatomy, ddpg_diagnosis
 
         _need_run_dir(run_dir)
         outcomes, path = anatomy.diagnose_run(run_dir, figure)
@@ -381,13 +381,13 @@ def bench(suite: tyro.conf.Positional[Literal[BENCH_SUITES]] = "all") -> None:
 
 
 def analyze(tool: tyro.conf.Positional[Literal[ANALYSES]]) -> None:
-    """Print the failure evidence (mjxreward/experiments/analyses.py). A tool's arguments
+    """Print the failure evidence (mjxreward/evidence/analyses.py). A tool's arguments
     follow its name, e.g. mjxreward analyze anatomy results/table4.
 
     Args:
       tool: which analysis.
     """
-    from mjxreward.experiments import analyses
+    from mjxreward.evidence import analyses
 
     analyses.main([tool])
 
@@ -473,7 +473,7 @@ def main(argv: list[str] | None = None) -> None:
             # A suite parses its own options (argparse), which tyro would refuse.
             return bench_registry.main(args[1:])
         if len(args) >= 2 and args[0] == "analyze" and args[1] not in ("-h", "--help"):
-            from mjxreward.experiments import analyses  # a tool parses its own arguments
+            from mjxreward.evidence import analyses  # a tool parses its own arguments
 
             return analyses.main(args[1:])
         if args and args[0] == "train":

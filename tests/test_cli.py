@@ -157,13 +157,13 @@ def test_tiny_train_then_eval(tiny_run, tmp_path, capsys):
     assert sum(held["failures"].values()) == round(5 * (1 - held["success_rate"]))
     assert 0.0 <= held["success_rate"] <= 1.0 and 0.0 <= held["collision_rate"] <= 1.0
     assert (tmp_path / "heldout.png").read_bytes()[:4] == b"\x89PNG"
-    # The failure anatomy: one outcome per seed (by the rule of experiments.anatomy) and
+    # The failure anatomy: one outcome per seed (by the rule of evidence.anatomy) and
     # the figure of one episode per seed, played from the last checkpoint.
     cli.eval(out, diagnose=True, figure=tmp_path / "diag.png")
     lines = capsys.readouterr().out.strip().splitlines()
     assert sum(line.split()[0] in ("0", "1") for line in lines if line[:4].strip().isdigit()) == 2
     assert lines[-3].startswith("converged: ") and lines[-2] == f"figure: {tmp_path / 'diag.png'}"
-    # The DDPG measurements (experiments.ddpg_diagnosis) do not apply to a PPO run.
+    # The DDPG measurements (evidence.ddpg_diagnosis) do not apply to a PPO run.
     assert lines[-1] == ("DDPG diagnosis (critic bias, exploration, saturation, replay): n/a "
                          "for a ppo run")
     assert (tmp_path / "diag.png").read_bytes()[:4] == b"\x89PNG"
@@ -409,7 +409,8 @@ def test_every_analysis_tool_is_a_subcommand_and_prints_what_its_module_prints(m
     a published table, read from the repository's results/; the sizing tool's own usage
     error, as its full run resamples for minutes)."""
     from mjxreward import cli
-    from mjxreward.experiments import analyses, anatomy, sizing
+    from mjxreward.evidence import analyses, anatomy
+    from mjxreward.experiments import sizing
 
     assert analyses.ANALYSES == ("anatomy", "ddpg_diagnosis", "exploration", "landscape", "sizing")
     code, out, err = main("analyze", "--help")

@@ -13,7 +13,7 @@ from brax.training import replay_buffers
 from mjxreward import runner
 from mjxreward.envs import register_scene
 from mjxreward.envs.toy import make_toy
-from mjxreward.experiments import ddpg_diagnosis as dd
+from mjxreward.evidence import ddpg_diagnosis as dd
 
 register_scene("toy", make_toy)
 
@@ -135,7 +135,7 @@ def test_on_policy_run_says_not_applicable(tmp_path):
 def test_cli_diagnose_prints_the_ddpg_table(toy_run, capsys, monkeypatch):
     # The anatomy's figure needs an arm scene; the toy's part is the DDPG table.
     from mjxreward import cli
-    from mjxreward.experiments import anatomy
+    from mjxreward.evidence import anatomy
 
     monkeypatch.setattr(anatomy, "diagnose_run", lambda run_dir, figure: ([], None))
     cli.eval(toy_run, diagnose=True)

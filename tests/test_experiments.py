@@ -768,7 +768,7 @@ def test_a_cell_two_tables_name_is_trained_once_and_shared_by_its_config(tmp_pat
 
 
 def test_failure_anatomy_classifies_each_seed_by_its_stated_rule():
-    from mjxreward.experiments import anatomy
+    from mjxreward.evidence import anatomy
 
     def rows(seed, success, collision, distance):
         return [{"seed": seed, "env_steps": 100 * i, "success_rate": s, "collision_rate": c,

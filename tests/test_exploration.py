@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mjxreward.envs.arm import make
-from mjxreward.experiments import exploration
+from mjxreward.evidence import exploration
 
 
 def test_every_episode_reaches_a_10_m_goal_at_its_first_step(monkeypatch):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mjxreward.envs.scene import load_scene
-from mjxreward.experiments import landscape
+from mjxreward.evidence import landscape
 from mjxreward.rewards import RewardParams
 
 

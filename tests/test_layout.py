@@ -123,6 +123,9 @@ def test_leaves_import_nothing_of_the_package():
     ("mjxreward.stats", ("mjxreward.stats",)),
     ("mjxreward.experiments", ("mjxreward.rewards", "mjxreward.envs", "mjxreward.runner",
                                "mjxreward.experiments", "mjxreward.stats", "mjxreward.viz.plots")),
+    ("mjxreward.evidence", ("mjxreward.rewards", "mjxreward.envs", "mjxreward.runner",
+                            "mjxreward.experiments", "mjxreward.stats", "mjxreward.viz.plots",
+                            "mjxreward.evidence")),
     ("mjxreward.viz.plots", ("mjxreward.rewards",)),
     ("mjxreward.planners", ("mjxreward.rewards", "mjxreward.envs", "mjxreward.planners")),
 ])

@@ -10,14 +10,13 @@ experiment stands, and the time it has left), ``cells`` (cells imported from a p
 table, and finished cells extended by new seeds) and ``sizing`` (the rule that sizes a
 baseline's budget and seeds from published cells), ``heldout_scores`` (each seed of a cell on
 the held-out layouts, for a scale with ``heldout_layouts``), ``executors`` (where the cells train:
-this machine's workers) and ``cluster`` (a Ray cluster, or SLURM through submitit). Their names are re-exported;
-``landscape`` (what the dense terms pay where) and ``exploration`` (how often an untrained
-policy reaches the goal, the sparse reward's only signal), the evidence of the results'
-discussion, are reached as ``experiments.landscape`` and ``experiments.exploration``.
+this machine's workers) and ``cluster`` (a Ray cluster, or SLURM through submitit). Their
+names are re-exported. The failure evidence (the anatomy of seeds, DDPG's diagnosis, the
+exploration probe, the reward landscape) is :mod:`mjxreward.evidence`, above this package.
 """
 
 from mjxreward import stats
-from mjxreward.experiments import anatomy, exploration, landscape, sizing
+from mjxreward.experiments import sizing
 from mjxreward.experiments.cells import (import_published, merge_extensions, plan_extension, share_cells,
                                          plan_longer_budget)
 from mjxreward.experiments.analysis import (CellStats, Comparison, baseline_for, cell_stats,
@@ -45,8 +44,8 @@ __all__ = [
     "Executor", "ExperimentSpec", "LocalExecutor", "RayExecutor", "SlurmExecutor", "Task",
     "available_algorithms", "executor_for", "baseline_for", "cell_config", "cell_name",
     "cell_stats", "check_publishable", "claim_matches", "compare", "comparisons", "default_train_cell",
-    "experiment_progress", "exploration", "heldout_summary", "read_scores", "score_cell",
+    "experiment_progress", "heldout_summary", "read_scores", "score_cell",
     "score_seed", "import_published", "share_cells", "merge_extensions", "plan_extension", "plan_longer_budget", "fmt_ratio", "fmt_steps", "format_progress", "judge_claims",
     "list_specs", "load_spec", "publish", "published_slice", "read_cell_run", "read_curves", "read_rows", "rebuild", "rebuild_report",
-    "landscape", "run_experiment", "sizing", "stats", "sweep_ranking", "sweep_ranks", "write_provenance", "write_report",
+    "run_experiment", "sizing", "stats", "sweep_ranking", "sweep_ranks", "write_provenance", "write_report",
 ]

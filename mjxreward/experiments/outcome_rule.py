@@ -1,6 +1,6 @@
 """The failure anatomy's rule: its constants, and its form for one episode.
 
-:mod:`mjxreward.experiments.anatomy` gives each *seed* an outcome from its evaluations;
+:mod:`mjxreward.evidence.anatomy` gives each *seed* an outcome from its evaluations;
 :mod:`mjxreward.experiments.heldout_scores` says how each failed held-out *layout* failed,
 by the same distances. Both read the rule from here, so it is written once and neither
 module needs the other.

@@ -363,7 +363,7 @@ def diagnosis_png(traces: Sequence[Mapping], outcomes: Sequence[str], path: str 
     Args:
       traces: one dict per seed: ``distance`` (T,), m; ``ee`` (T, 3), m; ``target`` (3,);
         ``obstacles`` (K, 3) centres; optionally ``success`` and ``collision`` (T,) flags.
-      outcomes: the seeds' training outcomes (``mjxreward.experiments.anatomy.OUTCOMES``).
+      outcomes: the seeds' training outcomes (``mjxreward.evidence.anatomy.OUTCOMES``).
       path: the PNG to write.
       title: the figure's title.
       obstacle_radii: (K,) radii in m, drawn to scale (default: markers).

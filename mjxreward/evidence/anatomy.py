@@ -270,7 +270,7 @@ def diagnose_published(folder: str | pathlib.Path) -> dict[str, list[SeedOutcome
     """The outcome of every seed of every cell of a published (or experiment) folder,
     from its ``curves.csv``; start distances from each cell's scene and env settings.
 
-        python -m mjxreward.experiments.anatomy results/table5
+        python -m mjxreward.evidence.anatomy results/table5
     """
     from mjxreward.experiments.report import read_curves
     from mjxreward.experiments.spec import cell_config, cell_name, load_spec

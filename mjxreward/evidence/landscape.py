@@ -8,7 +8,7 @@ from the nearest obstacle. The Coulomb field of eqs. 4-5
 the target at the start. Probes move the end effector in Cartesian space alone: they say
 what the reward pays at a place, not whether the arm can get there.
 
-Run ``python -m mjxreward.experiments.landscape`` for the tables of ``docs/results.md``.
+Run ``python -m mjxreward.evidence.landscape`` for the tables of ``docs/results.md``.
 """
 
 from __future__ import annotations
@@ -134,7 +134,7 @@ def main(argv: list[str] | None = None) -> None:
 
     args = list(sys.argv[1:] if argv is None else argv) or ["A", "B"]
     print(landscape_report(args))
-    print(json.dumps(stamp("python -m mjxreward.experiments.landscape " + " ".join(args))))
+    print(json.dumps(stamp("python -m mjxreward.evidence.landscape " + " ".join(args))))
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """The failure evidence's command-line tools, one registry for ``mjxreward analyze NAME``.
 
-Each tool is a module ``mjxreward.experiments.<name>`` exposing ``main(argv) -> None``;
-``python -m mjxreward.experiments.<name> ...`` calls the same function. What each prints:
+Each tool is a module exposing ``main(argv) -> None`` (:data:`MODULES`); ``python -m
+MODULE ...`` calls the same function. What each prints:
 
 - ``anatomy FOLDER...``: every cell's seeds classified (converged, parked near the target,
   collided, stalled far away) with the convergence profile by 1, 2 and 3 M steps;
@@ -21,8 +21,15 @@ from __future__ import annotations
 import importlib
 import sys
 
-#: The tools, by the name ``mjxreward analyze`` takes (each a module of this package).
-ANALYSES = ("anatomy", "ddpg_diagnosis", "exploration", "landscape", "sizing")
+#: The tools' modules, by the name ``mjxreward analyze`` takes: the failure evidence here,
+#: the sizing rule with the experiments that it sizes.
+MODULES = {"anatomy": "mjxreward.evidence.anatomy",
+           "ddpg_diagnosis": "mjxreward.evidence.ddpg_diagnosis",
+           "exploration": "mjxreward.evidence.exploration",
+           "landscape": "mjxreward.evidence.landscape",
+           "sizing": "mjxreward.experiments.sizing"}
+#: The tools' names.
+ANALYSES = tuple(MODULES)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -43,4 +50,4 @@ def main(argv: list[str] | None = None) -> None:
     name, rest = argv[0], argv[1:]
     if name not in ANALYSES:
         raise ValueError(f"unknown analysis {name!r}; choose one of {list(ANALYSES)}")
-    importlib.import_module(f"mjxreward.experiments.{name}").main(rest)
+    importlib.import_module(MODULES[name]).main(rest)

@@ -15,7 +15,7 @@ kept checkpoint of a DDPG run (a trend over training) and "n/a" for any other ag
 * **Exploration** (:func:`behaviour_episodes`): DDPG's own behaviour policy, ``clip(mu(s)
   + N(0, exploration_noise^2), -1, 1)``: how many of its episodes reach the goal (the
   env's ``success``), collide, and how close they come. The untrained policy and the
-  uniform prefill are in :mod:`mjxreward.experiments.exploration` (``"ddpg-init"``,
+  uniform prefill are in :mod:`mjxreward.evidence.exploration` (``"ddpg-init"``,
   ``"uniform"``).
 * **Saturation** (:func:`saturation_fraction`): the share of action components with
   ``|a| >= 0.99`` -- in evaluation (deterministic), in behaviour, and in a minibatch drawn
@@ -431,7 +431,7 @@ def summarize(d: dict) -> dict:
 
 
 def main(argv=None) -> None:
-    """``python -m mjxreward.experiments.ddpg_diagnosis RUN...``: :func:`summarize` of each
+    """``python -m mjxreward.evidence.ddpg_diagnosis RUN...``: :func:`summarize` of each
     run's ``ddpg_diagnosis.json`` (written by ``mjxreward eval RUN --diagnose``), one line
     per run and half."""
     import sys

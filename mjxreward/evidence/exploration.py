@@ -16,7 +16,7 @@ how close they came. Two policies:
 - ``"uniform"``: actions drawn uniformly from [-1, 1]^6 every step (normalised torques):
   DDPG's prefill (its first ``min_replay_size`` transitions).
 
-Run ``python -m mjxreward.experiments.exploration`` for the table of ``docs/results.md``.
+Run ``python -m mjxreward.evidence.exploration`` for the table of ``docs/results.md``.
 """
 
 from __future__ import annotations
@@ -169,7 +169,7 @@ def main(argv: list[str] | None = None) -> None:
 
     args = list(sys.argv[1:] if argv is None else argv) or ["A", "B"]
     print(exploration_report(args))
-    print(json.dumps(stamp("python -m mjxreward.experiments.exploration " + " ".join(args))))
+    print(json.dumps(stamp("python -m mjxreward.evidence.exploration " + " ".join(args))))
 
 
 if __name__ == "__main__":
