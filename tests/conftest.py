@@ -56,16 +56,3 @@ def killed_after_checkpoint(tmp_path):
                               text=True, timeout=900)
 
     return run
-
-
-def pytest_collection_modifyitems(config, items):
-    """Notebooks, then the modules that hold a ``slow`` test, then the rest, each module's
-    tests kept together and in their order (so module fixtures are built once). The two
-    xdist workers take tests in this order: a long test that started last left one worker
-    alone for its last 60-90 s (the workspace curriculum CLI test, 2026-12-24), while the
-    short doctests at the end fill both."""
-    first = {}
-    for i, item in enumerate(items):
-        first.setdefault(item.path, i)
-    slow = {item.path for item in items if item.get_closest_marker("slow")}
-    items.sort(key=lambda it: (it.path.suffix != ".ipynb", it.path not in slow, first[it.path]))
