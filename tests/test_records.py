@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mjxreward.bench.records import (QueryRecord, paired, paired_lengths, read_log, summarize,
-                                     write_log)
+from mjxreward.bench.records import (QueryRecord, paired, paired_lengths, read_log, success_by_time,
+                                     summarize, write_log)
 from mjxreward.planners import ompl_adapter
 
 RECS = [
@@ -84,6 +84,21 @@ def test_paired_path_lengths_by_hand():
     assert r["wilcoxon_p"] == pytest.approx(2 / 2**3)
     same = paired_lengths([rec("a", 0, True, 1.0), rec("b", 0, True, 1.0)], "a", "b", "ee_path_length")
     assert same["equal"] == 1 and same["wilcoxon_p"] is None
+
+
+def test_success_by_wall_time_by_hand():
+    """A query counts from its own charged time: solved at 0.3 s, it is not solved within
+    0.2 s; an unsolved query never counts. 1 of 3 within 0.1 s has the exact interval
+    [0.0084, 0.906] (the beta quantiles, worked out with scipy.stats.beta apart)."""
+    from scipy.stats import beta
+
+    rs = [QueryRecord("p", 0, 1, True, 0.05), QueryRecord("p", 1, 1, True, 0.3),
+          QueryRecord("p", 2, 1, False, 0.01)]
+    rows = success_by_time(rs, [0.1, 0.2, 1.0])["p"]
+    assert [(t, k, n) for t, k, n, _, _ in rows] == [(0.1, 1, 3), (0.2, 1, 3), (1.0, 2, 3)]
+    lo, hi = rows[0][4]
+    assert lo == pytest.approx(beta.ppf(0.025, 1, 3)) and hi == pytest.approx(beta.ppf(0.975, 2, 2))
+    assert rows[2][3] == pytest.approx(2 / 3)
 
 
 def test_bad_names_are_refused(tmp_path):

@@ -242,5 +242,32 @@ def paired_lengths(records: Sequence[QueryRecord], a: str, b: str,
             "equal": int(np.sum(d == 0)), "wilcoxon_p": p}
 
 
-__all__ = ["QueryRecord", "paired", "paired_lengths", "path_measures", "read_log", "summarize",
-           "write_log"]
+def success_by_time(records: Sequence[QueryRecord], times: Sequence[float],
+                    level: float = 0.95) -> dict:
+    """Per planner, the share of its queries solved within each wall time ``t`` of
+    ``times`` (s), counted from each query's own charged time (not the planner's time
+    limit), with its exact (Clopper-Pearson) interval at ``level``.
+
+    Returns:
+      ``{planner: [(t, solved_within_t, queries, share, (lo, hi)), ...]}``.
+
+    >>> rs = [QueryRecord("a", i, 1, ok, t) for i, (ok, t) in enumerate(
+    ...     [(True, 0.01), (True, 0.2), (False, 1.0), (True, 0.05)])]
+    >>> [row[:4] for row in success_by_time(rs, [0.05, 1.0])["a"]]
+    [(0.05, 2, 4, 0.5), (1.0, 3, 4, 0.75)]
+    """
+    from mjxreward.stats import clopper_pearson
+
+    out = {}
+    for p in dict.fromkeys(r.planner for r in records):
+        rs = [r for r in records if r.planner == p]
+        rows = []
+        for t in times:
+            k = sum(1 for r in rs if r.solved and r.time <= t)
+            rows.append((float(t), k, len(rs), k / len(rs), clopper_pearson(k, len(rs), level)))
+        out[p] = rows
+    return out
+
+
+__all__ = ["QueryRecord", "paired", "paired_lengths", "path_measures", "read_log", "success_by_time",
+           "summarize", "write_log"]
