@@ -194,7 +194,7 @@ def eval(  # noqa: A001 - the subcommand's name
         collided, stalled far away; docs/results.md) from its evaluations, play one
         episode of each seed's last policy and draw its distance to the target and where
         the hand ends; for a DDPG run, also its critic against Monte Carlo returns,
-        exploration, saturation and replay per checkpoint (experiments/ddpg_diagnosis.py).
+        exploration, saturation and replay per checkpoint (evidence/ddpg_diagnosis.py).
     """
     if diagnose:
         from mjxreward.evidence import anatomy, ddpg_diagnosis
