@@ -469,7 +469,7 @@ def main(argv: list[str] | None = None) -> None:
     args = ["".join((ALIASES.get(head, head), sep, value))
             for head, sep, value in (a.partition("=") for a in args)]
     try:
-        if len(args) >= 2 and args[0] == "bench" and args[1] in BENCH_SUITES:
+        if len(args) >= 2 and args[0] == "bench" and args[1] not in ("-h", "--help"):
             # A suite parses its own options (argparse), which tyro would refuse.
             return bench_registry.main(args[1:])
         if len(args) >= 2 and args[0] == "analyze" and args[1] not in ("-h", "--help"):

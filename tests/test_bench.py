@@ -7,7 +7,7 @@ from mjxreward.bench import converge as _bench_converge
 
 
 def test_unknown_benchmark_names_the_choices():
-    with pytest.raises(SystemExit, match=r"unknown benchmark 'speed'; choose one of \['all', 'converge'"):
+    with pytest.raises(ValueError, match=r"unknown benchmark 'speed'; choose one of \['all', 'converge'"):
         bench.main(["speed"])
 
 

@@ -288,6 +288,7 @@ def test_sigterm_stops_an_experiment_worker_on_scene_a(tmp_path):
     (["experiment", "table5", "--rebuild", "--out", "/"], "--out '/' holds no curves.csv to rebuild a report from"),
     (["experiment", "table5", "--executor", "ray", "--workers", "2"], "--workers 2 is for --executor local; ray runs one task per cell"),
     (["experiment", "table5", "--executor", "slurm", "--time-min", "0"], "time_min must be an integer >= 1 (minutes), got 0"),
+    (["bench", "speed"], "unknown benchmark 'speed'; choose one of ['all', 'converge',"),
 ])
 def test_input_errors_are_one_line_with_exit_status_2(args, message, tmp_path, main):
     if args[0] == "train" and "--resume" not in args:

@@ -19,6 +19,15 @@ LONG = ("evaluation", "converge", "planner", "planner_time")
 
 
 def main(argv: list[str] | None = None) -> None:
+    """Runs the suite named by ``argv[0]`` (or every short one for ``all``) on the rest.
+
+    Raises:
+      ValueError: an unknown suite name (the CLI prints it as one line, exit status 2).
+
+    >>> main(["speed"])
+    Traceback (most recent call last):
+    ValueError: unknown benchmark 'speed'; choose one of ['all', 'converge', 'env', 'evaluation', 'planner', 'planner_time', 'rewards', 'trace', 'train']
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
         print(__doc__)
@@ -26,7 +35,7 @@ def main(argv: list[str] | None = None) -> None:
         return
     name, rest = argv[0], argv[1:]
     if name != "all" and name not in SUITES + LONG:
-        raise SystemExit(f"unknown benchmark {name!r}; choose one of {sorted(SUITES + LONG + ('all',))}")
+        raise ValueError(f"unknown benchmark {name!r}; choose one of {sorted(SUITES + LONG + ('all',))}")
     for suite in SUITES if name == "all" else (name,):
         module = importlib.import_module(f"mjxreward.bench.{suite}")
         print(f"== {suite}")
