@@ -84,6 +84,13 @@ def test_paired_path_lengths_by_hand():
     assert r["wilcoxon_p"] == pytest.approx(2 / 2**3)
     same = paired_lengths([rec("a", 0, True, 1.0), rec("b", 0, True, 1.0)], "a", "b", "ee_path_length")
     assert same["equal"] == 1 and same["wilcoxon_p"] is None
+    # A query that starts in its goal has a zero-length path: two zeros are a ratio of 1,
+    # a zero against a path is infinite; ratios 1, inf, 2 have the median 2.
+    with np.errstate(all="raise"):  # no division by zero on the way
+        zero = paired_lengths([rec("a", 0, True, 0.0), rec("b", 0, True, 0.0), rec("a", 1, True, 0.5),
+                               rec("b", 1, True, 0.0), rec("a", 2, True, 2.0), rec("b", 2, True, 1.0)],
+                              "a", "b", "ee_path_length")
+    assert zero["ratio_median"] == 2.0 and zero["equal"] == 1
 
 
 def test_success_by_wall_time_by_hand():

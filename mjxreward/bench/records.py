@@ -237,9 +237,16 @@ def paired_lengths(records: Sequence[QueryRecord], a: str, b: str,
     return {"layouts": len(common), "measure": measure,
             "a_median": float(np.median(x)) if common else None,
             "b_median": float(np.median(y)) if common else None,
-            "ratio_median": float(np.median(x / y)) if common else None,
+            "ratio_median": float(np.median(_ratios(x, y))) if common else None,
             "a_shorter": int(np.sum(d < 0)), "a_longer": int(np.sum(d > 0)),
             "equal": int(np.sum(d == 0)), "wilcoxon_p": p}
+
+
+def _ratios(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """x / y per layout, where a zero-length path (a query that starts in its goal) gives
+    1 against another zero and infinity against a longer one, never a division by zero."""
+    safe = np.where(y > 0, y, 1.0)
+    return np.where(y > 0, x / safe, np.where(x > 0, np.inf, 1.0))
 
 
 def success_by_time(records: Sequence[QueryRecord], times: Sequence[float],
