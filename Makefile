@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 export JAX_COMPILATION_CACHE_DIR ?= $(CURDIR)/.jax_cache
 export JAX_PLATFORMS ?= cpu
 
-.PHONY: venv test test-fast train bench clean
+.PHONY: venv venv-mplib test test-fast train bench clean
 
 venv: $(VENV)/.installed
 
@@ -17,9 +17,21 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $@
 
+# mplib (the planner comparison's compiled anchor) needs numpy<2, which JAX cannot share: its
+# own environment (mjxreward.planners.mplib_adapter). make test builds it when the registry
+# has it; without it, the tests that run mplib are skipped and say why.
+MPLIB_VENV ?= .venv-mplib
+venv-mplib: $(MPLIB_VENV)/.installed
+
+$(MPLIB_VENV)/.installed:
+	$(PYTHON) -m venv $(MPLIB_VENV)
+	$(MPLIB_VENV)/bin/python -m pip install --quiet "mplib==0.2.1" "numpy<2"
+	touch $@
+
 # Notebooks first: the longest items start early, the many short doctests fill the tail.
 # Prints its wall time at the end (and keeps pytest's exit status).
 test: venv
+	@$(MAKE) --no-print-directory venv-mplib || echo "no mplib environment: the mplib tests are skipped"
 	@start=$$(date +%s); \
 	$(PY) -m pytest -n 2 --dist loadgroup -q --durations=15 --nbmake --nbmake-timeout=1800 notebooks tests mjxreward; \
 	status=$$?; echo "make test: $$(( $$(date +%s) - start )) s wall, pytest exit status $$status"; exit $$status
@@ -49,4 +61,4 @@ bench: venv
 	$(PY) -m mjxreward.bench all
 
 clean:
-	rm -rf $(VENV) .jax_cache
+	rm -rf $(VENV) $(MPLIB_VENV) .jax_cache

@@ -54,6 +54,9 @@ def _args(argv):
     p.add_argument("--baselines", action="store_true",
                    help="also the trivial planners: a straight joint-space line to the nearest goal "
                         "and the hand's straight Cartesian line (mjxreward.planners.baselines)")
+    p.add_argument("--mplib", action="store_true",
+                   help="also run mplib's compiled RRT-Connect (C++, FCL checks) on the same queries "
+                        "and goal region (mjxreward.planners.mplib_adapter; needs `make venv-mplib`)")
     p.add_argument("--records", type=pathlib.Path, default=None,
                    help="also write one record per (planner, layout) here, in OMPL's benchmark "
                         "log format (mjxreward.bench.records), and print the tables derived from them")
@@ -227,7 +230,12 @@ def main(argv=None) -> None:
 
         trivial = {"joint-line": [baselines.joint_line(s, one_layout(lay, i), seed=i) for i in range(n)],
                    "cartesian-line": [baselines.cartesian_line(s, one_layout(lay, i)) for i in range(n)]}
-        c_trivial = {k: compare(v, None)["ompl"] for k, v in trivial.items()}
+    if a.mplib:
+        from mjxreward.planners import mplib_adapter
+
+        trivial["mplib-rrtconnect"] = mplib_adapter.plan_all(
+            s, [one_layout(lay, i) for i in range(n)], a.time_limit, seed=a.ompl_seed)
+    c_trivial = {k: compare(v, None)["ompl"] for k, v in trivial.items()}
     policy = single = hy = None
     if a.run is not None:
         from mjxreward.runner.policy import evaluate_layouts
@@ -263,9 +271,10 @@ def main(argv=None) -> None:
         print("OMPL failures:", reasons)
     for k, v in trivial.items():
         f = c_trivial[k]
-        print(f"trivial baseline {k}: success {f['success']:.3f}, median s / query "
+        kind = "compiled anchor" if k.startswith("mplib") else "trivial baseline"
+        print(f"{kind} {k}: success {f['success']:.3f}, median s / query "
               f"{f['seconds_per_query']:.4f}, failures {_count(r.reason for r in v if not r.success)}")
-        c.setdefault("trivial", {})[k] = f
+        c.setdefault("anchors" if k.startswith("mplib") else "trivial", {})[k] = f
     if "hybrid" in c:
         h = c["hybrid"]
         path = "–" if h["path_length_median"] is None else f"{h['path_length_median']:.3f} m"
@@ -283,7 +292,8 @@ def main(argv=None) -> None:
         cmd = "mjxreward bench planner " + " ".join(argv or [])
         write_log(a.records, recs, "planner", a.time_limit, a.ompl_seed,
                   f"{cmd}\n{which}: {n} layouts ({a.layouts_from})", properties={"layouts": n},
-                  settings={f"ompl-{cfg.name}": dataclasses.asdict(cfg)},
+                  settings={f"ompl-{cfg.name}": dataclasses.asdict(cfg),
+                            **({"mplib-rrtconnect": mplib_adapter.settings()} if a.mplib else {})},
                   total_seconds=time.perf_counter() - started)
         _records_tables(recs)
         print(f"records: {a.records}")
