@@ -789,6 +789,22 @@ def test_failure_anatomy_classifies_each_seed_by_its_stated_rule():
         anatomy.classify([], 0.4)
 
 
+def test_the_anatomy_of_a_slice_of_a_grid_lists_only_the_slice_s_cells():
+    """results/table4_ddpg holds Table 4's four DDPG cells (run with --only): the anatomy
+    lists those four, not the spec's eight others with no seeds; its A/subtask cell is the
+    report's 4 of 6."""
+    import pathlib
+
+    from mjxreward.evidence import anatomy
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    got = anatomy.diagnose_published(root / "results" / "table4_ddpg")
+    assert sorted(got) == sorted(f"scene-{s}_reward-{r}_algorithm-ddpg"
+                                 for s in "AB" for r in ("sparse", "subtask"))
+    assert anatomy.tally(got["scene-A_reward-subtask_algorithm-ddpg"]) == {
+        "converged": 4, "parked": 0, "collided": 0, "stalled": 2}
+
+
 POP_SPEC = SPEC.replace("sequence_length = [3, 9]", "entropy_cost = [0.001, 0.01]")
 
 

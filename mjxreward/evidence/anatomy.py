@@ -268,7 +268,9 @@ def _episodes(run_dir: pathlib.Path) -> tuple[list[dict], bool, np.ndarray | Non
 
 def diagnose_published(folder: str | pathlib.Path) -> dict[str, list[SeedOutcome]]:
     """The outcome of every seed of every cell of a published (or experiment) folder,
-    from its ``curves.csv``; start distances from each cell's scene and env settings.
+    from its ``curves.csv``; start distances from each cell's scene and env settings. A
+    folder of a slice of its spec's grid (``--only``) holds only that slice's cells, and
+    only those are listed.
 
         python -m mjxreward.evidence.anatomy results/table5
     """
@@ -282,6 +284,8 @@ def diagnose_published(folder: str | pathlib.Path) -> dict[str, list[SeedOutcome
     starts: dict[str, float] = {}
     out = {}
     for cell in spec.cells():
+        if not rows.get(cell_name(cell)):
+            continue  # not in this folder: a slice of the grid was run
         cfg = cell_config(cell, spec.cell_settings(prov["scale"], cell))
         key = json.dumps([cfg.scene, cfg.env_overrides], sort_keys=True)
         if key not in starts:
