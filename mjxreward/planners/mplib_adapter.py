@@ -22,6 +22,9 @@ The problem is the one OMPL's ``region`` configuration gets:
   pass the same certified check at margin 0 (:func:`~mjxreward.planners.certify.certify_path`)
   as every planner's; a path that fails it is dropped and mplib plans again, while the
   time limit lasts;
+- the shortening: mplib's one simplification pass, then further passes (its
+  ``simplify_path``) until one gains under 1 mrad, for at most :data:`SHORTEN` s after the
+  path is found, as OMPL's ``region`` gets 1 s of shortcutting after its search;
 - the charge: goal draws, the IPC, planning, simplification and the certified checks.
 """
 
@@ -54,6 +57,9 @@ RANGE = 0.5
 SLICE = 0.05
 #: IK draws per round (OMPL's ``region`` configuration's).
 DRAWS = 4
+#: Seconds of further simplification after a path is found (OMPL's ``region`` gets 1 s of
+#: shortcutting and smoothing after its search; mplib's one pass left paths 3.6x longer).
+SHORTEN = 1.0
 _WORKER = pathlib.Path(__file__).with_name("mplib_worker.py")
 
 
@@ -165,7 +171,7 @@ class MplibPlanner:
             left = time_limit - (time.perf_counter() - t0)
             r = self._call({"start": start.tolist(), "goals": [g.tolist() for g in region.goals],
                             "spheres": spheres, "floor_z": floor, "time": min(SLICE, left),
-                            "range": RANGE})
+                            "range": RANGE, "shorten": SHORTEN})
             if r["path"] is not None:
                 # mplib checks segments at OMPL's default resolution (1% of the joint space's
                 # 28.8 rad extent here, 0.29 rad), too coarse to trust: a path the certified
@@ -187,7 +193,7 @@ class MplibPlanner:
 def settings() -> dict:
     """What a benchmark log records of this planner's configuration."""
     return {"planner": "mplib RRTConnect (OMPL in C++, FCL checks)", "range": RANGE,
-            "slice_seconds": SLICE, "draws_per_slice": DRAWS, "margin": 0.0,
+            "slice_seconds": SLICE, "draws_per_slice": DRAWS, "shorten_seconds": SHORTEN, "margin": 0.0,
             "certified_retry": True}
 
 

@@ -7,12 +7,14 @@ and speaks JSON lines with it over stdin and stdout:
 
 - first line: ``{"urdf": PATH, "srdf": PATH, "seed": INT}``; the reply is ``{"ready": true}``.
 - then one line per call: ``{"start": [6], "goals": [[6], ...], "spheres": [[x, y, z, r],
-  ...], "floor_z": Z or null, "time": S, "range": RAD}``; the reply is ``{"status": TEXT,
+  ...], "floor_z": Z or null, "time": S, "range": RAD, "shorten": S}``; the reply is ``{"status": TEXT,
   "path": [[6], ...] or null, "seconds": S}``, ``seconds`` measured here around the call.
 
 A call plans with mplib's OMPL RRT-Connect and FCL collision checks (C++ both, no Python
 per check) from ``start`` to the nearest reachable of ``goals``, on the arm of the URDF
-among the given spheres and, if ``floor_z`` is a number, a floor below that height.
+among the given spheres and, if ``floor_z`` is a number, a floor below that height; with
+``shorten`` > 0, a path found is simplified again (mplib's ``simplify_path``) until a pass
+gains less than 1 mrad or ``shorten`` seconds have passed since the path was found.
 """
 
 import json
@@ -21,6 +23,13 @@ import time
 
 #: The floor as a box: its top face at ``floor_z``, far wider than the arm's reach (m).
 FLOOR_HALF = (5.0, 5.0, 0.5)
+
+
+def _length(path) -> float:
+    """Joint-space length of an (N, 6) path, rad."""
+    import numpy as np
+
+    return float(np.linalg.norm(np.diff(np.asarray(path), axis=0), axis=1).sum())
 
 
 def main() -> None:
@@ -53,8 +62,18 @@ def main() -> None:
         status, path = planner.planner.plan(
             np.asarray(q["start"], np.float64), [np.asarray(g, np.float64) for g in q["goals"]],
             time=float(q["time"]), range=float(q["range"]), simplify=True)
-        seconds = time.perf_counter() - t0
         ok = status.startswith("Exact solution")
+        if ok and q.get("shorten", 0) > 0:
+            # mplib's one simplification pass leaves RRT-Connect's detours (paths ~3.6x
+            # OMPL's here); more passes until one gains under 1 mrad or the time is spent.
+            path, length, found = np.asarray(path), _length(path), time.perf_counter()
+            while time.perf_counter() - found < float(q["shorten"]):
+                shorter = np.asarray(planner.planner.simplify_path(path))
+                new = _length(shorter)
+                if new > length - 1e-3:
+                    break
+                path, length = shorter, new
+        seconds = time.perf_counter() - t0
         print(json.dumps({"status": status, "seconds": seconds,
                           "path": np.asarray(path).tolist() if ok else None}), flush=True)
 
