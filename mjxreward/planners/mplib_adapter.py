@@ -93,18 +93,19 @@ class MplibPlanner:
     Args:
       scene: the loaded scene (a ``WorkspaceLayout`` query needs the workspace model's).
       seed: seeds mplib's OMPL (given ``seed + 1``: OMPL ignores 0) for the process.
+      shorten: seconds of further simplification after a path is found (:data:`SHORTEN`).
 
     Raises:
       RuntimeError: no interpreter with mplib (:func:`available`), or the worker did not
         start; the message says how to build the environment.
     """
 
-    def __init__(self, scene: ArmScene, seed: int = 0):
+    def __init__(self, scene: ArmScene, seed: int = 0, shorten: float = SHORTEN):
         exe = python()
         if exe is None or not _imports(exe):
             raise RuntimeError(f"mplib is not available: run `make venv-mplib` (mplib 0.2.1 with "
                                f"numpy<2 in .venv-mplib) or set {PYTHON_VAR}")
-        self.scene = scene
+        self.scene, self.shorten = scene, float(shorten)
         self._dir = tempfile.TemporaryDirectory(prefix="mjxreward-mplib-")
         urdf, srdf = pathlib.Path(self._dir.name, "arm.urdf"), pathlib.Path(self._dir.name, "arm.srdf")
         urdf.write_text(arm_urdf(scene))
@@ -171,7 +172,7 @@ class MplibPlanner:
             left = time_limit - (time.perf_counter() - t0)
             r = self._call({"start": start.tolist(), "goals": [g.tolist() for g in region.goals],
                             "spheres": spheres, "floor_z": floor, "time": min(SLICE, left),
-                            "range": RANGE, "shorten": SHORTEN})
+                            "range": RANGE, "shorten": self.shorten})
             if r["path"] is not None:
                 # mplib checks segments at OMPL's default resolution (1% of the joint space's
                 # 28.8 rad extent here, 0.29 rad), too coarse to trust: a path the certified
@@ -197,10 +198,11 @@ def settings() -> dict:
             "certified_retry": True}
 
 
-def plan_all(scene: ArmScene, layouts, time_limit: float = 1.0, seed: int = 0) -> list[PlanResult]:
+def plan_all(scene: ArmScene, layouts, time_limit: float = 1.0, seed: int = 0,
+             shorten: float = SHORTEN) -> list[PlanResult]:
     """Every layout of a list, in order, through one mplib process seeded ``seed``; query
     ``i``'s goal draws seeded ``i`` (as :func:`~mjxreward.planners.ompl_adapter.plan`'s)."""
-    with MplibPlanner(scene, seed) as p:
+    with MplibPlanner(scene, seed, shorten) as p:
         return [p.plan(lay, time_limit, seed=i) for i, lay in enumerate(layouts)]
 
 
