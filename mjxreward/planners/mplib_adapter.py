@@ -22,9 +22,9 @@ The problem is the one OMPL's ``region`` configuration gets:
   pass the same certified check at margin 0 (:func:`~mjxreward.planners.certify.certify_path`)
   as every planner's; a path that fails it is dropped and mplib plans again, while the
   time limit lasts;
-- the shortening: mplib's one simplification pass, then further passes (its
-  ``simplify_path``) until one gains under 1 mrad, for at most :data:`SHORTEN` s after the
-  path is found, as OMPL's ``region`` gets 1 s of shortcutting after its search;
+- the shortening: mplib's one simplification pass (``shorten`` > 0 adds further passes, its
+  ``simplify_path``, for that many seconds after the path is found; 0 was chosen on the
+  planner-tuning layouts, docs/protocol.md);
 - the charge: goal draws, the IPC, planning, simplification and the certified checks.
 """
 
@@ -57,9 +57,10 @@ RANGE = 0.5
 SLICE = 0.05
 #: IK draws per round (OMPL's ``region`` configuration's).
 DRAWS = 4
-#: Seconds of further simplification after a path is found (OMPL's ``region`` gets 1 s of
-#: shortcutting and smoothing after its search; mplib's one pass left paths 3.6x longer).
-SHORTEN = 1.0
+#: Seconds of further simplification after a path is found: 0, mplib's one pass, chosen on
+#: the planner-tuning layouts over 1 s of further passes (docs/protocol.md, "mplib's
+#: shortening": both solved 299 of 300, paths within 3 %, one pass 25 ms against 32 ms).
+SHORTEN = 0.0
 _WORKER = pathlib.Path(__file__).with_name("mplib_worker.py")
 
 

@@ -64,8 +64,8 @@ def main() -> None:
             time=float(q["time"]), range=float(q["range"]), simplify=True)
         ok = status.startswith("Exact solution")
         if ok and q.get("shorten", 0) > 0:
-            # mplib's one simplification pass leaves RRT-Connect's detours (paths ~3.6x
-            # OMPL's here); more passes until one gains under 1 mrad or the time is spent.
+            # More passes of mplib's simplification, until one gains under 1 mrad or the
+            # time is spent (an option: the one pass was chosen, docs/protocol.md).
             path, length, found = np.asarray(path), _length(path), time.perf_counter()
             while time.perf_counter() - found < float(q["shorten"]):
                 shorter = np.asarray(planner.planner.simplify_path(path))
