@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mjxreward.bench.records import (QueryRecord, paired, paired_lengths, read_log, success_by_time,
+from mjxreward.bench.records import (QueryRecord, by_difficulty, paired, paired_lengths, read_log, success_by_time,
                                      summarize, write_log)
 from mjxreward.planners import ompl_adapter
 
@@ -133,3 +133,17 @@ def test_any_records_read_back(tmp_path_factory, recs):
     want = [r._replace(reason=r.reason.replace("|", "/")) for r in want]
     assert len(back) == len(want) and all(_same(a, b) for a, b in zip(back, want))
     assert np.isfinite([r.time for r in back]).all()
+
+
+def test_layouts_labelled_by_difficulty_by_hand():
+    """Layouts 0 and 1 are straight (the joint line solves them), 2 and 3 need search; a
+    planner that solves 0, 2 scores 1 of 2 on each; layout 3 is solved by no one. A log
+    without the straight-line baseline cannot label its layouts."""
+    rec = lambda p, i, ok: QueryRecord(p, i, 1, ok, 0.1)  # noqa: E731
+    rs = [rec("joint-line", i, i < 2) for i in range(4)] + [rec("rrt", i, i in (0, 2)) for i in range(4)]
+    d = by_difficulty(rs)
+    assert (d["layouts"], d["straight"], d["search"], d["unsolved_by_all"]) == (4, 2, 2, [3])
+    assert d["planners"]["rrt"] == {"straight": (1, 2), "search": (1, 2)}
+    assert d["planners"]["joint-line"] == {"straight": (2, 2), "search": (0, 2)}
+    with pytest.raises(ValueError, match="no records of 'joint-line'"):
+        by_difficulty([rec("rrt", 0, True)])

@@ -278,3 +278,37 @@ def success_by_time(records: Sequence[QueryRecord], times: Sequence[float],
 
 __all__ = ["QueryRecord", "paired", "paired_lengths", "path_measures", "read_log", "success_by_time",
            "summarize", "write_log"]
+
+
+def by_difficulty(records: Sequence[QueryRecord], straight: str = "joint-line") -> dict:
+    """Each layout labelled by how hard it is, and every planner's success per label.
+
+    A layout is ``straight`` when the planner ``straight`` (the straight joint-space line
+    to a goal, :func:`mjxreward.planners.baselines.joint_line`) solved it: it needs no
+    search; ``search`` otherwise. Layouts that no planner of ``records`` solved are listed:
+    a long-budget planner tells "unsolvable" from "not solved" on them. Records may come
+    from several logs of the same layout set (a planner named twice counts once per record).
+
+    Returns:
+      ``{"layouts", "straight", "search", "unsolved_by_all": [layout, ...],
+      "planners": {planner: {"straight": (solved, n), "search": (solved, n)}}}``.
+
+    >>> rs = [QueryRecord("joint-line", i, 1, ok, 0.1) for i, ok in enumerate([True, False, False])]
+    >>> rs += [QueryRecord("rrt", i, 1, ok, 0.1) for i, ok in enumerate([True, True, False])]
+    >>> d = by_difficulty(rs)
+    >>> d["straight"], d["search"], d["unsolved_by_all"], d["planners"]["rrt"]
+    (1, 2, [2], {'straight': (1, 1), 'search': (1, 2)})
+    """
+    layouts = sorted({r.layout for r in records})
+    easy = {r.layout for r in records if r.planner == straight and r.solved}
+    if not any(r.planner == straight for r in records):
+        raise ValueError(f"no records of {straight!r}: the straight-line baseline labels the layouts")
+    solved_by_any = {r.layout for r in records if r.solved}
+    out = {}
+    for p in dict.fromkeys(r.planner for r in records):
+        rs = [r for r in records if r.planner == p]
+        out[p] = {kind: (sum(r.solved for r in rs if (r.layout in easy) == want),
+                         sum(1 for r in rs if (r.layout in easy) == want))
+                  for kind, want in (("straight", True), ("search", False))}
+    return {"layouts": len(layouts), "straight": len(easy), "search": len(layouts) - len(easy),
+            "unsolved_by_all": [i for i in layouts if i not in solved_by_any], "planners": out}
