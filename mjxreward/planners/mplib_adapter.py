@@ -35,7 +35,6 @@ import json
 import os
 import pathlib
 import subprocess
-import sys
 import tempfile
 import time
 
@@ -206,9 +205,3 @@ def plan_all(scene: ArmScene, layouts, time_limit: float = 1.0, seed: int = 0,
     with MplibPlanner(scene, seed, shorten) as p:
         return [p.plan(lay, time_limit, seed=i) for i, lay in enumerate(layouts)]
 
-
-if __name__ == "__main__":  # pragma: no cover - a manual probe
-    from mjxreward.envs import load_scene
-
-    s = load_scene(sys.argv[1] if len(sys.argv) > 1 else "A")
-    print(plan_all(s, [s.default_layout])[0])

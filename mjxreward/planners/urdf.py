@@ -49,7 +49,7 @@ def arm_chain(scene: ArmScene) -> list[int]:
     chain = []
     while body > 0:
         chain.append(body)
-        if m.body_jntnum[body] == 0 and chain and len(chain) > 1:
+        if m.body_jntnum[body] == 0 and len(chain) > 1:
             break  # the fixed base the first joint hangs from
         body = int(m.body_parentid[body])
     return chain[::-1]
