@@ -4,8 +4,9 @@ The package follows the pipeline, each layer importing only those before it:
 ``rewards`` (the paper's equations, pure ``jnp``) -> ``envs`` (scenes on MJX, the scene
 registry) -> ``runner`` (config, the agent registry, the compiled program base, the
 training loop, run directories, checkpoints) <- ``agents`` (PPO/A2C, DDPG, SAC: each
-registers itself) -> ``experiments`` (the paper's tables: specs, runs, statistics,
-reports), with ``viz`` (plots, videos), ``bench`` and ``cli`` on top.
+registers itself) -> ``evaluation`` (the arm's per-layout episodes and recordings) ->
+``experiments`` (the paper's tables: specs, runs, statistics, reports), with ``viz``
+(plots, videos), ``bench`` and ``cli`` on top.
 
 The names below are the user's API. They load on first use, so ``import
 mjxreward.rewards`` stays pure ``jnp``: no Brax, no MuJoCo, no change to ``XLA_FLAGS``

@@ -121,11 +121,14 @@ def test_leaves_import_nothing_of_the_package():
     ("mjxreward.agents", ("mjxreward.rewards", "mjxreward.envs", "mjxreward.runner",
                           "mjxreward.agents")),
     ("mjxreward.stats", ("mjxreward.stats",)),
+    ("mjxreward.evaluation", ("mjxreward.rewards", "mjxreward.envs", "mjxreward.runner",
+                              "mjxreward.evaluation")),
     ("mjxreward.experiments", ("mjxreward.rewards", "mjxreward.envs", "mjxreward.runner",
-                               "mjxreward.experiments", "mjxreward.stats", "mjxreward.viz.plots")),
+                               "mjxreward.evaluation", "mjxreward.experiments",
+                               "mjxreward.stats", "mjxreward.viz.plots")),
     ("mjxreward.evidence", ("mjxreward.rewards", "mjxreward.envs", "mjxreward.runner",
-                            "mjxreward.experiments", "mjxreward.stats", "mjxreward.viz.plots",
-                            "mjxreward.evidence")),
+                            "mjxreward.evaluation", "mjxreward.experiments", "mjxreward.stats",
+                            "mjxreward.viz.plots", "mjxreward.evidence")),
     ("mjxreward.viz.plots", ("mjxreward.rewards",)),
     ("mjxreward.planners", ("mjxreward.rewards", "mjxreward.envs", "mjxreward.planners")),
 ])
@@ -135,6 +138,28 @@ def test_dependencies_point_down_the_pipeline(layer, allowed):
     bad = sorted(t for t in _imports_of(layer)
                  if t not in LEAVES and not any(t == a or t.startswith(a + ".") for a in allowed))
     assert bad == [], f"{layer} imports {bad}"
+
+
+#: What only an arm env has: its layout reset, joint angles, mocap bodies, the workspace
+#: level's radii in ``userdata``, its sites and layout mode (``scene`` is also a config
+#: field, a name, so it is not listed). The runner trains any Brax env, so none of its
+#: modules reads one of these (the arm's evaluation is ``mjxreward.evaluation``).
+ARM_ATTRIBUTES = {"reset_to", "qpos", "mocap_pos", "userdata", "site_xpos", "ee_site",
+                  "layout_mode", "_obstacle_radii"}
+
+
+def test_the_runner_reads_no_attribute_of_the_arm():
+    import ast
+
+    found = {}
+    for path in sorted((PKG / "runner").glob("*.py")):
+        names = {n.attr for n in ast.walk(ast.parse(path.read_text())) if isinstance(n, ast.Attribute)}
+        if names & ARM_ATTRIBUTES:
+            found[path.name] = sorted(names & ARM_ATTRIBUTES)
+    assert found == {}
+    # The check sees an attribute read where there is one.
+    planted = ast.parse("def f(env, s):\n    return s.pipeline_state.qpos[:6], env.reset_to")
+    assert {n.attr for n in ast.walk(planted) if isinstance(n, ast.Attribute)} & ARM_ATTRIBUTES == {"qpos", "reset_to"}
 
 
 def test_no_module_over_500_lines():

@@ -194,10 +194,9 @@ def test_a_seeded_process_repeats_its_ompl_paths_and_refuses_a_second_seed():
 
 def test_evaluate_layouts_batches_one_episode_per_layout(monkeypatch):
     from mjxreward.runner import TrainConfig
-    from mjxreward.runner import policy as policy_mod
-    from mjxreward.runner.policy import evaluate_layouts, summarize_layouts
+    from mjxreward.evaluation import evaluate_layouts, layout_episodes, summarize_layouts
 
-    monkeypatch.setattr(policy_mod, "LAYOUT_BATCH", 2)  # 3 layouts: two batches, one padded
+    monkeypatch.setattr(layout_episodes, "LAYOUT_BATCH", 2)  # 3 layouts: two batches, one padded
 
     s = load_scene("A")
     cfg = TrainConfig(scene="A", reward="sparse")
@@ -230,7 +229,7 @@ def test_evaluate_layouts_batches_one_episode_per_layout(monkeypatch):
 
 def test_summarize_layouts_per_obstacle_count_by_hand():
     from mjxreward.envs.workspace import WorkspaceLayout
-    from mjxreward.runner.policy import summarize_layouts
+    from mjxreward.evaluation import summarize_layouts
 
     r = {"success": np.array([1.0, 0.0, 1.0, 1.0]), "collision": np.array([0.0, 1.0, 0.0, 0.0]),
          "path_length": np.array([0.4, 0.9, 0.6, 0.5]),
@@ -314,7 +313,7 @@ def test_bench_planner_hybrid_charges_each_query_its_own_rollout(monkeypatch, tm
     from mjxreward.bench import planner
     from mjxreward.planners import hybrid as H
     from mjxreward.planners.ompl_adapter import PlanResult
-    from mjxreward.runner import policy as policy_mod
+    import mjxreward.evaluation as evaluation
 
     s = load_scene("A")
     base = s.default_layout
@@ -339,7 +338,7 @@ def test_bench_planner_hybrid_charges_each_query_its_own_rollout(monkeypatch, tm
     monkeypatch.setattr("mjxreward.planners.ompl_adapter.plan", fake_plan)
     monkeypatch.setattr("mjxreward.planners.ompl_adapter.seed_ompl", seeds.append)
     monkeypatch.setattr(H, "plan", fake_plan)
-    monkeypatch.setattr(policy_mod, "evaluate_layouts", fake_rollout)
+    monkeypatch.setattr(evaluation, "evaluate_layouts", fake_rollout)
     planner.main(["--run", str(tmp_path), "--layouts", "2", "--config", "tuned", "--hybrid",
                   "--ompl-seed", "7", "--json", str(tmp_path / "hy.json"),
                   "--records", str(tmp_path / "hy.log")])

@@ -238,7 +238,7 @@ def main(argv=None) -> None:
     c_trivial = {k: compare(v, None)["ompl"] for k, v in trivial.items()}
     policy = single = hy = None
     if a.run is not None:
-        from mjxreward.runner.policy import evaluate_layouts
+        from mjxreward.evaluation import evaluate_layouts
 
         policy = evaluate_layouts(a.run, lay, seed_index=a.seed_index,
                                   joint_paths=a.hybrid or a.records is not None)

@@ -121,7 +121,7 @@ def policy_timing(run, layouts, seed_index: int, batches) -> dict:
     """The policy's batch-1 latency, its throughput at each of ``batches`` (one batch of
     all the layouts, or fewer parallel episodes that the layouts stream through), the
     best of them, and its success."""
-    from mjxreward.runner.policy import evaluate_layouts
+    from mjxreward.evaluation import evaluate_layouts
 
     n = len(np.asarray(layouts.target))
     one = evaluate_layouts(run, layouts, seed_index=seed_index, batch=1)

@@ -238,7 +238,7 @@ def _episodes(run_dir: pathlib.Path) -> tuple[list[dict], bool, np.ndarray | Non
     from mjxreward.envs import make_env
     from mjxreward.runner.policy import load_policy_params
     from mjxreward.runner.registry import get_agent
-    from mjxreward.runner.rollout import record_episodes
+    from mjxreward.evaluation import record_episodes
     from mjxreward.runner.rundir import read_run_config
 
     config, raw = read_run_config(run_dir)

@@ -110,7 +110,7 @@ def score_seed(run_dir: str | os.PathLike, seed_index: int = 0, n: int | None = 
     ValueError: the held-out layout count must be an integer >= 1, got 0
     """
     from mjxreward.envs.heldout import heldout_for, is_workspace, layout_set_seed
-    from mjxreward.runner.policy import evaluate_layouts, summarize_layouts
+    from mjxreward.evaluation import evaluate_layouts, summarize_layouts
     from mjxreward.runner.rundir import read_run_config, stamp
 
     if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
@@ -148,8 +148,8 @@ def add_failures(summary: dict, result: Mapping, active=None) -> dict:
     layouts' ``active`` mask, in each ``by_obstacles`` entry.
 
     Args:
-      summary: :func:`mjxreward.runner.policy.summarize_layouts`'s figures (changed in place).
-      result: :func:`~mjxreward.runner.policy.evaluate_layouts`'s per-layout arrays.
+      summary: :func:`mjxreward.evaluation.summarize_layouts`'s figures (changed in place).
+      result: :func:`~mjxreward.evaluation.evaluate_layouts`'s per-layout arrays.
       active: (N, K) the layouts' active obstacle slots, or ``None``.
 
     >>> import numpy as np

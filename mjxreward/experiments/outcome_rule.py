@@ -28,7 +28,7 @@ def episode_failures(success, collision, final_distance, start_distance) -> dict
     (the rest). Episodes that reached the target are not counted.
 
     Args:
-      success, collision: (N,) 0/1 per episode (:func:`mjxreward.runner.policy.evaluate_layouts`).
+      success, collision: (N,) 0/1 per episode (:func:`mjxreward.evaluation.evaluate_layouts`).
       final_distance, start_distance: (N,) the hand's distance to the target at the end
         and at the reset, m.
 

@@ -1,7 +1,7 @@
 """A hybrid planner: the learned policy proposes, the exact check verifies, OMPL falls back.
 
 For each query the policy's episode (its joint path, from
-:func:`mjxreward.runner.policy.evaluate_layouts` with ``joint_paths=True``) is checked the
+:func:`mjxreward.evaluation.evaluate_layouts` with ``joint_paths=True``) is checked the
 way an OMPL path is: each straight joint-space segment certified collision-free at margin
 0 by the env's collision rule (:mod:`mjxreward.planners.certify`, with
 :class:`~mjxreward.planners.kinematics.ArmKinematics`), every state inside the joint

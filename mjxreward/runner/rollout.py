@@ -62,7 +62,7 @@ def tied_to_key(key: jax.Array, tree):
     a seed vmap of this rollout: 14.8 s of CPU and 19 batching passes, against 20.6 s and
     34 untied. The programs now step every seed's episodes as one batch
     (:meth:`~mjxreward.runner.program.CompiledProgram.eval_seeds`), where there is no seed
-    vmap to tie against; :func:`~mjxreward.runner.policy.evaluate_layouts` (a vmap over
+    vmap to tie against; :func:`~mjxreward.evaluation.evaluate_layouts` (a vmap over
     layouts) and callers that vmap this rollout still gain.
 
     Args:
@@ -271,49 +271,3 @@ def summarize_eval(per_episode: Mapping[str, Any], axis: int = -1) -> dict[str, 
     if dk is not None:
         out["final_distance"] = out[dk]
     return out
-
-
-def record_episode(env, policy, key, steps: int) -> dict:
-    """Runs ``policy`` (``obs -> action``) in the raw arm env for ``steps`` control steps
-    (one episode; the state holds once done) and returns host arrays: what a video and a
-    failure diagnosis draw.
-
-    Returns:
-      dict with ``qpos`` (T+1, nq), ``mocap_pos`` (T+1, nmocap, 3), ``userdata``
-        (T+1, nuserdata; the workspace level's obstacle radii), ``ee`` (T+1, 3),
-      ``done`` (T+1,) and ``metrics`` {name: (T+1,)}.
-    """
-    return record_episodes(env, lambda obs, _: policy(obs), None, key[None], steps, batched=False)
-
-
-def record_episodes(env, policy, params, keys, steps: int, batched: bool = True) -> dict:
-    """:func:`record_episode` for many policies in one compiled program: episode ``i``
-    plays ``policy(obs, params_i)`` from ``reset(keys[i])`` (``params``: a pytree with a
-    leading axis, e.g. every seed's normaliser and policy). The arrays of the result gain
-    a leading episode axis (none with ``batched=False`` and one key).
-    """
-
-    def one(key, p):
-        def body(state, _):
-            nxt = env.step(state, policy(state.obs, p))
-            # Hold the final frame once the episode has ended (success or collision).
-            nxt = jax.tree.map(lambda a, b: jnp.where(state.done > 0, a, b), state, nxt)
-            return nxt, nxt
-
-        s0 = env.reset(key)
-        _, traj = jax.lax.scan(body, s0, None, length=steps)
-        return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), s0, traj)
-
-    run = jax.jit(jax.vmap(one, in_axes=(0, None if params is None else 0)))
-    traj = jax.device_get(run(keys, params))
-    if not batched:
-        traj = jax.tree.map(lambda x: x[0], traj)
-    ps = traj.pipeline_state
-    return {
-        "qpos": np.asarray(ps.qpos),
-        "mocap_pos": np.asarray(ps.mocap_pos),
-        "userdata": np.asarray(ps.userdata),
-        "ee": np.asarray(ps.site_xpos[..., env.scene.ee_site, :]),
-        "done": np.asarray(traj.done),
-        "metrics": {k: np.asarray(v) for k, v in traj.metrics.items()},
-    }

@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-from mjxreward.runner.rollout import record_episode as rollout  # noqa: F401  (public here too)
+from mjxreward.evaluation.recording import record_episode as rollout  # noqa: F401  (public here too)
 
 _BACKENDS = ("egl", "osmesa")
 _SELECTED: str | None = None
@@ -287,7 +287,7 @@ def episode_frames(env, episode: dict, width: int = 480, height: int = 360) -> n
 
     Args:
       env: the env that played it (an ``ArmEnv``: its MuJoCo model is drawn).
-      episode: a record of :func:`mjxreward.runner.rollout.record_episode` (``qpos``,
+      episode: a record of :func:`mjxreward.evaluation.record_episode` (``qpos``,
         ``ee``, ``mocap_pos``, ``done``; ``userdata`` at the workspace level).
       width, height: frame size in pixels.
 

@@ -1,0 +1,57 @@
+"""Recorded episodes of an arm scene: every control step's joint angles, mocap bodies,
+obstacle radii, hand position, done flag and metrics, on the host. What a video
+(:mod:`mjxreward.video.rendering`) and a failure diagnosis
+(:mod:`mjxreward.evidence.anatomy`) draw.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def record_episode(env, policy, key, steps: int) -> dict:
+    """Runs ``policy`` (``obs -> action``) in the raw arm env for ``steps`` control steps
+    (one episode; the state holds once done) and returns host arrays: what a video and a
+    failure diagnosis draw.
+
+    Returns:
+      dict with ``qpos`` (T+1, nq), ``mocap_pos`` (T+1, nmocap, 3), ``userdata``
+        (T+1, nuserdata; the workspace level's obstacle radii), ``ee`` (T+1, 3),
+      ``done`` (T+1,) and ``metrics`` {name: (T+1,)}.
+    """
+    return record_episodes(env, lambda obs, _: policy(obs), None, key[None], steps, batched=False)
+
+
+def record_episodes(env, policy, params, keys, steps: int, batched: bool = True) -> dict:
+    """:func:`record_episode` for many policies in one compiled program: episode ``i``
+    plays ``policy(obs, params_i)`` from ``reset(keys[i])`` (``params``: a pytree with a
+    leading axis, e.g. every seed's normaliser and policy). The arrays of the result gain
+    a leading episode axis (none with ``batched=False`` and one key).
+    """
+
+    def one(key, p):
+        def body(state, _):
+            nxt = env.step(state, policy(state.obs, p))
+            # Hold the final frame once the episode has ended (success or collision).
+            nxt = jax.tree.map(lambda a, b: jnp.where(state.done > 0, a, b), state, nxt)
+            return nxt, nxt
+
+        s0 = env.reset(key)
+        _, traj = jax.lax.scan(body, s0, None, length=steps)
+        return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), s0, traj)
+
+    run = jax.jit(jax.vmap(one, in_axes=(0, None if params is None else 0)))
+    traj = jax.device_get(run(keys, params))
+    if not batched:
+        traj = jax.tree.map(lambda x: x[0], traj)
+    ps = traj.pipeline_state
+    return {
+        "qpos": np.asarray(ps.qpos),
+        "mocap_pos": np.asarray(ps.mocap_pos),
+        "userdata": np.asarray(ps.userdata),
+        "ee": np.asarray(ps.site_xpos[..., env.scene.ee_site, :]),
+        "done": np.asarray(traj.done),
+        "metrics": {k: np.asarray(v) for k, v in traj.metrics.items()},
+    }
