@@ -316,10 +316,11 @@ def experiment(
         if not (import_from / "curves.csv").is_file() or not (import_from / "provenance.json").is_file():
             raise UsageError(f"--import-from {str(import_from)!r} is not a published folder "
                              "(it needs curves.csv and provenance.json), e.g. results/table5")
+    exp = experiments.Experiment.of(spec, scale, out)
     if share_from:
-        experiments.share_cells(spec, scale, share_from, out)
+        experiments.share_cells(exp, share_from)
     if import_from is not None:
-        experiments.import_published(spec, scale, import_from, out)
+        experiments.import_published(exp, import_from)
     # a ValueError names the bad option's value: one line, exit status 2, like a UsageError
     where = executor_from_options(executor, workers=workers, address=address, max_retries=max_retries,
                                   gpus=gpus_per_cell, partition=partition, time_min=time_min,

@@ -582,7 +582,7 @@ def test_excluded_cells_compare_with_the_single_baseline_and_report_rebuilds(tmp
 
     shutil.rmtree(out / "cells")
     report.unlink()
-    assert ex.rebuild_report(spec, "smoke", out).read_text() == text
+    assert ex.rebuild_report(ex.Experiment(spec, "smoke", out)).read_text() == text
     (tmp_path / "bad.toml").write_text(LSCALE_SPEC.replace('length_scale = "scene"\n[scales',
                                                            'length_scale = 2.0\n[scales'))
     with pytest.raises(ValueError, match=r"\[\[exclude\]\] entry .* names \{'length_scale': 2.0\}"):
@@ -665,7 +665,7 @@ def test_importing_a_published_table_trains_only_the_cells_the_spec_changed(tmp_
     ex.publish(first, pub)
     # Same spec: every cell is imported, nothing trains, the report is the published one.
     calls, logged = [], []
-    assert len(ex.import_published(spec, "smoke", pub, tmp_path / "same", log=logged.append)) == 4
+    assert len(ex.import_published(ex.Experiment(spec, "smoke", tmp_path / "same"), pub, log=logged.append)) == 4
     text = ex.run_experiment(spec, "smoke", tmp_path / "same", train_cell=seeded_trainer(calls),
                              log=lambda s: None).read_text()
     assert calls == [] and text == (pub / "report.md").read_text()
@@ -674,7 +674,7 @@ def test_importing_a_published_table_trains_only_the_cells_the_spec_changed(tmp_
     # A longer sparse budget: the sparse cells no longer match and are trained again.
     longer = _spec_with(tmp_path, "synthetic", SPEC.replace(
         "timesteps = 1000\n", "timesteps = 1000\n[scales.smoke.sparse]\ntimesteps = 100000\n", 1))
-    got = ex.import_published(longer, "smoke", pub, tmp_path / "longer", log=logged.append)
+    got = ex.import_published(ex.Experiment(longer, "smoke", tmp_path / "longer"), pub, log=logged.append)
     assert sorted(got) == sorted(ex.cell_name(c) for c in longer.cells() if c["reward"] == "sa")
     assert any("not imported: published 2 seeds" in line for line in logged)
     ex.run_experiment(longer, "smoke", tmp_path / "longer", train_cell=seeded_trainer(calls),
@@ -683,13 +683,13 @@ def test_importing_a_published_table_trains_only_the_cells_the_spec_changed(tmp_
                                                  if c["reward"] == "sparse")
     # More seeds than published: imported, and only the new seeds are trained.
     more = _spec_with(tmp_path, "synthetic", SPEC.replace("seeds = 2", "seeds = 3"))
-    assert len(ex.import_published(more, "smoke", pub, tmp_path / "more", log=logged.append)) == 4
+    assert len(ex.import_published(ex.Experiment(more, "smoke", tmp_path / "more"), pub, log=logged.append)) == 4
     calls.clear()
     ex.run_experiment(more, "smoke", tmp_path / "more", train_cell=seeded_trainer(calls),
                       log=lambda s: None)
     assert sorted(c[1:] for c in calls) == [("extend-seeds-2-3", 1, 2)] * 4
     with pytest.raises(FileNotFoundError, match="holds no curves.csv"):
-        ex.import_published(spec, "smoke", tmp_path / "nothing", tmp_path / "x")
+        ex.import_published(ex.Experiment(spec, "smoke", tmp_path / "x"), tmp_path / "nothing")
 
 
 def test_a_converges_claim_is_judged_within_the_cells_budget():
@@ -747,7 +747,7 @@ def test_a_cell_two_tables_name_is_trained_once_and_shared_by_its_config(tmp_pat
     ex.run_experiment(other, "smoke", tmp_path / "other", train_cell=seeded_trainer(calls),
                       log=lambda s: None)
     calls.clear()
-    got = ex.share_cells(this, "smoke", [tmp_path / "other"], tmp_path / "this", log=lambda s: None)
+    got = ex.share_cells(ex.Experiment(this, "smoke", tmp_path / "this"), [tmp_path / "other"], log=lambda s: None)
     assert sorted(got) == sorted(ex.cell_name(c) for c in this.cells()
                                  if not (c["reward"] == "sa" and c["sequence_length"] == 9))
     report = ex.run_experiment(this, "smoke", tmp_path / "this", train_cell=seeded_trainer(calls),
@@ -764,7 +764,7 @@ def test_a_cell_two_tables_name_is_trained_once_and_shared_by_its_config(tmp_pat
                               log=lambda s: None)
     assert report.read_text() == fresh.read_text()
     with pytest.raises(FileNotFoundError, match="not an experiment folder"):
-        ex.share_cells(this, "smoke", [tmp_path / "nowhere"], tmp_path / "x")
+        ex.share_cells(ex.Experiment(this, "smoke", tmp_path / "x"), [tmp_path / "nowhere"])
 
 
 def test_failure_anatomy_classifies_each_seed_by_its_stated_rule():

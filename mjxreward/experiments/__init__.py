@@ -1,6 +1,8 @@
 """Experiments: declarative reproductions of the paper's tables, their statistics and report.
 
 Modules: ``spec`` (the TOML specs of ``train/experiments/``: grid, scales, claims),
+``experiment`` (:class:`Experiment`, one spec at one scale into one folder, the value the
+report, populations, provenance and cell imports take; :class:`Part`, one invocation),
 ``run`` (training every cell, in worker processes, resumable; provenance), ``report``
 (``curves.csv``, ``report.md`` and figures, rebuilt from ``curves.csv``), ``analysis``
 (per-cell statistics, comparisons, the n sweep; the pure statistics are
@@ -23,6 +25,7 @@ from mjxreward.experiments.analysis import (CellStats, Comparison, baseline_for,
                                             compare, comparisons, sweep_ranking, sweep_ranks)
 from mjxreward.experiments.cluster import RayExecutor, SlurmExecutor, executor_for
 from mjxreward.experiments.executors import Executor, LocalExecutor, Task
+from mjxreward.experiments.experiment import Experiment, Part
 from mjxreward.experiments.heldout_scores import (heldout_summary, read_scores, score_cell,
                                                   score_seed)
 from mjxreward.experiments.claims import (VERDICT_RULE, ClaimResult, claim_matches, fmt_ratio,
@@ -41,7 +44,7 @@ from mjxreward.experiments.status import CellProgress, experiment_progress, form
 __all__ = [
     "CLAIM_METRICS", "CURVE_COLUMNS", "DONE", "PUBLISHED", "SCALES", "SPEC_DIR", "VERDICT_RULE",
     "CellInterrupted", "CellProgress", "CellRun", "CellStats", "Claim", "ClaimResult", "Comparison",
-    "Executor", "ExperimentSpec", "LocalExecutor", "RayExecutor", "SlurmExecutor", "Task",
+    "Executor", "Experiment", "ExperimentSpec", "Part", "LocalExecutor", "RayExecutor", "SlurmExecutor", "Task",
     "available_algorithms", "executor_for", "baseline_for", "cell_config", "cell_name",
     "cell_stats", "check_publishable", "claim_matches", "compare", "comparisons", "default_train_cell",
     "experiment_progress", "heldout_summary", "read_scores", "score_cell",

@@ -38,7 +38,8 @@ import pathlib
 import shutil
 from typing import Callable, Mapping, Sequence
 
-from mjxreward.experiments.spec import DONE, ExperimentSpec, cell_config, cell_name, read_rows
+from mjxreward.experiments.experiment import Experiment
+from mjxreward.experiments.spec import DONE, cell_config, cell_name, read_rows
 
 #: Marks an extension folder whose rows were merged into its cell.
 MERGED = "MERGED"
@@ -57,12 +58,12 @@ def _same_but(have: Mapping, want: Mapping, keys: Sequence[str]) -> bool:
     return rest(have) == rest(want)
 
 
-def import_published(spec: ExperimentSpec, scale: str, src: str | pathlib.Path,
-                     out: str | pathlib.Path, log: Callable[[str], None] = print) -> list[str]:
-    """Writes the cells of the published folder ``src`` that still match ``spec`` at
-    ``scale`` into ``out/cells`` as finished cells, and ``src``'s provenance parts into
-    ``out/provenance.json`` (each marked ``imported_from``). Cells already in ``out`` and
-    cells the spec now trains differently are left alone.
+def import_published(exp: Experiment, src: str | pathlib.Path,
+                     log: Callable[[str], None] = print) -> list[str]:
+    """Writes the cells of the published folder ``src`` that still match ``exp``'s spec at
+    its scale into ``exp.out / "cells"`` as finished cells, and ``src``'s provenance parts
+    into its ``provenance.json`` (each marked ``imported_from``). Cells already in the
+    folder and cells the spec now trains differently are left alone.
 
     Returns:
       The names of the cells imported.
@@ -72,7 +73,7 @@ def import_published(spec: ExperimentSpec, scale: str, src: str | pathlib.Path,
     """
     from mjxreward.experiments.report import read_curves
 
-    src, out = pathlib.Path(src), pathlib.Path(out)
+    spec, src, out = exp.spec, pathlib.Path(src), exp.out
     for name in ("curves.csv", "provenance.json"):
         if not (src / name).is_file():
             raise FileNotFoundError(f"{str(src)!r} holds no {name} to import cells from")
@@ -80,11 +81,11 @@ def import_published(spec: ExperimentSpec, scale: str, src: str | pathlib.Path,
     rows, _ = read_curves(src / "curves.csv", spec.cells())
     done = []
     for cell in spec.cells():
-        name, run_dir = cell_name(cell), out / "cells" / cell_name(cell)
+        name, run_dir = cell_name(cell), exp.cell_dir(cell)
         got = prov.get("cells", {}).get(name)
         if got is None or not rows[name] or (run_dir / "config.json").exists():
             continue
-        cfg = cell_config(cell, spec.cell_settings(scale, cell))
+        cfg = cell_config(cell, exp.cell_settings(cell))
         budget = cfg.iterations * cfg.steps_per_iteration
         # Fewer published seeds than asked, all else equal: imported, and the seed
         # extension trains only the rest.
@@ -194,11 +195,12 @@ def merge_extensions(run_dir: pathlib.Path) -> int:
     return added
 
 
-def share_cells(spec: ExperimentSpec, scale: str, sources: Sequence[str | pathlib.Path],
-                out: str | pathlib.Path, log: Callable[[str], None] = print) -> list[str]:
-    """Copies into ``out/cells`` every finished cell of the experiment folders ``sources``
-    whose training configuration equals the one ``spec`` at ``scale`` asks for a cell
-    of its own, but for the number of seeds. Cells ``out`` already has are left alone.
+def share_cells(exp: Experiment, sources: Sequence[str | pathlib.Path],
+                log: Callable[[str], None] = print) -> list[str]:
+    """Copies into ``exp.out / "cells"`` every finished cell of the experiment folders
+    ``sources`` whose training configuration equals the one ``exp``'s spec at its scale
+    asks for a cell of its own, but for the number of seeds. Cells the folder already has
+    are left alone.
 
     A source with at least the seeds asked gives their rows (checkpoints only when the
     seed counts are equal: a checkpoint holds every seed's state); one with fewer gives
@@ -211,18 +213,17 @@ def share_cells(spec: ExperimentSpec, scale: str, sources: Sequence[str | pathli
     Raises:
       FileNotFoundError: a source is not an experiment folder (no ``cells/``).
     """
-    out = pathlib.Path(out)
     found = []
     for src in map(pathlib.Path, sources):
         if not (src / "cells").is_dir():
             raise FileNotFoundError(f"{str(src)!r} is not an experiment folder (no cells/ in it)")
         found += [d for d in sorted((src / "cells").iterdir()) if (d / DONE).exists()]
     copied = []
-    for cell in spec.cells():
-        run_dir = out / "cells" / cell_name(cell)
+    for cell in exp.spec.cells():
+        run_dir = exp.cell_dir(cell)
         if (run_dir / "config.json").exists():
             continue
-        want = cell_config(cell, spec.cell_settings(scale, cell))
+        want = cell_config(cell, exp.cell_settings(cell))
         wanted = want.to_dict()
         for d in found:
             conf = _config_json(d)

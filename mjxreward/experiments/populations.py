@@ -15,10 +15,10 @@ from __future__ import annotations
 
 import itertools
 import json
-import pathlib
 from typing import Callable, Sequence
 
-from mjxreward.experiments.spec import DONE, ExperimentSpec, cell_config, cell_name, read_rows
+from mjxreward.experiments.experiment import Experiment
+from mjxreward.experiments.spec import DONE, cell_config, cell_name, read_rows
 
 #: Marks a population folder whose members were written into their cells.
 SPLIT = "SPLIT"
@@ -26,10 +26,11 @@ SPLIT = "SPLIT"
 _POPULATION_COLUMNS = ("member",)
 
 
-def group_populations(spec: ExperimentSpec, todo: Sequence[tuple], out: pathlib.Path,
+def group_populations(exp: Experiment, todo: Sequence[tuple],
                       log: Callable[[str], None] = print) -> list[tuple]:
     """``todo`` with each complete group of population cells replaced by one item that
     trains the group (``(tag, base cell, settings with population, group folder)``)."""
+    spec, out = exp.spec, exp.out
     keys = tuple(spec.population)
     if not keys:
         return list(todo)
@@ -39,7 +40,7 @@ def group_populations(spec: ExperimentSpec, todo: Sequence[tuple], out: pathlib.
     rest = []
     for item in todo:
         tag, cell, settings, run_dir = item
-        fresh = run_dir == out / "cells" / cell_name(cell) and not (run_dir / "config.json").exists()
+        fresh = run_dir == exp.cell_dir(cell) and not (run_dir / "config.json").exists()
         if not fresh or "population" not in get_agent(cell["algorithm"]).fields:
             rest.append(item)
             continue
@@ -66,14 +67,14 @@ def group_populations(spec: ExperimentSpec, todo: Sequence[tuple], out: pathlib.
     return out_todo
 
 
-def split_populations(spec: ExperimentSpec, scale: str, out: pathlib.Path) -> list[str]:
+def split_populations(exp: Experiment) -> list[str]:
     """Writes each finished population's member rows into their cells' folders (once).
 
     Returns:
       The names of the cells written.
     """
     written = []
-    for group_dir in sorted((out / "populations").glob("*")):
+    for group_dir in sorted((exp.out / "populations").glob("*")):
         if not (group_dir / DONE).exists() or (group_dir / SPLIT).exists():
             continue
         cells = json.loads((group_dir / "members.json").read_text())
@@ -81,13 +82,13 @@ def split_populations(spec: ExperimentSpec, scale: str, out: pathlib.Path) -> li
         rows = read_rows(group_dir)
         seeds = int(conf["config"]["seeds"])
         for m, cell in enumerate(cells):
-            run_dir = out / "cells" / cell_name(cell)
+            run_dir = exp.cell_dir(cell)
             run_dir.mkdir(parents=True, exist_ok=True)
             mine = [{k: v for k, v in r.items() if k not in _POPULATION_COLUMNS
                      and not k.startswith("hp/")} | {"seed_index": int(r["seed_index"]) % seeds}
                     for r in rows if r.get("member") == m]
             (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in mine))
-            own = cell_config(cell, spec.cell_settings(scale, cell)).to_dict()
+            own = cell_config(cell, exp.cell_settings(cell)).to_dict()
             (run_dir / "config.json").write_text(json.dumps(
                 {**conf, "config": own, "population_of": str(group_dir), "member": m},
                 indent=2) + "\n")

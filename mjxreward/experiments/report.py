@@ -17,7 +17,8 @@ from mjxreward.experiments.analysis import (CellStats, cell_stats, comparisons, 
                                             sweep_ranks)
 from mjxreward.experiments.claims import VERDICT_RULE, fmt_ratio, fmt_steps, judge_claims
 from mjxreward.experiments.heldout_scores import heldout_section
-from mjxreward.experiments.spec import ExperimentSpec, available_algorithms, cell_name, read_rows
+from mjxreward.experiments.experiment import Experiment
+from mjxreward.experiments.spec import available_algorithms, cell_name, read_rows
 
 
 def _fmt(v, digits=3):
@@ -34,23 +35,23 @@ CURVE_COLUMNS = ("seed", "env_steps", "success_rate", "return", "collision_rate"
                  "final_distance")
 
 
-def write_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
-                 cells: Sequence[Mapping] | None = None) -> pathlib.Path:
+def write_report(exp: Experiment, cells: Sequence[Mapping] | None = None) -> pathlib.Path:
     """Collects the cells' ``metrics.jsonl`` into ``curves.csv``, then writes the report
     from that file alone (so :func:`rebuild_report` gives the same report)."""
-    cells = spec.cells() if cells is None else cells
+    out = exp.out
+    cells = exp.spec.cells() if cells is None else cells
     with open(out / "curves.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(list(cells[0]) + ["budget", *CURVE_COLUMNS])
         for cell in cells:
-            run_dir = out / "cells" / cell_name(cell)
+            run_dir = exp.cell_dir(cell)
             rows = read_rows(run_dir)
             budget = _cell_budget(run_dir)
             if budget is None and rows:
                 budget = max(float(r["env_steps"]) for r in rows)
             for r in rows:
                 w.writerow(list(cell.values()) + [_csv(budget)] + [_csv(r.get(k)) for k in CURVE_COLUMNS])
-    return rebuild_report(spec, scale, out, cells)
+    return rebuild_report(exp, cells)
 
 
 def _csv(v):
@@ -79,11 +80,11 @@ def read_curves(path: pathlib.Path, cells: Sequence[Mapping]):
     return rows, budgets
 
 
-def rebuild_report(spec: ExperimentSpec, scale: str, out: pathlib.Path,
-                   cells: Sequence[Mapping] | None = None) -> pathlib.Path:
-    """Writes ``report.md`` and the figures from ``out/curves.csv`` alone."""
+def rebuild_report(exp: Experiment, cells: Sequence[Mapping] | None = None) -> pathlib.Path:
+    """Writes ``report.md`` and the figures from ``exp.out / "curves.csv"`` alone."""
     from mjxreward.viz import plots
 
+    spec, scale, out = exp.spec, exp.scale, exp.out
     cells = spec.cells() if cells is None else cells
     all_rows, budgets = read_curves(out / "curves.csv", cells)
     table = [cell_stats(c, all_rows[cell_name(c)], spec.threshold) for c in cells

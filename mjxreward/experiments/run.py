@@ -19,6 +19,7 @@ import time
 from typing import Callable, Mapping, Sequence
 
 from mjxreward.experiments.cells import merge_extensions, plan_extension, plan_longer_budget
+from mjxreward.experiments.experiment import Experiment, Part
 from mjxreward.experiments.populations import group_populations, split_populations
 from mjxreward.experiments.report import rebuild_report, write_report
 from mjxreward.experiments.spec import (DONE, ExperimentSpec, available_algorithms, cell_config,
@@ -90,24 +91,22 @@ def run_experiment(
       RuntimeError: a cell failed; the others still ran and were marked done, and the
         message names the failed cells (rerun to retry just those).
     """
-    spec = load_spec(spec) if isinstance(spec, str) else spec
     executor = executor if executor is not None else LocalExecutor(workers)
-    workers = executor.workers
-    spec.scale(scale)  # unknown scale: fail before anything runs
-    spec.heldout_sets(scale)  # so is a held-out set the spec may not score on
-    out = pathlib.Path(out)
+    exp = Experiment.of(spec, scale, out)  # an unknown scale fails before anything runs
+    spec, out = exp.spec, exp.out
+    spec.heldout_sets(scale)  # so does a held-out set the spec may not score on
     (out / "cells").mkdir(parents=True, exist_ok=True)
     cells = spec.cells()
     algos = available_algorithms() if train_cell is default_train_cell else None
     todo = []
     for i, cell in enumerate(cells):
-        run_dir = out / "cells" / cell_name(cell)
+        run_dir = exp.cell_dir(cell)
         tag = f"[{i + 1}/{len(cells)}] {cell_name(cell)}"
         if algos is not None and cell["algorithm"] not in algos:
             log(f"{tag}: not run, algorithm {cell['algorithm']!r} is not available "
                 f"(have {sorted(algos)})")
             continue
-        settings = spec.cell_settings(scale, cell)
+        settings = exp.cell_settings(cell)
         if (run_dir / DONE).exists() and plan_longer_budget(cell, settings, run_dir):
             (run_dir / DONE).unlink()  # resumes from its checkpoint to the new budget
             log(f"{tag}: resumes to a longer budget")
@@ -125,27 +124,22 @@ def run_experiment(
             cell_config(cell, settings)  # a bad cell fails now, not hours in
         run_dir.mkdir(parents=True, exist_ok=True)
         todo.append(Task(tag, cell, settings, run_dir))
-    todo = group_populations(spec, todo, out, log)
+    todo = group_populations(exp, todo, log)
     failed = []
-    started = time.time()
-
-    revision = git_revision()  # the code this part starts with
-    spec_record = spec_hashes(spec)  # the file as it was when this part started
-    trained = [ex[1] for ex in todo]
-    where = executor.describe()
+    # The code and the spec's file as they were when this part started.
+    part = Part(started=time.time(), trained=[t[1] for t in todo], workers=executor.workers,
+                command=command, git=git_revision(), executor=executor.describe(),
+                spec_record=spec_hashes(spec))
     # Recorded before training, so a part that is killed still appears (as "killed").
-    write_provenance(out, spec, scale, cells, trained, started, None, workers, command, revision,
-                     executor=where, spec_record=spec_record)
+    write_provenance(exp, cells, part)
     try:
         failed = executor.run([Task(*t) for t in todo], train_cell, log, out,
-                              _part_id(started))
+                              _part_id(part.started))
     except CellInterrupted:
         # A deliberate stop: the part's end is known, unlike a kill's.
-        write_provenance(out, spec, scale, cells, trained, started, time.time(),
-                         workers, command, revision, status="stopped", executor=where,
-                         spec_record=spec_record)
+        write_provenance(exp, cells, part, time.time(), status="stopped")
         raise
-    for name in split_populations(spec, scale, out):
+    for name in split_populations(exp):
         log(f"{name}: written from its population's run")
     for cell in cells:
         added = merge_extensions(out / "cells" / cell_name(cell))
@@ -156,13 +150,10 @@ def run_experiment(
         try:
             _score_heldout(cells, out, n_heldout, log, spec.heldout_sets(scale))
         except CellInterrupted:
-            write_provenance(out, spec, scale, cells, trained, started, time.time(),
-                             workers, command, revision, status="stopped", executor=where,
-                         spec_record=spec_record)
+            write_provenance(exp, cells, part, time.time(), status="stopped")
             raise
-    write_provenance(out, spec, scale, cells, trained, started, time.time(),
-                     workers, command, revision, executor=where, spec_record=spec_record)
-    report = write_report(spec, scale, out, cells)
+    write_provenance(exp, cells, part, time.time())
+    report = write_report(exp, cells)
     if failed:
         raise RuntimeError(f"{len(failed)} cell(s) failed (see their train.log; rerun to retry "
                            f"them): " + "; ".join(failed))
@@ -306,7 +297,7 @@ def rebuild(spec: ExperimentSpec, out: str | pathlib.Path, scale: str | None = N
         prov = None
     scale = (prov or {}).get("scale") or scale or "default"
     git = git_revision()  # before the rebuild writes its own figures into a tracked folder
-    report = rebuild_report(published_slice(spec, prov), scale, out)
+    report = rebuild_report(Experiment(published_slice(spec, prov), scale, out))
     if prov is not None:
         prov.setdefault("rebuilds", []).append({
             "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
@@ -375,16 +366,12 @@ def _last_write(run_dir: pathlib.Path, since: float) -> float | None:
     return max(times) if times else None
 
 
-def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
-                     cells: Sequence[Mapping], trained: Sequence[Mapping], started: float,
-                     finished: float | None, workers: int, command: str | None = None,
-                     git: dict | None = None, status: str = "finished",
-                     executor: Mapping | None = None,
-                     spec_record: Mapping | None = None) -> pathlib.Path:
-    """Adds this invocation as a part to ``out/provenance.json``: command, dates, wall time,
-    git revision and whether the tree was clean (``tree_clean``; both at the part's start),
-    the spec's file and its sha256 (``spec_record``, taken at the part's start by
-    :func:`spec_hashes`; hashed now when not given), package versions, machine, and every cell's seeds,
+def write_provenance(exp: Experiment, cells: Sequence[Mapping], part: Part,
+                     finished: float | None = None, status: str = "finished") -> pathlib.Path:
+    """Adds the invocation ``part`` to ``exp.out / "provenance.json"``: command, dates, wall
+    time, git revision and whether the tree was clean (``tree_clean``; both at the part's
+    start), the spec's file and its sha256 (``part.spec_record``, taken at the part's start
+    by :func:`spec_hashes`; hashed now when not given), package versions, machine, and every cell's seeds,
     budget, training seconds and the git revision it was started with (its config.json).
     A table run in parts (killed and resumed, or several sittings) lists each part.
 
@@ -399,6 +386,8 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
     threads, which leaves out time a part was stopped (SIGSTOP) or idle."""
     import datetime
 
+    spec, scale, out = exp.spec, exp.scale, exp.out
+    started, workers = part.started, part.workers
     path = out / "provenance.json"
     try:
         prev = json.loads(path.read_text())
@@ -419,19 +408,19 @@ def write_provenance(out: pathlib.Path, spec: ExperimentSpec, scale: str,
             old = {**old, "status": "killed", "finished": iso(end), "wall_seconds": round(end - t0, 1),
                    "wall_seconds_estimated": True, "cells_trained": sorted(wrote)}
         parts.append(old)
-    git = git or git_revision()
-    names = [cell_name(c) for c in trained]
+    git = dict(part.git or git_revision())
+    names = [cell_name(c) for c in part.trained]
     if status == "stopped":  # the cells it reached, not the ones it would have trained
         names = [c for c in names if _last_write(out / "cells" / c, started) is not None]
-    part = {"id": part_id, "command": command or command_line(),
+    record = {"id": part_id, "command": part.command or command_line(),
             "status": "running" if finished is None else status,
             "started": iso(started), "finished": None if finished is None else iso(finished),
             "wall_seconds": None if finished is None else round(finished - started, 1),
-            "workers": workers, "executor": dict(executor or {"name": "local", "workers": workers}),
+            "workers": workers, "executor": dict(part.executor or {"name": "local", "workers": workers}),
             "cells_trained": names, "git": git, "tree_clean": tree_clean(git),
-            **dict(spec_hashes(spec) if spec_record is None else spec_record),
+            **dict(spec_hashes(spec) if part.spec_record is None else part.spec_record),
             "versions": versions(), "machine": machine()}
-    parts.append(part)
+    parts.append(record)
     budgets = {}
     for c in cells:
         run = read_cell_run(out / "cells" / cell_name(c))
