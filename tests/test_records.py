@@ -147,3 +147,24 @@ def test_layouts_labelled_by_difficulty_by_hand():
     assert d["planners"]["joint-line"] == {"straight": (2, 2), "search": (0, 2)}
     with pytest.raises(ValueError, match="no records of 'joint-line'"):
         by_difficulty([rec("rrt", 0, True)])
+
+
+def test_success_by_a_per_layout_number_counts_each_layout_in_one_bin():
+    """Hand-worked: layouts 0-5 with values 0.0, 0.1, 0.3, 0.6, 0.9 (the top edge: in the
+    last bin), NaN (left out), and 1.2 (outside: left out); two planners."""
+    from mjxreward.bench.records import best_clearance, by_feature
+
+    values = {0: 0.0, 1: 0.1, 2: 0.3, 3: 0.6, 4: 0.9, 5: float("nan"), 6: 1.2}
+    a = [QueryRecord("a", i, 1, ok, 0.1, clearance=c)
+         for i, ok, c in [(0, True, 0.01), (1, False, np.nan), (2, True, 0.03), (3, True, 0.02),
+                          (4, False, np.nan), (5, True, 0.04), (6, True, 0.05)]]
+    b = [QueryRecord("b", i, 1, i % 2 == 0, 0.2, clearance=0.02 if i % 2 == 0 else np.nan)
+         for i in range(7)]
+    d = by_feature(a + b, values, [0.0, 0.3, 0.9])
+    # [0, 0.3): layouts 0, 1; [0.3, 0.9]: layouts 2, 3, 4.
+    assert d["bins"] == [(0.0, 0.3, 2), (0.3, 0.9, 3)]
+    assert d["planners"] == {"a": [(1, 2), (2, 3)], "b": [(1, 2), (2, 3)]}
+    # The best path's clearance: the larger of the solved paths', none for layout 1.
+    assert best_clearance(a + b) == {0: 0.02, 2: 0.03, 3: 0.02, 4: 0.02, 5: 0.04, 6: 0.05}
+    with pytest.raises(ValueError, match=r"edges must be at least two increasing numbers, got \[0.3, 0.3\]"):
+        by_feature(a, values, [0.3, 0.3])

@@ -17,10 +17,11 @@ SQL types, and one line of values per run (``v; v; ...; ``), ending with ``.``.
 
 from __future__ import annotations
 
+import bisect
 import datetime
 import math
 import platform
-from typing import NamedTuple, Sequence
+from typing import Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -312,3 +313,60 @@ def by_difficulty(records: Sequence[QueryRecord], straight: str = "joint-line") 
                   for kind, want in (("straight", True), ("search", False))}
     return {"layouts": len(layouts), "straight": len(easy), "search": len(layouts) - len(easy),
             "unsolved_by_all": [i for i in layouts if i not in solved_by_any], "planners": out}
+
+
+def best_clearance(records: Sequence[QueryRecord]) -> dict[int, float]:
+    """Each layout's clearance of the best path: the largest, over every solved record of
+    it, of the path's smallest clearance (m). Layouts no record solved are left out.
+
+    >>> rs = [QueryRecord("a", 0, 1, True, 0.1, clearance=0.02),
+    ...       QueryRecord("b", 0, 1, True, 0.1, clearance=0.05),
+    ...       QueryRecord("a", 1, 1, False, 0.1)]
+    >>> best_clearance(rs)
+    {0: 0.05}
+    """
+    out: dict[int, float] = {}
+    for r in records:
+        if r.solved and not math.isnan(r.clearance):
+            out[r.layout] = max(out.get(r.layout, -math.inf), r.clearance)
+    return out
+
+
+def by_feature(records: Sequence[QueryRecord], values: Mapping[int, float],
+               edges: Sequence[float]) -> dict:
+    """Every planner's success per bin of a per-layout number (the target's distance, the
+    best path's clearance ...): bin ``i`` holds the layouts with ``edges[i] <= value <
+    edges[i + 1]`` (the last bin also its upper edge). Layouts without a value, or outside
+    the edges, are left out.
+
+    Returns:
+      ``{"bins": [(low, high, layouts), ...], "planners": {planner: [(solved, n), ...]}}``.
+
+    >>> rs = [QueryRecord("rrt", i, 1, ok, 0.1) for i, ok in enumerate([True, False, True, True])]
+    >>> d = by_feature(rs, {0: 0.1, 1: 0.2, 2: 0.5, 3: 0.9}, [0.0, 0.3, 0.9])
+    >>> d["bins"], d["planners"]["rrt"]
+    ([(0.0, 0.3, 2), (0.3, 0.9, 2)], [(1, 2), (2, 2)])
+    """
+    if len(edges) < 2 or any(b <= a for a, b in zip(edges, edges[1:])):
+        raise ValueError(f"edges must be at least two increasing numbers, got {list(edges)}")
+    last = len(edges) - 2
+
+    def bin_of(layout):
+        v = values.get(layout)
+        if v is None or math.isnan(v) or not edges[0] <= v <= edges[-1]:
+            return None
+        return min(bisect.bisect_right(edges, v) - 1, last)
+
+    layouts = sorted({r.layout for r in records})
+    counts = [sum(1 for i in layouts if bin_of(i) == b) for b in range(last + 1)]
+    planners = {}
+    for p in dict.fromkeys(r.planner for r in records):
+        tally = [[0, 0] for _ in range(last + 1)]
+        for r in records:
+            b = bin_of(r.layout) if r.planner == p else None
+            if b is not None:
+                tally[b][0] += bool(r.solved)
+                tally[b][1] += 1
+        planners[p] = [tuple(t) for t in tally]
+    return {"bins": [(float(edges[b]), float(edges[b + 1]), counts[b]) for b in range(last + 1)],
+            "planners": planners}
