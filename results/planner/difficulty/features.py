@@ -8,23 +8,19 @@ read: a rule, not a choice). The best path's clearance is the largest, over ever
 solved path of a layout, of that path's smallest clearance.
 """
 import pathlib
+import sys
 
 import numpy as np
 
-from mjxreward.bench.records import best_clearance, by_feature, read_log
+from mjxreward.bench.records import best_clearance, by_feature
 from mjxreward.envs.heldout import heldout_workspace_layouts
 from mjxreward.envs.scene import load_scene
 from mjxreward.stats import clopper_pearson
 
-HERE = pathlib.Path(__file__).resolve().parent
-LOGS = {"heldout_fair/heldout_region_1s.log": "", "heldout_fair/heldout_tuned_1s.log": "",
-        "heldout_optimising/heldout_region-anytime_1s.log": "",
-        "heldout_optimising/heldout_region-bitstar_1s.log": "",
-        "heldout_mplib/heldout_mplib_1s.log": " (heldout_mplib's run)"}
-records = []
-for log, tag in LOGS.items():
-    for r in read_log(HERE.parent / log):
-        records.append(r._replace(planner=r.planner + tag) if r.planner == "ompl-region" else r)
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from difficulty import published_records  # noqa: E402  (the same five logs)
+
+records = published_records()
 n = len({r.layout for r in records})
 lay = heldout_workspace_layouts(n)
 home = np.asarray(load_scene("A").home_ee)
