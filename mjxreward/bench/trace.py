@@ -10,7 +10,10 @@ persistent compilation cache does not store it. Prints, for one configuration's
 * the CPU seconds of tracing and lowering (no XLA compile);
 * the batching passes: how many times ``vmap`` batched a loop body (``scan``/``while``).
   Loops whose carry starts seed-independent are batched more than once (JAX's fixpoint
-  over the carry's batch axes), which is what ``runner.rollout.tied_to_key`` avoids.
+  over the carry's batch axes), which is what ``runner.rollout.tied_to_key`` avoids;
+* ``vmap(env.step)`` traced again, at the same batch and at twice it: the MJX step's
+  jaxpr is cached, but JAX batches it anew for every batch size it has not seen in the
+  process (its batching cache is keyed by the axis size), so each new size pays again.
 
     python -m mjxreward.bench trace --scene A --algorithm ppo
 
@@ -82,10 +85,12 @@ def main(argv: list[str] | None = None) -> None:
     program = make_program(config)
     env = program.raw_env
     one = jax.eval_shape(env.reset, jax.random.PRNGKey(0))
-    batch = lambda t: jax.tree.map(lambda x: jax.ShapeDtypeStruct((a.num_envs, *x.shape), x.dtype), t)  # noqa: E731
+    batch = lambda t, n: jax.tree.map(lambda x: jax.ShapeDtypeStruct((n, *x.shape), x.dtype), t)  # noqa: E731
+    step_args = lambda n: (batch(one, n), jax.ShapeDtypeStruct((n, env.action_size), jnp.float32))  # noqa: E731
     jobs = {
-        "vmap(env.step)": (jax.vmap(env.step), batch(one),
-                           jax.ShapeDtypeStruct((a.num_envs, env.action_size), jnp.float32)),
+        "vmap(env.step)": (jax.vmap(env.step), *step_args(a.num_envs)),
+        "same batch": (jax.vmap(env.step), *step_args(a.num_envs)),
+        "twice the batch": (jax.vmap(env.step), *step_args(2 * a.num_envs)),
         "train_seeds": (program.train_seeds, program.abstract_state),
         "eval_seeds": (program.eval_seeds, program.abstract_state),
     }
