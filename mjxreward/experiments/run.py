@@ -142,7 +142,7 @@ def run_experiment(
     for name in split_populations(exp):
         log(f"{name}: written from its population's run")
     for cell in cells:
-        added = merge_extensions(out / "cells" / cell_name(cell))
+        added = merge_extensions(exp.cell_dir(cell))
         if added:
             log(f"{cell_name(cell)}: {added} new seed(s) merged")
     n_heldout = spec.heldout_layouts(scale)
@@ -408,7 +408,7 @@ def write_provenance(exp: Experiment, cells: Sequence[Mapping], part: Part,
             old = {**old, "status": "killed", "finished": iso(end), "wall_seconds": round(end - t0, 1),
                    "wall_seconds_estimated": True, "cells_trained": sorted(wrote)}
         parts.append(old)
-    git = dict(part.git or git_revision())
+    git = part.git or git_revision()
     names = [cell_name(c) for c in part.trained]
     if status == "stopped":  # the cells it reached, not the ones it would have trained
         names = [c for c in names if _last_write(out / "cells" / c, started) is not None]
@@ -423,7 +423,7 @@ def write_provenance(exp: Experiment, cells: Sequence[Mapping], part: Part,
     parts.append(record)
     budgets = {}
     for c in cells:
-        run = read_cell_run(out / "cells" / cell_name(c))
+        run = read_cell_run(exp.cell_dir(c))
         if run is not None:
             budgets[cell_name(c)] = {
                 "seeds": run.seeds, "num_envs": run.num_envs, "env_steps_per_seed": run.budget,
@@ -434,7 +434,7 @@ def write_provenance(exp: Experiment, cells: Sequence[Mapping], part: Part,
                 **({"source": run.source} if run.source is not None else {}),
                 **({"extensions": run.extensions} if run.extensions else {}),
                 **({"config": run.config} if run.config is not None else {}),
-                **_attempts(out / "cells" / cell_name(c))}
+                **_attempts(exp.cell_dir(c))}
     ended = [p for p in parts if p["wall_seconds"] is not None]
     # The grid it ran (a slice, with --only, covers fewer cells than the spec's file), so
     # a rebuild of a published slice reports the same cells.
