@@ -1,12 +1,15 @@
 """The agent contract: a new algorithm is one module and one import.
 
 ``HILL`` below is a whole algorithm -- a (1+1) evolution strategy on PPO's policy network
--- in one file that registers itself. Nothing else in the package changes: it trains
-through ``TrainConfig`` and through the CLI (imported by ``MJXREWARD_AGENTS``).
+-- in one file that registers itself, with settings of its own (``sigma``, the
+perturbation's std, and ``keep_ties``) that no other agent has. Nothing else in the package
+changes: it trains through ``TrainConfig`` and through the CLI (imported by
+``MJXREWARD_AGENTS``), whose ``--help`` offers its settings and no other agent's.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -19,6 +22,8 @@ from mjxreward.runner import registry
 
 HILL = '''
 """A (1+1) evolution strategy: perturb the policy, keep whichever scores more reward."""
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 from brax.training import acting
@@ -29,11 +34,28 @@ from flax import struct
 from mjxreward.agents.ppo import make_networks
 from mjxreward.envs import register_scene
 from mjxreward.envs.toy import make_toy
-from mjxreward.runner.config import check_number
+from mjxreward.runner.config import AgentSettings, check_bool, check_number
 from mjxreward.runner.program import CompiledProgram
 from mjxreward.runner.registry import Agent, register_agent
 
 register_scene("toy", make_toy)  # for the test's CLI run: no physics to compile
+
+
+@dataclasses.dataclass(frozen=True)
+class HillSettings(AgentSettings):
+    """The strategy's settings.
+
+    Attributes:
+      sigma: std of the Gaussian perturbation of every policy parameter.
+      keep_ties: whether a trial that scores exactly the old reward replaces it.
+    """
+
+    sigma: float = 0.05
+    keep_ties: bool = False
+
+    def validate(self, config):
+        check_number(self, "sigma", upper=1.0)
+        check_bool(self, "keep_ties")
 
 
 @struct.dataclass
@@ -67,7 +89,7 @@ class HillProgram(CompiledProgram):
         key, k_noise, k_roll = jax.random.split(state.key, 3)
         leaves, tree = jax.tree.flatten(state.params.policy)
         noise = jax.random.split(k_noise, len(leaves))
-        trial = jax.tree.unflatten(tree, [x + self.config.learning_rate * jax.random.normal(k, x.shape)
+        trial = jax.tree.unflatten(tree, [x + self.config.agent.sigma * jax.random.normal(k, x.shape)
                                           for x, k in zip(leaves, noise)])
 
         def score(p):  # the same start states and keys for both: a paired comparison
@@ -77,7 +99,8 @@ class HillProgram(CompiledProgram):
             return env_state, jnp.mean(jnp.sum(tr.reward, axis=0))
 
         (s_old, r_old), (s_new, r_new) = score(state.params.policy), score(trial)
-        pick = lambda a, b: jax.tree.map(lambda x, y: jnp.where(r_new > r_old, x, y), a, b)
+        better = (r_new >= r_old) if self.config.agent.keep_ties else (r_new > r_old)
+        pick = lambda a, b: jax.tree.map(lambda x, y: jnp.where(better, x, y), a, b)
         policy = pick(trial, state.params.policy)
         finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(policy)]))
         return state.replace(params=Params(policy), env_state=pick(s_new, s_old), key=key,
@@ -86,13 +109,9 @@ class HillProgram(CompiledProgram):
             "finite/params": finite}
 
 
-def validate(config):
-    check_number(config, "learning_rate", upper=1.0)  # the perturbation's std
-
-
 register_agent(Agent(name="hill", program=HillProgram, make_networks=make_networks,
-                     make_inference_fn=ppo_networks.make_inference_fn, validate=validate,
-                     preset=dict(learning_rate=0.05), summary="a (1+1) evolution strategy"))
+                     make_inference_fn=ppo_networks.make_inference_fn, settings=HillSettings,
+                     summary="a (1+1) evolution strategy"))
 '''
 
 TINY = dict(scene="toy", reward="position", seeds=2, num_envs=16, unroll_length=8,
@@ -114,25 +133,41 @@ def hill(tmp_path, monkeypatch):
 
 def test_an_algorithm_in_one_file_trains_through_trainconfig_and_the_cli(hill, tmp_path):
     cfg = runner.TrainConfig(algorithm="hill", **TINY)
-    assert cfg.learning_rate == 0.05 and cfg.num_minibatches is None  # its preset, no PPO's
-    with pytest.raises(ValueError, match="learning_rate must be a finite number > 0 and <= 1.0"):
-        runner.TrainConfig(algorithm="hill", **{**TINY, "learning_rate": 2.0})
-    with pytest.raises(ValueError, match="num_epochs is not read by algorithm 'hill'"):
+    assert type(cfg.agent).__name__ == "HillSettings" and cfg.agent.to_dict() == {
+        "sigma": 0.05, "keep_ties": False}  # its defaults, and no other agent's settings
+    assert cfg.sigma == 0.05 and "learning_rate" not in cfg.to_dict()
+    assert runner.TrainConfig(algorithm="hill", sigma=0.1, **TINY).agent.sigma == 0.1
+    with pytest.raises(ValueError, match="sigma must be a finite number > 0 and <= 1.0, got 2.0"):
+        runner.TrainConfig(algorithm="hill", **{**TINY, "sigma": 2.0})
+    with pytest.raises(ValueError, match=r"num_epochs is not a setting of algorithm 'hill' \(it "
+                                         r"is one of a2c, ppo\)"):
         runner.TrainConfig(algorithm="hill", num_epochs=2, **TINY)
-    result = runner.train(cfg, run_dir=tmp_path / "py", verbose=False)
+    with pytest.raises(ValueError, match="sigma is not a setting of algorithm 'ppo' .it is one of hill"):
+        runner.TrainConfig(sigma=0.1)
+    result = runner.train(cfg.replace(keep_ties=True), run_dir=tmp_path / "py", verbose=False)
     assert result.iterations == 6 and {r["seed"] for r in result.history} == {0, 1}
     assert [r["iteration"] for r in result.history if r["seed"] == 0] == [0, 3, 6]
-    # The CLI sees it too, from the environment variable alone.
+    saved = json.loads((tmp_path / "py" / "config.json").read_text())["config"]
+    assert (saved["sigma"], saved["keep_ties"]) == (0.05, True)
+    assert runner.rundir.read_run_config(tmp_path / "py")[0].agent == cfg.agent.replace(keep_ties=True)
+    # The CLI sees it too, from the environment variable alone, with its own options.
     env = dict(os.environ, MJXREWARD_AGENTS="hill_agent",
                PYTHONPATH=os.pathsep.join([str(hill), os.environ.get("PYTHONPATH", "")]))
+    cli = [sys.executable, "-m", "mjxreward.cli", "train", "--scene", "toy", "--reward",
+           "position", "--algorithm", "hill"]
+    helptext = subprocess.run(cli + ["--help"], capture_output=True, text=True, timeout=600,
+                              env=dict(env, COLUMNS="200")).stdout
+    assert "--sigma FLOAT" in helptext and "--keep-ties" in helptext
+    assert "--num-epochs" not in helptext and "--batch-size" not in helptext
+    assert "--learning-rate" not in helptext
     out = tmp_path / "cli"
-    p = subprocess.run([sys.executable, "-m", "mjxreward.cli", "train", "--scene", "toy",
-                        "--reward", "position", "--algorithm", "hill", "--seeds", "1",
-                        "--num-envs", "16", "--unroll-length", "8", "--timesteps", "256",
-                        "--episode-length", "30", "--eval-episodes", "4", "--out", str(out)],
+    p = subprocess.run(cli + ["--seeds", "1", "--num-envs", "16", "--unroll-length", "8",
+                              "--timesteps", "256", "--episode-length", "30",
+                              "--eval-episodes", "4", "--sigma", "0.02", "--out", str(out)],
                        capture_output=True, text=True, timeout=600, env=env)
     assert p.returncode == 0, p.stderr[-3000:]
-    assert json.loads((out / "config.json").read_text())["config"]["algorithm"] == "hill"
+    saved = json.loads((out / "config.json").read_text())["config"]
+    assert (saved["algorithm"], saved["sigma"], saved["keep_ties"]) == ("hill", 0.02, False)
 
 
 def test_the_registry_refuses_a_broken_agent_and_a_taken_name():
@@ -140,10 +175,17 @@ def test_the_registry_refuses_a_broken_agent_and_a_taken_name():
     with pytest.raises(ValueError, match="'ppo' is already registered"):
         registry.register_agent(registry.Agent(name="ppo", program=object,
                                                make_networks=ppo.make_networks,
-                                               make_inference_fn=ppo.make_inference_fn))
-    with pytest.raises(ValueError, match=r"names fields TrainConfig does not have: \['nope'\]"):
+                                               make_inference_fn=ppo.make_inference_fn,
+                                               settings=ppo.settings))
+
+    @dataclasses.dataclass(frozen=True)
+    class Clash(runner.AgentSettings):  # a setting named like a field every agent shares
+        seeds: int = 3
+
+    with pytest.raises(ValueError, match=r"settings named like TrainConfig's shared fields: "
+                                         r"\['seeds'\]"):
         registry.register_agent(registry.Agent(name="x", program=object, make_networks=None,
-                                               make_inference_fn=None, fields=("nope",)))
+                                               make_inference_fn=None, settings=Clash))
     with pytest.raises(ValueError, match=r"unknown algorithm 'trpo'; choose one of \['a2c', "
                                          r"'ddpg', 'ppo', 'sac', 'td3'\]"):
         runner.TrainConfig(algorithm="trpo")

@@ -387,7 +387,7 @@ def test_debug_shows_the_traceback_of_an_input_error(main):
 def test_override_values_are_python_literals_or_json():
     from mjxreward import cli
 
-    got = cli._parse_overrides(("randomize=True", "a=true", "t=[0.4, 0.3, 0.1]", "x=0.2",
+    got = cli.parse_overrides(("randomize=True", "a=true", "t=[0.4, 0.3, 0.1]", "x=0.2",
                                 "length_scale=scene", "n=null"), "--env-param")
     assert got == {"randomize": True, "a": True, "t": [0.4, 0.3, 0.1], "x": 0.2,
                    "length_scale": "scene", "n": None}

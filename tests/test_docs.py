@@ -159,4 +159,4 @@ def test_the_module_table_check_catches_a_missing_and_a_stale_row():
     problems = table_problems(text)
     assert "gone.py is not in mjxreward/planners/" in problems
     assert "mjxreward/planners/hybrid.py is not in the table" in problems
-    assert "mjxreward/cli.py is not in the table" in problems
+    assert "mjxreward/cli/options.py is not in the table" in problems

@@ -194,7 +194,7 @@ OLD_MODULES = ("training", "offpolicy", "env", "scene", "train_toy", "checkpoint
 
 def test_the_package_root_holds_only_the_face_and_the_old_paths_are_gone():
     top = {f.stem for f in PKG.glob("*.py")}
-    assert top == {"__init__", "_version", "_xla", "cli"}
+    assert top == {"__init__", "_version", "_xla"} and (PKG / "cli" / "__init__.py").is_file()
     for old in OLD_MODULES:
         with pytest.raises(ModuleNotFoundError):
             importlib.import_module(f"mjxreward.{old}")

@@ -143,5 +143,5 @@ def test_one_step_is_the_old_state_and_fingerprint_and_bad_n_is_refused():
                    for p, _ in jax.tree_util.tree_flatten_with_path(state)[0])
     with pytest.raises(ValueError, match=r"n_step must be an integer >= 1, got 0"):
         cfg.replace(n_step=0)
-    with pytest.raises(ValueError, match=r"n_step is not read by algorithm 'ppo'"):
+    with pytest.raises(ValueError, match=r"n_step is not a setting of algorithm 'ppo'"):
         runner.TrainConfig(scene="toy", algorithm="ppo", n_step=3)

@@ -84,22 +84,22 @@ def test_presets_and_on_policy_fingerprints_unchanged():
     ddpg = runner.TrainConfig(scene="toy", algorithm="ddpg")
     sac = runner.TrainConfig(scene="toy", algorithm="sac")
     for c in (ddpg, sac):
-        for k in runner.get_agent(c.algorithm).fields:  # its own fields: all set by its preset
-            assert getattr(c, k) is not None, (c.algorithm, k)
-        assert c.num_minibatches is None  # on-policy-only fields stay unset
+        for k in runner.get_agent(c.algorithm).fields:  # its own settings: all set
+            assert getattr(c.agent, k) is not None, (c.algorithm, k)
+        assert "num_minibatches" not in c.to_dict()  # no on-policy settings at all
+        with pytest.raises(AttributeError, match="no attribute 'num_minibatches'"):
+            c.num_minibatches  # noqa: B018
     assert (ddpg.tau, ddpg.exploration_noise, ddpg.batch_size, ddpg.n_step) == (0.005, 0.3, 256, 3)
-    assert runner.TrainConfig(scene="toy", algorithm="ddpg", tau=0.1).tau == 0.1
-    # PPO/A2C: the off-policy fields are unset and absent from the fingerprint, so
-    # checkpoints written before they existed still match.
+    assert runner.TrainConfig(scene="toy", algorithm="ddpg", tau=0.1).agent.tau == 0.1
+    # PPO/A2C: no off-policy setting in the fingerprint, so checkpoints written before
+    # the off-policy agents existed still match.
     for algo in ("ppo", "a2c"):
         fp = runner.TrainConfig(scene="toy", algorithm=algo).fingerprint()
-        assert not set(runner.LATE_FIELDS) & set(fp)
+        assert not set(runner.get_agent("td3").fields) - {"learning_rate"} & set(fp)
     assert set(runner.OFF_POLICY) == {n for n, a in runner.agents().items() if a.replay} == {"ddpg", "sac", "td3"}
-    # A field another agent owns is refused, naming its owners.
-    with pytest.raises(ValueError, match=r"batch_size is not read by algorithm 'ppo' \(it is a field of ddpg, sac, td3\)"):
+    # A setting another agent has is refused, naming those agents.
+    with pytest.raises(ValueError, match=r"batch_size is not a setting of algorithm 'ppo' \(it is one of ddpg, sac, td3\)"):
         runner.TrainConfig(scene="toy", algorithm="ppo", batch_size=64)
-    with pytest.warns(UserWarning, match="never learns"):
-        runner.TrainConfig(**{**BASE, "algorithm": "ddpg", "timesteps": 100})
 
 
 # ----------------------------------------------------------------------------- ddpg
@@ -272,3 +272,44 @@ def test_two_devices_give_the_per_seed_results_of_one(tmp_path):
     for mesh, diff in json.loads(line[0].split(" ", 1)[1]):
         assert mesh == {"seed": 1, "env": 2}
         assert diff < 1e-5, diff
+
+
+#: What a DDPG checkpoint's fingerprint held beyond today's while ``TrainConfig`` listed
+#: every agent's fields flat (until 2026-12-24): the on-policy fields, ``None``, and PPO's
+#: entropy bonus at its default (read off a scene-A DDPG checkpoint that layout wrote).
+FLAT_LAYOUT_EXTRA = {"num_minibatches": None, "num_epochs": None, "gae_lambda": None,
+                     "clipping_epsilon": None, "normalize_advantage": None,
+                     "entropy_cost": 0.001}
+
+
+def _stamp(run_dir: Path, **extra) -> None:
+    for meta in (run_dir / "checkpoints").glob("*/meta/metadata"):
+        m = json.loads(meta.read_text())
+        m["fingerprint"] = {**m["fingerprint"], **extra}
+        meta.write_text(json.dumps(m))
+
+
+def test_a_checkpoint_of_the_flat_config_layout_restores_and_trains_on(ddpg_run, tmp_path):
+    """A run written by the flat layout (config.json and checkpoint fingerprints listing
+    every agent's fields) loads, resumes and trains on; one of DDPG's own settings changed
+    in that fingerprint is still refused, naming it."""
+    import shutil
+
+    old = tmp_path / "old"
+    shutil.copytree(ddpg_run.run_dir, old)
+    _stamp(old, **FLAT_LAYOUT_EXTRA)
+    conf = json.loads((old / "config.json").read_text())
+    conf["config"].update(FLAT_LAYOUT_EXTRA, population=None, policy_delay=None,
+                          target_noise=None, target_noise_clip=None)
+    (old / "config.json").write_text(json.dumps(conf))
+    assert runner.rundir.read_run_config(old)[0] == DDPG
+    runner.load_policy(old)  # the fingerprint check of evaluation
+    longer = runner.train(DDPG.replace(timesteps=128 * (ITERS + 5)), run_dir=old, resume=True,
+                          verbose=False)
+    assert longer.iterations == ITERS + 5
+    assert [r["iteration"] for r in longer.history if r["seed"] == 0][-2:] == [ITERS, ITERS + 5]
+    changed = tmp_path / "changed"
+    shutil.copytree(ddpg_run.run_dir, changed)
+    _stamp(changed, **FLAT_LAYOUT_EXTRA, tau=0.01)
+    with pytest.raises(runner.CheckpointMismatchError, match="tau: checkpoint has 0.01, this run has 0.005"):
+        runner.load_policy(changed)

@@ -49,5 +49,5 @@ def test_each_member_trains_as_its_own_run_would_in_one_program():
 def test_a_bad_population_is_refused_before_compiling(population, match):
     with pytest.raises(ValueError, match=match):
         runner.TrainConfig(**BASE, population=population)
-    with pytest.raises(ValueError, match="population is not read by algorithm 'ddpg'"):
+    with pytest.raises(ValueError, match="population is not a setting of algorithm 'ddpg'"):
         runner.TrainConfig(scene="toy", algorithm="ddpg", population={"learning_rate": [1e-3]})

@@ -64,12 +64,23 @@ def test_an_unknown_preset_is_one_line_and_exit_2(capsys):
 
 
 def test_a_refused_combination_of_options_is_one_line_and_exit_2(capsys):
-    """TrainConfig's refusal while tyro parses is the CLI's one-line error, not tyro's box."""
+    """TrainConfig's refusal while tyro parses is the CLI's one-line error, not tyro's box;
+    so is another agent's option (tyro would only say it is unrecognised)."""
+    with pytest.raises(SystemExit) as e:
+        cli.main(["train", "--num-minibatches", "3"])
+    assert e.value.code == 2
+    assert capsys.readouterr().err == ("mjxreward: error: num_envs (512) must be divisible by "
+                                       "num_minibatches (3)\n")
     with pytest.raises(SystemExit) as e:
         cli.main(["train", "--batch-size", "128"])
     assert e.value.code == 2
-    assert capsys.readouterr().err == ("mjxreward: error: batch_size is not read by algorithm "
-                                       "'ppo' (it is a field of ddpg, sac, td3); leave it unset, got 128\n")
+    assert capsys.readouterr().err == (
+        "mjxreward: error: --batch-size is not an option of --algorithm ppo (it is a setting of "
+        "ddpg, sac, td3); its options: mjxreward train --algorithm ppo --help\n")
+    with pytest.raises(SystemExit) as e:
+        cli.main(["train", "--algorithm=sac", "--no-normalize-advantage"])
+    assert e.value.code == 2
+    assert "--no-normalize-advantage is not an option of --algorithm sac" in capsys.readouterr().err
 
 
 def test_repeated_only_slices_an_experiment_by_every_pair(tmp_path, capsys):

@@ -99,8 +99,8 @@ def test_td3_learns_resumes_bit_identically_and_trains_from_the_cli(tmp_path, ca
               "--quiet", "--out", str(out)])
     conf = json.loads((out / "config.json").read_text())["config"]
     assert conf["algorithm"] == "td3" and conf["policy_delay"] == 3
-    with pytest.raises(ValueError, match=r"policy_delay is not read by algorithm 'ddpg' "
-                                         r"\(it is a field of td3\)"):
+    with pytest.raises(ValueError, match=r"policy_delay is not a setting of algorithm 'ddpg' "
+                                         r"\(it is one of td3\)"):
         runner.TrainConfig(**{**BASE, "algorithm": "ddpg"}, policy_delay=2)
     with pytest.raises(ValueError, match=r"policy_delay must be an integer >= 1, got 0"):
         cfg.replace(policy_delay=0)
@@ -115,4 +115,4 @@ def test_ddpg_keeps_one_critic():
     from brax.training.acme import running_statistics, specs
     norm = running_statistics.init_state(specs.Array((4,), jnp.dtype("float32")))
     assert nets.q_network.apply(norm, q, jnp.zeros((3, 4)), jnp.zeros((3, 2))).shape == (3, 1)
-    assert "policy_delay" not in cfg.fingerprint() and cfg.policy_delay is None
+    assert "policy_delay" not in cfg.fingerprint() and "policy_delay" not in cfg.agent.names()

@@ -20,7 +20,7 @@ from mjxreward.agents.replay import OffPolicyOptState, OffPolicyParams, ReplayPr
 from mjxreward.runner.config import check_number
 from mjxreward.runner.registry import Agent, register_agent
 
-__all__ = ["DDPGNetworks", "DDPGProgram", "make_inference_fn", "make_networks"]
+__all__ = ["DDPGNetworks", "DDPGProgram", "DDPGSettings", "make_inference_fn", "make_networks"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,7 +78,7 @@ class DDPGProgram(ReplayProgram):
 
     def behaviour_policy(self, normalizer, policy_params):
         """The actor plus ``N(0, exploration_noise^2)``, clipped to [-1, 1]."""
-        return self.make_policy((normalizer, policy_params), noise=self.config.exploration_noise)
+        return self.make_policy((normalizer, policy_params), noise=self.config.agent.exploration_noise)
 
     def init_params(self, policy, q):
         params = OffPolicyParams(policy=policy, q=q, target_q=q, target_policy=policy)
@@ -121,7 +121,7 @@ class DDPGProgram(ReplayProgram):
         pi_loss, pol_params, pi_opt = gradients.gradient_update_fn(
             actor_loss, self.policy_optimizer, pmap_axis_name=None
         )(params.policy, q_params, optimizer_state=opt.policy)
-        polyak = lambda t, x: t * (1.0 - c.tau) + x * c.tau  # noqa: E731
+        polyak = lambda t, x: t * (1.0 - c.agent.tau) + x * c.agent.tau  # noqa: E731
 
         def when_now(new, old):
             if now is True:
@@ -139,19 +139,33 @@ class DDPGProgram(ReplayProgram):
         return new, new_opt, {"critic_loss": q_loss, "actor_loss": pi_loss}
 
 
-def validate(config) -> None:
-    replay.validate(config)
-    check_number(config, "exploration_noise", allow_zero=True)
+@dataclasses.dataclass(frozen=True)
+class DDPGSettings(replay.ReplaySettings):
+    """DDPG's settings (the paper's third row): the replay settings and its exploration
+    noise. Noise 0.3 and 3-step returns were chosen on tuning seeds (docs/protocol.md, "A
+    DDPG that learns"); the paper-era preset had 0.1 and one-step targets (pass them to
+    train it).
+
+    Attributes:
+      exploration_noise: std of the Gaussian added to the action (then clipped to [-1, 1]).
+
+    >>> DDPGSettings().exploration_noise, DDPGSettings().n_step
+    (0.3, 3)
+    """
+
+    learning_rate: float = 1e-4
+    critic_learning_rate: float = 1e-3
+    n_step: int = 3
+    exploration_noise: float = 0.3
+
+    def validate(self, config) -> None:
+        super().validate(config)
+        check_number(self, "exploration_noise", allow_zero=True)
 
 
 # Paper row "DDPG": replay buffer, Polyak targets, Gaussian noise. learning_rate is the
-# actor's Adam step, critic_learning_rate the critic's. Exploration noise 0.3 and 3-step
-# returns were chosen on tuning seeds (docs/protocol.md, "A DDPG that learns"); the
-# paper-era preset had 0.1 and one-step targets (pass them to train it).
+# actor's Adam step, critic_learning_rate the critic's.
 register_agent(Agent(
     name="ddpg", program=DDPGProgram, make_networks=make_networks,
-    make_inference_fn=make_inference_fn, fields=replay.FIELDS + ("exploration_noise",),
-    validate=validate, replay=True, summary="DDPG, the paper's third row",
-    preset=dict(learning_rate=1e-4, critic_learning_rate=1e-3, batch_size=256,
-                max_replay_size=2**18, min_replay_size=8192, tau=0.005, exploration_noise=0.3,
-                grad_updates_per_step=32, n_step=3)))
+    make_inference_fn=make_inference_fn, settings=DDPGSettings, replay=True,
+    summary="DDPG, the paper's third row"))

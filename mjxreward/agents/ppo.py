@@ -20,6 +20,7 @@ The two algorithms differ only in their presets, registered at the end of this m
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import Any
 
@@ -34,7 +35,8 @@ from brax.training.agents.ppo import networks as ppo_networks
 from flax import struct
 
 from mjxreward.agents import parts
-from mjxreward.runner.config import TrainConfig, check_bool, check_int, check_number, need
+from mjxreward.runner.config import (AgentSettings, TrainConfig, check_bool, check_int,
+                                     check_number, need)
 from mjxreward.runner.program import CompiledProgram, flat_layout, seed_batched_policy, seed_keys
 from mjxreward.runner.registry import Agent, register_agent
 
@@ -94,11 +96,11 @@ class PPOProgram(CompiledProgram):
         c = self.config
         self.network = make_networks(c, self.obs_size, self.action_size)
         self.make_policy = ppo_networks.make_inference_fn(self.network)
-        self.population = dict(c.population or {})
+        self.population = dict(c.agent.population or {})
         # A learning rate that varies per run scales Adam's direction by the run's own
         # step size (see parts.optimizer).
         self.optimizer = parts.optimizer(
-            None if "learning_rate" in self.population else c.learning_rate, c.max_grad_norm)
+            None if "learning_rate" in self.population else c.agent.learning_rate, c.max_grad_norm)
 
     def init_inputs(self) -> tuple:
         """The seeds' keys and, with a population, each run's settings ``{field: (runs,)}``."""
@@ -209,7 +211,7 @@ class PPOProgram(CompiledProgram):
             discounting=self._hp(state, "discounting"), reward_scaling=c.reward_scaling,
             gae_lambda=self._hp(state, "gae_lambda"),
             clipping_epsilon=self._hp(state, "clipping_epsilon"),
-            normalize_advantage=c.normalize_advantage)
+            normalize_advantage=c.agent.normalize_advantage)
 
         def minibatch_step(carry, mb):
             opt_state, params, key = carry
@@ -230,7 +232,7 @@ class PPOProgram(CompiledProgram):
             key, k_perm, k_grad = jax.random.split(key, 3)
             shuffled = jax.tree.map(
                 lambda x: jnp.reshape(
-                    jax.random.permutation(k_perm, x), (c.num_minibatches, -1) + x.shape[1:]
+                    jax.random.permutation(k_perm, x), (c.agent.num_minibatches, -1) + x.shape[1:]
                 ),
                 data,
             )
@@ -240,7 +242,7 @@ class PPOProgram(CompiledProgram):
             return (opt_state, params, key), m
 
         (opt_state, params, _), m = jax.lax.scan(
-            epoch, (state.opt_state, state.params, k_sgd), None, length=c.num_epochs
+            epoch, (state.opt_state, state.params, k_sgd), None, length=c.agent.num_epochs
         )
         loss_finite = jnp.all(jnp.isfinite(m["total_loss"]))
         params_finite = parts.all_finite(params)
@@ -260,27 +262,74 @@ class PPOProgram(CompiledProgram):
         return new_state, metrics
 
 
-#: The TrainConfig fields only the on-policy agents read.
-FIELDS = ("num_minibatches", "num_epochs", "gae_lambda", "clipping_epsilon", "normalize_advantage",
-          "population")
+@dataclasses.dataclass(frozen=True)
+class PPOSettings(AgentSettings):
+    """PPO's settings (the paper's DPPO row); the defaults are its preset.
+
+    Attributes:
+      learning_rate: Adam step size.
+      entropy_cost: weight of the entropy bonus.
+      num_minibatches: minibatches per epoch; must divide num_envs.
+      num_epochs: passes over each batch.
+      gae_lambda: GAE lambda (1 gives n-step returns).
+      clipping_epsilon: the ratio clip (1e9: no clipping).
+      normalize_advantage: standardise advantages per minibatch.
+      population: settings trained side by side in the same compiled program,
+        ``{field: [values]}`` over ``learning_rate``, ``entropy_cost``,
+        ``clipping_epsilon``, ``discounting``, ``gae_lambda``; the members are the
+        Cartesian product (in the order given), each trained on the run's ``seeds``
+        seeds (the same keys for every member). ``None``: one member, the fields' own
+        values. ``runs`` = members x seeds is the program's leading axis.
+
+    >>> PPOSettings().num_epochs, A2CSettings().num_epochs
+    (4, 1)
+    """
+
+    # One minibatch (four epochs over the whole batch), not four: docs/protocol.md, "Why
+    # PPO parks in scene B where A2C does not", stage 1 (2026-12-23): of the six settings in
+    # which PPO and A2C differ, only minibatches 4 -> 1 converged on 4 of 4 scene-B tuning
+    # seeds (the four-minibatch preset: 2 of 4). Runs before that date were trained with
+    # four (their config.json says so).
+    learning_rate: float = 3e-4
+    entropy_cost: float = 1e-3
+    num_minibatches: int = 1
+    num_epochs: int = 4
+    gae_lambda: float = 0.95
+    clipping_epsilon: float = 0.2
+    normalize_advantage: bool = True
+    population: dict[str, Any] | None = None
+
+    def validate(self, config: TrainConfig) -> None:
+        """The on-policy settings' checks (``ValueError`` naming the bad value)."""
+        check_number(self, "learning_rate")
+        check_number(self, "entropy_cost", allow_zero=True)
+        check_int(self, "num_minibatches", 1)
+        check_int(self, "num_epochs", 1)
+        need(config.num_envs % self.num_minibatches == 0,
+             f"num_envs ({config.num_envs}) must be divisible by num_minibatches "
+             f"({self.num_minibatches})")
+        check_number(self, "gae_lambda", allow_zero=True, upper=1.0)
+        check_number(self, "clipping_epsilon")
+        check_bool(self, "normalize_advantage")
+        if self.population is not None:
+            _check_population(config)
 
 
-def validate(config: TrainConfig) -> None:
-    """The on-policy fields' checks (``ValueError`` naming the bad value)."""
-    check_int(config, "num_minibatches", 1)
-    check_int(config, "num_epochs", 1)
-    need(config.num_envs % config.num_minibatches == 0,
-         f"num_envs ({config.num_envs}) must be divisible by num_minibatches "
-         f"({config.num_minibatches})")
-    check_number(config, "gae_lambda", allow_zero=True, upper=1.0)
-    check_number(config, "clipping_epsilon")
-    check_bool(config, "normalize_advantage")
-    if config.population is not None:
-        _check_population(config)
+@dataclasses.dataclass(frozen=True)
+class A2CSettings(PPOSettings):
+    """A2C's settings (the paper's A3C row, as synchronous A2C): PPO's fields with one
+    gradient step per batch (1 epoch, 1 minibatch), no clipping, n-step returns (GAE
+    lambda 1), no advantage normalisation and a larger learning rate."""
+
+    learning_rate: float = 1e-3
+    num_epochs: int = 1
+    gae_lambda: float = 1.0
+    clipping_epsilon: float = 1e9
+    normalize_advantage: bool = False
 
 
 def _check_population(config: TrainConfig) -> None:
-    pop = config.population
+    pop = config.agent.population
     need(isinstance(pop, dict) and len(pop) > 0,
          f"population must be a non-empty {{field: [values]}} table, got {pop!r}")
     for name, values in pop.items():
@@ -304,16 +353,11 @@ class _Field:
 
 
 _COMMON = dict(program=PPOProgram, make_networks=make_networks,
-               make_inference_fn=ppo_networks.make_inference_fn, fields=FIELDS, validate=validate)
-# Paper row "DPPO": clipped surrogate, several epochs per batch. One minibatch (four epochs
-# over the whole batch), not four: docs/protocol.md, "Why PPO parks in scene B where A2C
-# does not", stage 1 (2026-12-23): of the six settings in which PPO and A2C differ, only
-# minibatches 4 -> 1 converged on 4 of 4 scene-B tuning seeds (the four-minibatch preset: 2
-# of 4). Runs before that date were trained with four (their config.json says so).
-register_agent(Agent(name="ppo", **_COMMON, summary="PPO, the paper's DPPO row", preset=dict(
-    num_minibatches=1, num_epochs=4, clipping_epsilon=0.2, gae_lambda=0.95,
-    normalize_advantage=True, learning_rate=3e-4)))
+               make_inference_fn=ppo_networks.make_inference_fn)
+# Paper row "DPPO": clipped surrogate, several epochs per batch (PPOSettings says why one
+# minibatch).
+register_agent(Agent(name="ppo", **_COMMON, settings=PPOSettings,
+                     summary="PPO, the paper's DPPO row"))
 # Paper row "A3C", as synchronous A2C: one step per batch, no clipping, n-step returns.
-register_agent(Agent(name="a2c", **_COMMON, summary="synchronous A2C, the paper's A3C row",
-                     preset=dict(num_minibatches=1, num_epochs=1, clipping_epsilon=1e9,
-                                 gae_lambda=1.0, normalize_advantage=False, learning_rate=1e-3)))
+register_agent(Agent(name="a2c", **_COMMON, settings=A2CSettings,
+                     summary="synchronous A2C, the paper's A3C row"))

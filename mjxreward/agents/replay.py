@@ -75,6 +75,7 @@ buffers.
 from __future__ import annotations
 
 import abc
+import dataclasses
 from typing import Any, Callable
 
 import jax
@@ -85,15 +86,72 @@ from brax.training.acme import running_statistics
 from flax import struct
 
 from mjxreward.agents import parts
-from mjxreward.runner.config import check_int, check_number, need
+from mjxreward.runner.config import AgentSettings, check_int, check_number, need
 from mjxreward.runner.program import CompiledProgram
 
-__all__ = ["FIELDS", "NStepWindow", "OffPolicyOptState", "OffPolicyParams", "OffPolicyState",
-           "ReplayProgram", "n_step_transition", "validate"]
+__all__ = ["NStepWindow", "OffPolicyOptState", "OffPolicyParams", "OffPolicyState",
+           "ReplayProgram", "ReplaySettings", "n_step_transition"]
 
-#: The TrainConfig fields the replay agents read (``exploration_noise``: DDPG's only).
-FIELDS = ("critic_learning_rate", "batch_size", "max_replay_size", "min_replay_size", "tau",
-          "grad_updates_per_step", "n_step")
+
+@dataclasses.dataclass(frozen=True)
+class ReplaySettings(AgentSettings):
+    """The settings every replay agent has (each agent's own class extends them; these
+    defaults are SAC's).
+
+    Attributes:
+      learning_rate: the actor's Adam step size.
+      critic_learning_rate: the critic's Adam step size.
+      batch_size: transitions per gradient step (<= max_replay_size).
+      max_replay_size: replay buffer capacity per seed (transitions; kept in the
+        checkpoints).
+      min_replay_size: transitions stored (collected with uniform random actions) before
+        the first gradient step.
+      tau: Polyak rate of the target networks, in (0, 1].
+      grad_updates_per_step: gradient steps per actor step of num_envs.
+      n_step: rewards the critic's target sums before it bootstraps (the discounted sum of
+        up to n_step rewards of one episode, then gamma^n times the target critic); 1 is
+        the one-step target.
+
+    >>> ReplaySettings().batch_size
+    256
+    """
+
+    learning_rate: float = 3e-4
+    critic_learning_rate: float = 3e-4
+    batch_size: int = 256
+    max_replay_size: int = 2**18
+    min_replay_size: int = 8192
+    tau: float = 0.005
+    grad_updates_per_step: int = 32
+    n_step: int = 1
+
+    def validate(self, config) -> None:
+        """The replay settings' checks (``ValueError`` naming the bad value)."""
+        check_number(self, "learning_rate")
+        check_int(self, "batch_size", 1)
+        check_int(self, "max_replay_size", 1)
+        check_int(self, "min_replay_size", 0)
+        check_int(self, "grad_updates_per_step", 1)
+        check_int(self, "n_step", 1)
+        if self.min_replay_size >= config.timesteps:
+            import warnings
+
+            warnings.warn(
+                f"min_replay_size ({self.min_replay_size}) >= timesteps ({config.timesteps}):"
+                f" this {config.algorithm} run only fills its replay buffer and never learns",
+                stacklevel=6,
+            )
+        need(self.batch_size <= self.max_replay_size,
+             f"batch_size ({self.batch_size}) must be <= max_replay_size "
+             f"({self.max_replay_size})")
+        need(config.num_envs <= self.max_replay_size,
+             f"num_envs ({config.num_envs}) must be <= max_replay_size "
+             f"({self.max_replay_size}): one actor step inserts num_envs transitions")
+        need(self.min_replay_size <= self.max_replay_size,
+             f"min_replay_size ({self.min_replay_size}) must be <= max_replay_size "
+             f"({self.max_replay_size})")
+        check_number(self, "critic_learning_rate")
+        check_number(self, "tau", upper=1.0)
 
 
 @struct.dataclass
@@ -227,8 +285,8 @@ class ReplayProgram(CompiledProgram):
         c = self.config
         self.network = self.make_networks(c, self.obs_size, self.action_size)
         self.make_policy = self.make_inference_fn(self.network)
-        self.policy_optimizer = parts.optimizer(c.learning_rate, c.max_grad_norm)
-        self.q_optimizer = parts.optimizer(c.critic_learning_rate, c.max_grad_norm)
+        self.policy_optimizer = parts.optimizer(c.agent.learning_rate, c.max_grad_norm)
+        self.q_optimizer = parts.optimizer(c.agent.critic_learning_rate, c.max_grad_norm)
         dummy_obs = jnp.zeros((self.obs_size,))
         dummy = types.Transition(
             observation=dummy_obs,
@@ -239,9 +297,9 @@ class ReplayProgram(CompiledProgram):
             extras={"state_extras": {"truncation": jnp.zeros(())}, "policy_extras": {}},
         )
         self.replay_buffer = replay_buffers.UniformSamplingQueue(
-            max_replay_size=c.max_replay_size,
+            max_replay_size=c.agent.max_replay_size,
             dummy_data_sample=dummy,
-            sample_batch_size=c.batch_size * c.grad_updates_per_step,
+            sample_batch_size=c.agent.batch_size * c.agent.grad_updates_per_step,
         )
         self._dummy = dummy
 
@@ -281,9 +339,9 @@ class ReplayProgram(CompiledProgram):
         )
 
     def _empty_window(self) -> NStepWindow | None:
-        if self.config.n_step == 1:
+        if self.config.agent.n_step == 1:
             return None
-        shape = (self.config.n_step - 1, self.config.num_envs)
+        shape = (self.config.agent.n_step - 1, self.config.num_envs)
         return NStepWindow(
             transitions=jax.tree.map(lambda x: jnp.zeros(shape + x.shape, x.dtype), self._dummy),
             filled=jnp.zeros((), jnp.int32))
@@ -293,7 +351,7 @@ class ReplayProgram(CompiledProgram):
         targets, else as the oldest transition's n-step one once ``window`` is full."""
         if window is None:
             return self.replay_buffer.insert(buffer, tr), None
-        n = self.config.n_step
+        n = self.config.agent.n_step
         stacked = _stack(window.transitions, tr)  # the n transitions, oldest first
         out = _n_step_of(stacked, self.config.discounting)
         buffer = jax.lax.cond(window.filled >= n - 1, self.replay_buffer.insert,
@@ -306,7 +364,7 @@ class ReplayProgram(CompiledProgram):
         c = self.config
         params, opt, normalizer, env_state, buffer, window, key = carry
         key, k_act, k_rand, k_sgd = jax.random.split(key, 4)
-        warm = self.replay_buffer.size(buffer) < c.min_replay_size
+        warm = self.replay_buffer.size(buffer) < c.agent.min_replay_size
         learned = self.behaviour_policy(normalizer, params.policy)
 
         def policy(obs, k):
@@ -323,10 +381,10 @@ class ReplayProgram(CompiledProgram):
         if c.normalize_observations:
             normalizer = running_statistics.update(normalizer, tr.observation)
         buffer, window = self._insert(buffer, window, tr)
-        ready = self.replay_buffer.size(buffer) >= c.min_replay_size
+        ready = self.replay_buffer.size(buffer) >= c.agent.min_replay_size
         buffer, batch = self.replay_buffer.sample(buffer)
         batch = jax.tree.map(
-            lambda x: jnp.reshape(x, (c.grad_updates_per_step, -1) + x.shape[1:]), batch)
+            lambda x: jnp.reshape(x, (c.agent.grad_updates_per_step, -1) + x.shape[1:]), batch)
         update = self.update
 
         def sgd(carry, tr):
@@ -382,31 +440,3 @@ class ReplayProgram(CompiledProgram):
         return new_state, metrics
 
     # compile / init / step / evaluate (eval_seeds): inherited from CompiledProgram
-
-
-def validate(config) -> None:
-    """The replay fields' checks (``ValueError`` naming the bad value)."""
-    check_int(config, "batch_size", 1)
-    check_int(config, "max_replay_size", 1)
-    check_int(config, "min_replay_size", 0)
-    check_int(config, "grad_updates_per_step", 1)
-    check_int(config, "n_step", 1)
-    if config.min_replay_size >= config.timesteps:
-        import warnings
-
-        warnings.warn(
-            f"min_replay_size ({config.min_replay_size}) >= timesteps ({config.timesteps}):"
-            f" this {config.algorithm} run only fills its replay buffer and never learns",
-            stacklevel=4,
-        )
-    need(config.batch_size <= config.max_replay_size,
-         f"batch_size ({config.batch_size}) must be <= max_replay_size "
-         f"({config.max_replay_size})")
-    need(config.num_envs <= config.max_replay_size,
-         f"num_envs ({config.num_envs}) must be <= max_replay_size "
-         f"({config.max_replay_size}): one actor step inserts num_envs transitions")
-    need(config.min_replay_size <= config.max_replay_size,
-         f"min_replay_size ({config.min_replay_size}) must be <= max_replay_size "
-         f"({config.max_replay_size})")
-    check_number(config, "critic_learning_rate")
-    check_number(config, "tau", upper=1.0)

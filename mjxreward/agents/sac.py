@@ -10,6 +10,8 @@ algorithms. The temperature's Adam step is 3e-4, as in Brax's ``sac.train``.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import optax
@@ -22,7 +24,7 @@ from mjxreward.agents import replay
 from mjxreward.agents.replay import OffPolicyOptState, OffPolicyParams, ReplayProgram
 from mjxreward.runner.registry import Agent, register_agent
 
-__all__ = ["ALPHA_LEARNING_RATE", "SACProgram", "make_inference_fn", "make_networks"]
+__all__ = ["ALPHA_LEARNING_RATE", "SACProgram", "SACSettings", "make_inference_fn", "make_networks"]
 
 #: Adam step of SAC's entropy temperature (Brax's ``sac.train`` value).
 ALPHA_LEARNING_RATE = 3e-4
@@ -92,7 +94,7 @@ class SACProgram(ReplayProgram):
         )(params.policy, normalizer, q_params, alpha, tr, k_actor, optimizer_state=opt.policy)
         new = params.replace(
             policy=pol_params, q=q_params, log_alpha=log_alpha,
-            target_q=jax.tree.map(lambda t, x: t * (1.0 - c.tau) + x * c.tau,
+            target_q=jax.tree.map(lambda t, x: t * (1.0 - c.agent.tau) + x * c.agent.tau,
                                   params.target_q, q_params),
         )
         return new, opt.replace(policy=pi_opt, q=q_opt, alpha=a_opt), {
@@ -100,11 +102,18 @@ class SACProgram(ReplayProgram):
             "alpha": jnp.exp(log_alpha)}
 
 
+@dataclasses.dataclass(frozen=True)
+class SACSettings(replay.ReplaySettings):
+    """SAC's settings: the replay settings with their defaults (Brax's SAC's; it tunes its
+    own entropy temperature, so it has no entropy setting).
+
+    >>> SACSettings().critic_learning_rate
+    0.0003
+    """
+
+
 # Brax's SAC: not a paper row, the stochastic modern variant.
 register_agent(Agent(
     name="sac", program=SACProgram, make_networks=make_networks,
-    make_inference_fn=make_inference_fn, fields=replay.FIELDS, validate=replay.validate,
-    replay=True, summary="Brax's SAC (not a paper row)",
-    preset=dict(learning_rate=3e-4, critic_learning_rate=3e-4, batch_size=256,
-                max_replay_size=2**18, min_replay_size=8192, tau=0.005,
-                grad_updates_per_step=32, n_step=1)))
+    make_inference_fn=make_inference_fn, settings=SACSettings, replay=True,
+    summary="Brax's SAC (not a paper row)"))

@@ -20,6 +20,7 @@ DDPG does.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import jax
@@ -30,10 +31,7 @@ from mjxreward.agents import ddpg, replay
 from mjxreward.runner.config import check_int, check_number
 from mjxreward.runner.registry import Agent, register_agent
 
-__all__ = ["TD3Program", "make_networks"]
-
-#: TD3's settings of its own (TrainConfig fields).
-OWN_FIELDS = ("policy_delay", "target_noise", "target_noise_clip")
+__all__ = ["TD3Program", "TD3Settings", "make_networks"]
 
 #: DDPG's networks with two critics.
 make_networks = functools.partial(ddpg.make_networks, n_critics=2)
@@ -53,33 +51,44 @@ class TD3Program(ddpg.DDPGProgram):
         """The smaller target critic at the smoothed target action, ``(B,)``."""
         c, pi, qn = self.config, self.network.policy_network, self.network.q_network
         next_a = jnp.tanh(pi.apply(normalizer, target_policy, next_obs))
-        eps = jnp.clip(c.target_noise * jax.random.normal(key, next_a.shape, next_a.dtype),
-                       -c.target_noise_clip, c.target_noise_clip)
+        eps = jnp.clip(c.agent.target_noise * jax.random.normal(key, next_a.shape, next_a.dtype),
+                       -c.agent.target_noise_clip, c.agent.target_noise_clip)
         next_a = jnp.clip(next_a + eps, -1.0, 1.0)
         return jnp.min(qn.apply(normalizer, target_q, next_obs, next_a), axis=-1)
 
     def actor_step_now(self, opt) -> jax.Array:
         """On every ``policy_delay``-th critic step (counted before this one)."""
-        return _critic_steps(opt.q) % self.config.policy_delay == 0
+        return _critic_steps(opt.q) % self.config.agent.policy_delay == 0
 
 
-def validate(config) -> None:
-    ddpg.validate(config)
-    check_int(config, "policy_delay", 1)
-    check_number(config, "target_noise", allow_zero=True)
-    check_number(config, "target_noise_clip")
+@dataclasses.dataclass(frozen=True)
+class TD3Settings(ddpg.DDPGSettings):
+    """TD3's settings: DDPG's (noise 0.3, 3-step returns) and the three of its own, at the
+    TD3 paper's values.
+
+    Attributes:
+      policy_delay: critic steps per actor (and target) step.
+      target_noise: std of the Gaussian added to the target action.
+      target_noise_clip: the bound of that noise.
+
+    >>> TD3Settings().policy_delay
+    2
+    """
+
+    policy_delay: int = 2
+    target_noise: float = 0.2
+    target_noise_clip: float = 0.5
+
+    def validate(self, config) -> None:
+        super().validate(config)
+        check_int(self, "policy_delay", 1)
+        check_number(self, "target_noise", allow_zero=True)
+        check_number(self, "target_noise_clip")
 
 
 # Not a paper row: DDPG's answer to its own overestimation (docs/protocol.md, "A DDPG that
-# learns", lever 3, whose condition did not hold: not chosen there). The preset is DDPG's
-# (noise 0.3, 3-step returns) with the TD3 paper's own settings (delay 2, target noise 0.2
-# clipped at 0.5).
+# learns", lever 3, whose condition did not hold: not chosen there).
 register_agent(Agent(
     name="td3", program=TD3Program, make_networks=make_networks,
-    make_inference_fn=ddpg.make_inference_fn,
-    fields=replay.FIELDS + ("exploration_noise",) + OWN_FIELDS,
-    validate=validate, replay=True, summary="TD3 (not a paper row): DDPG with twin critics",
-    preset=dict(learning_rate=1e-4, critic_learning_rate=1e-3, batch_size=256,
-                max_replay_size=2**18, min_replay_size=8192, tau=0.005, exploration_noise=0.3,
-                grad_updates_per_step=32, n_step=3, policy_delay=2, target_noise=0.2,
-                target_noise_clip=0.5)))
+    make_inference_fn=ddpg.make_inference_fn, settings=TD3Settings, replay=True,
+    summary="TD3 (not a paper row): DDPG with twin critics"))

@@ -254,7 +254,7 @@ def behaviour_episodes(program, normalizer, policy, key, episodes: int = 64,
       share of saturated behaviour action components over the episodes' steps;
       ``actor_saturation``: the same for the noise-free ``tanh(mu(s))`` at those states.
     """
-    sigma = float(program.config.exploration_noise or 0.0) if noise is None else float(noise)
+    sigma = float(getattr(program.config.agent, "exploration_noise", 0.0)) if noise is None else float(noise)
     best, reached, collided, n_on, n_sat, n_msat = jax.device_get(
         _behaviour_program(program, int(episodes), sigma)(normalizer, policy, key))
     per = max(float(n_on) * program.action_size, 1.0)
@@ -335,7 +335,8 @@ def diagnose_checkpoints(run_dir, steps=None, behaviour: int = 64, seed: int = 0
     rows = []
     key = jax.random.PRNGKey(seed)
     for step in (kept if steps is None else steps):
-        ck = ckpt_lib.Checkpointer(run_dir / "checkpoints", fp, cfg.checkpoint_keep)
+        ck = ckpt_lib.Checkpointer(run_dir / "checkpoints", fp, cfg.checkpoint_keep,
+                                   read_saved=cfg.current_layout)
         try:
             state, _ = ck.restore(program.abstract_state, step)
         finally:

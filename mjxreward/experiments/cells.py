@@ -40,6 +40,7 @@ from typing import Callable, Mapping, Sequence
 
 from mjxreward.experiments.experiment import Experiment
 from mjxreward.experiments.spec import DONE, cell_config, cell_name, read_rows
+from mjxreward.runner.config import TrainConfig
 
 #: Marks an extension folder whose rows were merged into its cell.
 MERGED = "MERGED"
@@ -52,9 +53,11 @@ def _config_json(run_dir: pathlib.Path) -> dict | None:
 
 
 def _same_but(have: Mapping, want: Mapping, keys: Sequence[str]) -> bool:
-    """Whether two configs (``config.json``'s ``config``) agree on all fields but ``keys``."""
+    """Whether two configs (``config.json``'s ``config``) agree on all fields but ``keys``
+    (an older file's fields of other agents left out: ``TrainConfig.current_layout``)."""
     def rest(d):
-        return json.dumps({k: v for k, v in d.items() if k not in keys}, sort_keys=True)
+        return json.dumps({k: v for k, v in TrainConfig.current_layout(d).items()
+                           if k not in keys}, sort_keys=True)
     return rest(have) == rest(want)
 
 

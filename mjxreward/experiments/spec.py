@@ -80,7 +80,8 @@ from typing import Any, Mapping, Sequence
 
 from mjxreward.experiments.cellrun import DONE, CellRun, read_cell_run  # noqa: F401
 from mjxreward.rewards import RewardParams
-from mjxreward.runner.config import ALGORITHMS, TrainConfig
+from mjxreward.runner.config import ALGORITHMS, SHARED_FIELDS, TrainConfig
+from mjxreward.runner.registry import setting_owners
 
 
 def _spec_dir() -> pathlib.Path:
@@ -390,7 +391,7 @@ def _check_overrides(where: str, scale: str, grid: Mapping, entries) -> None:
 
 
 def _check_population(where: str, grid: Mapping, keys) -> list[str]:
-    fields = {f.name for f in dataclasses.fields(TrainConfig)}
+    fields = set(SHARED_FIELDS) | set(setting_owners())
     for k in keys:
         if k not in grid or k not in fields:
             raise ValueError(f"{where}: population key {k!r} must be a [grid] key that names a "

@@ -1,7 +1,7 @@
 """The runner: everything between an agent's program and a finished run directory.
 
 Modules: ``config`` (:class:`TrainConfig`), ``registry`` (the agents: each algorithm's
-program, preset, fields and checks), ``program`` (the compiled, vmapped, sharded program
+program and settings class), ``program`` (the compiled, vmapped, sharded program
 base, the mesh),
 ``rollout`` (deterministic evaluation episodes), ``loop`` (:func:`train`: resume,
 signals, the non-finite stop), ``rundir`` (``config.json``, ``metrics.jsonl``,
@@ -13,7 +13,7 @@ mismatched), ``policy`` (:func:`load_policy`, :func:`evaluate`), ``distributed``
 
 from mjxreward.runner.checkpoint import (CheckpointCorruptedError, CheckpointError,
                                          CheckpointMismatchError, Checkpointer)
-from mjxreward.runner.config import LATE_FIELDS, TrainConfig
+from mjxreward.runner.config import AgentSettings, TrainConfig
 from mjxreward.runner.distributed import initialize_distributed, to_host
 from mjxreward.runner.loop import NonFiniteError, TrainResult, train
 from mjxreward.runner.policy import evaluate, load_policy
@@ -23,7 +23,7 @@ from mjxreward.runner.registry import Agent, agents, get_agent, register_agent
 from mjxreward.runner.rollout import eval_rollout, summarize_eval
 
 __all__ = [
-    "ALGORITHMS", "OFF_POLICY", "LATE_FIELDS", "Agent", "agents", "CheckpointCorruptedError",
+    "ALGORITHMS", "OFF_POLICY", "Agent", "AgentSettings", "agents", "CheckpointCorruptedError",
     "CheckpointError", "CheckpointMismatchError", "Checkpointer", "CompiledProgram",
     "NonFiniteError", "TrainConfig", "TrainResult", "eval_rollout", "evaluate", "get_agent",
     "initialize_distributed", "load_policy", "make_mesh", "make_network", "make_program",

@@ -31,7 +31,7 @@ from __future__ import annotations
 import hashlib
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import jax
 import numpy as np
@@ -164,11 +164,16 @@ class Checkpointer:
       fingerprint: JSON-able dict identifying the configuration; stored with every save,
         compared on every restore.
       keep: how many of the latest checkpoints to keep (older ones are deleted).
+      read_saved: maps a stored fingerprint to the form ``fingerprint`` has before they are
+        compared (``TrainConfig.current_layout``: checkpoints of an older layout of the
+        configuration); ``None`` compares them as they are.
     """
 
-    def __init__(self, directory: str | os.PathLike, fingerprint: dict, keep: int = 3):
+    def __init__(self, directory: str | os.PathLike, fingerprint: dict, keep: int = 3,
+                 read_saved: Callable[[dict], dict] | None = None):
         self.directory = Path(directory).absolute()
         self.fingerprint = stable_json(fingerprint)
+        self.read_saved = read_saved
         options = ocp.CheckpointManagerOptions(
             max_to_keep=keep,
             create=True,
@@ -238,7 +243,10 @@ class Checkpointer:
                 f"(it reads {list(READABLE_FORMATS)}); continue it with the mjxreward version "
                 "that wrote it, or start a new run directory"
             )
-        diff = fingerprint_diff(meta.get("fingerprint", {}), self.fingerprint)
+        saved = meta.get("fingerprint", {})
+        if self.read_saved is not None:
+            saved = stable_json(self.read_saved(saved))
+        diff = fingerprint_diff(saved, self.fingerprint)
         if diff:
             raise CheckpointMismatchError(
                 f"checkpoint {self.directory / str(step)} was written by a different "

@@ -283,7 +283,8 @@ def _open_checkpointer(cfg: TrainConfig, program, out: Path | None, resume: bool
     fingerprint = cfg.checkpoint_fingerprint(program.obs_size, program.action_size,
                                              program.episode_length)
     out.mkdir(parents=True, exist_ok=True)
-    checkpointer = ckpt_lib.Checkpointer(out / "checkpoints", fingerprint, cfg.checkpoint_keep)
+    checkpointer = ckpt_lib.Checkpointer(out / "checkpoints", fingerprint, cfg.checkpoint_keep,
+                                         read_saved=cfg.current_layout)
     if not resume and checkpointer.latest_step() is not None:
         raise ValueError(
             f"run_dir {str(out)!r} already holds checkpoints (latest iteration "

@@ -83,7 +83,8 @@ def load_policy_params(run_dir: str | os.PathLike, step: int | None = None):
 
     abstract = jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=dev),
                             jax.eval_shape(abstract_policy))
-    checkpointer = ckpt_lib.Checkpointer(run_dir / "checkpoints", fp, cfg.checkpoint_keep)
+    checkpointer = ckpt_lib.Checkpointer(run_dir / "checkpoints", fp, cfg.checkpoint_keep,
+                                         read_saved=cfg.current_layout)
     try:
         pol, _ = checkpointer.restore_policy(abstract, step)
     finally:

@@ -10,11 +10,11 @@ Use one from Python (``preset("dependable-B", seeds=10)``) or the command line
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any, NamedTuple
 
 from mjxreward.rewards import PBRS_REWARDS
-from mjxreward.runner.config import TrainConfig
+from mjxreward.runner import registry
+from mjxreward.runner.config import SHARED_FIELDS, TrainConfig
 
 
 class Preset(NamedTuple):
@@ -61,7 +61,7 @@ def preset(name: str, **overrides: Any) -> TrainConfig:
     """
     if name not in _PRESETS:
         raise ValueError(f"unknown preset {name!r}; choose one of {sorted(_PRESETS)}")
-    fields = {f.name for f in dataclasses.fields(TrainConfig)}
+    fields = set(SHARED_FIELDS) | set(registry.setting_owners())
     unknown = sorted(set(overrides) - fields)
     if unknown:
         raise ValueError(f"unknown TrainConfig field(s) {unknown} for preset {name!r}")
@@ -77,19 +77,19 @@ def cli_args(config: TrainConfig) -> list[str]:
     """
     base = TrainConfig(algorithm=config.algorithm)
     out: list[str] = []
-    for f in dataclasses.fields(TrainConfig):
-        value, default = getattr(config, f.name), getattr(base, f.name)
-        flag = "--" + f.name.replace("_", "-")
-        if f.name == "reward_overrides":
+    for name in (*SHARED_FIELDS, *config.agent.names()):
+        value, default = getattr(config, name), getattr(base, name)
+        flag = "--" + name.replace("_", "-")
+        if name == "reward_overrides":
             given = {k: v for k, v in value.items()  # the PBRS discount follows discounting
                      if not (k == "shaping_discount" and config.reward in PBRS_REWARDS
                              and v == config.discounting)}
             out += ["--reward-param", *(f"{k}={v!r}" for k, v in given.items())] if given else []
-        elif f.name == "env_overrides":
+        elif name == "env_overrides":
             out += ["--env-param", *(f"{k}={v!r}" for k, v in value.items())] if value else []
-        elif f.name == "population":
+        elif name == "population":
             out += ["--population", *(f"{k}={list(v)!r}" for k, v in value.items())] if value else []
-        elif value == (TrainConfig.algorithm if f.name == "algorithm" else default):
+        elif value == (TrainConfig.algorithm if name == "algorithm" else default):
             continue
         elif isinstance(value, bool):
             out.append(flag if value else "--no-" + flag[2:])

@@ -2,10 +2,11 @@
 
 An algorithm is an :class:`Agent`: its program class (a
 :class:`~mjxreward.runner.program.CompiledProgram` subclass), its networks and policy
-factory, the values it gives the ``TrainConfig`` fields left ``None`` (its preset), the
-fields only it reads, and its own checks on them. ``TrainConfig`` looks the algorithm up
-here for its preset and checks, and :func:`~mjxreward.runner.program.make_program` for its
-program; nothing else names algorithms. Adding one is one module that calls
+factory, and its settings class (an :class:`~mjxreward.runner.config.AgentSettings`
+dataclass whose defaults are its preset and whose ``validate`` holds its checks).
+``TrainConfig`` looks the algorithm up here for its settings, and
+:func:`~mjxreward.runner.program.make_program` for its program; nothing else names
+algorithms. Adding one is one module that calls
 :func:`register_agent`, and one line that makes it found: an entry point of the group
 ``mjxreward.agents`` (``pyproject.toml`` lists the built-in modules, ppo with a2c, ddpg
 and sac; another installed package can add its own), or, without packaging, the
@@ -40,53 +41,63 @@ class Agent:
       make_inference_fn: ``networks -> make_policy``, where
         ``make_policy((normalizer, policy_params), deterministic)`` is Brax's policy
         factory (``policy(obs, key) -> (action, extras)``).
-      preset: values of the ``TrainConfig`` fields the user left ``None``.
-      fields: the ``TrainConfig`` fields only some agents read that this one reads; a
-        field another agent owns must stay ``None`` here.
-      validate: ``validate(config)`` raises ``ValueError`` naming a bad value of one of
-        ``fields`` and what is allowed (called on construction, before any tracing).
+      settings: the agent's settings dataclass (a subclass of
+        :class:`~mjxreward.runner.config.AgentSettings`): its fields are the agent's own
+        settings, their defaults its preset, its ``validate(config)`` its checks (called
+        on construction of the ``TrainConfig``, before any tracing).
       replay: whether it learns off-policy from a replay buffer (benchmarks and the
         docs group the agents by it).
       summary: one line for ``mjxreward train --help`` and the docs.
 
     >>> get_agent("a2c").preset["num_epochs"], get_agent("ddpg").replay
     (1, True)
+    >>> get_agent("td3").settings.__name__, "policy_delay" in get_agent("td3").fields
+    ('TD3Settings', True)
     """
 
     name: str
     program: Callable[..., Any]
     make_networks: Callable[[Any, int, int], Any]
     make_inference_fn: Callable[[Any], Callable]
-    preset: Mapping[str, Any] = dataclasses.field(default_factory=dict)
-    fields: tuple[str, ...] = ()
-    validate: Callable[[Any], None] | None = None
+    settings: type
     replay: bool = False
     summary: str = ""
+
+    @property
+    def preset(self) -> dict[str, Any]:
+        """The agent's defaults, ``{setting: value}``."""
+        return self.settings().to_dict()
+
+    @property
+    def fields(self) -> tuple[str, ...]:
+        """The names of the agent's settings."""
+        return self.settings.names()
 
 
 _AGENTS: dict[str, Agent] = {}
 _loaded = False
-#: ``TrainConfig``'s field names, declared by :mod:`mjxreward.runner.config` (which the
-#: ``mjxreward.runner`` package imports before this module), so that this module, which
-#: config imports, needs no import of config.
-_CONFIG_FIELDS: set[str] = set()
+#: ``TrainConfig``'s shared field names, declared by :mod:`mjxreward.runner.config` (which
+#: the ``mjxreward.runner`` package imports before this module), so that this module,
+#: which config imports, needs no import of config.
+_SHARED_FIELDS: set[str] = set()
 
 
-def declare_config_fields(names) -> None:
-    """Records the ``TrainConfig`` field names that agents may claim (called by config)."""
-    _CONFIG_FIELDS.update(names)
+def declare_shared_fields(names) -> None:
+    """Records the ``TrainConfig`` fields no agent setting may be named like (called by config)."""
+    _SHARED_FIELDS.update(names)
 
 
 def register_agent(agent: Agent) -> Agent:
     """Makes ``TrainConfig(algorithm=agent.name)`` train with ``agent``; returns it.
 
     Raises:
-      ValueError: the name is taken by another agent, or ``fields`` names a field
-        ``TrainConfig`` does not have.
+      ValueError: the name is taken by another agent, or a setting has the name of a field
+        every agent shares (``TrainConfig``'s own).
     """
-    unknown = sorted(set(agent.fields) - _CONFIG_FIELDS)
-    if unknown:
-        raise ValueError(f"agent {agent.name!r} names fields TrainConfig does not have: {unknown}")
+    clash = sorted(set(agent.fields) & _SHARED_FIELDS)
+    if clash:
+        raise ValueError(f"agent {agent.name!r} has settings named like TrainConfig's shared "
+                         f"fields: {clash}; rename them")
     old = _AGENTS.get(agent.name)
     if old is not None and old.program is not agent.program:
         raise ValueError(f"algorithm {agent.name!r} is already registered (by "
@@ -127,8 +138,12 @@ def get_agent(name: str) -> Agent:
     return registered[name]
 
 
-def agent_fields() -> dict[str, tuple[str, ...]]:
-    """Each agent-owned ``TrainConfig`` field and the agents that read it."""
+def setting_owners() -> dict[str, tuple[str, ...]]:
+    """Each agent setting's name and the agents that have it.
+
+    >>> setting_owners()["num_epochs"]
+    ('a2c', 'ppo')
+    """
     out: dict[str, list[str]] = {}
     for a in agents().values():
         for f in a.fields:

@@ -284,7 +284,7 @@ def eval_rows(cfg: TrainConfig, ev: dict, iteration: int, wall: float,
             "iteration": int(iteration),
             "env_steps": int(iteration) * cfg.steps_per_iteration,
         }
-        if cfg.population:  # which member, and its settings
+        if getattr(cfg.agent, "population", None):  # which member, and its settings
             row["member"] = i // cfg.seeds
             row.update({f"hp/{k}": float(v) for k, v in members[i // cfg.seeds].items()})
         for k in LEADING_METRICS:

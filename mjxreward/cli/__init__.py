@@ -1,13 +1,14 @@
 """The mjxreward command line (tyro): train, eval, experiment, render, bench, analyze.
 
+The commands are here; how their arguments are read (the train options of the chosen
+agent, the one-line refusals) is :mod:`mjxreward.cli.options`.
+
 ``mjxreward --help`` lists the subcommands; ``--help`` on each lists every option with its
 default (the README's "Using it" has examples).
 """
 
 from __future__ import annotations
 
-import ast
-import dataclasses
 import json
 import os
 import pathlib
@@ -17,87 +18,11 @@ from typing import Annotated, Literal, Optional
 import tyro
 
 from mjxreward import bench as bench_registry
+from mjxreward.cli.options import (ALIASES, MULTI_FLAGS, CliTrainConfig, ConfigError, UsageError,
+                                   check_agent_options, check_choices, chosen_algorithm,
+                                   cli_train_config, merge_repeated, parse_overrides,
+                                   parse_pairs, parse_value, train_command)
 from mjxreward.evidence.analyses import ANALYSES
-from mjxreward.rewards import REWARDS
-from mjxreward.envs.registry import scenes
-from mjxreward.runner.config import ALGORITHMS, TrainConfig
-
-
-class UsageError(ValueError):
-    """A bad command line (printed as one line, exit status 2)."""
-
-
-class ConfigError(Exception):
-    """A TrainConfig refusal raised while tyro parses: not a ValueError, so that it reaches
-    :func:`main` (one line, exit status 2) instead of tyro's boxed parse error."""
-
-
-def _literal(names) -> object:
-    return Literal[tuple(names)]  # type: ignore[valid-type]
-
-
-# --scene/--reward/--algorithm as typed choices that --help lists. The scenes are read
-# from the registry when this module is imported; scenes registered later still work
-# from the Python API (TrainConfig validates against the registry at that time).
-@dataclasses.dataclass(frozen=True)
-class CliTrainConfig(TrainConfig):
-    """The training configuration of the command line (a TrainConfig).
-
-    Attributes:
-      scene: the scene: A (one obstacle) or B (two interfering obstacles).
-      reward: the reward: sparse (the paper's baseline), position (eqs. 1-3),
-        orientation (eqs. 4-7), azimuth (eqs. 8-9), subtask (eqs. 10-11) or sa
-        (azimuth + subtask); azimuth_pbrs, subtask_pbrs and sa_pbrs are their
-        potential-based forms (not the paper's); see docs/rewards.md.
-      algorithm: ppo (the paper's DPPO row), a2c (its A3C row), ddpg (its DDPG row),
-        sac (Brax's SAC) or td3 (DDPG with twin critics, a delayed actor).
-    """
-
-    scene: _literal(scenes()) = "A"  # type: ignore[valid-type]
-    reward: _literal(sorted(REWARDS)) = "sa"  # type: ignore[valid-type]
-    algorithm: _literal(sorted(ALGORITHMS)) = "ppo"  # type: ignore[valid-type]
-    # Given as --population NAME=[values] (train's own option), not as a tyro table.
-    population: tyro.conf.Suppress[Optional[dict]] = None
-
-    def __post_init__(self):
-        try:
-            super().__post_init__()
-        except ValueError as e:
-            raise ConfigError(str(e)) from None
-
-
-def parse_value(text: str):
-    """An override value: a Python literal (``True``, ``0.2``, ``[0.4, 0.3, 0.1]``,
-    ``'scene'``), else JSON (``true``, ``null``), else the text itself.
-
-    >>> parse_value("True"), parse_value("true"), parse_value("[0.4, 0.3, 0.1]"), parse_value("scene")
-    (True, True, [0.4, 0.3, 0.1], 'scene')
-    """
-    try:
-        return ast.literal_eval(text)
-    except (ValueError, SyntaxError):
-        pass
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
-
-
-def _parse_pairs(items: tuple[str, ...], what: str, example: str) -> list[tuple[str, object]]:
-    """``("sequence_length=7", "danger_radius=0.04")`` -> ``[(name, value), ...]`` in
-    order, values by :func:`parse_value`."""
-    out = []
-    for item in items:
-        if "=" not in item:
-            raise UsageError(f"bad {what} {item!r}: write NAME=VALUE, e.g. {example}")
-        key, value = item.split("=", 1)
-        out.append((key.strip(), parse_value(value.strip())))
-    return out
-
-
-def _parse_overrides(items: tuple[str, ...], what: str) -> dict:
-    """NAME=VALUE overrides as a dict (a repeated name: the last value wins)."""
-    return dict(_parse_pairs(items, what, "sequence_length=7"))
 
 
 def train(
@@ -111,6 +36,9 @@ def train(
     quiet: bool = False,
 ) -> None:
     """Train a policy; seeds are vmapped into one compiled program.
+
+    The chosen --algorithm's own settings are listed under "config.agent options"
+    (mjxreward train --algorithm ddpg --help lists DDPG's; without --algorithm, PPO's).
 
     Args:
       config: the training configuration (scene, reward, algorithm, seeds, budget, ...).
@@ -138,14 +66,14 @@ def train(
         result = runner.train(cfg, run_dir=resume, resume=True, verbose=not quiet)
         run_dir = resume
     else:
-        cfg = config
+        cfg = config.plain() if isinstance(config, CliTrainConfig) else config
         if reward_param or env_param or population:
-            pop = dict(_parse_pairs(population, "--population", "learning_rate=[3e-4,1e-3]"))
+            pop = dict(parse_pairs(population, "--population", "learning_rate=[3e-4,1e-3]"))
             cfg = cfg.replace(
                 reward_overrides={**cfg.reward_overrides,
-                                  **_parse_overrides(reward_param, "--reward-param")},
-                env_overrides={**cfg.env_overrides, **_parse_overrides(env_param, "--env-param")},
-                population=pop or cfg.population,
+                                  **parse_overrides(reward_param, "--reward-param")},
+                env_overrides={**cfg.env_overrides, **parse_overrides(env_param, "--env-param")},
+                **({"population": pop} if pop else {}),
             )
         result = runner.train(cfg, run_dir=out, verbose=not quiet)
         run_dir = out
@@ -283,7 +211,7 @@ def experiment(
     spec = experiments.load_spec(name)
     if only:
         keep: dict[str, list] = {}
-        for key, value in _parse_pairs(only, "--only", "scene=A"):
+        for key, value in parse_pairs(only, "--only", "scene=A"):
             keep.setdefault(key, []).append(value)
         spec = spec.restrict(**keep)
     out = out or pathlib.Path(f"runs/{spec.name}-{scale}")
@@ -397,64 +325,10 @@ COMMANDS = {"train": train, "eval": eval, "experiment": experiment, "render": re
             "bench": bench, "analyze": analyze}
 
 
-#: Short spellings accepted on the command line.
-ALIASES = {"--algo": "--algorithm"}
-
-
-#: Each command's options that take several values: given more than once, their values add
-#: up (tyro alone would keep the last occurrence only).
-MULTI_FLAGS = {"train": ("--reward-param", "--env-param", "--population"),
-               "experiment": ("--only", "--share-from")}
-
-
-def merge_repeated(args: list[str], flags=MULTI_FLAGS["train"]) -> list[str]:
-    """``args`` with each of ``flags`` given once, followed by the values of all its
-    occurrences (``--flag=value`` forms included), at its first position.
-
-    >>> merge_repeated(["train", "--env-param", "a=1", "--seeds", "2", "--env-param=b=2"])
-    ['train', '--env-param', 'a=1', 'b=2', '--seeds', '2']
-    """
-    values: dict[str, list[str]] = {}
-    kept: list[str] = []  # the other arguments, and each flag once, in their order
-    current = None
-    for a in args:
-        flag, eq, value = a.partition("=")
-        if a.startswith("--") and flag in flags:
-            if flag not in values:
-                values[flag] = []
-                kept.append(flag)
-            values[flag].extend([value] if eq else [])
-            current = None if eq else flag
-        elif a.startswith("-"):
-            current = None
-            kept.append(a)
-        elif current is not None:
-            values[current].append(a)
-        else:
-            kept.append(a)
-    return [x for a in kept for x in ([a, *values[a]] if a in values else [a])]
-
-
 #: Errors that come from what the user typed or pointed at: one line, exit status 2.
 #: (The package raises ValueError, with a message naming the bad value, for bad input;
 #: checkpoint refusals are ValueErrors too.)
 USER_ERRORS = (ValueError, ConfigError, FileNotFoundError, NotADirectoryError)
-
-
-def _check_choices(args: list[str]) -> None:
-    """``--scene/--reward/--algorithm`` of ``train`` checked before tyro parses, so a bad
-    value gets the one-line error that names the allowed ones."""
-    if not args or args[0] != "train":
-        return
-    choices = {"--scene": ("scene", scenes()), "--reward": ("reward", sorted(REWARDS)),
-               "--algorithm": ("algorithm", sorted(ALGORITHMS))}
-    for i, a in enumerate(args):
-        flag, eq, value = a.partition("=")
-        if flag in choices and (eq or i + 1 < len(args)):
-            value = value if eq else args[i + 1]
-            what, allowed = choices[flag]
-            if value not in allowed:
-                raise UsageError(f"unknown {what} {value!r}; choose one of {list(allowed)}")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -483,9 +357,14 @@ def main(argv: list[str] | None = None) -> None:
             args = expand_preset(args)
         if args and args[0] in MULTI_FLAGS:
             args = merge_repeated(args, MULTI_FLAGS[args[0]])
-        _check_choices(args)
+        check_choices(args)
+        commands = dict(COMMANDS)
+        if args and args[0] == "train":
+            algorithm = chosen_algorithm(args)
+            check_agent_options(args, algorithm)
+            commands["train"] = train_command(train, algorithm)
         tyro.extras.subcommand_cli_from_dict(
-            COMMANDS, args=args,
+            commands, args=args,
             description=__doc__.split("\n\n")[0] + " (--debug: tracebacks for input errors)",
         )
     except USER_ERRORS as e:
