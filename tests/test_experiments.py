@@ -3,6 +3,7 @@
 import json
 import math
 import os
+import pathlib
 import re
 import signal
 from fractions import Fraction
@@ -1267,3 +1268,15 @@ def test_a_spec_written_over_another_with_extends(tmp_path):
         (tmp_path / "loop_b.toml").write_text('extends = "loop_a"\n')
         with pytest.raises(ValueError, match="^" + re.escape(message)):
             ex.load_spec("loop_a", spec_dir=tmp_path)
+
+
+def test_a_table_published_by_the_flat_config_layout_is_still_recognised(tmp_path):
+    """results/table4_ddpg was published (2026-12-24, 7f385e9) while TrainConfig listed
+    every agent's fields flat, so its cells' configs carry PPO's fields too. They still
+    match the spec's cells (those keys dropped, TrainConfig.current_layout), so all four
+    import; compared raw, none would."""
+    exp = ex.Experiment.of("table4", "default", tmp_path / "t4")
+    published = pathlib.Path(__file__).resolve().parents[1] / "results" / "table4_ddpg"
+    configs = [c["config"] for c in json.loads((published / "provenance.json").read_text())["cells"].values()]
+    assert all("entropy_cost" in c and c["num_minibatches"] is None for c in configs)
+    assert len(ex.import_published(exp, published, log=lambda s: None)) == 4
