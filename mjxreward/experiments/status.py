@@ -15,6 +15,7 @@ import pathlib
 import statistics
 from typing import Mapping, NamedTuple, Sequence
 
+from mjxreward.experiments.experiment import Experiment
 from mjxreward.experiments.spec import DONE, ExperimentSpec, cell_config, cell_name, read_cell_run
 
 
@@ -138,11 +139,9 @@ def experiment_progress(spec: ExperimentSpec, scale: str, out: str | pathlib.Pat
     >>> len(rows), rows[0].state, rows[0].remaining_seconds
     (8, 'not started', None)
     """
-    spec.scale(scale)
-    out = pathlib.Path(out)
+    exp = Experiment.of(spec, scale, out)
     cells = spec.cells()
-    measured = [(c["algorithm"], _measure(c, spec.cell_settings(scale, c), out / "cells" / cell_name(c)))
-                for c in cells]
+    measured = [(c["algorithm"], _measure(c, exp.cell_settings(c), exp.cell_dir(c))) for c in cells]
     rates = _rates(measured)
     result = []
     for cell, (algo, m) in zip(cells, measured):
