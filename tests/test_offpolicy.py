@@ -100,6 +100,11 @@ def test_presets_and_on_policy_fingerprints_unchanged():
     # A setting another agent has is refused, naming those agents.
     with pytest.raises(ValueError, match=r"batch_size is not a setting of algorithm 'ppo' \(it is one of ddpg, sac, td3\)"):
         runner.TrainConfig(scene="toy", algorithm="ppo", batch_size=64)
+    # Another agent's settings are refused, given flat settings beside them or not.
+    for flat in ({}, {"learning_rate": 1e-3}):
+        with pytest.raises(ValueError, match=r"agent settings DDPGSettings are not those of "
+                                             r"algorithm 'ppo' \(PPOSettings\)"):
+            runner.TrainConfig(scene="toy", agent=ddpg.agent, **flat)
 
 
 # ----------------------------------------------------------------------------- ddpg

@@ -18,7 +18,7 @@ import tyro
 from mjxreward.envs.registry import scenes
 from mjxreward.rewards import REWARDS
 from mjxreward.runner.config import ALGORITHMS, SHARED_FIELDS, TrainConfig
-from mjxreward.runner.registry import get_agent
+from mjxreward.runner.registry import get_agent, setting_owners
 
 
 class UsageError(ValueError):
@@ -165,6 +165,15 @@ def merge_repeated(args: list[str], flags=MULTI_FLAGS["train"]) -> list[str]:
     return [x for a in kept for x in ([a, *values[a]] if a in values else [a])]
 
 
+def _option_values(args: list[str]):
+    """``(flag, value)`` for each argument read as an option with a value: ``--flag=value``,
+    or ``--flag`` and the argument after it."""
+    for i, a in enumerate(args):
+        flag, eq, value = a.partition("=")
+        if eq or i + 1 < len(args):
+            yield flag, value if eq else args[i + 1]
+
+
 def check_choices(args: list[str]) -> None:
     """``--scene/--reward/--algorithm`` of ``train`` checked before tyro parses, so a bad
     value gets the one-line error that names the allowed ones."""
@@ -172,10 +181,8 @@ def check_choices(args: list[str]) -> None:
         return
     choices = {"--scene": ("scene", scenes()), "--reward": ("reward", sorted(REWARDS)),
                "--algorithm": ("algorithm", sorted(ALGORITHMS))}
-    for i, a in enumerate(args):
-        flag, eq, value = a.partition("=")
-        if flag in choices and (eq or i + 1 < len(args)):
-            value = value if eq else args[i + 1]
+    for flag, value in _option_values(args):
+        if flag in choices:
             what, allowed = choices[flag]
             if value not in allowed:
                 raise UsageError(f"unknown {what} {value!r}; choose one of {list(allowed)}")
@@ -184,18 +191,15 @@ def check_choices(args: list[str]) -> None:
 def chosen_algorithm(args: list[str]) -> str:
     """The value of the last ``--algorithm`` in ``args`` (``TrainConfig``'s default without)."""
     got = TrainConfig.algorithm
-    for i, a in enumerate(args):
-        flag, eq, value = a.partition("=")
-        if flag == "--algorithm" and (eq or i + 1 < len(args)):
-            got = value if eq else args[i + 1]
+    for flag, value in _option_values(args):
+        if flag == "--algorithm":
+            got = value
     return got
 
 
 def check_agent_options(args: list[str], algorithm: str) -> None:
     """An option of another agent's settings refused in one line that names its agents
     (tyro's own refusal says only that the option is unknown)."""
-    from mjxreward.runner.registry import setting_owners
-
     own, owners = get_agent(algorithm).settings.names(), setting_owners()
     for a in args[1:]:
         flag = a.partition("=")[0]

@@ -205,16 +205,7 @@ class TrainConfig:
 
     def __post_init__(self):
         set_ = functools.partial(object.__setattr__, self)
-        settings = registry.get_agent(self.algorithm).settings  # unknown: lists the known
-        if self.agent is None:
-            set_("agent", settings())
-        elif type(self.agent) is not settings:
-            # A view of the same fields (the CLI's) becomes the class itself; another
-            # agent's settings are refused.
-            need(isinstance(self.agent, settings) and type(self.agent).names() == settings.names(),
-                 f"agent settings {type(self.agent).__name__} are not those of algorithm "
-                 f"{self.algorithm!r} ({settings.__name__})")
-            set_("agent", settings(**self.agent.to_dict()))
+        set_("agent", _settings_of(self.algorithm, self.agent))
         if "population" in self.agent.names() and self.agent.population is not None:
             pop = {str(k): list(v) if isinstance(v, (list, tuple)) else v
                    for k, v in dict(self.agent.population).items()}
@@ -384,6 +375,21 @@ registry.declare_shared_fields(SHARED_FIELDS + ("agent",))
 _dataclass_init = TrainConfig.__init__
 
 
+def _settings_of(algorithm: str, agent: AgentSettings | None) -> AgentSettings:
+    """``agent`` as ``algorithm``'s own settings class (``None``: its defaults). A view of
+    the same fields (the CLI's subclass) becomes the class itself; another agent's
+    settings are refused. An unknown algorithm: the error lists the registered ones."""
+    settings = registry.get_agent(algorithm).settings
+    if agent is None:
+        return settings()
+    if type(agent) is settings:
+        return agent
+    need(isinstance(agent, settings) and type(agent).names() == settings.names(),
+         f"agent settings {type(agent).__name__} are not those of algorithm {algorithm!r} "
+         f"({settings.__name__})")
+    return settings(**agent.to_dict())
+
+
 @functools.wraps(_dataclass_init)
 def _init(self, *args, **kw):
     # TrainConfig(**shared, **agent_settings_by_name): the names that are not fields go
@@ -401,10 +407,7 @@ def _init(self, *args, **kw):
                      f"are {list(SHARED_FIELDS)} and {algorithm!r}'s settings {list(defaults)}")
                 need(False, f"{name} is not a setting of algorithm {algorithm!r} (it is one of "
                      f"{', '.join(owners)}); leave it unset, got {v!r}")
-        base = kw.get("agent")
-        if base is None or type(base) is not settings:
-            base = settings(**(base.to_dict() if isinstance(base, settings) else {}))
-        kw["agent"] = base.replace(**{k: defaults[k] if v is None else v
+        kw["agent"] = _settings_of(algorithm, kw.get("agent")).replace(**{k: defaults[k] if v is None else v
                                       for k, v in flat.items() if k in defaults})
     _dataclass_init(self, *args, **kw)
 
