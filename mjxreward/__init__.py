@@ -6,7 +6,8 @@ registry) -> ``runner`` (config, the agent registry, the compiled program base, 
 training loop, run directories, checkpoints) <- ``agents`` (PPO/A2C, DDPG, SAC: each
 registers itself) -> ``evaluation`` (the arm's per-layout episodes and recordings) ->
 ``experiments`` (the paper's tables: specs, runs, statistics, reports), with ``viz``
-(plots, videos), ``bench`` and ``cli`` on top.
+(plots, videos), ``evidence``, ``cluster`` (Ray and SLURM executors), ``bench`` and ``cli``
+on top.
 
 The names below are the user's API. They load on first use, so ``import
 mjxreward.rewards`` stays pure ``jnp``: no Brax, no MuJoCo, no change to ``XLA_FLAGS``

@@ -24,7 +24,8 @@ import ray.cloudpickle  # noqa: E402
 from mjxreward import experiments as ex  # noqa: E402
 from mjxreward.envs import register_scene
 from mjxreward.envs.toy import make_toy
-from mjxreward.experiments import celltask, cluster
+from mjxreward import cluster
+from mjxreward.experiments import celltask
 from mjxreward.experiments.executors import LocalExecutor
 from mjxreward.runner.rundir import checkpoint_steps
 

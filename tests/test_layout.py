@@ -189,7 +189,7 @@ def test_every_public_function_and_class_has_a_doctest_example():
 #: The 0.1 modules at the package root, removed in 0.3 (their names live in the subpackages).
 # (0.1's mjxreward.stats module is gone; the name is the pure statistics package now.)
 OLD_MODULES = ("training", "offpolicy", "env", "scene", "train_toy", "checkpoint",
-               "analysis", "plots", "rendering")
+               "analysis", "plots", "rendering", "experiments.cluster")
 
 
 def test_the_package_root_holds_only_the_face_and_the_old_paths_are_gone():

@@ -68,7 +68,7 @@ def test_sizing_rule_on_table5_under_the_exact_median_ends():
     # <= 0.625%), which leaves the cell 1.25% - 12/2048 = 0.66%: rank 10 of 10, the censored
     # seed (P(X >= 9) = 11/1024 = 1.07% > 0.66%), so the cell alone no longer sizes a
     # budget: it would need more seeds first.
-    from mjxreward.experiments import sizing
+    from mjxreward.stats import sizing
 
     spec = ex.load_spec("table5")
     rows, _ = ex.read_curves(RESULTS / "table5" / "curves.csv", spec.cells())

@@ -485,7 +485,7 @@ def test_the_statistics_import_no_jax_and_nothing_else_of_the_package():
     allowed = {"numpy", "scipy", "lifelines", "rliable"}
     folder = pathlib.Path(stats.__file__).parent
     assert sorted(p.name for p in folder.glob("*.py")) == [
-        "__init__.py", "aggregates.py", "curves.py", "exact.py", "permutation.py"]
+        "__init__.py", "aggregates.py", "curves.py", "exact.py", "permutation.py", "sizing.py"]
     for path in folder.glob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
             names = ([a.name for a in node.names] if isinstance(node, ast.Import)

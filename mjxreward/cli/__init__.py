@@ -206,7 +206,7 @@ def experiment(
       slurm_cluster: slurm: `local` runs the jobs here (a dry run of the SLURM path).
     """
     from mjxreward import experiments
-    from mjxreward.experiments.cluster import executor_from_options
+    from mjxreward.cluster import executor_from_options
 
     spec = experiments.load_spec(name)
     if only:
@@ -222,7 +222,7 @@ def experiment(
         print(f"report: {experiments.rebuild(spec, out, scale)}")
         return
     if status:
-        if not (out / "cells").is_dir():
+        if not experiments.cells_dir(out).is_dir():
             raise UsageError(f"--out {str(out)!r} holds no experiment (no cells/ folder); "
                              "give the --out of an earlier mjxreward experiment")
         print(experiments.format_progress(experiments.experiment_progress(spec, scale, out), workers))
@@ -237,7 +237,7 @@ def experiment(
     if publish is not None:
         experiments.run.check_publish_tree(out, publish)
     for src in share_from:
-        if not (src / "cells").is_dir():
+        if not experiments.cells_dir(src).is_dir():
             raise UsageError(f"--share-from {str(src)!r} is not an experiment folder (no "
                              "cells/ in it), e.g. runs/table5-default")
     if import_from is not None:

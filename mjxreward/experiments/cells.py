@@ -39,7 +39,7 @@ import shutil
 from typing import Callable, Mapping, Sequence
 
 from mjxreward.experiments.experiment import Experiment
-from mjxreward.experiments.spec import DONE, cell_config, cell_name, read_rows
+from mjxreward.experiments.spec import DONE, cell_config, cell_name, cells_dir, read_rows
 from mjxreward.runner.config import TrainConfig
 
 #: Marks an extension folder whose rows were merged into its cell.
@@ -218,9 +218,9 @@ def share_cells(exp: Experiment, sources: Sequence[str | pathlib.Path],
     """
     found = []
     for src in map(pathlib.Path, sources):
-        if not (src / "cells").is_dir():
+        if not cells_dir(src).is_dir():
             raise FileNotFoundError(f"{str(src)!r} is not an experiment folder (no cells/ in it)")
-        found += [d for d in sorted((src / "cells").iterdir()) if (d / DONE).exists()]
+        found += [d for d in sorted(cells_dir(src).iterdir()) if (d / DONE).exists()]
     copied = []
     for cell in exp.spec.cells():
         run_dir = exp.cell_dir(cell)

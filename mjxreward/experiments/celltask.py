@@ -1,6 +1,6 @@
 """One cell's task on a cluster: where it runs, it checks the shared storage, takes the
 cell's lease, trains (resuming), writes ``DONE`` and records the attempt. The executors of
-:mod:`mjxreward.experiments.cluster` submit :func:`run_cell_task`; the runner's provenance
+:mod:`mjxreward.cluster` submit :func:`run_cell_task`; the runner's provenance
 reads :func:`read_attempts`.
 
 Files, all in the experiment folder on storage every node sees: ``out/STOP`` (written when

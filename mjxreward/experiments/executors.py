@@ -8,8 +8,8 @@ extensions and writes the provenance and the report, the same for every executor
 
 * :class:`LocalExecutor`: this process (``workers=1``) or worker processes of its own,
   pinned to this machine's cores (the default);
-* :class:`~mjxreward.experiments.cluster.RayExecutor` and
-  :class:`~mjxreward.experiments.cluster.SlurmExecutor` (``mjxreward.experiments.cluster``):
+* :class:`~mjxreward.cluster.RayExecutor` and
+  :class:`~mjxreward.cluster.SlurmExecutor` (``mjxreward.cluster``):
   one task per cell on a Ray cluster, or one SLURM job per cell through submitit.
 """
 
@@ -27,7 +27,7 @@ from mjxreward.experiments.spec import DONE
 from mjxreward.runner.signals import SignalGuard, defer_stop_signals, stop_requested
 
 TrainCell = Callable[[Mapping, Mapping, pathlib.Path], None]
-# A cell's record of the tasks that trained it on a cluster (mjxreward.experiments.cluster).
+# A cell's record of the tasks that trained it on a cluster (mjxreward.cluster).
 ATTEMPTS = "attempts.jsonl"
 
 

@@ -12,7 +12,7 @@ import dataclasses
 import pathlib
 from typing import Any, Mapping, NamedTuple, Sequence
 
-from mjxreward.experiments.spec import ExperimentSpec, cell_name, load_spec
+from mjxreward.experiments.spec import ExperimentSpec, cell_dir, load_spec
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,7 +55,7 @@ class Experiment:
 
     def cell_dir(self, cell: Mapping[str, Any]) -> pathlib.Path:
         """The run directory of ``cell``."""
-        return self.out / "cells" / cell_name(cell)
+        return cell_dir(self.out, cell)
 
 
 class Part(NamedTuple):

@@ -27,7 +27,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from mjxreward.experiments.spec import read_rows
+from mjxreward.experiments.spec import CELLS, cell_dir, read_rows
 from mjxreward.stats import fmt_fraction
 
 #: Where the scores live, under an experiment's directory (and a published copy of it).
@@ -62,7 +62,7 @@ def refuse_fresh_for_tuning(run_dir: str | os.PathLike) -> None:
     from mjxreward.experiments.spec import load_spec
 
     run_dir = pathlib.Path(run_dir)
-    if run_dir.parent.name != "cells":
+    if run_dir.parent.name != CELLS:
         return
     prov = _read(run_dir.parent.parent / "provenance.json") or {}
     name = prov.get("experiment")
@@ -261,7 +261,7 @@ def heldout_progress(out: str | os.PathLike, names: Sequence[str], n: int,
     out = pathlib.Path(out)
     lines = []
     for name in names:
-        trained = _trained(out / "cells" / name)
+        trained = _trained(cell_dir(out, name))
         if not trained:
             lines.append(f"{name}: not trained yet")
             continue

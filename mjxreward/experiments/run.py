@@ -23,7 +23,7 @@ from mjxreward.experiments.experiment import Experiment, Part
 from mjxreward.experiments.populations import group_populations, split_populations
 from mjxreward.experiments.report import rebuild_report, write_report
 from mjxreward.experiments.spec import (DONE, ExperimentSpec, available_algorithms, cell_config,
-                                        cell_name, load_spec, read_cell_run)
+                                        cell_dir, cell_name, cells_dir, load_spec, read_cell_run)
 from mjxreward.runner.loop import train
 from mjxreward.runner.rundir import command_line, git_revision, machine, tree_clean, versions
 from mjxreward.runner.signals import defer_stop_signals, stop_requested
@@ -79,8 +79,8 @@ def run_experiment(
       command: the command line recorded in ``provenance.json`` (default: this
         process's own).
       executor: where the cells train (default: :class:`LocalExecutor` with
-        ``workers``); e.g. :class:`~mjxreward.experiments.cluster.RayExecutor` or
-        :class:`~mjxreward.experiments.cluster.SlurmExecutor`. Skipping, resuming, the
+        ``workers``); e.g. :class:`~mjxreward.cluster.RayExecutor` or
+        :class:`~mjxreward.cluster.SlurmExecutor`. Skipping, resuming, the
         provenance and the report are the same on every executor.
 
     Returns:
@@ -95,7 +95,7 @@ def run_experiment(
     exp = Experiment.of(spec, scale, out)  # an unknown scale fails before anything runs
     spec, out = exp.spec, exp.out
     spec.heldout_sets(scale)  # so does a held-out set the spec may not score on
-    (out / "cells").mkdir(parents=True, exist_ok=True)
+    cells_dir(out).mkdir(parents=True, exist_ok=True)
     cells = spec.cells()
     algos = available_algorithms() if train_cell is default_train_cell else None
     todo = []
@@ -172,14 +172,14 @@ def _score_heldout(cells, out: pathlib.Path, n: int, log, sets: Sequence[str] = 
     try:
         for cell in cells:
             name = cell_name(cell)
-            run = read_cell_run(out / "cells" / name)
+            run = read_cell_run(cell_dir(out, name))
             if run is None or not run.done:
                 continue  # not trained to the end (failed or stopped): scored once it is
             if run.source is not None:
                 log(f"{name}: no held-out score (curves from {run.source}, no trained policy here)")
                 continue
             for layouts in sets:
-                score_cell(out / "cells" / name, out / SET_DIRS[layouts] / name, n, log,
+                score_cell(cell_dir(out, name), out / SET_DIRS[layouts] / name, n, log,
                            stop=stop_requested, layouts=layouts)
                 asked = stop_requested()
                 if asked is not None:
@@ -402,7 +402,7 @@ def write_provenance(exp: Experiment, cells: Sequence[Mapping], part: Part,
             continue  # this part's own start record, replaced below
         if old.get("status") == "running":
             t0 = datetime.datetime.fromisoformat(old["started"]).timestamp()
-            wrote = {c: _last_write(out / "cells" / c, t0) for c in old["cells_trained"]}
+            wrote = {c: _last_write(cell_dir(out, c), t0) for c in old["cells_trained"]}
             wrote = {c: t for c, t in wrote.items() if t is not None}
             end = max(wrote.values(), default=t0)
             old = {**old, "status": "killed", "finished": iso(end), "wall_seconds": round(end - t0, 1),
@@ -411,7 +411,7 @@ def write_provenance(exp: Experiment, cells: Sequence[Mapping], part: Part,
     git = part.git or git_revision()
     names = [cell_name(c) for c in part.trained]
     if status == "stopped":  # the cells it reached, not the ones it would have trained
-        names = [c for c in names if _last_write(out / "cells" / c, started) is not None]
+        names = [c for c in names if _last_write(cell_dir(out, c), started) is not None]
     record = {"id": part_id, "command": part.command or command_line(),
             "status": "running" if finished is None else status,
             "started": iso(started), "finished": None if finished is None else iso(finished),

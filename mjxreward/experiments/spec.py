@@ -417,6 +417,29 @@ def cell_name(cell: Mapping[str, Any]) -> str:
     return "_".join(f"{k}-{v}" for k, v in cell.items())
 
 
+CELLS = "cells"  # the folder of an experiment's cells, under its output folder
+
+
+def cells_dir(out: str | pathlib.Path) -> pathlib.Path:
+    """The folder that holds every cell's run directory of the experiment in ``out``.
+
+    >>> cells_dir("runs/table5-smoke").as_posix()
+    'runs/table5-smoke/cells'
+    """
+    return pathlib.Path(out) / CELLS
+
+
+def cell_dir(out: str | pathlib.Path, cell: Mapping[str, Any] | str) -> pathlib.Path:
+    """The run directory of ``cell`` (a grid cell, or its :func:`cell_name`) in ``out``.
+
+    >>> cell_dir("runs/t", {"scene": "A", "reward": "sa"}).as_posix()
+    'runs/t/cells/scene-A_reward-sa'
+    >>> cell_dir("runs/t", "scene-A_reward-sa") == cell_dir("runs/t", {"scene": "A", "reward": "sa"})
+    True
+    """
+    return cells_dir(out) / (cell if isinstance(cell, str) else cell_name(cell))
+
+
 def read_rows(run_dir: pathlib.Path) -> list[dict]:
     """The ``metrics.jsonl`` rows of a cell's run directory (``[]`` before it has any).
 

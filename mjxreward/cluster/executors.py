@@ -1,5 +1,10 @@
 """Experiment grids on a cluster: one Ray task, or one SLURM job (through submitit), per cell.
 
+The optional ``cluster`` extra's room, above :mod:`mjxreward.experiments`: the grids,
+cells and this machine's workers are there; here are the executors that send cells to other
+nodes (:class:`RayExecutor`, :class:`SlurmExecutor`), and :func:`executor_for`, which names
+every executor, this machine's included.
+
 The runner's guarantees hold here as on this machine's workers, because a cell's state
 lives in its folder, not in the experiment's process:
 
@@ -30,11 +35,8 @@ import signal
 import time
 from typing import Callable, Mapping, Sequence
 
-from mjxreward.experiments.celltask import (LEASE, LEASE_TTL, STOP, StorageError,  # noqa: F401
-                                            read_lease, token_path, write_lease,
-                                            check_shared_storage, read_attempts,
-                                            run_cell_task, take_lease)
-from mjxreward.experiments.executors import CellInterrupted, Executor
+from mjxreward.experiments.celltask import STOP, check_shared_storage, run_cell_task, token_path
+from mjxreward.experiments.executors import CellInterrupted, Executor, LocalExecutor
 from mjxreward.runner.signals import SignalGuard
 
 
@@ -351,8 +353,6 @@ def executor_for(name: str, **options) -> Executor:
     ...
     ValueError: unknown executor 'mpi'; have ['local', 'ray', 'slurm']
     """
-    from mjxreward.experiments.executors import LocalExecutor
-
     kinds = {"local": LocalExecutor, "ray": RayExecutor, "slurm": SlurmExecutor}
     if name not in kinds:
         raise ValueError(f"unknown executor {name!r}; have {sorted(kinds)}")
@@ -384,6 +384,4 @@ def executor_from_options(name: str, workers: int = 1, address: str | None = Non
     return executor_for(name, **options[name])
 
 
-__all__ = ["LEASE", "LEASE_TTL", "STOP", "ClusterExecutor", "RayExecutor", "SlurmExecutor",
-           "StorageError", "check_shared_storage", "executor_for", "executor_from_options", "read_attempts",
-           "run_cell_task", "take_lease"]
+__all__ = ["ClusterExecutor", "RayExecutor", "SlurmExecutor", "executor_for", "executor_from_options"]
