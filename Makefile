@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 export JAX_COMPILATION_CACHE_DIR ?= $(CURDIR)/.jax_cache
 export JAX_PLATFORMS ?= cpu
 
-.PHONY: venv venv-mplib test test-fast train bench clean
+.PHONY: venv venv-mplib test test-fast test-profile train bench clean
 
 venv: $(VENV)/.installed
 
@@ -35,6 +35,17 @@ test: venv
 	@start=$$(date +%s); \
 	$(PY) -m pytest -n 2 --dist loadgroup -q --durations=15 --nbmake --nbmake-timeout=1800 notebooks tests mjxreward; \
 	status=$$?; echo "make test: $$(( $$(date +%s) - start )) s wall, pytest exit status $$status"; exit $$status
+
+# Where the suite's time goes (tests/suite_profile.py): `make test`'s pytest command with a cold
+# compilation cache, each test's phases and each XLA compile (cache hit or miss) recorded
+# into runs/suite-profile, then the tables (busy time per worker, per file, per test; compile
+# time per module and per test). For work on the suite's time, not for CI.
+PROFILE := $(CURDIR)/runs/suite-profile
+test-profile: venv
+	@rm -rf $(PROFILE)
+	-SUITE_PROFILE_DIR=$(PROFILE) JAX_COMPILATION_CACHE_DIR=$(PROFILE)/jax_cache PYTHONPATH=$(CURDIR)/tests \
+	  $(PY) -m pytest -p suite_profile -n 2 --dist loadgroup -q --nbmake --nbmake-timeout=1800 notebooks tests mjxreward
+	$(PY) tests/suite_profile.py $(PROFILE)
 
 # The edit loop: the rewards, statistics, layout, docs and scene tests and every doctest,
 # none of which trains. CI runs the full `make test`.

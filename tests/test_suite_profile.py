@@ -1,0 +1,48 @@
+"""tests/suite_profile.py (``make test-profile``) records what it says: per-test phases, and
+each compile with its cache key and whether the persistent cache had it."""
+
+import json
+import os
+import pathlib
+import re
+import subprocess
+import sys
+
+HERE = pathlib.Path(__file__).resolve().parent
+
+_TEST = """
+import jax, jax.numpy as jnp
+
+def test_compiles_twice_the_same_program():
+    f = lambda x: jnp.sin(x) * 2.0
+    jax.jit(f)(jnp.ones(3)).block_until_ready()
+    jax.clear_caches()  # the in-memory cache forgets; the persistent one answers
+    jax.jit(f)(jnp.ones(3)).block_until_ready()
+"""
+
+
+def test_the_profile_records_phases_and_compiles_with_their_cache_hits(tmp_path):
+    (tmp_path / "test_probe.py").write_text(_TEST)
+    out = tmp_path / "profile"
+    env = dict(os.environ, SUITE_PROFILE_DIR=str(out), PYTHONPATH=str(HERE),
+               JAX_COMPILATION_CACHE_DIR=str(tmp_path / "cache"), JAX_PLATFORMS="cpu",
+               JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
+               JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
+    p = subprocess.run([sys.executable, "-m", "pytest", "-p", "suite_profile", "-q", "-p",
+                        "no:cacheprovider", str(tmp_path / "test_probe.py")], cwd=tmp_path,
+                       env=env, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
+    times = [json.loads(line) for line in (out / "times-main.jsonl").read_text().splitlines()]
+    assert [t["when"] for t in times] == ["setup", "call", "teardown"]
+    assert all(t["test"].endswith("::test_compiles_twice_the_same_program") for t in times)
+    compiles = [json.loads(line) for line in (out / "compiles-main.jsonl").read_text().splitlines()]
+    mine = [c for c in compiles if c["module"] == "jit__lambda"]
+    assert [c["hit"] for c in mine] == [False, True] and mine[0]["key"] == mine[1]["key"]
+    sys.path.insert(0, str(HERE))
+    try:
+        import suite_profile
+    finally:
+        sys.path.remove(str(HERE))
+    text = suite_profile.report(out)
+    assert "worker main: busy" in text and "jit__lambda" in text
+    assert re.search(r"hits [1-9]", text), text
