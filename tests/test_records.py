@@ -1,6 +1,7 @@
 """Per-query planner records: OMPL's benchmark log format, read back and by OMPL's parser."""
 
 import math
+import pathlib
 import sqlite3
 
 import numpy as np
@@ -65,7 +66,8 @@ def test_tables_from_records_by_hand():
     # OMPL: 2 of 3 solved; paths 1.25 and 0.75 -> median 1.0; times 0.25, 0.5, 1.0 ->
     # median 0.5, p95 = 0.5 + 0.9 * (1.0 - 0.5) = 0.95 (linear interpolation).
     assert f["ompl-tuned"] == {"queries": 3, "success": pytest.approx(2 / 3), "ee_path_median": 1.0,
-                               "time_median": 0.5, "time_p95": pytest.approx(0.95)}
+                               "time_median": 0.5, "time_p95": pytest.approx(0.95),
+                               "duration_median": None, "jerk_median": None}  # not measured in RECS
     # Layout 0 both; layout 1 only the policy; layout 2 only OMPL: 1 discordant each way,
     # so McNemar's exact p is 1.
     assert paired(RECS, "ompl-tuned", "policy") == {"layouts": 3, "both": 1, "only_a": 1, "only_b": 1,
@@ -168,3 +170,15 @@ def test_success_by_a_per_layout_number_counts_each_layout_in_one_bin():
     assert best_clearance(a + b) == {0: 0.02, 2: 0.03, 3: 0.02, 4: 0.02, 5: 0.04, 6: 0.05}
     with pytest.raises(ValueError, match=r"edges must be at least two increasing numbers, got \[0.3, 0.3\]"):
         by_feature(a, values, [0.3, 0.3])
+
+
+def test_a_log_of_before_the_execution_figures_reads_with_them_unset():
+    """A published log of eight properties (written before duration and jerk existed)
+    reads back by its own property names: every other field as written, these NaN."""
+    log = (pathlib.Path(__file__).resolve().parents[1] / "results" / "planner" / "range_tuning"
+           / "range_0.5.log")
+    assert "squared jerk" not in log.read_text()
+    recs = read_log(log)
+    assert len(recs) == 300 and any(r.solved for r in recs)
+    assert all(math.isnan(r.duration) and math.isnan(r.jerk) for r in recs)
+    assert summarize(recs)[recs[0].planner]["jerk_median"] is None

@@ -320,6 +320,7 @@ def query_records(scene, layouts, planned: dict | None = None, policy=None, sing
     from mjxreward.bench.records import QueryRecord, path_measures
     from mjxreward.planners import hybrid as hybrid_lib
     from mjxreward.planners.kinematics import ArmKinematics
+    from mjxreward.planners.smoothness import smoothness
 
     n = len(np.asarray(layouts.target))
     counts = (np.asarray(layouts.active).sum(-1) if hasattr(layouts, "active")
@@ -331,9 +332,10 @@ def query_records(scene, layouts, planned: dict | None = None, policy=None, sing
         k = int(counts[i])
         for name, rows in (planned or {}).items():
             r = rows[i]
-            jl, cl = path_measures(kin, r.joint_path if r.success else None)
+            path = r.joint_path if r.success else None
+            jl, cl = path_measures(kin, path)
             out.append(QueryRecord(name, i, k, bool(r.success), float(r.seconds),
-                                   float(r.path_length), jl, cl, r.reason))
+                                   float(r.path_length), jl, cl, r.reason, *smoothness(path)))
         if policy is not None:
             t0 = time.perf_counter()
             path = hybrid_lib.proposal(policy["qpos"][i], policy["success"][i])
@@ -346,12 +348,13 @@ def query_records(scene, layouts, planned: dict | None = None, policy=None, sing
             dense = hybrid_lib.dense_path(path) if ok else None
             jl, cl = path_measures(kin, dense)
             ee = kin.ee_path_length(dense) if ok else float("nan")
-            out.append(QueryRecord("policy", i, k, ok, spent, ee, jl, cl, why))
+            out.append(QueryRecord("policy", i, k, ok, spent, ee, jl, cl, why, *smoothness(dense)))
         if hybrid_rows is not None:
             h = hybrid_rows[i]
-            jl, cl = path_measures(kin, hybrid_lib.dense_path(h.joint_path) if h.success else None)
+            path = hybrid_lib.dense_path(h.joint_path) if h.success else None
+            jl, cl = path_measures(kin, path)
             out.append(QueryRecord("hybrid", i, k, bool(h.success), float(h.seconds) + float(single[i]),
-                                   float(h.path_length), jl, cl, h.reason))
+                                   float(h.path_length), jl, cl, h.reason, *smoothness(path)))
     return out
 
 
@@ -360,11 +363,12 @@ def _records_tables(records) -> None:
     from mjxreward.bench.records import paired, summarize
 
     print(f"{'from the per-query records':28}{'queries':>8}{'success':>9}{'path (m)':>10}"
-          f"{'time median (s)':>17}{'p95 (s)':>10}")
+          f"{'time median (s)':>17}{'p95 (s)':>10}{'exec. (s)':>11}{'jerk':>10}")
+    fmt = lambda v, spec: "–" if v is None else format(v, spec)  # noqa: E731
     for p, f in summarize(records).items():
-        path = "–" if f["ee_path_median"] is None else f"{f['ee_path_median']:.3f}"
-        print(f"  {p:26}{f['queries']:>8}{f['success']:>9.3f}{path:>10}{f['time_median']:>17.4f}"
-              f"{f['time_p95']:>10.4f}")
+        print(f"  {p:26}{f['queries']:>8}{f['success']:>9.3f}{fmt(f['ee_path_median'], '.3f'):>10}"
+              f"{f['time_median']:>17.4f}{f['time_p95']:>10.4f}{fmt(f['duration_median'], '.2f'):>11}"
+              f"{fmt(f['jerk_median'], '.3g'):>10}")
     names = list(dict.fromkeys(r.planner for r in records))
     for i, a in enumerate(names):
         for b in names[i + 1:]:

@@ -39,6 +39,9 @@ class QueryRecord(NamedTuple):
       joint_path_length: the joint-space path length, rad (NaN unsolved).
       clearance: the smallest clearance along the path's checked states, m (NaN unsolved).
       reason: why it failed ("" when solved).
+      duration: the path executed from rest to rest at the arm's top joint speed, s (NaN
+        unsolved; :func:`mjxreward.planners.smoothness.smoothness`).
+      jerk: that execution's dimensionless squared jerk (NaN unsolved; same function).
     """
 
     planner: str
@@ -50,12 +53,14 @@ class QueryRecord(NamedTuple):
     joint_path_length: float = math.nan
     clearance: float = math.nan
     reason: str = ""
+    duration: float = math.nan
+    jerk: float = math.nan
 
 
 # Property names and SQL types in the log, in record order after ``planner``.
 _PROPS = (("layout", "INTEGER"), ("obstacles", "INTEGER"), ("solved", "BOOLEAN"), ("time", "REAL"),
           ("ee path length", "REAL"), ("joint path length", "REAL"), ("clearance", "REAL"),
-          ("reason", "ENUM"))
+          ("reason", "ENUM"), ("execution time", "REAL"), ("squared jerk", "REAL"))
 
 
 def _fmt(v) -> str:
@@ -123,7 +128,8 @@ def write_log(path, records: Sequence[QueryRecord], experiment: str, time_limit:
         lines.append(f"{len(runs[p])} runs")
         for r in runs[p]:
             vals = [r.layout, r.obstacles, bool(r.solved), float(r.time), float(r.ee_path_length),
-                    float(r.joint_path_length), float(r.clearance), reasons.index(r.reason)]
+                    float(r.joint_path_length), float(r.clearance), reasons.index(r.reason),
+                    float(r.duration), float(r.jerk)]
             lines.append("".join(_fmt(v) + "; " for v in vals))
         lines.append(".")
     with open(path, "w") as f:
@@ -131,23 +137,30 @@ def write_log(path, records: Sequence[QueryRecord], experiment: str, time_limit:
 
 
 def read_log(path) -> list[QueryRecord]:
-    """The records of a log that :func:`write_log` wrote, in its order."""
+    """The records of a log that :func:`write_log` wrote, in its order. Properties are read
+    by the names the log declares, so a log written before a property existed reads back
+    with that field at its default (NaN)."""
     with open(path) as f:
         lines = f.read().splitlines()
     i = lines.index("1 enum types") + 1
     reasons = [""] + lines[i].split("|")[2:]
     n_planners = int(lines[i + 1].split()[0])
     i += 2
+    field = dict(zip((name for name, _ in _PROPS), QueryRecord._fields[1:]))
+    cast = {"layout": int, "obstacles": int, "solved": lambda v: v == "1",
+            "reason": lambda v: reasons[int(v)]}
     out = []
     for _ in range(n_planners):
         name = lines[i]
         i += 2 + int(lines[i + 1].split()[0])
-        i += 1 + int(lines[i].split()[0])
+        n_props = int(lines[i].split()[0])
+        names = [" ".join(line.split()[:-1]) for line in lines[i + 1:i + 1 + n_props]]
+        i += 1 + n_props
         n = int(lines[i].split()[0])
         for line in lines[i + 1:i + 1 + n]:
-            v = line.split("; ")[:-1]
-            out.append(QueryRecord(name, int(v[0]), int(v[1]), v[2] == "1", float(v[3]), float(v[4]),
-                                   float(v[5]), float(v[6]), reasons[int(v[7])]))
+            values = dict(zip(names, line.split("; ")[:-1]))
+            kw = {field[k]: cast.get(field[k], float)(v) for k, v in values.items() if k in field}
+            out.append(QueryRecord(name, **kw))
         i += n + 2  # the runs, then "."
     return out
 
@@ -174,11 +187,15 @@ def path_measures(kin, joint_path) -> tuple[float, float]:
 
 def summarize(records: Sequence[QueryRecord]) -> dict:
     """Per planner: queries, success fraction, the median end-effector path over its solved
-    queries, and the median and 95th percentile of the per-query wall time.
+    queries, the median and 95th percentile of the per-query wall time, and the medians
+    over its solved queries of the rest-to-rest execution time and the squared jerk (None
+    where no solved query has them: logs written before they were measured).
 
-    >>> rs = [QueryRecord("a", 0, 1, True, 0.1, 1.0), QueryRecord("a", 1, 1, False, 0.3)]
-    >>> summarize(rs)["a"]
-    {'queries': 2, 'success': 0.5, 'ee_path_median': 1.0, 'time_median': 0.2, 'time_p95': 0.29}
+    >>> rs = [QueryRecord("a", 0, 1, True, 0.1, 1.0, duration=1.5, jerk=720.0),
+    ...       QueryRecord("a", 1, 1, False, 0.3)]
+    >>> summarize(rs)["a"]  # doctest: +NORMALIZE_WHITESPACE
+    {'queries': 2, 'success': 0.5, 'ee_path_median': 1.0, 'time_median': 0.2, 'time_p95': 0.29,
+     'duration_median': 1.5, 'jerk_median': 720.0}
     """
     out = {}
     for p in dict.fromkeys(r.planner for r in records):
@@ -188,6 +205,9 @@ def summarize(records: Sequence[QueryRecord]) -> dict:
         out[p] = {"queries": len(rs), "success": float(np.mean([r.solved for r in rs])),
                   "ee_path_median": float(np.median(solved)) if solved else None,
                   "time_median": float(np.median(t)), "time_p95": round(float(np.percentile(t, 95)), 12)}
+        for key, name in (("duration_median", "duration"), ("jerk_median", "jerk")):
+            v = [getattr(r, name) for r in rs if r.solved and not math.isnan(getattr(r, name))]
+            out[p][key] = float(np.median(v)) if v else None
     return out
 
 
