@@ -11,7 +11,9 @@ from hypothesis import strategies as st
 
 from mjxreward.bench.records import (QueryRecord, by_difficulty, paired, paired_lengths, read_log, success_by_time,
                                      summarize, write_log)
+from mjxreward.bench.tables import tables
 from mjxreward.planners import ompl_adapter
+from mjxreward.stats import clopper_pearson
 
 RECS = [
     QueryRecord("ompl-tuned", 0, 1, True, 0.5, 1.25, 2.0, 0.01),
@@ -182,3 +184,27 @@ def test_a_log_of_before_the_execution_figures_reads_with_them_unset():
     assert len(recs) == 300 and any(r.solved for r in recs)
     assert all(math.isnan(r.duration) and math.isnan(r.jerk) for r in recs)
     assert summarize(recs)[recs[0].planner]["jerk_median"] is None
+
+
+def test_bench_tables_rebuilds_the_tables_from_logs(tmp_path, capsys):
+    """``mjxreward bench tables`` reads the logs alone: its rows equal the records' own
+    figures, its interval the exact one (3 of 4: the upper end is 0.975 ** (1 / 4) by hand,
+    the Beta(4, 1) quantile), and a planner in two logs keeps one row per log."""
+    from mjxreward import cli
+
+    one, two = tmp_path / "one.log", tmp_path / "two.log"
+    write_log(one, RECS, "demo", 1.0, 0, "one")
+    write_log(two, [r for r in RECS if r.planner == "policy"], "demo", 1.0, 1, "two")
+    cli.main(["bench", "tables", str(one), str(two)])
+    out = capsys.readouterr().out
+    row = next(line for line in out.splitlines() if line.startswith("| ompl-tuned |"))
+    lo, hi = clopper_pearson(2, 3)
+    assert f"2/3 0.667 [{lo:.3f}, {hi:.3f}]" in row and "| 1.000 / 0.000 / 1.000 |" in row
+    assert "| 1.000 | 0.500 / 0.950 |" in row  # hand path median, time median / p95 (by hand above)
+    assert "| policy (one) |" in out and "| policy (two) |" in out
+    assert "| ompl-tuned vs policy (one) | 3 | 1 / 1 / 0 | 1 |" in out
+    assert round(0.975 ** 0.25, 3) == 0.994 and "[0.194, 0.994]" in tables(
+        [QueryRecord("a", i, 1, ok, 0.1) for i, ok in enumerate([1, 1, 0, 1])])
+    with pytest.raises(SystemExit) as e:
+        cli.main(["bench", "tables", str(tmp_path / "missing.log")])
+    assert e.value.code == 2 and "no such log" in capsys.readouterr().err
