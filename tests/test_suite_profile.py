@@ -24,7 +24,10 @@ def test_compiles_twice_the_same_program():
 def test_the_profile_records_phases_and_compiles_with_their_cache_hits(tmp_path):
     (tmp_path / "test_probe.py").write_text(_TEST)
     out = tmp_path / "profile"
-    env = dict(os.environ, SUITE_PROFILE_DIR=str(out), PYTHONPATH=str(HERE),
+    # The child pytest is no xdist worker, even when this test runs in one (the plugin
+    # names its files by PYTEST_XDIST_WORKER).
+    parent = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST_XDIST")}
+    env = dict(parent, SUITE_PROFILE_DIR=str(out), PYTHONPATH=str(HERE),
                JAX_COMPILATION_CACHE_DIR=str(tmp_path / "cache"), JAX_PLATFORMS="cpu",
                JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
                JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
