@@ -341,9 +341,11 @@ def test_bench_planner_hybrid_charges_each_query_its_own_rollout(monkeypatch, tm
     monkeypatch.setattr(evaluation, "evaluate_layouts", fake_rollout)
     planner.main(["--run", str(tmp_path), "--layouts", "2", "--config", "tuned", "--hybrid",
                   "--ompl-seed", "7", "--json", str(tmp_path / "hy.json"),
-                  "--records", str(tmp_path / "hy.log")])
+                  "--records", str(tmp_path / "hy.log"), "--also", "region-bitstar"])
     doc = json.loads((tmp_path / "hy.json").read_text())
-    assert seeds == [7] and doc["ompl_seed"] == 7  # seeded once, before the queries
+    # Seeded before the queries, and again before the extra configuration's (as if alone).
+    assert seeds == [7, 7] and doc["ompl_seed"] == 7
+    assert doc["also"]["region-bitstar"]["success"] == 1.0
     h = doc["hybrid"]
     assert (h["success"], h["from_policy"], h["from_ompl"]) == (1.0, 1, 1)
     assert h["reasons"] == {"the policy did not reach the target": 1}
@@ -357,11 +359,15 @@ def test_bench_planner_hybrid_charges_each_query_its_own_rollout(monkeypatch, tm
     from mjxreward.bench.records import read_log
 
     recs = {(r.planner, r.layout): r for r in read_log(tmp_path / "hy.log")}
-    assert sorted(recs) == [("hybrid", 0), ("hybrid", 1), ("ompl-tuned", 0), ("ompl-tuned", 1),
+    assert sorted(recs) == [("hybrid", 0), ("hybrid", 1), ("ompl-region-bitstar", 0),
+                            ("ompl-region-bitstar", 1), ("ompl-tuned", 0), ("ompl-tuned", 1),
                             ("policy", 0), ("policy", 1)]
     assert [recs["ompl-tuned", i].time for i in (0, 1)] == [0.25, 0.25]
     assert recs["policy", 0].solved and 0.1 <= recs["policy", 0].time < 0.2
     assert recs["policy", 0].joint_path_length == 0.0 and recs["policy", 0].clearance > 0
+    # A path of zero length executes in no time; an unsolved query has no execution figures.
+    assert (recs["policy", 0].duration, recs["policy", 0].jerk) == (0.0, 0.0)
+    assert np.isnan(recs["policy", 1].duration) and np.isnan(recs["policy", 1].jerk)
     assert not recs["policy", 1].solved and recs["policy", 1].reason == "did not reach the target"
     assert 0.3 <= recs["policy", 1].time < 0.4
     assert recs["hybrid", 1].solved and recs["hybrid", 1].ee_path_length == 0.7

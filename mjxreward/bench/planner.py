@@ -6,7 +6,9 @@ time) and rolls the run's policy out on all of them in one batch, then prints, s
 side: success within the time limit, the end effector's path length (median over the
 layouts both solved, and their ratio), and the median wall time per query (the policy's:
 its batch-1 rollouts; its batched rollout over the number of layouts is printed apart, as
-its throughput). Without ``--run`` only OMPL runs. A run trained
+its throughput). Without ``--run`` only OMPL runs. ``--baselines`` adds the two straight
+lines, ``--mplib`` the compiled anchor, ``--also CONFIG`` any other OMPL configuration (the
+optimisers ``region-anytime``, ``region-bitstar``), all on the same queries and goal region. A run trained
 with ``randomize=workspace`` (or ``--workspace``) is judged on the workspace held-out set,
 overall and per obstacle count.
 """
@@ -57,6 +59,9 @@ def _args(argv):
     p.add_argument("--mplib", action="store_true",
                    help="also run mplib's compiled RRT-Connect (C++, FCL checks) on the same queries "
                         "and goal region (mjxreward.planners.mplib_adapter; needs `make venv-mplib`)")
+    p.add_argument("--also", action="append", default=[], choices=sorted(_configs()), metavar="CONFIG",
+                   help="also run this OMPL configuration on the same queries (repeatable; e.g. "
+                        "region-bitstar, the optimiser), each seeded with --ompl-seed, after the others")
     p.add_argument("--records", type=pathlib.Path, default=None,
                    help="also write one record per (planner, layout) here, in OMPL's benchmark "
                         "log format (mjxreward.bench.records), and print the tables derived from them")
@@ -285,14 +290,26 @@ def main(argv=None) -> None:
               f"from the policy, {h['from_ompl']} from OMPL), median path {path}, latency median "
               f"{h['seconds_median']:.4f} s, p95 {h['seconds_p95']:.4f} s (one query at a time: "
               "its batch-1 rollout, the check and any fallback)")
+    extra = {}
+    for name in dict.fromkeys(a.also):
+        other = ompl_adapter.CONFIGS[name]
+        ompl_adapter.seed_ompl(a.ompl_seed)  # as if it ran alone
+        extra[name] = [ompl_adapter.plan(s, one_layout(lay, i), a.time_limit, seed=i, config=other)
+                       for i in range(n)]
+        f = compare(extra[name], None)["ompl"]
+        print(f"also OMPL {name}: success {f['success']:.3f}, median s / query {f['seconds_per_query']:.4f}, "
+              f"failures {_count(r.reason for r in extra[name] if not r.success)}")
+        c.setdefault("also", {})[name] = f
     if a.records is not None:
         from mjxreward.bench.records import write_log
 
-        recs = query_records(s, lay, {f"ompl-{cfg.name}": rows, **trivial}, policy, single, hy)
+        also = {f"ompl-{k}": v for k, v in extra.items()}
+        recs = query_records(s, lay, {f"ompl-{cfg.name}": rows, **trivial, **also}, policy, single, hy)
         cmd = "mjxreward bench planner " + " ".join(argv or [])
         write_log(a.records, recs, "planner", a.time_limit, a.ompl_seed,
                   f"{cmd}\n{which}: {n} layouts ({a.layouts_from})", properties={"layouts": n},
                   settings={f"ompl-{cfg.name}": dataclasses.asdict(cfg),
+                            **{f"ompl-{k}": dataclasses.asdict(ompl_adapter.CONFIGS[k]) for k in extra},
                             **({"mplib-rrtconnect": mplib_adapter.settings()} if a.mplib else {})},
                   total_seconds=time.perf_counter() - started)
         _records_tables(recs)
