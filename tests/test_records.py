@@ -208,3 +208,14 @@ def test_bench_tables_rebuilds_the_tables_from_logs(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         cli.main(["bench", "tables", str(tmp_path / "missing.log")])
     assert e.value.code == 2 and "no such log" in capsys.readouterr().err
+
+
+def test_the_published_comparison_is_the_tables_of_its_logs():
+    """Every success cell of results/planner/heldout_policy/README.md (count, share and
+    exact interval) is a cell that `bench tables` prints from the published log."""
+    import re
+
+    folder = pathlib.Path(__file__).resolve().parents[1] / "results" / "planner" / "heldout_policy"
+    printed = "\n".join(tables(read_log(log)) for log in sorted(folder.glob("heldout_policy_seed*.log")))
+    cells = re.findall(r"\d+/3000 \d\.\d{3} \[\d\.\d{3}, \d\.\d{3}\]", (folder / "README.md").read_text())
+    assert len(cells) >= 6 and all(c in printed for c in cells), [c for c in cells if c not in printed]
