@@ -171,3 +171,53 @@ def test_the_cartesian_line_moves_the_hand_straight_to_the_ball():
     assert np.max(np.linalg.norm(off, axis=-1)) < 0.005
     assert np.linalg.norm(ee[-1] - b) < 0.05
     assert np.linalg.norm(b - a) - 0.05 <= r.path_length <= np.linalg.norm(b - a)
+
+
+def test_canonical_goals_keep_the_pose_and_spin_no_joint_for_nothing():
+    """Canonical goals (docs/protocol.md, "Canonical goals"): the same draws as the plain
+    region, each in the ball with its clearance, the free last joint at the start's angle,
+    no joint more than half a turn from the start where a whole turn brings it nearer within
+    the limits; on scene A's default layout they are nearer the start than the plain ones."""
+    from mjxreward.planners.goals import canonical_goal, free_joints
+
+    s = load_scene("A")
+    kin = ArmKinematics(s, s.default_layout)
+    start = np.asarray(s.home_qpos[:6], np.float64)
+    assert free_joints(kin, start) == (5,)  # the flange's roll moves the site 0 mm
+    plain = GoalRegion(kin, start, 0.05, np.random.default_rng(0)).draw(64)
+    canon = GoalRegion(kin, start, 0.05, np.random.default_rng(0), canonical=True).draw(64)
+    assert len(canon) >= 8
+    for q in canon:
+        assert np.linalg.norm(kin.ee(q) - kin.target) < 0.05 and kin.clearance(q) >= MIN_CLEARANCE
+        assert q[5] == start[5]
+        for j in range(6):
+            for turn in (-2 * np.pi, 2 * np.pi):
+                if kin.lower[j] <= q[j] + turn <= kin.upper[j]:
+                    assert abs(q[j] - start[j]) <= abs(q[j] + turn - start[j]) + 1e-9
+    near = lambda gs: np.median([np.linalg.norm(q - start) for q in gs])  # noqa: E731
+    assert near(canon) < near(plain)
+    # By hand: a base a turn away and a random roll come back to the start's angles.
+    q = start + np.array([2 * np.pi + 0.2, 0.1, 0.0, 0.0, 0.0, 2.5])
+    got = canonical_goal(q, start, kin.lower, kin.upper, free=(5,))
+    assert np.allclose(got - start, [0.2, 0.1, 0, 0, 0, 0])
+    assert np.allclose(kin.ee(got), kin.ee(q), atol=1e-9)  # the same hand position
+
+
+@needs_ompl
+def test_canonical_goals_reach_every_planner_and_the_bench_refuses_them_without_a_region(capsys):
+    from mjxreward.bench import planner
+    from mjxreward.planners import baselines
+
+    s = load_scene("A")
+    cfg = ompl_adapter.CONFIGS["region"]
+    import dataclasses
+
+    r = ompl_adapter.plan(s, s.default_layout, 1.0, seed=0,
+                          config=dataclasses.replace(cfg, canonical_goals=True))
+    assert r.success and r.joint_path[-1][5] == pytest.approx(float(s.home_qpos[5]))
+    line = baselines.joint_line(s, s.default_layout, canonical_goals=True)
+    assert line.success and line.joint_path[-1][5] == pytest.approx(float(s.home_qpos[5]))
+    with pytest.raises(SystemExit) as e:
+        planner.main(["--canonical-goals", "--config", "tuned", "--layouts", "1"])
+    assert e.value.code == 2
+    assert "--canonical-goals needs a goal-region configuration, got --config tuned" in capsys.readouterr().err

@@ -59,13 +59,21 @@ def _args(argv):
     p.add_argument("--mplib", action="store_true",
                    help="also run mplib's compiled RRT-Connect (C++, FCL checks) on the same queries "
                         "and goal region (mjxreward.planners.mplib_adapter; needs `make venv-mplib`)")
+    p.add_argument("--canonical-goals", action="store_true",
+                   help="every planner's goal region in canonical form (the free last joint at the "
+                        "start's angle, each joint the whole number of turns nearest the start; "
+                        "docs/protocol.md, 'Canonical goals'); needs a region configuration")
     p.add_argument("--also", action="append", default=[], choices=sorted(_configs()), metavar="CONFIG",
                    help="also run this OMPL configuration on the same queries (repeatable; e.g. "
                         "region-bitstar, the optimiser), each seeded with --ompl-seed, after the others")
     p.add_argument("--records", type=pathlib.Path, default=None,
                    help="also write one record per (planner, layout) here, in OMPL's benchmark "
                         "log format (mjxreward.bench.records), and print the tables derived from them")
-    return p.parse_args(argv)
+    a = p.parse_args(argv)
+    if a.canonical_goals and _configs()[a.config].goal != "region":
+        p.error(f"--canonical-goals needs a goal-region configuration, got --config {a.config} "
+                f"(choose one of {sorted(k for k, c in _configs().items() if c.goal == 'region')})")
+    return a
 
 
 def _configs():
@@ -227,19 +235,23 @@ def main(argv=None) -> None:
     cfg = ompl_adapter.CONFIGS[a.config]
     if a.range is not None:
         cfg = dataclasses.replace(cfg, name=f"{cfg.name}-range-{a.range:g}", range=a.range)
+    if a.canonical_goals:
+        cfg = dataclasses.replace(cfg, name=f"{cfg.name}-canonical", canonical_goals=True)
     ompl_adapter.seed_ompl(a.ompl_seed)  # before the first query: its paths repeat with the seed
     rows = [ompl_adapter.plan(s, one_layout(lay, i), a.time_limit, seed=i, config=cfg) for i in range(n)]
     trivial = {}
     if a.baselines:
         from mjxreward.planners import baselines
 
-        trivial = {"joint-line": [baselines.joint_line(s, one_layout(lay, i), seed=i) for i in range(n)],
+        trivial = {"joint-line": [baselines.joint_line(s, one_layout(lay, i), seed=i,
+                                                       canonical_goals=a.canonical_goals) for i in range(n)],
                    "cartesian-line": [baselines.cartesian_line(s, one_layout(lay, i)) for i in range(n)]}
     if a.mplib:
         from mjxreward.planners import mplib_adapter
 
         trivial["mplib-rrtconnect"] = mplib_adapter.plan_all(
-            s, [one_layout(lay, i) for i in range(n)], a.time_limit, seed=a.ompl_seed)
+            s, [one_layout(lay, i) for i in range(n)], a.time_limit, seed=a.ompl_seed,
+            canonical_goals=a.canonical_goals)
     c_trivial = {k: compare(v, None)["ompl"] for k, v in trivial.items()}
     policy = single = hy = None
     if a.run is not None:

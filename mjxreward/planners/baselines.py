@@ -28,7 +28,7 @@ from mjxreward.planners.ompl_adapter import PlanResult
 
 
 def joint_line(scene: ArmScene, layout: Layout, goal_tolerance: float = 0.05, draws: int = 32,
-               seed: int = 0) -> PlanResult:
+               seed: int = 0, canonical_goals: bool = False) -> PlanResult:
     """The straight joint-space line to the nearest goal it can reach straight.
 
     Args:
@@ -37,6 +37,7 @@ def joint_line(scene: ArmScene, layout: Layout, goal_tolerance: float = 0.05, dr
       goal_tolerance: the success radius, m.
       draws: inverse-kinematics draws of the goal region.
       seed: seeds the draws.
+      canonical_goals: goals in canonical form (:func:`~mjxreward.planners.goals.canonical_goal`).
 
     >>> from mjxreward.envs import load_scene
     >>> s = load_scene("A")
@@ -48,7 +49,8 @@ def joint_line(scene: ArmScene, layout: Layout, goal_tolerance: float = 0.05, dr
     t0 = time.perf_counter()
     kin = ArmKinematics(scene, layout, margin=0.0)
     start = np.asarray(scene.home_qpos[:6], np.float64)
-    goals = GoalRegion(kin, start, goal_tolerance, np.random.default_rng(seed)).draw(draws)
+    goals = GoalRegion(kin, start, goal_tolerance, np.random.default_rng(seed),
+                       canonical=canonical_goals).draw(draws)
     if not goals:
         return PlanResult(False, float("nan"), time.perf_counter() - t0, None,
                           "no collision-free inverse-kinematics solution")

@@ -100,12 +100,13 @@ class MplibPlanner:
         start; the message says how to build the environment.
     """
 
-    def __init__(self, scene: ArmScene, seed: int = 0, shorten: float = SHORTEN):
+    def __init__(self, scene: ArmScene, seed: int = 0, shorten: float = SHORTEN,
+                 canonical_goals: bool = False):
         exe = python()
         if exe is None or not _imports(exe):
             raise RuntimeError(f"mplib is not available: run `make venv-mplib` (mplib 0.2.1 with "
                                f"numpy<2 in .venv-mplib) or set {PYTHON_VAR}")
-        self.scene, self.shorten = scene, float(shorten)
+        self.scene, self.shorten, self.canonical_goals = scene, float(shorten), bool(canonical_goals)
         self._dir = tempfile.TemporaryDirectory(prefix="mjxreward-mplib-")
         urdf, srdf = pathlib.Path(self._dir.name, "arm.urdf"), pathlib.Path(self._dir.name, "arm.srdf")
         urdf.write_text(arm_urdf(scene))
@@ -160,7 +161,8 @@ class MplibPlanner:
 
         if exact.in_collision(start):
             return fail("start pose in collision")
-        region = GoalRegion(exact, start, goal_tolerance, np.random.default_rng(seed))
+        region = GoalRegion(exact, start, goal_tolerance, np.random.default_rng(seed),
+                            canonical=self.canonical_goals)
         while not region.goals and time.perf_counter() - t0 < time_limit:
             region.draw(DRAWS)
         if not region.goals:
@@ -199,9 +201,10 @@ def settings() -> dict:
 
 
 def plan_all(scene: ArmScene, layouts, time_limit: float = 1.0, seed: int = 0,
-             shorten: float = SHORTEN) -> list[PlanResult]:
+             shorten: float = SHORTEN, canonical_goals: bool = False) -> list[PlanResult]:
     """Every layout of a list, in order, through one mplib process seeded ``seed``; query
-    ``i``'s goal draws seeded ``i`` (as :func:`~mjxreward.planners.ompl_adapter.plan`'s)."""
-    with MplibPlanner(scene, seed, shorten) as p:
+    ``i``'s goal draws seeded ``i`` (as :func:`~mjxreward.planners.ompl_adapter.plan`'s);
+    ``canonical_goals`` as :class:`~mjxreward.planners.goals.GoalRegion`'s ``canonical``."""
+    with MplibPlanner(scene, seed, shorten, canonical_goals) as p:
         return [p.plan(lay, time_limit, seed=i) for i, lay in enumerate(layouts)]
 

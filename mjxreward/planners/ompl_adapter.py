@@ -74,6 +74,8 @@ class PlannerConfig:
       anytime: after the first path, shorten it (OMPL's shortcutting and smoothing, whose
         objective is the joint-space path length) for whatever is left of the time limit,
         instead of ``simplify_seconds``: RRT-Connect made an anytime, optimising planner.
+      canonical_goals: with ``goal="region"``, goals in canonical form
+        (:func:`~mjxreward.planners.goals.canonical_goal`; docs/protocol.md, "Canonical goals").
     """
 
     name: str
@@ -91,6 +93,7 @@ class PlannerConfig:
     region_draws: int = 4
     range: float | None = None
     anytime: bool = False
+    canonical_goals: bool = False
 
 
 #: The configurations: ``baseline`` is the adapter as its published figures were measured
@@ -269,7 +272,8 @@ def plan(scene: ArmScene, layout: Layout, time_limit: float = 5.0, goal_toleranc
     exact = ArmKinematics(scene, layout, margin=0.0)
     region = None
     if config.goal == "region":
-        region = GoalRegion(exact, start_q, goal_tolerance, np.random.default_rng(seed))
+        region = GoalRegion(exact, start_q, goal_tolerance, np.random.default_rng(seed),
+                            canonical=config.canonical_goals)
         while not region.goals and time.perf_counter() - t0 < time_limit:
             region.draw(config.region_draws)
         goals = region.goals
