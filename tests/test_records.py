@@ -211,11 +211,19 @@ def test_bench_tables_rebuilds_the_tables_from_logs(tmp_path, capsys):
 
 
 def test_the_published_comparison_is_the_tables_of_its_logs():
-    """Every success cell of results/planner/heldout_policy/README.md (count, share and
-    exact interval) is a cell that `bench tables` prints from the published log."""
+    """Every success cell of the READMEs of results/planner/heldout_policy and
+    heldout_canonical (count, share and exact interval) is a cell that `bench tables`
+    prints from a log of that folder."""
     import re
 
-    folder = pathlib.Path(__file__).resolve().parents[1] / "results" / "planner" / "heldout_policy"
-    printed = "\n".join(tables(read_log(log)) for log in sorted(folder.glob("heldout_policy_seed*.log")))
-    cells = re.findall(r"\d+/3000 \d\.\d{3} \[\d\.\d{3}, \d\.\d{3}\]", (folder / "README.md").read_text())
-    assert len(cells) >= 6 and all(c in printed for c in cells), [c for c in cells if c not in printed]
+    planner = pathlib.Path(__file__).resolve().parents[1] / "results" / "planner"
+    for name in ("heldout_policy", "heldout_canonical"):
+        folder = planner / name
+        logs = sorted(folder.glob("*.log"))
+        if name == "heldout_canonical":  # its README sets the older runs beside it
+            logs += [planner / "heldout_fair" / "heldout_region_1s.log",
+                     planner / "heldout_mplib" / "heldout_mplib_1s.log"]
+        printed = "\n".join(tables(read_log(log)) for log in logs)
+        text = (folder / "README.md").read_text().replace("**", "")  # bold cells count too
+        cells = re.findall(r"\d+/3000 \d\.\d{3} \[\d\.\d{3}, \d\.\d{3}\]", text)
+        assert len(cells) >= 6 and all(c in printed for c in cells), (name, [c for c in cells if c not in printed])

@@ -8,7 +8,7 @@ test says so on every seed at 0.05 / 3; it trails OMPL if OMPL beats it on any s
 level. Then the issue's three goals, reported against (not thresholds): the hybrid's success
 beside the best anchor's, the policy's batch-1 latency against mplib's, and the policy's
 hand path against the optimisers' (anytime shortening and BIT* on the same layouts,
-`../heldout_optimising`).
+`../heldout_optimising`, which were run with the published goals only).
 """
 import pathlib
 import sys
@@ -21,7 +21,10 @@ from mjxreward.stats import clopper_pearson
 
 HERE = pathlib.Path(__file__).resolve().parent
 LOGS = pathlib.Path(sys.argv[1]) if len(sys.argv) > 1 else HERE  # the seeds' logs (default: here)
-SEEDS = [s for s in (1000, 1001, 1002) if (LOGS / f"heldout_policy_seed{s}.log").is_file()]
+#: The protocol's runs (canonical goals, decided after results/planner/heldout_canonical),
+#: then seed 1000's earlier run with the published goals: (log prefix, OMPL's name there).
+FAMILIES = {"canonical goals (the protocol's)": ("heldout_canonical_policy_seed", "ompl-region-canonical"),
+            "published goals (seed 1000 only, before canonical goals)": ("heldout_policy_seed", "ompl-region")}
 LEVEL = 0.05 / 3  # Bonferroni over the protocol's three seeds
 OPTIMISERS = {name: read_log(HERE.parent / "heldout_optimising" / f"heldout_{name[5:]}_1s.log")
               for name in ("ompl-region-anytime", "ompl-region-bitstar")}
@@ -33,22 +36,28 @@ def verdict(sides: list[str]) -> str:
         return "the hybrid trails OMPL region"
     if len(sides) == 3 and all(s == "hybrid" for s in sides):
         return "the hybrid beats OMPL region"
+    if len(sides) < 3 and "neither" in sides:
+        return (f"not decided ({len(sides)} of 3 seeds benchmarked, none with OMPL ahead): 'beats' is "
+                "already excluded, so 'not told apart' unless OMPL beats the hybrid on a remaining seed")
     if len(sides) < 3:
         return f"not decided: {len(sides)} of 3 seeds benchmarked, none with OMPL ahead"
     return "the hybrid and OMPL region are not told apart"
 
 
-if __name__ == "__main__":
+def report(prefix: str, ompl: str) -> list[str]:
+    """Prints one family's seeds; returns each seed's side of the hybrid-OMPL comparison."""
     sides = []
-    for s in SEEDS:
-        recs = read_log(LOGS / f"heldout_policy_seed{s}.log")
-        print(f"## seed {s}\n")
+    for s in (1000, 1001, 1002):
+        if not (LOGS / f"{prefix}{s}.log").is_file():
+            continue
+        recs = read_log(LOGS / f"{prefix}{s}.log")
+        print(f"### seed {s}\n")
         print(tables(recs))
-        c = paired(recs, "hybrid", "ompl-region")
+        c = paired(recs, "hybrid", ompl)
         side = ("neither" if c["mcnemar_p"] >= LEVEL else
                 "hybrid" if c["only_a"] > c["only_b"] else "ompl")
         sides.append(side)
-        print(f"\nhybrid vs OMPL region: only hybrid {c['only_a']}, only OMPL {c['only_b']}, "
+        print(f"\nhybrid vs {ompl}: only hybrid {c['only_a']}, only OMPL {c['only_b']}, "
               f"exact McNemar p = {c['mcnemar_p']:.3g} (level {LEVEL:.4f}): {side}")
         t = {p: np.median([r.time for r in recs if r.planner == p]) for p in ("policy", "mplib-rrtconnect")}
         print(f"policy / mplib median time per query: {t['policy']:.4f} / {t['mplib-rrtconnect']:.4f} s "
@@ -63,4 +72,11 @@ if __name__ == "__main__":
         k, n = sum(pol), len(pol)
         lo, hi = clopper_pearson(k, n)
         print(f"policy alone: {k}/{n} = {k / n:.3f} [{lo:.3f}, {hi:.3f}]\n")
-    print(f"verdict over seeds {SEEDS}: {verdict(sides)}")
+    return sides
+
+
+if __name__ == "__main__":
+    for title, (prefix, ompl) in FAMILIES.items():
+        print(f"## {title}\n")
+        sides = report(prefix, ompl)
+        print(f"verdict ({title}): {verdict(sides)}\n")
