@@ -220,4 +220,8 @@ def test_canonical_goals_reach_every_planner_and_the_bench_refuses_them_without_
     with pytest.raises(SystemExit) as e:
         planner.main(["--canonical-goals", "--config", "tuned", "--layouts", "1"])
     assert e.value.code == 2
-    assert "--canonical-goals needs a goal-region configuration, got --config tuned" in capsys.readouterr().err
+    assert "--canonical-goals needs goal-region configurations, got --config tuned" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        planner.main(["--canonical-goals", "--also", "rrtstar", "--layouts", "1", "--config", "region"])
+    assert e.value.code == 2
+    assert "got --also rrtstar" in capsys.readouterr().err

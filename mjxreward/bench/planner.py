@@ -70,9 +70,10 @@ def _args(argv):
                    help="also write one record per (planner, layout) here, in OMPL's benchmark "
                         "log format (mjxreward.bench.records), and print the tables derived from them")
     a = p.parse_args(argv)
-    if a.canonical_goals and _configs()[a.config].goal != "region":
-        p.error(f"--canonical-goals needs a goal-region configuration, got --config {a.config} "
-                f"(choose one of {sorted(k for k, c in _configs().items() if c.goal == 'region')})")
+    for flag, name in [("--config", a.config)] + [("--also", n) for n in a.also]:
+        if a.canonical_goals and _configs()[name].goal != "region":
+            p.error(f"--canonical-goals needs goal-region configurations, got {flag} {name} "
+                    f"(choose from {sorted(k for k, c in _configs().items() if c.goal == 'region')})")
     return a
 
 
@@ -305,23 +306,26 @@ def main(argv=None) -> None:
     extra = {}
     for name in dict.fromkeys(a.also):
         other = ompl_adapter.CONFIGS[name]
+        if a.canonical_goals:  # the same goal region as every other planner of the run
+            other = dataclasses.replace(other, name=f"{name}-canonical", canonical_goals=True)
+        name = other.name
         ompl_adapter.seed_ompl(a.ompl_seed)  # as if it ran alone
-        extra[name] = [ompl_adapter.plan(s, one_layout(lay, i), a.time_limit, seed=i, config=other)
-                       for i in range(n)]
-        f = compare(extra[name], None)["ompl"]
+        extra[name] = (other, [ompl_adapter.plan(s, one_layout(lay, i), a.time_limit, seed=i, config=other)
+                               for i in range(n)])
+        f = compare(extra[name][1], None)["ompl"]
         print(f"also OMPL {name}: success {f['success']:.3f}, median s / query {f['seconds_per_query']:.4f}, "
-              f"failures {_count(r.reason for r in extra[name] if not r.success)}")
+              f"failures {_count(r.reason for r in extra[name][1] if not r.success)}")
         c.setdefault("also", {})[name] = f
     if a.records is not None:
         from mjxreward.bench.records import write_log
 
-        also = {f"ompl-{k}": v for k, v in extra.items()}
+        also = {f"ompl-{k}": rows_k for k, (_, rows_k) in extra.items()}
         recs = query_records(s, lay, {f"ompl-{cfg.name}": rows, **trivial, **also}, policy, single, hy)
         cmd = "mjxreward bench planner " + " ".join(argv or [])
         write_log(a.records, recs, "planner", a.time_limit, a.ompl_seed,
                   f"{cmd}\n{which}: {n} layouts ({a.layouts_from})", properties={"layouts": n},
                   settings={f"ompl-{cfg.name}": dataclasses.asdict(cfg),
-                            **{f"ompl-{k}": dataclasses.asdict(ompl_adapter.CONFIGS[k]) for k in extra},
+                            **{f"ompl-{k}": dataclasses.asdict(c_k) for k, (c_k, _) in extra.items()},
                             **({"mplib-rrtconnect": mplib_adapter.settings()} if a.mplib else {})},
                   total_seconds=time.perf_counter() - started)
         _records_tables(recs)
