@@ -393,15 +393,14 @@ def query_records(scene, layouts, planned: dict | None = None, policy=None, sing
 
 def _records_tables(records) -> None:
     """Prints the per-planner table and the paired comparisons derived from ``records``."""
-    from mjxreward.bench.records import paired, summarize
+    from mjxreward.bench.records import dash, paired, summarize
 
     print(f"{'from the per-query records':28}{'queries':>8}{'success':>9}{'path (m)':>10}"
           f"{'time median (s)':>17}{'p95 (s)':>10}{'exec. (s)':>11}{'jerk':>10}")
-    fmt = lambda v, spec: "–" if v is None else format(v, spec)  # noqa: E731
     for p, f in summarize(records).items():
-        print(f"  {p:26}{f['queries']:>8}{f['success']:>9.3f}{fmt(f['ee_path_median'], '.3f'):>10}"
-              f"{f['time_median']:>17.4f}{f['time_p95']:>10.4f}{fmt(f['duration_median'], '.2f'):>11}"
-              f"{fmt(f['jerk_median'], '.3g'):>10}")
+        print(f"  {p:26}{f['queries']:>8}{f['success']:>9.3f}{dash(f['ee_path_median'], '.3f'):>10}"
+              f"{f['time_median']:>17.4f}{f['time_p95']:>10.4f}{dash(f['duration_median'], '.2f'):>11}"
+              f"{dash(f['jerk_median'], '.3g'):>10}")
     names = list(dict.fromkeys(r.planner for r in records))
     for i, a in enumerate(names):
         for b in names[i + 1:]:
@@ -438,8 +437,9 @@ def _table(c: dict, title: str) -> None:
             secs = "–" if r["seconds_per_query"] is None else f"{r['seconds_per_query']:.5f}"
             print(f"  {name:22}{r['success']:>10.3f}{path:>11}{secs:>12}")
     if "policy" in c:
-        fmt = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
-        print(f"  policy / OMPL: success {fmt(c['success_ratio'])}, path length (median over the "
-              f"layouts both solved) {fmt(c['path_ratio_median'])}, median latency "
+        from mjxreward.bench.records import dash
+
+        print(f"  policy / OMPL: success {dash(c['success_ratio'], '.3f')}, path length (median over the "
+              f"layouts both solved) {dash(c['path_ratio_median'], '.3f')}, median latency "
               + ("–" if c["latency_ratio"] is None else f"1/{c['latency_ratio']:.0f}")
               + f"; batched, {c['policy']['batch_seconds_per_query']:.5f} s per query (throughput)")

@@ -185,6 +185,15 @@ def path_measures(kin, joint_path) -> tuple[float, float]:
     return length, float(min(kin.clearance(x) for x in q))
 
 
+def dash(value, spec: str) -> str:
+    """``value`` formatted by ``spec``, or a dash for a figure that does not exist (None).
+
+    >>> dash(0.12345, ".3f"), dash(None, ".3f")
+    ('0.123', '–')
+    """
+    return "–" if value is None else format(value, spec)
+
+
 def summarize(records: Sequence[QueryRecord]) -> dict:
     """Per planner: queries, success fraction, the median end-effector path over its solved
     queries, the median and 95th percentile of the per-query wall time, and the medians
@@ -297,7 +306,7 @@ def success_by_time(records: Sequence[QueryRecord], times: Sequence[float],
     return out
 
 
-__all__ = ["QueryRecord", "paired", "paired_lengths", "path_measures", "read_log", "success_by_time",
+__all__ = ["QueryRecord", "dash", "paired", "paired_lengths", "path_measures", "read_log", "success_by_time",
            "summarize", "write_log"]
 
 

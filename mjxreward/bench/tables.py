@@ -20,7 +20,7 @@ from typing import Sequence
 
 import numpy as np
 
-from mjxreward.bench.records import QueryRecord, paired, paired_lengths, read_log, summarize
+from mjxreward.bench.records import QueryRecord, dash, paired, paired_lengths, read_log, summarize
 
 
 def tables(records: Sequence[QueryRecord], level: float = 0.95) -> str:
@@ -48,7 +48,6 @@ def tables(records: Sequence[QueryRecord], level: float = 0.95) -> str:
             + " obstacles | median hand path (m) | time per query, median / p95 (s) "
               "| execution, median (s) | squared jerk, median |")
     lines = [head, "|---" * 7 + "|"]
-    fmt = lambda v, spec: "–" if v is None else format(v, spec)  # noqa: E731
     for p, f in summarize(records).items():
         rs = [r for r in records if r.planner == p]
         k = sum(bool(r.solved) for r in rs)
@@ -56,16 +55,16 @@ def tables(records: Sequence[QueryRecord], level: float = 0.95) -> str:
         by = " / ".join(f"{np.mean([r.solved for r in rs if r.obstacles == c]):.3f}"
                         if any(r.obstacles == c for r in rs) else "–" for c in counts)
         lines.append(f"| {p} | {k}/{len(rs)} {k / len(rs):.3f} [{lo:.3f}, {hi:.3f}] | {by} | "
-                     f"{fmt(f['ee_path_median'], '.3f')} | {f['time_median']:.3f} / {f['time_p95']:.3f} | "
-                     f"{fmt(f['duration_median'], '.2f')} | {fmt(f['jerk_median'], '.3g')} |")
+                     f"{dash(f['ee_path_median'], '.3f')} | {f['time_median']:.3f} / {f['time_p95']:.3f} | "
+                     f"{dash(f['duration_median'], '.2f')} | {dash(f['jerk_median'], '.3g')} |")
     lines += ["", "| pair (a vs b) | layouts | only a / only b / neither | exact McNemar p "
               "| both solved | joint path a / b, median ratio | Wilcoxon p |", "|---" * 7 + "|"]
     for i, a in enumerate(names):
         for b in names[i + 1:]:
             c = paired(records, a, b)
             L = paired_lengths(records, a, b)
-            ratio = fmt(L["ratio_median"], ".3f")
-            wp = fmt(L["wilcoxon_p"], ".3g")
+            ratio = dash(L["ratio_median"], ".3f")
+            wp = dash(L["wilcoxon_p"], ".3g")
             lines.append(f"| {a} vs {b} | {c['layouts']} | {c['only_a']} / {c['only_b']} / {c['neither']} "
                          f"| {c['mcnemar_p']:.3g} | {L['layouts']} | {ratio} | {wp} |")
     return "\n".join(lines)
