@@ -24,7 +24,7 @@ def test_brax_ppo_trains_on_the_env():
         num_minibatches=2,
         unroll_length=8,
         num_updates_per_batch=1,
-        num_evals=2,
+        num_evals=1,  # one evaluation, after training: Brax compiles its eval unroll once per call site
         num_eval_envs=8,
         learning_rate=3e-4,
         seed=0,
@@ -33,7 +33,7 @@ def test_brax_ppo_trains_on_the_env():
         ),
         progress_fn=lambda step, m: progress.append((step, dict(m))),
     )
-    assert len(progress) >= 2 and progress[-1][0] >= 2048
+    assert len(progress) == 1 and progress[-1][0] >= 2048
     for key in ("eval/episode_reward", "eval/episode_success", "eval/episode_collision",
                 "eval/episode_distance", "eval/episode_reward_azimuth"):
         assert key in metrics, sorted(metrics)

@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import pytest
+from tiny_scene_a import TINY, TINY_SPEC
 
 EXE = shutil.which("mjxreward") or str(pathlib.Path(sys.executable).parent / "mjxreward")
 
@@ -72,15 +73,6 @@ def test_bad_option_is_refused_before_training(main):
     assert "unknown scene 'C'" in (p.stderr + p.stdout)
     code, out, err = main("train", "--reward-param", "sequence_length", "--out", "/tmp/never-written")
     assert code != 0 and "NAME=VALUE" in (err + out)
-
-
-# One tiny scene-A configuration for the end-to-end CLI tests: 10 iterations, a checkpoint
-# every 2, so a run killed after checkpoint 4 is interrupted half-way.
-TINY = ["--scene", "A", "--reward", "sa", "--seeds", "2", "--num-envs", "8",
-        "--num-minibatches", "2", "--unroll-length", "5", "--timesteps", "400",
-        "--policy-hidden", "16", "--value-hidden", "16", "--eval-interval", "2",
-        "--eval-episodes", "2", "--episode-length", "20", "--checkpoint-interval", "2",
-        "--reward-param", "sequence_length=5", "--quiet"]
 
 
 @pytest.fixture(scope="module")
@@ -188,31 +180,6 @@ def test_resume_after_sigkill_on_scene_a_equals_uninterrupted_run(tiny_run, tmp_
     assert got["state_sha256"] == want["state_sha256"]  # every array of the full state
     assert got["state_structure"] == want["state_structure"]
     assert _rows(killed) == _rows(ref)
-
-
-# TINY as a one-cell experiment (the cell's TrainConfig is the tiny run's, so its
-# compilation is cached by the time this runs).
-TINY_SPEC = """
-name = "tiny_stop"
-title = "Stop and resume on scene A"
-[grid]
-scene = ["A"]
-reward = ["sa"]
-algorithm = ["ppo"]
-sequence_length = [5]
-[scales.smoke]
-seeds = 2
-num_envs = 8
-num_minibatches = 2
-unroll_length = 5
-timesteps = 400
-policy_hidden = [16]
-value_hidden = [16]
-eval_interval = 2
-eval_episodes = 2
-episode_length = 20
-checkpoint_interval = 2
-"""
 
 
 def _descendants(pid: int) -> list[int]:

@@ -28,6 +28,7 @@ from mjxreward import cluster
 from mjxreward.experiments import celltask
 from mjxreward.experiments.executors import LocalExecutor
 from mjxreward.runner.rundir import checkpoint_steps
+from tiny_scene_a import TINY_SPEC
 
 pytestmark = pytest.mark.xdist_group("cluster")
 
@@ -129,16 +130,22 @@ def test_the_smoke_table_is_byte_identical_on_local_ray_and_slurm(tmp_path, requ
     assert sum("done earlier, skipped" in line for line in logs) == 2
 
 
-def test_table5s_scene_a_cell_trains_in_a_slurm_task(tmp_path):
-    """Table 5's scene-A SA cell at the smoke scale (the real MJX scene and the runner's own
-    cell trainer, in a process of submitit's), with its curves for both seeds to the
-    budget and its row in the report."""
-    spec = ex.load_spec("table5").restrict(scene="A", reward="sa")
+# In the CLI tests' group, after them on the same xdist worker: the task then finds the tiny
+# run's programs in the persistent compilation cache (32 s against 52 s with a cold cache,
+# 2026-12-24). Table 5's smoke scale here had trained 16 k env steps: 45 s of the suite.
+@pytest.mark.xdist_group("cli")
+def test_a_scene_a_cell_trains_in_a_slurm_task(tmp_path):
+    """The tiny scene-A cell (tests/tiny_scene_a.py: the real MJX scene and the runner's own
+    cell trainer, in a process of submitit's), with its curves for both seeds to the budget
+    and its row in the report. What the task must show is the scene trained there, not a
+    budget."""
+    (tmp_path / "tiny_stop.toml").write_text(TINY_SPEC)
+    spec = ex.load_spec("tiny_stop", spec_dir=tmp_path)
     out = tmp_path / "slurm"
     ex.run_experiment(spec, "smoke", out, log=lambda _: None,
                       executor=cluster.SlurmExecutor(cluster="local", time_min=10))
     _check_cluster_provenance(out, "slurm")
-    assert "| A | sa | ppo |" in (out / "report.md").read_text()
+    assert "| A | sa | ppo | 5 |" in (out / "report.md").read_text()
     last: dict[str, float] = {}
     with (out / "curves.csv").open() as f:
         for row in csv.DictReader(f):
