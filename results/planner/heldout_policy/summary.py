@@ -8,7 +8,7 @@ test says so on every seed at 0.05 / 3; it trails OMPL if OMPL beats it on any s
 level. Then the issue's three goals, reported against (not thresholds): the hybrid's success
 beside the best anchor's, the policy's batch-1 latency against mplib's, and the policy's
 hand path against the optimisers' (anytime shortening and BIT* on the same layouts,
-`../heldout_optimising`, which were run with the published goals only).
+`../heldout_optimising`, each family against the optimisers run with its own goals).
 """
 import pathlib
 import sys
@@ -22,12 +22,20 @@ from mjxreward.stats import clopper_pearson
 HERE = pathlib.Path(__file__).resolve().parent
 LOGS = pathlib.Path(sys.argv[1]) if len(sys.argv) > 1 else HERE  # the seeds' logs (default: here)
 #: The protocol's runs (canonical goals, decided after results/planner/heldout_canonical),
-#: then seed 1000's earlier run with the published goals: (log prefix, OMPL's name there).
-FAMILIES = {"canonical goals (the protocol's)": ("heldout_canonical_policy_seed", "ompl-region-canonical"),
-            "published goals (seed 1000 only, before canonical goals)": ("heldout_policy_seed", "ompl-region")}
+#: then seed 1000's earlier run with the published goals: (log prefix, OMPL's name there,
+#: the optimisers' log prefix in ../heldout_optimising and their names' suffix).
+FAMILIES = {"canonical goals (the protocol's)": ("heldout_canonical_policy_seed", "ompl-region-canonical",
+                                                 "heldout_canonical_", "-canonical"),
+            "published goals (seed 1000 only, before canonical goals)": ("heldout_policy_seed", "ompl-region",
+                                                                         "heldout_", "")}
 LEVEL = 0.05 / 3  # Bonferroni over the protocol's three seeds
-OPTIMISERS = {name: read_log(HERE.parent / "heldout_optimising" / f"heldout_{name[5:]}_1s.log")
-              for name in ("ompl-region-anytime", "ompl-region-bitstar")}
+
+
+def optimisers(prefix: str, suffix: str) -> dict:
+    """The optimisers' records with one family's goals, by planner name (none if not run)."""
+    logs = {f"ompl-{c}{suffix}": HERE.parent / "heldout_optimising" / f"{prefix}{c}_1s.log"
+            for c in ("region-anytime", "region-bitstar")}
+    return {name: read_log(log) for name, log in logs.items() if log.is_file()}
 
 
 def verdict(sides: list[str]) -> str:
@@ -44,9 +52,9 @@ def verdict(sides: list[str]) -> str:
     return "the hybrid and OMPL region are not told apart"
 
 
-def report(prefix: str, ompl: str) -> list[str]:
+def report(prefix: str, ompl: str, opt_prefix: str, opt_suffix: str) -> list[str]:
     """Prints one family's seeds; returns each seed's side of the hybrid-OMPL comparison."""
-    sides = []
+    sides, opts = [], optimisers(opt_prefix, opt_suffix)
     for s in (1000, 1001, 1002):
         if not (LOGS / f"{prefix}{s}.log").is_file():
             continue
@@ -62,7 +70,7 @@ def report(prefix: str, ompl: str) -> list[str]:
         t = {p: np.median([r.time for r in recs if r.planner == p]) for p in ("policy", "mplib-rrtconnect")}
         print(f"policy / mplib median time per query: {t['policy']:.4f} / {t['mplib-rrtconnect']:.4f} s "
               f"({t['mplib-rrtconnect'] / t['policy']:.1f}x below mplib's)")
-        for name, opt in OPTIMISERS.items():
+        for name, opt in opts.items():
             both = [r for r in recs if r.planner == "policy"] + opt
             L = paired_lengths(both, "policy", name, measure="ee_path_length")
             print(f"policy / {name} hand path, on the {L['layouts']} layouts both solved: median "
@@ -76,7 +84,7 @@ def report(prefix: str, ompl: str) -> list[str]:
 
 
 if __name__ == "__main__":
-    for title, (prefix, ompl) in FAMILIES.items():
+    for title, (prefix, ompl, opt_prefix, opt_suffix) in FAMILIES.items():
         print(f"## {title}\n")
-        sides = report(prefix, ompl)
+        sides = report(prefix, ompl, opt_prefix, opt_suffix)
         print(f"verdict ({title}): {verdict(sides)}\n")
