@@ -24,7 +24,7 @@ def test_brax_ppo_trains_on_the_env():
         num_minibatches=2,
         unroll_length=8,
         num_updates_per_batch=1,
-        num_evals=1,  # one evaluation, after training: Brax compiles its eval unroll once per call site
+        num_evals=1,  # one evaluation, after training: with two, Brax compiled its eval unroll twice
         num_eval_envs=8,
         learning_rate=3e-4,
         seed=0,

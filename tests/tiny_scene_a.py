@@ -4,8 +4,8 @@ scene but no learning: as CLI options (``TINY``) and as a one-cell experiment
 it reuse its traced programs; other processes can find its compiled programs in the
 persistent compilation cache."""
 
-# One tiny scene-A configuration for the end-to-end CLI tests: 10 iterations, a checkpoint
-# every 2, so a run killed after checkpoint 4 is interrupted half-way.
+# 10 iterations, a checkpoint every 2, so a run killed after checkpoint 4 is interrupted
+# half-way.
 TINY = ["--scene", "A", "--reward", "sa", "--seeds", "2", "--num-envs", "8",
         "--num-minibatches", "2", "--unroll-length", "5", "--timesteps", "400",
         "--policy-hidden", "16", "--value-hidden", "16", "--eval-interval", "2",
@@ -13,8 +13,8 @@ TINY = ["--scene", "A", "--reward", "sa", "--seeds", "2", "--num-envs", "8",
         "--reward-param", "sequence_length=5", "--quiet"]
 
 
-# TINY as a one-cell experiment (the cell's TrainConfig is the tiny run's, so its
-# compilation is cached by the time this runs).
+# TINY as a one-cell experiment: the same TrainConfig, so a cell trained after the CLI's tiny
+# run compiles nothing new (in its process) or loads it from the persistent cache (in another).
 TINY_SPEC = """
 name = "tiny_stop"
 title = "Stop and resume on scene A"
