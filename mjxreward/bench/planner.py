@@ -77,6 +77,11 @@ def _args(argv):
     return a
 
 
+def _goals(cfg, canonical: bool):
+    """``cfg`` with canonical goals (its name marked ``-canonical``) when ``canonical``."""
+    return dataclasses.replace(cfg, name=f"{cfg.name}-canonical", canonical_goals=True) if canonical else cfg
+
+
 def _configs():
     from mjxreward.planners.ompl_adapter import CONFIGS
 
@@ -236,8 +241,7 @@ def main(argv=None) -> None:
     cfg = ompl_adapter.CONFIGS[a.config]
     if a.range is not None:
         cfg = dataclasses.replace(cfg, name=f"{cfg.name}-range-{a.range:g}", range=a.range)
-    if a.canonical_goals:
-        cfg = dataclasses.replace(cfg, name=f"{cfg.name}-canonical", canonical_goals=True)
+    cfg = _goals(cfg, a.canonical_goals)
     ompl_adapter.seed_ompl(a.ompl_seed)  # before the first query: its paths repeat with the seed
     rows = [ompl_adapter.plan(s, one_layout(lay, i), a.time_limit, seed=i, config=cfg) for i in range(n)]
     trivial = {}
@@ -305,9 +309,7 @@ def main(argv=None) -> None:
               "its batch-1 rollout, the check and any fallback)")
     extra = {}
     for name in dict.fromkeys(a.also):
-        other = ompl_adapter.CONFIGS[name]
-        if a.canonical_goals:  # the same goal region as every other planner of the run
-            other = dataclasses.replace(other, name=f"{name}-canonical", canonical_goals=True)
+        other = _goals(ompl_adapter.CONFIGS[name], a.canonical_goals)  # every planner's goal rule
         name = other.name
         ompl_adapter.seed_ompl(a.ompl_seed)  # as if it ran alone
         extra[name] = (other, [ompl_adapter.plan(s, one_layout(lay, i), a.time_limit, seed=i, config=other)
