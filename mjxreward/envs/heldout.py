@@ -138,6 +138,8 @@ def heldout_workspace_layouts(n: int = MAX_OBSTACLES * HELDOUT_SIZE,
     >>> lay = heldout_workspace_layouts(6)
     >>> lay.active.sum(-1).tolist()
     [1, 2, 3, 1, 2, 3]
+    >>> heldout_workspace_layouts(2).active.sum(-1).tolist()  # a count may have none
+    [1, 2]
     """
     import jax
 
@@ -148,7 +150,9 @@ def heldout_workspace_layouts(n: int = MAX_OBSTACLES * HELDOUT_SIZE,
     for c in range(1, MAX_OBSTACLES + 1):
         need = len(range(c - 1, n, MAX_OBSTACLES))
         key, kept, batch = jax.random.fold_in(jax.random.PRNGKey(seed), c), [], 0
-        while sum(len(k.target) for k in kept) < need:
+        # One batch at least: a count with no layout (n < 3) still gives the interleave its
+        # (empty) fields.
+        while not kept or sum(len(k.target) for k in kept) < need:
             keys = jax.random.split(jax.random.fold_in(key, batch), _WORKSPACE_BATCH)
             lay = jax.tree.map(np.asarray, draw(keys, c))
             kept.append(jax.tree.map(lambda a: a[lay.found], lay))
