@@ -32,7 +32,7 @@ _FACE = {
     # training and its results
     "TrainConfig": "mjxreward.runner", "TrainResult": "mjxreward.runner",
     "train": "mjxreward.runner", "evaluate": "mjxreward.runner",
-    "load_policy": "mjxreward.runner", "render": ("mjxreward.video.rendering", "render_run"),
+    "load_policy": "mjxreward.runner", "Policy": "mjxreward.runner", "render": ("mjxreward.video.rendering", "render_run"),
     "preset": "mjxreward.runner.presets",
     # the rewards a user picks
     "REWARDS": "mjxreward.rewards", "RewardParams": "mjxreward.rewards",

@@ -195,8 +195,10 @@ def test_a_seeded_process_repeats_its_ompl_paths_and_refuses_a_second_seed():
 def test_evaluate_layouts_batches_one_episode_per_layout(monkeypatch):
     from mjxreward.runner import TrainConfig
     from mjxreward.evaluation import evaluate_layouts, layout_episodes, summarize_layouts
+    from mjxreward.runner.inference import Policy, ProgramCache
 
     monkeypatch.setattr(layout_episodes, "LAYOUT_BATCH", 2)  # 3 layouts: two batches, one padded
+    monkeypatch.setattr(layout_episodes, "_PROGRAMS", ProgramCache())  # this test's programs alone
 
     s = load_scene("A")
     cfg = TrainConfig(scene="A", reward="sparse")
@@ -205,7 +207,10 @@ def test_evaluate_layouts_batches_one_episode_per_layout(monkeypatch):
     held = heldout_layouts(s, 2)
     lay = Layout(np.concatenate([s.home_ee[None], held.target]),
                  np.concatenate([held.obstacles[:1], held.obstacles]))
-    r = evaluate_layouts(lambda obs: jnp.zeros(6), lay, config=cfg, joint_paths=True)
+    # A policy as a value whose weights are program arguments (load_policy's kind).
+    still = Policy(params=jnp.zeros(6), apply=lambda w, obs: jnp.broadcast_to(w, obs.shape[:-1] + (6,)))
+    r = evaluate_layouts(still, lay, config=cfg, joint_paths=True)
+    assert len(layout_episodes._PROGRAMS) == 1
     assert r["success"].tolist() == [1.0, 0.0, 0.0] and r["collision"].tolist() == [0.0, 0.0, 0.0]
     # The joint paths (for the hybrid planner): from the reset, held, at the home pose.
     assert r["qpos"].shape == (3, 151, 6)
@@ -218,13 +223,19 @@ def test_evaluate_layouts_batches_one_episode_per_layout(monkeypatch):
     np.testing.assert_allclose(r["start_distance"], want, atol=1e-4)
     np.testing.assert_allclose(r["final_distance"], r["start_distance"], atol=2e-3)
     # Streamed through 2 parallel episodes: the first ends at once and its slot plays the
-    # third layout; the same figures as the batches.
+    # third layout; the same figures as the batches (here from a plain callable).
     st = evaluate_layouts(lambda obs: jnp.zeros(6), lay, config=cfg, batch=2)
     for k in ("success", "collision", "time_to_target"):
         np.testing.assert_array_equal(st[k], r[k])
     for k in ("path_length", "start_distance", "final_distance"):  # float rounding apart
         np.testing.assert_allclose(st[k], r[k], atol=1e-6)
     assert st["batch_seconds"].shape == (1,) and st["seconds"] > 0
+    # Other weights (a steady torque on the base joint) play in the program compiled for
+    # the first ones (the streamed run above compiled one of its own), and the arm turns.
+    turned = evaluate_layouts(still.replace(params=jnp.asarray([0.5, 0, 0, 0, 0, 0.0])), lay,
+                              config=cfg, joint_paths=True)
+    assert len(layout_episodes._PROGRAMS) == 2  # the batches' program and the streamed one
+    assert np.abs(turned["qpos"][1:, -1, 0] - s.home_qpos[0]).min() > 0.1
 
 
 def test_summarize_layouts_per_obstacle_count_by_hand():

@@ -179,6 +179,34 @@ def test_a_cell_of_curves_alone_has_no_policy_to_load(tmp_path):
                             "curves copied from results/table5, without checkpoints")
 
 
+def test_a_policys_weights_are_arguments_of_the_program_not_constants():
+    """Two seeds' policies (one forward pass, other weights) lower to the same program
+    text, so one compiled program (and one persistent-cache entry) serves both; the same
+    weights closed over as before are folded into the text, one program per policy."""
+    import jax
+    import jax.numpy as jnp
+
+    from mjxreward.runner.inference import Policy, as_policy
+
+    def forward(w, obs):
+        return jnp.tanh(obs @ w)
+
+    w0, w1 = jnp.full((4, 2), 0.25), jnp.full((4, 2), -0.5)
+    obs = jnp.ones((3, 4))
+    run = jax.jit(lambda policy, o: policy(o) * 2.0)
+    a, b = Policy(w0, forward), Policy(w1, forward)
+    assert run.lower(a, obs).as_text() == run.lower(b, obs).as_text()
+    np.testing.assert_allclose(run(b, obs), 2 * np.tanh(np.ones((3, 4)) @ np.asarray(w1)), rtol=1e-6)
+    assert run._cache_size() == 1  # b reused a's program
+    closed = [jax.jit(lambda o, w=w: forward(w, o) * 2.0).lower(obs).as_text() for w in (w0, w1)]
+    assert closed[0] != closed[1]
+    # A plain callable passes through as a policy without weights, and the same callable
+    # gives the same tree structure (no new trace).
+    f = lambda o: jnp.tanh(o[..., :2])  # noqa: E731
+    assert jax.tree.structure(as_policy(f)) == jax.tree.structure(as_policy(f))
+    np.testing.assert_allclose(run(as_policy(f), obs), 2 * np.tanh(np.ones((3, 2))), rtol=1e-6)
+
+
 def test_masked_episodes_until_done_gives_the_scan_and_stops_with_the_last_episode():
     """A count-down env: episode i is done after steps[i] steps. Stopping once every
     episode is done gives the scan's held states and folds; a fold that counts its calls

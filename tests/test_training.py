@@ -23,7 +23,7 @@ import pytest
 import jax
 
 from mjxreward.runner import checkpoint as ckpt_lib
-from mjxreward.runner.rundir import CLOCK_COLUMNS
+from mjxreward.runner.rundir import CLOCK_COLUMNS, read_run_config
 import mjxreward
 from mjxreward import runner
 from mjxreward.envs import register_scene
@@ -196,6 +196,16 @@ def test_policy_load_and_evaluate(run):
     assert 0.0 <= m["success_rate"] <= 1.0 and "final_distance" in m and "return" in m
     m2 = runner.evaluate(run.policy, config=CFG, episodes=16)
     assert set(m2) == set(m)
+    # The weights are the program's arguments, not constants folded into it: both seeds,
+    # from the run directory or from the result, evaluate in one compiled program.
+    from mjxreward.runner.policy import _evaluation_program
+
+    run_cfg, _ = read_run_config(Path(run.run_dir))
+    program = _evaluation_program(run_cfg, 16)
+    m1 = runner.evaluate(run.run_dir, episodes=16, seed_index=1)
+    assert program._cache_size() == 1 and m1["return"] != m["return"]
+    assert runner.evaluate(run.policy_for(1), config=run_cfg, episodes=16) == m1
+    assert program._cache_size() == 1
 
 
 # ----------------------------------------------------------------------------- nothing lost

@@ -16,7 +16,8 @@ import numpy as np
 
 from mjxreward.envs.registry import make_env
 from mjxreward.runner.config import TrainConfig
-from mjxreward.runner.policy import resolve_policy
+from mjxreward.runner.inference import ProgramCache, as_policy
+from mjxreward.runner.policy import env_key, resolve_policy
 from mjxreward.runner.program import resolve_episode_length
 from mjxreward.runner.rollout import EPISODE_BATCH, in_batches, masked_episodes, streamed_episodes
 
@@ -77,7 +78,43 @@ def evaluate_layouts(
     padded = jax.tree.map(lambda a: np.concatenate([np.asarray(a), np.repeat(np.asarray(a)[-1:], pad, 0)]),
                           layouts)
 
-    def one(key, layout):
+    policy = as_policy(policy)
+    keys = jax.random.split(jax.random.PRNGKey(seed), n + pad)
+    if batch is not None and 1 < size < n and not joint_paths:
+        return _streamed(config, env, policy, layouts, keys[:n], n, size, steps)
+    chunk = lambda tree, i: jax.tree.map(lambda a: jnp.asarray(a[i:i + size]), tree)  # noqa: E731
+    run = _compiled(("batched", env_key(config), steps, joint_paths), _batched(env, steps, joint_paths),
+                    policy, chunk(keys, 0), chunk(padded, 0))
+    seconds: list[float] = []
+
+    def one_batch(i):
+        k, lay = jax.block_until_ready((chunk(keys, i * size), chunk(padded, i * size)))
+        t0 = time.perf_counter()
+        out = jax.device_get(jax.block_until_ready(run(policy, k, lay)))
+        seconds.append(time.perf_counter() - t0)
+        return out
+
+    out = in_batches(n, size, one_batch)
+    return {**out, "seconds": float(sum(seconds)), "batch_seconds": np.asarray(seconds)}
+
+
+_PROGRAMS = ProgramCache()
+
+
+def _compiled(key: tuple, fn, *args):
+    """``jax.jit(fn)`` lowered and compiled for ``args`` (not timed), kept by ``key`` and
+    the arguments' structure and shapes (the last few in a process): the policy is an
+    argument, so another seed, checkpoint or run of the configuration reuses the program."""
+    key = (*key, jax.tree.structure(args),
+           tuple((np.shape(a), str(jnp.asarray(a).dtype)) for a in jax.tree.leaves(args)))
+    return _PROGRAMS.get(key, lambda: jax.jit(fn).lower(*args).compile())
+
+
+def _batched(env, steps: int, joint_paths: bool):
+    """``(policy, keys (B, 2), layouts (B, ...)) -> per-layout figures`` of one batch: each
+    episode masked once done, the batch stepping until its last episode ends."""
+
+    def one(policy, key, layout):
         zero = jnp.zeros(())
         start = env.reset_to(key, layout)
 
@@ -103,32 +140,17 @@ def evaluate_layouts(
                "final_distance": dist, "start_distance": d0}
         return {**out, "qpos": qs} if joint_paths else out
 
-    keys = jax.random.split(jax.random.PRNGKey(seed), n + pad)
-    if batch is not None and 1 < size < n and not joint_paths:
-        return _streamed(env, policy, layouts, keys[:n], n, size, steps)
-    chunk = lambda tree, i: jax.tree.map(lambda a: jnp.asarray(a[i:i + size]), tree)  # noqa: E731
-    run = jax.jit(jax.vmap(one)).lower(chunk(keys, 0), chunk(padded, 0)).compile()  # not timed
-    seconds: list[float] = []
-
-    def one_batch(i):
-        k, lay = jax.block_until_ready((chunk(keys, i * size), chunk(padded, i * size)))
-        t0 = time.perf_counter()
-        out = jax.device_get(jax.block_until_ready(run(k, lay)))
-        seconds.append(time.perf_counter() - t0)
-        return out
-
-    out = in_batches(n, size, one_batch)
-    return {**out, "seconds": float(sum(seconds)), "batch_seconds": np.asarray(seconds)}
+    return jax.vmap(one, in_axes=(None, 0, 0))
 
 
-def _streamed(env, policy, layouts, keys, n: int, slots: int, steps: int) -> dict:
+def _streamed(config, env, policy, layouts, keys, n: int, slots: int, steps: int) -> dict:
     """:func:`evaluate_layouts`'s figures with its layouts streamed through ``slots``
     parallel episodes (:func:`~mjxreward.runner.rollout.streamed_episodes`): a slot whose
     episode ends starts the next layout, so the batch never steps a finished episode."""
     lay = jax.tree.map(jnp.asarray, layouts)
     keys = jnp.asarray(keys)
 
-    def run(keys, lay):
+    def run(policy, keys, lay):
         starts = jax.vmap(env.reset_to)(keys, lay)  # each layout's reset once, then gathered
 
         def start(idx):
@@ -149,10 +171,10 @@ def _streamed(env, policy, layouts, keys, n: int, slots: int, steps: int) -> dic
         out = streamed_episodes(jax.vmap(env.step), start, jax.vmap(policy), record, out, n, slots, steps)
         return {**{k: v[:n] for k, v in out.items()}, "start_distance": starts.metrics["distance"]}
 
-    compiled = jax.jit(run).lower(keys, lay).compile()  # not timed
+    compiled = _compiled(("streamed", env_key(config), steps, slots), run, policy, keys, lay)
     keys, lay = jax.block_until_ready((keys, lay))
     t0 = time.perf_counter()
-    out = jax.device_get(jax.block_until_ready(compiled(keys, lay)))
+    out = jax.device_get(jax.block_until_ready(compiled(policy, keys, lay)))
     seconds = time.perf_counter() - t0
     return {**{k: np.asarray(v) for k, v in out.items()}, "seconds": seconds,
             "batch_seconds": np.asarray([seconds])}

@@ -10,18 +10,27 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjxreward.runner.inference import Policy, as_policy
+
 
 def record_episode(env, policy, key, steps: int) -> dict:
     """Runs ``policy`` (``obs -> action``) in the raw arm env for ``steps`` control steps
     (one episode; the state holds once done) and returns host arrays: what a video and a
     failure diagnosis draw.
 
+    A :class:`~mjxreward.runner.inference.Policy` (what ``load_policy`` returns) enters the
+    compiled program as an argument: a video and a diagnosis of any seed of a
+    configuration run one program (found in the persistent compilation cache when one is
+    set, as the test suite does).
+
     Returns:
       dict with ``qpos`` (T+1, nq), ``mocap_pos`` (T+1, nmocap, 3), ``userdata``
         (T+1, nuserdata; the workspace level's obstacle radii), ``ee`` (T+1, 3),
       ``done`` (T+1,) and ``metrics`` {name: (T+1,)}.
     """
-    return record_episodes(env, lambda obs, _: policy(obs), None, key[None], steps, batched=False)
+    run = jax.jit(jax.vmap(_episode(env, steps), in_axes=(None, 0)))
+    traj = jax.tree.map(lambda x: x[0], jax.device_get(run(as_policy(policy), key[None])))
+    return _host(env, traj)
 
 
 def record_episodes(env, policy, params, keys, steps: int, batched: bool = True) -> dict:
@@ -30,10 +39,21 @@ def record_episodes(env, policy, params, keys, steps: int, batched: bool = True)
     leading axis, e.g. every seed's normaliser and policy). The arrays of the result gain
     a leading episode axis (none with ``batched=False`` and one key).
     """
+    pol = Policy(params=params, apply=lambda p, obs: policy(obs, p))
+    run = jax.jit(jax.vmap(_episode(env, steps), in_axes=(None if params is None else 0, 0)))
+    traj = jax.device_get(run(pol, keys))
+    if not batched:
+        traj = jax.tree.map(lambda x: x[0], traj)
+    return _host(env, traj)
 
-    def one(key, p):
+
+def _episode(env, steps: int):
+    """``(policy, key) -> states`` of one episode from ``reset(key)``: ``steps + 1``
+    states, the last one held once the episode has ended."""
+
+    def one(policy, key):
         def body(state, _):
-            nxt = env.step(state, policy(state.obs, p))
+            nxt = env.step(state, policy(state.obs))
             # Hold the final frame once the episode has ended (success or collision).
             nxt = jax.tree.map(lambda a, b: jnp.where(state.done > 0, a, b), state, nxt)
             return nxt, nxt
@@ -42,10 +62,10 @@ def record_episodes(env, policy, params, keys, steps: int, batched: bool = True)
         _, traj = jax.lax.scan(body, s0, None, length=steps)
         return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), s0, traj)
 
-    run = jax.jit(jax.vmap(one, in_axes=(0, None if params is None else 0)))
-    traj = jax.device_get(run(keys, params))
-    if not batched:
-        traj = jax.tree.map(lambda x: x[0], traj)
+    return one
+
+
+def _host(env, traj) -> dict:
     ps = traj.pipeline_state
     return {
         "qpos": np.asarray(ps.qpos),

@@ -229,35 +229,30 @@ def diagnose_run(run_dir: str | pathlib.Path, out: str | pathlib.Path | None = N
 
 
 def _episodes(run_dir: pathlib.Path) -> tuple[list[dict], bool, np.ndarray | None]:
-    """One deterministic episode of every seed's last policy, in one compiled program:
-    per seed the distance per step, the success and collision flags, the hand's path, the
-    target and the obstacles (host arrays); whether the env's episodes are all alike (a
-    fixed layout); and the obstacles' radii (None where each episode draws its own)."""
+    """One deterministic episode of every seed's last policy: per seed the distance per
+    step, the success and collision flags, the hand's path, the target and the obstacles
+    (host arrays); whether the env's episodes are all alike (a fixed layout); and the
+    obstacles' radii (None where each episode draws its own)."""
     import jax
 
     from mjxreward.envs import make_env
+    from mjxreward.evaluation import record_episode
     from mjxreward.runner.policy import load_policy_params
-    from mjxreward.runner.registry import get_agent
-    from mjxreward.evaluation import record_episodes
-    from mjxreward.runner.rundir import read_run_config
+    from mjxreward.runner.program import policy_fn, resolve_episode_length
 
-    config, raw = read_run_config(run_dir)
     config, network, normalizer, params = load_policy_params(run_dir)
-    make_policy = get_agent(config.algorithm).make_inference_fn(network)
-    key = jax.random.PRNGKey(0)
-
-    def act(obs, p):
-        return make_policy(p, deterministic=True)(obs, key)[0]
-
     env = make_env(config)
+    steps = resolve_episode_length(config, env)
     keys = jax.random.split(jax.random.PRNGKey(0), config.runs)
-    r = record_episodes(env, act, (normalizer, params), keys, int(raw["episode_length"]))
     traces = []
     for i in range(config.runs):
-        mocap = r["mocap_pos"][i, 0]
-        traces.append({"distance": r["metrics"]["distance"][i], "ee": r["ee"][i],
-                       "success": r["metrics"]["success"][i],
-                       "collision": r["metrics"]["collision"][i],
+        # One seed at a time, in the program `mjxreward render` runs (weights as arguments).
+        pick = lambda x: x[i]  # noqa: E731
+        policy = policy_fn(config, network, jax.tree.map(pick, normalizer), jax.tree.map(pick, params))
+        e = record_episode(env, policy, keys[i], steps)
+        mocap = e["mocap_pos"][0]
+        traces.append({"distance": e["metrics"]["distance"], "ee": e["ee"],
+                       "success": e["metrics"]["success"], "collision": e["metrics"]["collision"],
                        "target": mocap[int(env.scene.target_mocap)],
                        "obstacles": mocap[np.asarray(env.scene.obstacle_mocap)]})
     # Workspace layouts draw each obstacle's radius per episode: markers, not circles.

@@ -7,7 +7,8 @@ base, the mesh),
 signals, the non-finite stop), ``rundir`` (``config.json``, ``metrics.jsonl``,
 TensorBoard, the learning curve), ``progress`` (terminal output), ``signals`` (SIGINT /
 SIGTERM guard), ``checkpoint`` (orbax checkpoints, refused when corrupted or
-mismatched), ``policy`` (:func:`load_policy`, :func:`evaluate`), ``distributed``
+mismatched), ``inference`` (:class:`Policy`: a policy whose weights are program
+arguments), ``policy`` (:func:`load_policy`, :func:`evaluate`), ``distributed``
 (multi-process runs).
 """
 
@@ -16,6 +17,7 @@ from mjxreward.runner.checkpoint import (CheckpointCorruptedError, CheckpointErr
 from mjxreward.runner.config import AgentSettings, TrainConfig
 from mjxreward.runner.distributed import initialize_distributed, to_host
 from mjxreward.runner.loop import NonFiniteError, TrainResult, train
+from mjxreward.runner.inference import Policy
 from mjxreward.runner.policy import evaluate, load_policy
 from mjxreward.runner.program import (CompiledProgram, make_mesh, make_network, make_program,
                                       mesh_shape, seed_keys, state_shardings)
@@ -25,7 +27,7 @@ from mjxreward.runner.rollout import eval_rollout, summarize_eval
 __all__ = [
     "ALGORITHMS", "OFF_POLICY", "Agent", "AgentSettings", "agents", "CheckpointCorruptedError",
     "CheckpointError", "CheckpointMismatchError", "Checkpointer", "CompiledProgram",
-    "NonFiniteError", "TrainConfig", "TrainResult", "eval_rollout", "evaluate", "get_agent",
+    "NonFiniteError", "Policy", "TrainConfig", "TrainResult", "eval_rollout", "evaluate", "get_agent",
     "initialize_distributed", "load_policy", "make_mesh", "make_network", "make_program",
     "mesh_shape", "register_agent", "seed_keys", "state_shardings", "summarize_eval",
     "to_host", "train",

@@ -3,6 +3,7 @@ the arm's per-layout evaluation is :mod:`mjxreward.evaluation`)."""
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 from typing import Callable
@@ -13,20 +14,24 @@ import numpy as np
 from brax.envs.wrappers import training as brax_wrappers
 from brax.training.acme import running_statistics, specs
 
-from mjxreward.envs.registry import make_env
+from mjxreward.envs.registry import make_env, scene_factory
 from mjxreward.runner import checkpoint as ckpt_lib
+from mjxreward.runner.checkpoint import stable_json
 from mjxreward.runner.config import TrainConfig
+from mjxreward.runner.inference import Policy, ProgramCache, as_policy
 from mjxreward.runner.program import make_network, policy_fn, resolve_episode_length, seed_keys
 from mjxreward.runner.rollout import eval_rollout, summarize_eval
 from mjxreward.runner.rundir import read_run_config
 
 
-def load_policy(run_dir: str | os.PathLike, seed_index: int = 0, step: int | None = None):
-    """Jitted deterministic ``obs -> action`` (normaliser applied) of seed ``seed_index``
-    from the latest (or ``step``) checkpoint of ``run_dir``.
+def load_policy(run_dir: str | os.PathLike, seed_index: int = 0, step: int | None = None) -> Policy:
+    """The deterministic policy (normaliser applied) of seed ``seed_index`` from the
+    latest (or ``step``) checkpoint of ``run_dir``, as a :class:`~mjxreward.runner.inference.Policy`.
 
-    The policy takes ``(..., obs_size)`` observations and returns ``(..., action_size)``
-    actions in [-1, 1] (the env scales them to torques).
+    Called, it is a jitted ``obs -> action``: ``(..., obs_size)`` observations to
+    ``(..., action_size)`` actions in [-1, 1] (the env scales them to torques). Passed to
+    a jitted function, its weights are arguments: the evaluation programs compile once for
+    every seed and checkpoint of a run.
 
     Raises:
       ValueError: ``seed_index`` outside the run's seeds, or a run that holds curves only
@@ -116,6 +121,29 @@ def resolve_policy(run_dir_or_policy, config: TrainConfig | None, seed_index: in
     return load_policy(run_dir_or_policy, seed_index=seed_index), (run_cfg if config is None else config)
 
 
+_EVALUATION_PROGRAMS = ProgramCache()
+
+
+def env_key(config: TrainConfig) -> tuple:
+    """What makes two configs' envs (and episode lengths) the same: the config's
+    fingerprint and its scene's factory (a replaced factory is another env)."""
+    return (json.dumps(stable_json(config.fingerprint()), sort_keys=True),
+            scene_factory(config.scene))
+
+
+def _evaluation_program(config: TrainConfig, episodes: int):
+    """The jitted ``(policy, key) -> per-episode arrays`` of :func:`evaluate`, kept per
+    env and episode count (the last few in a process): the policy is an argument, so
+    every seed and checkpoint of a configuration runs in the same compiled program."""
+    def build():
+        env = make_env(config)
+        n = resolve_episode_length(config, env)
+        eval_env = brax_wrappers.EpisodeWrapper(brax_wrappers.VmapWrapper(env), n, 1)
+        return jax.jit(lambda policy, k: eval_rollout(eval_env, policy, k, episodes, n))
+
+    return _EVALUATION_PROGRAMS.get((env_key(config), episodes), build)
+
+
 def evaluate(
     run_dir_or_policy: str | os.PathLike | Callable,
     config: TrainConfig | None = None,
@@ -151,15 +179,8 @@ def evaluate(
     (1.0, 0.0)
     """
     policy, config = resolve_policy(run_dir_or_policy, config, seed_index, "evaluate")
-    env = make_env(config)
-    n = resolve_episode_length(config, env)
-    eval_env = brax_wrappers.EpisodeWrapper(brax_wrappers.VmapWrapper(env), n, 1)
-
-    @jax.jit
-    def run(key):
-        return eval_rollout(eval_env, policy, key, episodes, n)
-
-    per_ep = jax.device_get(run(jax.random.PRNGKey(seed)))
+    run = _evaluation_program(config, episodes)
+    per_ep = jax.device_get(run(as_policy(policy), jax.random.PRNGKey(seed)))
     out = {k: float(v) for k, v in summarize_eval(per_ep).items()}
     out["episodes"] = episodes
     if per_episode:

@@ -33,6 +33,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 from mjxreward.envs.registry import make_env, scene_factory
 from mjxreward.runner.checkpoint import stable_json
 from mjxreward.runner.config import TrainConfig
+from mjxreward.runner.inference import Policy
 from mjxreward.runner.registry import get_agent
 from mjxreward.runner.rollout import episodes_to_play, eval_rollout, summarize_eval
 
@@ -387,12 +388,31 @@ def make_network(config: TrainConfig, obs_size: int, action_size: int):
     return get_agent(config.algorithm).make_networks(config, obs_size, action_size)
 
 
-def policy_fn(config: TrainConfig, network, normalizer, policy_params) -> Callable:
-    """Jitted deterministic ``obs -> action`` of one seed's policy (normaliser applied)."""
-    make = get_agent(config.algorithm).make_inference_fn(network)
-    pol = make((normalizer, policy_params), deterministic=True)
-    key = jax.random.PRNGKey(0)
-    return jax.jit(lambda obs: pol(obs, key)[0])
+_FORWARD: dict[Any, Callable] = {}
+
+
+def policy_fn(config: TrainConfig, network, normalizer, policy_params) -> Policy:
+    """One seed's deterministic policy (normaliser applied) as a :class:`Policy`: called,
+    a jitted ``obs -> action``; passed to a jitted function, its weights are arguments.
+
+    Policies of one configuration and parameter shapes share one forward pass (the same
+    object), so the programs that take them as arguments are traced and compiled once
+    per process for all seeds and checkpoints.
+    """
+    # Uncommitted copies on the default device: a checkpoint restores its arrays committed
+    # to a device, a TrainResult's are not, and jit compiles the two apart.
+    params = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)), (normalizer, policy_params))
+    key = (json.dumps(stable_json(config.fingerprint()), sort_keys=True),
+           str(jax.tree.structure(params)),
+           tuple((x.shape, str(x.dtype)) for x in jax.tree.leaves(params)))
+    if key not in _FORWARD:
+        make = get_agent(config.algorithm).make_inference_fn(network)
+
+        def forward(params, obs):
+            return make(params, deterministic=True)(obs, jax.random.PRNGKey(0))[0]
+
+        _FORWARD[key] = forward
+    return Policy(params=params, apply=_FORWARD[key])
 
 
 _PROGRAM_CACHE: dict[Any, CompiledProgram] = {}
