@@ -93,3 +93,23 @@ def test_episode_frames_end_at_done_and_draw_the_workspace_radii():
     assert f.shape == (3, 72, 96, 3)  # up to the first done
     np.testing.assert_array_equal(f[0], f[1])
     assert np.abs(f[2].astype(int) - f[1].astype(int)).sum() > 0
+
+
+def test_the_shadow_map_fits_the_frame_and_the_callers_model_keeps_its_own(monkeypatch):
+    """Frames of 96 x 72 draw a 256-texel shadow map (two texels per pixel of the longer
+    side), not MuJoCo's 4,096: the picture differs from the full map's at a few shadow-edge
+    pixels (so the map did change), against 8% of the pixels for no shadow at all, and the
+    caller's model is not changed."""
+    m = mujoco.MjModel.from_xml_string(XML)
+    full_size = m.vis.quality.shadowsize
+    assert full_size == 4096 and render.shadow_map_size(full_size, 96, 72) == 256
+    qpos = np.array([[0.0], [1.2]])
+    small = render.render_frames(m, qpos, width=96, height=72)
+    assert m.vis.quality.shadowsize == full_size
+    monkeypatch.setattr(render, "SHADOW_TEXELS_PER_PIXEL", 10_000)  # the model's own map
+    full = render.render_frames(m, qpos, width=96, height=72)
+    changed = lambda a, b: float((a != b).any(-1).mean())  # noqa: E731  (share of pixels)
+    unlit = mujoco.MjModel.from_xml_string(XML.replace('<light pos="0 0 3"/>',
+                                                       '<light pos="0 0 3" castshadow="false"/>'))
+    shadowless = render.render_frames(unlit, qpos, width=96, height=72)
+    assert 0 < changed(small, full) < 0.01 < 0.05 < changed(shadowless, full)

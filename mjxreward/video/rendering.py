@@ -101,6 +101,28 @@ def _add_sphere(scene, pos, radius, rgba):
     scene.ngeom += 1
 
 
+#: Shadow-map texels per frame pixel along the frame's longer side (rounded up to a power
+#: of two). MuJoCo's default map (4,096 texels square) is drawn for every frame; without a
+#: GPU (headless EGL) it took half of a 320 x 240 frame's time (57 against 27 ms per frame
+#: with the 1,024 map this rule gives; docs/install.md), and at two texels per pixel a
+#: shadow's edge is still finer than a pixel.
+SHADOW_TEXELS_PER_PIXEL = 2
+
+
+def shadow_map_size(model_size: int, width: int, height: int) -> int:
+    """The shadow map drawn for ``width`` x ``height`` frames: the smallest power of two
+    of at least :data:`SHADOW_TEXELS_PER_PIXEL` texels per pixel of the longer side,
+    never above the model's own ``vis.quality.shadowsize`` (``model_size``).
+
+    >>> shadow_map_size(4096, 320, 240), shadow_map_size(4096, 480, 360)
+    (1024, 1024)
+    >>> shadow_map_size(4096, 1920, 1080), shadow_map_size(512, 320, 240)
+    (4096, 512)
+    """
+    need = SHADOW_TEXELS_PER_PIXEL * max(int(width), int(height))
+    return int(min(int(model_size), 1 << max(need - 1, 0).bit_length()))
+
+
 def render_frames(
     model,
     qpos: np.ndarray,
@@ -142,8 +164,11 @@ def render_frames(
         raise ValueError(f"qpos must have shape (T, {model.nq}), got {qpos.shape}")
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
     model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+    shadow = shadow_map_size(model.vis.quality.shadowsize, width, height)
+    if obstacle_radii is not None or shadow != model.vis.quality.shadowsize:
+        model = copy.copy(model)  # the caller's model keeps its sizes and shadow map
+        model.vis.quality.shadowsize = shadow
     if obstacle_radii is not None:
-        model = copy.copy(model)  # the caller's model keeps its sizes
         geoms = np.asarray(obstacle_geoms)
         rgba = model.geom_rgba[geoms].copy()
     data = mujoco.MjData(model)
