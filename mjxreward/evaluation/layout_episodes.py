@@ -16,9 +16,9 @@ import numpy as np
 
 from mjxreward.envs.registry import make_env
 from mjxreward.runner.config import TrainConfig
-from mjxreward.runner.inference import ProgramCache, as_policy
-from mjxreward.runner.policy import env_key, resolve_policy
-from mjxreward.runner.program import resolve_episode_length
+from mjxreward.runner.inference import ProgramCache, as_policy, shapes_key
+from mjxreward.runner.policy import resolve_policy
+from mjxreward.runner.program import env_key, resolve_episode_length
 from mjxreward.runner.rollout import EPISODE_BATCH, in_batches, masked_episodes, streamed_episodes
 
 
@@ -105,9 +105,7 @@ def _compiled(key: tuple, fn, *args):
     """``jax.jit(fn)`` lowered and compiled for ``args`` (not timed), kept by ``key`` and
     the arguments' structure and shapes (the last few in a process): the policy is an
     argument, so another seed, checkpoint or run of the configuration reuses the program."""
-    key = (*key, jax.tree.structure(args),
-           tuple((np.shape(a), str(jnp.asarray(a).dtype)) for a in jax.tree.leaves(args)))
-    return _PROGRAMS.get(key, lambda: jax.jit(fn).lower(*args).compile())
+    return _PROGRAMS.get((*key, shapes_key(args)), lambda: jax.jit(fn).lower(*args).compile())
 
 
 def _batched(env, steps: int, joint_paths: bool):

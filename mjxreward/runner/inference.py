@@ -14,6 +14,8 @@ from collections import OrderedDict
 from typing import Any, Callable, Hashable
 
 import jax
+import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 
@@ -87,6 +89,17 @@ def as_policy(policy: Policy | Callable) -> Policy:
     if not callable(policy):
         raise TypeError(f"a policy must be callable (obs -> action), got {policy!r}")
     return Policy(params=(), apply=_Closed(policy))
+
+
+def shapes_key(tree: Any) -> tuple:
+    """What a jitted function's trace depends on in ``tree``: its structure (a policy's
+    forward pass included) and each leaf's shape and dtype (as JAX sees it).
+
+    >>> shapes_key((np.zeros((2, 3)), jnp.ones(4, jnp.int32)))[1]
+    (((2, 3), 'float32'), ((4,), 'int32'))
+    """
+    return (jax.tree.structure(tree),
+            tuple((np.shape(a), str(jnp.result_type(a))) for a in jax.tree.leaves(tree)))
 
 
 class ProgramCache:

@@ -3,7 +3,6 @@ the arm's per-layout evaluation is :mod:`mjxreward.evaluation`)."""
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Callable
@@ -14,12 +13,11 @@ import numpy as np
 from brax.envs.wrappers import training as brax_wrappers
 from brax.training.acme import running_statistics, specs
 
-from mjxreward.envs.registry import make_env, scene_factory
+from mjxreward.envs.registry import make_env
 from mjxreward.runner import checkpoint as ckpt_lib
-from mjxreward.runner.checkpoint import stable_json
 from mjxreward.runner.config import TrainConfig
 from mjxreward.runner.inference import Policy, ProgramCache, as_policy
-from mjxreward.runner.program import make_network, policy_fn, resolve_episode_length, seed_keys
+from mjxreward.runner.program import env_key, make_network, policy_fn, resolve_episode_length, seed_keys
 from mjxreward.runner.rollout import eval_rollout, summarize_eval
 from mjxreward.runner.rundir import read_run_config
 
@@ -122,13 +120,6 @@ def resolve_policy(run_dir_or_policy, config: TrainConfig | None, seed_index: in
 
 
 _EVALUATION_PROGRAMS = ProgramCache()
-
-
-def env_key(config: TrainConfig) -> tuple:
-    """What makes two configs' envs (and episode lengths) the same: the config's
-    fingerprint and its scene's factory (a replaced factory is another env)."""
-    return (json.dumps(stable_json(config.fingerprint()), sort_keys=True),
-            scene_factory(config.scene))
 
 
 def _evaluation_program(config: TrainConfig, episodes: int):

@@ -33,7 +33,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 from mjxreward.envs.registry import make_env, scene_factory
 from mjxreward.runner.checkpoint import stable_json
 from mjxreward.runner.config import TrainConfig
-from mjxreward.runner.inference import Policy
+from mjxreward.runner.inference import Policy, shapes_key
 from mjxreward.runner.registry import get_agent
 from mjxreward.runner.rollout import episodes_to_play, eval_rollout, summarize_eval
 
@@ -388,6 +388,15 @@ def make_network(config: TrainConfig, obs_size: int, action_size: int):
     return get_agent(config.algorithm).make_networks(config, obs_size, action_size)
 
 
+def env_key(config: TrainConfig) -> tuple:
+    """What makes two configs' programs alike, short of their run lengths and logging: the
+    config's fingerprint and its scene's factory. The factory itself, not its id(): the key
+    holds a reference, so a replaced factory's id can never be reused by a new one and hit
+    a stale program."""
+    return (json.dumps(stable_json(config.fingerprint()), sort_keys=True),
+            scene_factory(config.scene))
+
+
 _FORWARD: dict[Any, Callable] = {}
 
 
@@ -402,9 +411,7 @@ def policy_fn(config: TrainConfig, network, normalizer, policy_params) -> Policy
     # Uncommitted copies on the default device: a checkpoint restores its arrays committed
     # to a device, a TrainResult's are not, and jit compiles the two apart.
     params = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)), (normalizer, policy_params))
-    key = (json.dumps(stable_json(config.fingerprint()), sort_keys=True),
-           str(jax.tree.structure(params)),
-           tuple((x.shape, str(x.dtype)) for x in jax.tree.leaves(params)))
+    key = (env_key(config), shapes_key(params))
     if key not in _FORWARD:
         make = get_agent(config.algorithm).make_inference_fn(network)
 
@@ -431,11 +438,7 @@ def make_program(config: TrainConfig, env: brax_envs.Env | None = None, devices=
     if env is not None or not cache:
         return cls(config, make_env(config) if env is None else env, devices)
     devs = tuple(jax.devices() if devices is None else devices)
-    # The factory itself, not its id(): the key holds a reference, so a replaced factory's
-    # id can never be reused by a new one and hit a stale program.
-    key = (json.dumps(stable_json(config.fingerprint()), sort_keys=True),
-           config.eval_episodes, scene_factory(config.scene),
-           tuple((d.process_index, d.id) for d in devs))
+    key = (env_key(config), config.eval_episodes, tuple((d.process_index, d.id) for d in devs))
     if key not in _PROGRAM_CACHE:
         _PROGRAM_CACHE[key] = cls(config, make_env(config), list(devs))
     return _PROGRAM_CACHE[key]
