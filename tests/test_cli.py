@@ -116,7 +116,7 @@ def _rows(run_dir: pathlib.Path) -> list[dict]:
 
 @pytest.mark.slow
 @pytest.mark.xdist_group("cli")
-def test_tiny_train_then_eval(tiny_run, tmp_path, capsys):
+def test_tiny_train_then_eval(tiny_run, tmp_path, capsys, monkeypatch):
     out, p = tiny_run
     summary = json.loads((out / "summary.json").read_text())
     assert len(summary["final"]) == 2 and summary["env_steps"] >= 400
@@ -151,7 +151,12 @@ def test_tiny_train_then_eval(tiny_run, tmp_path, capsys):
     assert (tmp_path / "heldout.png").read_bytes()[:4] == b"\x89PNG"
     # The failure anatomy: one outcome per seed (by the rule of evidence.anatomy) and
     # the figure of one episode per seed, played from the last checkpoint.
+    from mjxreward.evaluation import recording
+
+    monkeypatch.setattr(recording, "_RECORDERS", recording.ProgramCache())  # the diagnosis's alone
     cli.eval(out, diagnose=True, figure=tmp_path / "diag.png")
+    # Both seeds played in one traced program (their weights are its arguments).
+    assert [r._cache_size() for r in recording._RECORDERS._programs.values()] == [1]
     lines = capsys.readouterr().out.strip().splitlines()
     assert sum(line.split()[0] in ("0", "1") for line in lines if line[:4].strip().isdigit()) == 2
     assert lines[-3].startswith("converged: ") and lines[-2] == f"figure: {tmp_path / 'diag.png'}"

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxreward.runner.inference import Policy, as_policy
+from mjxreward.runner.inference import Policy, ProgramCache, as_policy
 
 
 def record_episode(env, policy, key, steps: int) -> dict:
@@ -28,9 +28,14 @@ def record_episode(env, policy, key, steps: int) -> dict:
         (T+1, nuserdata; the workspace level's obstacle radii), ``ee`` (T+1, 3),
       ``done`` (T+1,) and ``metrics`` {name: (T+1,)}.
     """
-    run = jax.jit(jax.vmap(_episode(env, steps), in_axes=(None, 0)))
+    run = _RECORDERS.get((env, steps), lambda: jax.jit(jax.vmap(_episode(env, steps), in_axes=(None, 0))))
     traj = jax.tree.map(lambda x: x[0], jax.device_get(run(as_policy(policy), key[None])))
     return _host(env, traj)
+
+
+# One jitted recorder per env object and episode length (the last few): the episodes of a
+# video and the seeds of a diagnosis, played on one env, trace and compile once.
+_RECORDERS = ProgramCache()
 
 
 def record_episodes(env, policy, params, keys, steps: int, batched: bool = True) -> dict:
