@@ -189,15 +189,50 @@ def test_scripted_path_over_the_obstacle_reaches_the_target(env_a):
 
 
 # The paper's six. The potential-based forms take the same path through the env
-# (RewardInput in, total out); tests/test_rewards.py checks them. Each reward's step is
-# compiled once: stepping eagerly compiles the substeps' scan anew at every step (183 s
-# against 129 s for the six, measured 2026-12-23 on this 2-core AMD EPYC with both cores
-# busy, jax 0.9.2, at the suite's -O0).
+# (RewardInput in, total out); tests/test_rewards.py checks them. The physics of a control
+# step is the scene's, not the reward's (ArmEnv.physics; the test below checks it), so it is
+# compiled once for all six and each reward compiles only what it adds (ArmEnv.settle):
+# an MJX step compiled per reward took 6-10 s each at the suite's -O0 on this 2-core AMD
+# EPYC (2026-12-24, jax 0.9.2); stepping eagerly compiles the substeps' scan at every step.
+@pytest.fixture(scope="module")
+def physics_a(env_a):
+    return jax.jit(env_a[0].physics)
+
+
+@pytest.mark.xdist_group("env")
+def test_the_physics_of_a_step_is_the_scenes_for_every_reward(env_a):
+    """Envs of scene A with each reward trace their physics to one program, constants
+    included (the model, torque limits, substeps): what lets the test below compile it once.
+    That a step is this physics, then ``settle``, it checks on the "sa" reward."""
+    ref = env_a[0]
+    state = jax.eval_shape(ref.reset, jax.random.PRNGKey(0))
+    action = jnp.zeros(ref.action_size)
+
+    def traced(env):
+        return jax.make_jaxpr(env.physics)(state.pipeline_state, action)
+
+    want = traced(ref)
+    text = str(want.jaxpr)  # printing a step's jaxpr takes about a second
+    assert len(want.consts) > 10  # the model's arrays are in the comparison
+    for reward in sorted(set(R.REWARDS) - set(R.PBRS_REWARDS) - {"sa"}):  # the test below's
+        got = traced(make("A", reward))
+        assert str(got.jaxpr) == text, reward
+        assert len(got.consts) == len(want.consts), reward
+        for a, b in zip(got.consts, want.consts):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=reward)
+    # Other physics is another program: the comparison can fail.
+    assert str(traced(make("A", "sa", control_dt=2 * ENV_DEFAULTS["control_dt"])).jaxpr) != text
+
+
 @pytest.mark.xdist_group("env")
 @pytest.mark.parametrize("reward", sorted(set(R.REWARDS) - set(R.PBRS_REWARDS)))
-def test_env_reward_equals_library(reward, env_a):
+def test_env_reward_equals_library(reward, env_a, physics_a):
     env = env_a[0] if reward == "sa" else make("A", reward)
-    step = env_a[1] if reward == "sa" else jax.jit(env.step)
+    settle = jax.jit(env.settle)
+
+    def step(state, action):
+        return settle(state, *physics_a(state.pipeline_state, action))
+
     p = env.params
     fn = R.get_reward(reward)
     state = env.reset(jax.random.PRNGKey(0))
@@ -212,7 +247,12 @@ def test_env_reward_equals_library(reward, env_a):
     rng = np.random.default_rng(0)
     for t in range(8):
         action = jnp.asarray(rng.uniform(-0.4, 0.4, 6), jnp.float32)
+        if reward == "sa":  # the composed step is the env's step
+            whole = env_a[1](state, action)
         state = step(state, action)
+        if reward == "sa":
+            for a, b in zip(jax.tree.leaves(whole), jax.tree.leaves(state)):
+                np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-5)  # float32 rounding
         obs = np.asarray(state.obs)
         new_ee, target, obstacles, d_eo = positions(obs)
         np.testing.assert_allclose(d_eo, np.maximum(np.linalg.norm(obstacles - new_ee, axis=-1) - r_o, 0), atol=1e-5)

@@ -326,7 +326,43 @@ class ArmEnv(Env):
         return d, jnp.any(hits)
 
     def step(self, state: State, action: jax.Array) -> State:
-        """One control step: torques, k substeps, observation, reward, termination."""
+        """One control step: torques, k substeps, observation, reward, termination.
+
+        Equals ``self.settle(state, *self.physics(state.pipeline_state, action))``: the
+        physics, which every reward of a scene shares, then what the reward makes of it.
+        """
+        return self.settle(state, *self.physics(state.pipeline_state, action))
+
+    def physics(self, data, action: jax.Array):
+        """The physics of one control step: ``action`` in [-1, 1] scaled to torques, k MJX
+        substeps from ``data`` (an MJX ``Data``), then the kinematics of where they end.
+
+        It reads only the scene (model, torque limits, substeps, how contacts are found),
+        not the reward: envs of one scene and layout mode with different rewards step
+        alike, so a test of many rewards can compile the physics once.
+
+        Returns:
+          ``(data, contact_hit)``: the MJX ``Data`` the step ends in, and whether any
+          substep saw a penetrating contact (a bool scalar per env).
+
+        Traced here, not compiled (an MJX step takes seconds to compile on a CPU):
+
+        >>> import jax, jax.numpy as jnp
+        >>> env = make("A", "sa")
+        >>> s = jax.eval_shape(env.reset, jax.random.PRNGKey(0))
+        >>> d, hit = jax.eval_shape(env.physics, s.pipeline_state, jnp.zeros(env.action_size))
+        >>> d.qpos.shape, hit.shape, hit.dtype
+        ((6,), (), dtype('bool'))
+        """
+        ctrl = jnp.clip(action, -1.0, 1.0) * self._ctrl_limit
+        d, contact_hit = self._substeps(data.replace(ctrl=ctrl))
+        return _mjx_kinematics(self.mjx_model, d), contact_hit  # positions of where it ends
+
+    def settle(self, state: State, d, contact_hit) -> State:
+        """The rest of :meth:`step` after :meth:`physics`: from the state a step started
+        in, the MJX ``Data`` it ended in and its contact flag, the next state's
+        observation, reward and its terms, termination, metrics and (under Brax's
+        auto-reset) the next episode's start."""
         d0 = state.pipeline_state
         fresh = d0.time == 0  # first step of an episode (also after an auto-reset)
         carry0 = jax.tree.map(
@@ -334,10 +370,6 @@ class ArmEnv(Env):
         )
         path0 = jnp.where(fresh, 0.0, state.info["path_length"])
         ee0 = d0.site_xpos[self._ee]
-
-        ctrl = jnp.clip(action, -1.0, 1.0) * self._ctrl_limit
-        d, contact_hit = self._substeps(d0.replace(ctrl=ctrl))
-        d = _mjx_kinematics(self.mjx_model, d)  # positions of the state the step ends in
 
         ee, target, obstacles, _, d_et, _, d_eo = self._geometry(d)
         collided = contact_hit | self._penetration(d)
