@@ -133,10 +133,14 @@ def test_envs_of_one_scene_share_one_trace_of_the_physics(env_a, monkeypatch):
 def test_observation_layout(env_a):
     env, step = env_a
     compiled = step._cache_size()
-    state = step(env.reset(jax.random.PRNGKey(0)), jnp.full(6, 0.2))
+    # float32, as a policy's actions are: jnp.full(6, 0.2) is weakly typed, and jit compiled
+    # the whole MJX step a second time for it when the next test stepped with zeros.
+    push = jnp.full(6, 0.2, jnp.float32)
+    state = step(env.reset(jax.random.PRNGKey(0)), push)
     # An eager reset's state and the step's own output share one compiled step
     # (mjxreward.envs.scene.commit_eager): stepping on from here compiles nothing new.
-    step(state, jnp.full(6, 0.2))
+    step(state, push)
+    step(state, jnp.zeros(6))
     assert step._cache_size() <= max(compiled, 1)
     obs, d = np.asarray(state.obs), state.pipeline_state
     ee, target = np.asarray(d.site_xpos[env.scene.ee_site]), env.layout.target
