@@ -7,6 +7,7 @@ import shutil
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from tiny_scene_a import TINY, TINY_SPEC
 
@@ -133,11 +134,30 @@ def test_tiny_train_then_eval(tiny_run, tmp_path, capsys, monkeypatch):
     assert {r["seed"] for r in rows} == {0, 1}
     assert (out / "learning_curve.png").exists()
     from mjxreward import cli  # the eval subcommands in this process: no second JAX start-up
+    from mjxreward.runner import policy
 
+    programs = policy.ProgramCache()
+    monkeypatch.setattr(policy, "_EPISODE_PROGRAMS", programs)  # this test's alone
     cli.eval(out, episodes=3)
     text = capsys.readouterr().out
     metrics = json.loads(text[text.index("{"):])
     assert 0.0 <= metrics["success_rate"] <= 1.0 and "collision_rate" in metrics
+    # A fixed layout: one episode played, all three reported; a recorded episode (another
+    # start key, the same episode) ends where the evaluation's figures were taken.
+    import jax
+
+    from mjxreward.evaluation import record_episode
+    from mjxreward.runner import evaluate, load_policy
+    from mjxreward.runner.rundir import read_run_config
+
+    m = evaluate(out, episodes=3, per_episode=True)
+    assert {len(v) for v in m["per_episode"].values()} == {3} and m["episodes"] == 3
+    env, steps = policy.evaluation_env(read_run_config(out)[0])
+    rec = record_episode(env, load_policy(out), jax.random.PRNGKey(7), steps)
+    assert rec["qpos"].shape == (steps + 1, 6)
+    assert rec["metrics"]["distance"][-1] == np.float32(m["final_distance"])
+    assert rec["metrics"]["success"].max() == m["success_rate"]
+    assert rec["metrics"]["path_length"][-1] == np.float32(m["path_length"])
     cli.main(["render", str(out), "--out", str(tmp_path / "rollout.gif"), "--width", "64",
               "--height", "48"])
     assert capsys.readouterr().out.strip() == f"video: {tmp_path / 'rollout.gif'}"
@@ -151,12 +171,10 @@ def test_tiny_train_then_eval(tiny_run, tmp_path, capsys, monkeypatch):
     assert (tmp_path / "heldout.png").read_bytes()[:4] == b"\x89PNG"
     # The failure anatomy: one outcome per seed (by the rule of evidence.anatomy) and
     # the figure of one episode per seed, played from the last checkpoint.
-    from mjxreward.evaluation import recording
-
-    monkeypatch.setattr(recording, "_RECORDERS", recording.ProgramCache())  # the diagnosis's alone
     cli.eval(out, diagnose=True, figure=tmp_path / "diag.png")
-    # Both seeds played in one traced program (their weights are its arguments).
-    assert [r._cache_size() for r in recording._RECORDERS._programs.values()] == [1]
+    # The evaluation (its 3 episodes all alike: one played), the video and both seeds'
+    # diagnosis played in one traced program (the weights are its arguments).
+    assert [p._cache_size() for p in programs._programs.values()] == [1]
     lines = capsys.readouterr().out.strip().splitlines()
     assert sum(line.split()[0] in ("0", "1") for line in lines if line[:4].strip().isdigit()) == 2
     assert lines[-3].startswith("converged: ") and lines[-2] == f"figure: {tmp_path / 'diag.png'}"

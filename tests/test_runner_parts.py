@@ -143,6 +143,49 @@ def test_eval_rollout_batches_the_episode_once_under_a_seed_vmap(monkeypatch):
     assert float(batched["success"][2].mean()) == 1.0 and float(batched["success"][0].mean()) == 0.0
 
 
+def test_a_recorded_rollout_keeps_every_step_and_the_same_figures():
+    """``eval_rollout`` with ``record`` (the program of ``evaluate`` and ``record_episode``):
+    the per-episode figures equal the unrecorded rollout's; the trace starts at the reset,
+    holds ``record`` of every step, the env's own ``done`` (the time limit's left out);
+    ``held`` repeats each episode's last step, where its figures were taken."""
+    import jax
+    import jax.numpy as jnp
+    from brax.envs.wrappers import training as brax_wrappers
+
+    from mjxreward.envs import make_toy
+    from mjxreward.runner.rollout import eval_rollout, held, masked_episodes
+
+    T, E = 6, 8
+    env = brax_wrappers.EpisodeWrapper(brax_wrappers.VmapWrapper(make_toy()), T, 1)
+    starts = jax.random.split(jax.random.PRNGKey(3), E)
+    toward = lambda obs: jnp.clip(3 * obs[..., 2:], -1, 1)  # noqa: E731  (0.1 per step at most)
+    plain = jax.jit(lambda k: eval_rollout(env, toward, k, E, T, starts=k))(starts)
+    figures, trace = jax.device_get(jax.jit(lambda k: eval_rollout(
+        env, toward, k, E, T, starts=k, record=lambda s: {"pos": s.pipeline_state["pos"]}))(starts))
+    assert set(figures) == set(plain)
+    for name in plain:
+        np.testing.assert_array_equal(figures[name], np.asarray(plain[name]), err_msg=name)
+    assert trace["pos"].shape == (T + 1, E, 2) and trace["on"].shape == (T, E)
+    assert trace["done"].shape == (T + 1, E) and trace["metrics"]["distance"].shape == (T + 1, E)
+    reset = jax.vmap(make_toy().reset)(starts)
+    np.testing.assert_array_equal(trace["pos"][0], np.asarray(reset.pipeline_state["pos"]))
+    ended = figures["success"] > 0
+    assert ended.any() and not ended.all()  # both kinds of episode in the test
+    steps = trace["on"].sum(0)  # steps each episode took
+    np.testing.assert_array_equal(steps, figures["episode_length"])
+    # The env's done: 1 at a success's step, 0 at a time limit (EpisodeWrapper's done is 1).
+    np.testing.assert_array_equal(trace["done"][steps, np.arange(E)], ended.astype(np.float32))
+    h = held(trace)
+    assert "on" not in h
+    for i in range(E):
+        np.testing.assert_array_equal(h["pos"][steps[i]:, i], np.repeat(trace["pos"][steps[i]:steps[i] + 1, i], T + 1 - steps[i], 0))
+        np.testing.assert_array_equal(h["pos"][:steps[i] + 1, i], trace["pos"][:steps[i] + 1, i])
+        assert h["metrics"]["distance"][-1, i] == figures["distance"][i]  # the figure's step
+    with pytest.raises(ValueError, match="cannot stop early"):
+        masked_episodes(env.step, reset, lambda o, _: o, lambda a, *_: a, 0, jnp.arange(3),
+                        until_done=True, emit=lambda ns, on: on)
+
+
 def test_flat_layout_keeps_each_mesh_block_contiguous_and_inverts():
     """For every (seed, env) block of a mesh, its rows of the flat batch are one contiguous
     run, the blocks in the mesh's device order; per_seed undoes flat."""

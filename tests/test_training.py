@@ -198,10 +198,11 @@ def test_policy_load_and_evaluate(run):
     assert set(m2) == set(m)
     # The weights are the program's arguments, not constants folded into it: both seeds,
     # from the run directory or from the result, evaluate in one compiled program.
-    from mjxreward.runner.policy import _evaluation_program
+    from mjxreward.runner.policy import episode_program, evaluation_env
 
     run_cfg, _ = read_run_config(Path(run.run_dir))
-    program = _evaluation_program(run_cfg, 16)
+    env, steps = evaluation_env(run_cfg)
+    program = episode_program(env, 16, steps)  # the toy task: all 16 episodes played
     m1 = runner.evaluate(run.run_dir, episodes=16, seed_index=1)
     assert program._cache_size() == 1 and m1["return"] != m["return"]
     assert runner.evaluate(run.policy_for(1), config=run_cfg, episodes=16) == m1

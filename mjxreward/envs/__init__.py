@@ -1,7 +1,8 @@
 """Environments: the paper's arm scenes on MJX and a toy task, behind one scene registry.
 
-Modules: ``scene`` (MJCF loading, layouts, obstacle geometry), ``arm`` (:class:`ArmEnv`
-and :func:`make`, Brax's ``Env`` interface), ``toy`` (a pure-JAX point-reaching task for
+Modules: ``scene`` (MJCF loading, layouts, obstacle geometry), ``settings`` (what
+:func:`make` accepts, checked), ``arm`` (:class:`ArmEnv` and :func:`make`, Brax's ``Env``
+interface), ``toy`` (a pure-JAX point-reaching task for
 fast tests), ``registry`` (scene names -> env factories), ``heldout`` (the seeded
 held-out layouts), ``workspace`` (the workspace-wide layout sampler of the
 ``randomize="workspace"`` level).

@@ -62,11 +62,6 @@ other reward parameter from :class:`~mjxreward.rewards.RewardParams`.
 
 from __future__ import annotations
 
-import dataclasses
-import math
-import numbers
-from typing import Any
-
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -75,39 +70,17 @@ from brax.envs.base import Env, State
 from mujoco import mjx
 
 from mjxreward.rewards import (
-    REWARDS,
     RewardInput,
     RewardParams,
     get_reward,
     reward_carry_init,
     reward_terms,
 )
-from mjxreward.envs.scene import (SCENES, ArmScene, Layout, commit_eager, point_segment_distance,
-                                  load_scene, resolve_scene)
+from mjxreward.envs.scene import SCENES, ArmScene, Layout, commit_eager, load_scene, point_segment_distance
 from mjxreward.envs.curriculum import Curriculum, parse_curriculum
-from mjxreward.envs.layouts import LAYOUT_MODES, make_layout_mode
+from mjxreward.envs.layouts import make_layout_mode
+from mjxreward.envs.settings import ENV_DEFAULTS, RANDOMIZE_LEVELS, SCENE_SEQUENCE_LENGTH, check_settings
 from mjxreward.envs.workspace import WORKSPACE_XML
-
-#: Env overrides accepted by :func:`make`, with their defaults.
-ENV_DEFAULTS: dict[str, Any] = {
-    "control_dt": 0.04,
-    "physics_dt": 0.01,
-    "episode_length": 150,
-    "randomize": False,
-    "init_noise": 0.0,
-    "target": None,
-    "obstacles": None,
-    "xml_path": None,
-    "curriculum": False,
-}
-
-#: ``randomize`` levels: fixed layout, draws around the default, workspace-wide draws.
-RANDOMIZE_LEVELS = tuple(LAYOUT_MODES)
-
-#: The paper's best discipline-sequence length per scene (spec section 5).
-SCENE_SEQUENCE_LENGTH = {"A": 9, "B": 7}
-
-_REWARD_FIELDS = tuple(f.name for f in dataclasses.fields(RewardParams))
 
 # MJX's step and kinematics as jitted functions of (model, data): JAX caches a jitted
 # function's trace per argument structure, so the envs of one scene in a process (another
@@ -333,6 +306,22 @@ class ArmEnv(Env):
         """
         return self.settle(state, *self.physics(state.pipeline_state, action))
 
+    def recorded(self, state: State) -> dict:
+        """What a recorded episode keeps of each state (videos and failure diagnoses draw
+        it; :func:`mjxreward.evaluation.record_episode`): ``qpos`` (nq,) rad, ``mocap_pos``
+        (nmocap, 3) m (the target and obstacle bodies), ``userdata`` (nuserdata,) (the
+        workspace level's obstacle radii, m) and ``ee`` (3,) m, the hand's position.
+
+        >>> import jax
+        >>> env = make("A", "sa")
+        >>> kept = jax.eval_shape(env.recorded, jax.eval_shape(env.reset, jax.random.PRNGKey(0)))
+        >>> {k: v.shape for k, v in kept.items()}
+        {'ee': (3,), 'mocap_pos': (2, 3), 'qpos': (6,), 'userdata': (0,)}
+        """
+        d = state.pipeline_state
+        return {"qpos": d.qpos, "mocap_pos": d.mocap_pos, "userdata": d.userdata,
+                "ee": d.site_xpos[..., self._ee, :]}
+
     def physics(self, data, action: jax.Array):
         """The physics of one control step: ``action`` in [-1, 1] scaled to torques, k MJX
         substeps from ``data`` (an MJX ``Data``), then the kinematics of where they end.
@@ -421,21 +410,6 @@ class ArmEnv(Env):
 # ------------------------------------------------------------------ construction
 
 
-def _positive_number(name, value):
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a positive finite number of seconds, got {value!r}")
-    return float(value)
-
-
-def _randomize_level(value) -> str:
-    if isinstance(value, (bool, np.bool_)):
-        return "local" if value else "none"
-    if isinstance(value, str) and value.lower() in RANDOMIZE_LEVELS:
-        return value.lower()
-    raise ValueError(f"randomize must be one of {list(RANDOMIZE_LEVELS)} (or True = 'local', "
-                     f"False = 'none'), got {value!r}")
-
-
 def make(scene="A", reward="sa", **overrides) -> ArmEnv:
     """Builds the environment for ``scene`` ('A'/'B') and ``reward`` (a name of REWARDS).
 
@@ -456,74 +430,30 @@ def make(scene="A", reward="sa", **overrides) -> ArmEnv:
 
     Raises:
       ValueError: for an unknown scene, reward or override, or a bad value (before any
-        tracing).
+        tracing; :func:`mjxreward.envs.settings.check_settings`).
 
     >>> env = make("B", "subtask", episode_length=100)
     >>> env.observation_size, env.action_size
     (29, 6)
     """
-    spec = resolve_scene(scene)
-    if not isinstance(reward, str) or reward.lower() not in REWARDS:
-        raise ValueError(f"unknown reward {reward!r}; choose one of {sorted(REWARDS)}")
-    allowed = sorted(set(ENV_DEFAULTS) | set(_REWARD_FIELDS) | {"params"})
-    unknown = sorted(set(overrides) - set(allowed))
-    if unknown:
-        raise ValueError(f"unknown override(s) {unknown}; allowed: env {sorted(ENV_DEFAULTS)}, "
-                         f"'params', and reward parameters {sorted(_REWARD_FIELDS)}")
-    env_kw = {k: overrides.get(k, v) for k, v in ENV_DEFAULTS.items()}
-    reward_kw = {k: v for k, v in overrides.items() if k in _REWARD_FIELDS}
-    scene_scaled = isinstance(reward_kw.get("length_scale"), str)
-    if scene_scaled:
-        if reward_kw["length_scale"] != "scene":
-            raise ValueError(f"length_scale must be a number > 0 (m) or 'scene', got "
-                             f"{reward_kw['length_scale']!r}")
-        del reward_kw["length_scale"]  # set from the scene's geometry below
-
-    params = overrides.get("params")
-    if params is None:
-        params = RewardParams(sequence_length=SCENE_SEQUENCE_LENGTH.get(spec.name, 9))
-    elif not isinstance(params, RewardParams):
-        raise ValueError(f"params must be a mjxreward.RewardParams, got {type(params).__name__}")
-    if reward_kw:
-        params = params.replace(**reward_kw)  # validates; ValueError names the field
-
-    control_dt = _positive_number("control_dt", env_kw["control_dt"])
-    physics_dt = _positive_number("physics_dt", env_kw["physics_dt"])
-    ratio = control_dt / physics_dt
-    if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6 * max(ratio, 1.0):
-        raise ValueError(
-            f"control_dt ({control_dt!r}) must be a whole multiple (1, 2, 3, ...) of "
-            f"physics_dt ({physics_dt!r}); got a ratio of {ratio:.6g}"
-        )
-    n = env_kw["episode_length"]
-    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
-        raise ValueError(f"episode_length must be an integer >= 1 (control steps), got {n!r}")
-    level = _randomize_level(env_kw["randomize"])
-    if level == "workspace":
-        given = [k for k in ("xml_path", "target", "obstacles") if env_kw[k] is not None]
-        if given:
-            raise ValueError(f"randomize='workspace' draws every layout on the package's "
-                             f"workspace model; drop {given}")
-    noise = env_kw["init_noise"]
-    if isinstance(noise, bool) or not isinstance(noise, numbers.Real) or not (0 <= noise < math.inf):
-        raise ValueError(f"init_noise must be a finite number >= 0 (rad), got {noise!r}")
-
-    arm_scene = load_scene(spec.name, env_kw["xml_path"])
-    if scene_scaled:  # the named scene's length, also at the workspace level
+    s = check_settings(scene, reward, overrides)
+    arm_scene = load_scene(s.scene, s.xml_path)
+    params = s.params
+    if s.scene_scaled:  # the named scene's length, also at the workspace level
         params = params.replace(length_scale=arm_scene.length_scale)
-    if level == "workspace":
-        arm_scene = load_scene(spec.name, WORKSPACE_XML)
-    layout = arm_scene.check_layout(env_kw["target"], env_kw["obstacles"])
-    curriculum = parse_curriculum(env_kw["curriculum"], level)
+    if s.randomize == "workspace":
+        arm_scene = load_scene(s.scene, WORKSPACE_XML)
+    layout = arm_scene.check_layout(s.target, s.obstacles)
+    curriculum = parse_curriculum(s.curriculum, s.randomize)
     return ArmEnv(
         arm_scene,
-        reward.lower(),
+        s.reward,
         params,
-        control_dt=control_dt,
-        physics_dt=physics_dt,
-        episode_length=int(n),
-        randomize=level,
-        init_noise=float(noise),
+        control_dt=s.control_dt,
+        physics_dt=s.physics_dt,
+        episode_length=s.episode_length,
+        randomize=s.randomize,
+        init_noise=s.init_noise,
         layout=layout,
         curriculum=curriculum,
     )

@@ -10,7 +10,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxreward.runner.inference import Policy, ProgramCache, as_policy
+from mjxreward.runner.inference import Policy, as_policy
+from mjxreward.runner.policy import episode_program
+from mjxreward.runner.rollout import held
 
 
 def record_episode(env, policy, key, steps: int) -> dict:
@@ -18,24 +20,21 @@ def record_episode(env, policy, key, steps: int) -> dict:
     (one episode; the state holds once done) and returns host arrays: what a video and a
     failure diagnosis draw.
 
-    A :class:`~mjxreward.runner.inference.Policy` (what ``load_policy`` returns) enters the
-    compiled program as an argument: a video and a diagnosis of any seed of a
-    configuration run one program (found in the persistent compilation cache when one is
-    set, as the test suite does).
+    The episode is played by :func:`mjxreward.runner.policy.episode_program`, the program
+    :func:`mjxreward.evaluate` plays a fixed layout's episode with, and a
+    :class:`~mjxreward.runner.inference.Policy` (what ``load_policy`` returns) enters it as
+    an argument: a run's evaluation, its video and its diagnosis (every seed) run one
+    compiled program (within a process, or through the persistent compilation cache when
+    one is set, as the test suite does).
 
     Returns:
       dict with ``qpos`` (T+1, nq), ``mocap_pos`` (T+1, nmocap, 3), ``userdata``
         (T+1, nuserdata; the workspace level's obstacle radii), ``ee`` (T+1, 3),
       ``done`` (T+1,) and ``metrics`` {name: (T+1,)}.
     """
-    run = _RECORDERS.get((env, steps), lambda: jax.jit(jax.vmap(_episode(env, steps), in_axes=(None, 0))))
-    traj = jax.tree.map(lambda x: x[0], jax.device_get(run(as_policy(policy), key[None])))
-    return _host(env, traj)
-
-
-# One jitted recorder per env object and episode length (the last few): the episodes of a
-# video and the seeds of a diagnosis, played on one env, trace and compile once.
-_RECORDERS = ProgramCache()
+    run = episode_program(env, 1, steps)
+    _, trace = jax.device_get(run(as_policy(policy), jnp.asarray(key)[None]))
+    return jax.tree.map(lambda x: x[:, 0], held(trace))
 
 
 def record_episodes(env, policy, params, keys, steps: int, batched: bool = True) -> dict:

@@ -235,18 +235,17 @@ def _episodes(run_dir: pathlib.Path) -> tuple[list[dict], bool, np.ndarray | Non
     obstacles' radii (None where each episode draws its own)."""
     import jax
 
-    from mjxreward.envs import make_env
     from mjxreward.evaluation import record_episode
-    from mjxreward.runner.policy import load_policy_params
-    from mjxreward.runner.program import policy_fn, resolve_episode_length
+    from mjxreward.runner.policy import evaluation_env, load_policy_params
+    from mjxreward.runner.program import policy_fn
 
     config, network, normalizer, params = load_policy_params(run_dir)
-    env = make_env(config)
-    steps = resolve_episode_length(config, env)
+    env, steps = evaluation_env(config)
     keys = jax.random.split(jax.random.PRNGKey(0), config.runs)
     traces = []
     for i in range(config.runs):
-        # One seed at a time, in the program `mjxreward render` runs (weights as arguments).
+        # One seed at a time, in the program `mjxreward eval` and `render` run (weights as
+        # arguments; mjxreward.runner.policy.episode_program).
         pick = lambda x: x[i]  # noqa: E731
         policy = policy_fn(config, network, jax.tree.map(pick, normalizer), jax.tree.map(pick, params))
         e = record_episode(env, policy, keys[i], steps)

@@ -18,7 +18,7 @@ from mjxreward.runner import checkpoint as ckpt_lib
 from mjxreward.runner.config import TrainConfig
 from mjxreward.runner.inference import Policy, ProgramCache, as_policy
 from mjxreward.runner.program import env_key, make_network, policy_fn, resolve_episode_length, seed_keys
-from mjxreward.runner.rollout import eval_rollout, summarize_eval
+from mjxreward.runner.rollout import episodes_to_play, eval_rollout, summarize_eval
 from mjxreward.runner.rundir import read_run_config
 
 
@@ -119,20 +119,54 @@ def resolve_policy(run_dir_or_policy, config: TrainConfig | None, seed_index: in
     return load_policy(run_dir_or_policy, seed_index=seed_index), (run_cfg if config is None else config)
 
 
-_EVALUATION_PROGRAMS = ProgramCache()
+_EPISODE_PROGRAMS = ProgramCache()
 
 
-def _evaluation_program(config: TrainConfig, episodes: int):
-    """The jitted ``(policy, key) -> per-episode arrays`` of :func:`evaluate`, kept per
-    env and episode count (the last few in a process): the policy is an argument, so
-    every seed and checkpoint of a configuration runs in the same compiled program."""
+def episode_program(env, episodes: int, steps: int):
+    """The jitted ``(policy, starts) -> per-episode arrays`` of :func:`evaluate`: the
+    deterministic episodes of ``policy`` from ``env.reset(starts[i])`` (``starts``:
+    ``(episodes, 2)`` keys), ``steps`` control steps each
+    (:func:`~mjxreward.runner.rollout.eval_rollout`).
+
+    An env with a ``recorded`` method (the arm scenes) also returns each episode's trace
+    (``(per-episode arrays, trace)``): a recorded episode
+    (:func:`mjxreward.evaluation.record_episode`) is then this program too, and a run's
+    evaluation, video and diagnosis compile one program where their episodes agree (one
+    episode, on a fixed layout), in one process or through the persistent compilation
+    cache.
+
+    The program is kept per env object, episode count and length (the last few in a
+    process; :func:`evaluation_env` gives one env object per configuration): the policy is
+    an argument, so every seed and checkpoint of a configuration runs in the same compiled
+    program.
+    """
+    def build():
+        eval_env = brax_wrappers.EpisodeWrapper(brax_wrappers.VmapWrapper(env), steps, 1)
+        record = getattr(env, "recorded", None)
+        return jax.jit(lambda policy, starts: eval_rollout(eval_env, policy, starts, episodes, steps,
+                                                           starts=starts, record=record))
+
+    return _EPISODE_PROGRAMS.get((env, episodes, steps), build)
+
+
+_ENVS = ProgramCache()  # holds any value; here envs
+
+
+def evaluation_env(config: TrainConfig):
+    """``(env, episode length)`` of a configuration for evaluating it, one env object per
+    env fingerprint (:func:`~mjxreward.runner.program.env_key`; the last few in a
+    process): the programs of :func:`episode_program` are kept per env object, so
+    :func:`evaluate`, a video and a diagnosis of a run share them.
+
+    >>> env, steps = evaluation_env(TrainConfig(scene="A", episode_length=40))
+    >>> steps, evaluation_env(TrainConfig(scene="A", episode_length=40))[0] is env
+    (40, True)
+    """
     def build():
         env = make_env(config)
-        n = resolve_episode_length(config, env)
-        eval_env = brax_wrappers.EpisodeWrapper(brax_wrappers.VmapWrapper(env), n, 1)
-        return jax.jit(lambda policy, k: eval_rollout(eval_env, policy, k, episodes, n))
+        return env, resolve_episode_length(config, env)
 
-    return _EVALUATION_PROGRAMS.get((env_key(config), episodes), build)
+    return _ENVS.get(env_key(config), build)
 
 
 def evaluate(
@@ -152,7 +186,10 @@ def evaluate(
         callable ``obs -> action``, called on a batch of episodes: ``(batch, obs_size)``
         to ``(batch, action_size)`` (then ``config`` names the scene/reward/episode length).
       config: the env to evaluate on (default: the run's).
-      episodes: number of episodes (fresh random starts from ``seed``).
+      episodes: number of episodes (fresh random starts from ``seed``). On a fixed layout
+        with no start noise every episode of a deterministic policy is the same one:
+        one is played, and it gives every mean
+        (:func:`~mjxreward.runner.rollout.episodes_to_play`).
       seed_index: which seed's policy, for a run directory.
       per_episode: also return the per-episode arrays under ``"per_episode"``.
 
@@ -170,10 +207,15 @@ def evaluate(
     (1.0, 0.0)
     """
     policy, config = resolve_policy(run_dir_or_policy, config, seed_index, "evaluate")
-    run = _evaluation_program(config, episodes)
-    per_ep = jax.device_get(run(as_policy(policy), jax.random.PRNGKey(seed)))
+    env, steps = evaluation_env(config)
+    play = episodes_to_play(env, episodes)  # 1 on a fixed layout with no start noise
+    run = episode_program(env, play, steps)
+    starts = jax.random.split(jax.random.PRNGKey(seed), episodes)[:play]
+    per_ep = jax.device_get(run(as_policy(policy), starts))
+    if isinstance(per_ep, tuple):
+        per_ep = per_ep[0]  # the trace: what a recorded episode draws
     out = {k: float(v) for k, v in summarize_eval(per_ep).items()}
     out["episodes"] = episodes
-    if per_episode:
-        out["per_episode"] = {k: np.asarray(v) for k, v in per_ep.items()}
+    if per_episode:  # every episode, the played one repeated where all are the same
+        out["per_episode"] = {k: np.repeat(np.asarray(v), episodes // play) for k, v in per_ep.items()}
     return out

@@ -82,7 +82,8 @@ def tied_to_key(key: jax.Array, tree):
     return jax.tree.map(lambda x: jnp.where(first == first, x, x), tree)
 
 
-def eval_rollout(eval_env, policy_fn, key, episodes: int, episode_length: int, starts=None):
+def eval_rollout(eval_env, policy_fn, key, episodes: int, episode_length: int, starts=None,
+                 record=None):
     """Runs ``episodes`` deterministic episodes; returns per-episode arrays (traceable).
 
     ``eval_env`` is the raw env wrapped with Brax's ``VmapWrapper`` and ``EpisodeWrapper``
@@ -99,6 +100,15 @@ def eval_rollout(eval_env, policy_fn, key, episodes: int, episode_length: int, s
       episodes, episode_length: the batch and the steps per episode.
       starts: ``(episodes, 2)`` reset keys to use instead (``key`` then only ties the
         carry, see :func:`tied_to_key`).
+      record: ``state -> pytree`` of one episode's state (e.g. the arm's
+        :meth:`~mjxreward.envs.arm.ArmEnv.recorded`), or ``None``.
+
+    Returns:
+      The per-episode arrays; with ``record``, ``(per-episode arrays, trace)``: ``trace``
+      holds ``record`` of every state (the reset's, then each step's), the env's own
+      ``done`` (the time limit's left out) and ``metrics``, each leaf ``(T + 1,
+      episodes, ...)``, and ``on`` ``(T, episodes)``: the episode was not done before step
+      ``t`` (:func:`held` turns the trace into what a held state would have shown).
     """
     state = eval_env.reset(jax.random.split(key, episodes) if starts is None else starts)
     kinds = _aggregate_names(sorted(state.metrics))
@@ -122,9 +132,39 @@ def eval_rollout(eval_env, policy_fn, key, episodes: int, episode_length: int, s
                 new[n] = acc[n] + jnp.where(on, v, 0.0)
         return new
 
-    _, acc = masked_episodes(eval_env.step, state, lambda obs, _: policy_fn(obs), fold, acc,
-                             jnp.arange(episode_length), tie=key)
-    return acc
+    if record is None:
+        _, acc = masked_episodes(eval_env.step, state, lambda obs, _: policy_fn(obs), fold, acc,
+                                 jnp.arange(episode_length), tie=key)
+        return acc
+
+    def kept(s):
+        vmapped = jax.vmap(record)(s)
+        # EpisodeWrapper marks the time limit as done; the env's own done is without it.
+        return {**vmapped, "done": s.done - s.info["truncation"], "metrics": s.metrics}
+
+    _, acc, (steps, on) = masked_episodes(
+        eval_env.step, state, lambda obs, _: policy_fn(obs), fold, acc, jnp.arange(episode_length),
+        tie=key, emit=lambda ns, on: (kept(ns), on))
+    trace = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), kept(state), steps)
+    return acc, {**trace, "on": on}
+
+
+def held(trace: Mapping[str, Any]) -> dict:
+    """A trace of :func:`eval_rollout` (host arrays) as each episode's states would read if
+    each had stopped where its episode ended: every row after an episode's last step
+    repeats that step's row. Drops ``on``.
+
+    >>> import numpy as np
+    >>> t = {"x": np.arange(5.0)[:, None], "on": np.array([[True], [True], [False], [False]])}
+    >>> held(t)["x"][:, 0].tolist()  # two steps taken, then the second's row held
+    [0.0, 1.0, 2.0, 2.0, 2.0]
+    """
+    on = np.asarray(trace["on"])
+    last = on.sum(0)  # (episodes,): the row of each episode's last step
+    rows = np.minimum(np.arange(on.shape[0] + 1)[:, None], last[None])  # (T + 1, episodes)
+    cols = np.arange(on.shape[1])[None]
+    return jax.tree.map(lambda a: np.asarray(a)[rows, cols],
+                        {k: v for k, v in trace.items() if k != "on"})
 
 
 #: Episodes (or layouts) stepped at once by the batched rollouts: MJX on CPU deadlocked
@@ -146,7 +186,7 @@ def in_batches(n: int, size: int, run_batch) -> Any:
 
 
 def masked_episodes(step, state, act, fold, acc, xs, hold: bool = False, tie=None,
-                    until_done: bool = False):
+                    until_done: bool = False, emit=None):
     """The masked-episode loop every rollout of the package shares (traceable): the
     training evaluation, the held-out layout evaluation and the exploration probe.
 
@@ -169,26 +209,31 @@ def masked_episodes(step, state, act, fold, acc, xs, hold: bool = False, tie=Non
         when ``fold`` leaves ``acc`` unchanged where ``on`` is False (every fold of the
         package does) and ``hold`` is set: one query's rollout then costs its episode's
         steps, not the time limit's.
+      emit: ``(next_state, on) -> pytree``, kept at every step (not with ``until_done``).
 
     Returns:
-      ``(final state, acc)``.
+      ``(final state, acc)``, and with ``emit`` ``(final state, acc, emitted)``: each
+      leaf of the emitted pytree gains a leading step axis.
     """
+    if emit is not None and until_done:
+        raise ValueError("emit keeps every step's values: it cannot stop early (until_done)")
 
     def body(carry, x):
         s, alive, acc = carry
         ns = step(s, act(s.obs, x))
         acc = fold(acc, ns, alive, x)
         nxt_alive = alive & (ns.done == 0)
+        out = None if emit is None else emit(ns, alive)
         if hold:
             ns = jax.tree.map(lambda a, b: jnp.where(alive, b, a), s, ns)
-        return (ns, nxt_alive, acc), None
+        return (ns, nxt_alive, acc), out
 
     init = (state, jnp.ones(jnp.shape(state.done), bool), acc)
     if tie is not None:
         init = tied_to_key(tie, init)
     if not until_done:
-        (state, _, acc), _ = jax.lax.scan(body, init, xs)
-        return state, acc
+        (state, _, acc), emitted = jax.lax.scan(body, init, xs)
+        return (state, acc) if emit is None else (state, acc, emitted)
     n = jax.tree.leaves(xs)[0].shape[0]
 
     def more(carry):

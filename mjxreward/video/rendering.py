@@ -292,18 +292,17 @@ def render_run(run_dir, out, episodes: int = 1, seed_index: int = 0, width: int 
     """
     import jax
 
-    from mjxreward.envs.registry import make_env
-    from mjxreward.runner.policy import load_policy
-    from mjxreward.runner.program import resolve_episode_length
+    from mjxreward.runner.policy import evaluation_env, load_policy
     from mjxreward.runner.rundir import read_run_config
 
     check_video_args(out, episodes, width, height, fps)  # before minutes of rendering
     cfg, _ = read_run_config(pathlib.Path(run_dir))
-    env = make_env(cfg)
+    # The run's env and episode length, as evaluated in training; the env object evaluate
+    # plays, so the episodes run in its program.
+    env, steps = evaluation_env(cfg)
     if not hasattr(env, "mj_model"):
         raise ValueError(f"scene {cfg.scene!r} has no MuJoCo model to render")
     policy = load_policy(run_dir, seed_index=seed_index)
-    steps = resolve_episode_length(cfg, env)  # the run's episodes, as evaluated in training
     frames = [episode_frames(env, rollout(env, policy, k, steps), width, height)
               for k in jax.random.split(jax.random.PRNGKey(seed), episodes)]
     return write_video(np.concatenate(frames), out, fps=fps or 1.0 / env.dt)
