@@ -105,7 +105,8 @@ def eval(  # noqa: A001 - the subcommand's name
 
     Args:
       run_dir: the training run directory.
-      episodes: number of evaluation episodes (fresh random starts; layouts=run).
+      episodes: number of evaluation episodes (fresh random starts; layouts=run). On a
+        fixed layout with no start noise all are the same episode, and one is played.
       seed_index: which of the run's seeds to evaluate.
       seed: RNG seed of the evaluation episodes.
       layouts: run (the run's own layouts), heldout (one episode on each of the
