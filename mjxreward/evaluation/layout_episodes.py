@@ -14,11 +14,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxreward.envs.registry import make_env
 from mjxreward.runner.config import TrainConfig
 from mjxreward.runner.inference import ProgramCache, as_policy, shapes_key
-from mjxreward.runner.policy import resolve_policy
-from mjxreward.runner.program import env_key, resolve_episode_length
+from mjxreward.runner.policy import evaluation_env, resolve_policy
+from mjxreward.runner.program import env_key
 from mjxreward.runner.rollout import EPISODE_BATCH, in_batches, masked_episodes, streamed_episodes
 
 
@@ -67,10 +66,10 @@ def evaluate_layouts(
       batched rollouts after compiling, and ``batch_seconds``: each batch's.
     """
     policy, config = resolve_policy(run_dir_or_policy, config, seed_index, "evaluate_layouts")
-    env = make_env(config)
+    env, steps = evaluation_env(config)
     if not hasattr(env, "reset_to"):
         raise ValueError(f"scene {config.scene!r} takes no layouts (it is not an arm scene)")
-    n, steps = int(np.shape(layouts.target)[0]), resolve_episode_length(config, env)
+    n = int(np.shape(layouts.target)[0])
     if batch is not None and not (isinstance(batch, int) and 1 <= batch <= LAYOUT_BATCH):
         raise ValueError(f"batch must be an integer in [1, {LAYOUT_BATCH}], got {batch!r}")
     size = min(n, LAYOUT_BATCH if batch is None else batch)
