@@ -70,12 +70,6 @@ def _episode(env, steps: int):
 
 
 def _host(env, traj) -> dict:
-    ps = traj.pipeline_state
-    return {
-        "qpos": np.asarray(ps.qpos),
-        "mocap_pos": np.asarray(ps.mocap_pos),
-        "userdata": np.asarray(ps.userdata),
-        "ee": np.asarray(ps.site_xpos[..., env.scene.ee_site, :]),
-        "done": np.asarray(traj.done),
-        "metrics": {k: np.asarray(v) for k, v in traj.metrics.items()},
-    }
+    """The fields :meth:`~mjxreward.envs.arm.ArmEnv.recorded` keeps, the done flag and the
+    metrics of a trajectory of states, as NumPy arrays (the record of record_episode)."""
+    return jax.tree.map(np.asarray, {**env.recorded(traj), "done": traj.done, "metrics": traj.metrics})
