@@ -3,15 +3,17 @@
 The plugin writes, for every xdist worker, one JSON line per test phase (setup, call,
 teardown: its duration) and one per XLA compilation the worker asks for (the test that
 asked, the module's name, its persistent-cache key, whether the cache had it, and the
-seconds spent). Child processes that a test starts are not followed: their time is in
-the test's own duration.
+seconds spent). The Python processes a test starts (the CLI, experiment workers, Ray and
+SLURM tasks, notebook kernels) write their compiles too, and their lifetimes
+(``tests/profile_child/sitecustomize.py``); their time is also in the test's own duration.
 
     make test-profile                      # the full suite, cold cache, into runs/suite-profile
     python tests/suite_profile.py runs/suite-profile   # the tables again
 
 The report gives each worker's busy time (the makespan's floor), the time per file and per
 test, and the compile time: in total, per module name and per test, and how much of it a
-second compile of the same key wasted. Figures move by about 10% between runs on one
+second compile of the same key wasted, then the child processes' lifetimes and compile time
+per test. Figures move by about 10% between runs on one
 machine (other load, the VM); compare runs made on one machine in one sitting.
 """
 
@@ -35,20 +37,17 @@ def _write(kind: str, record: dict) -> None:
     if kind not in _FILES:
         pathlib.Path(_DIR).mkdir(parents=True, exist_ok=True)
         worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+        if os.environ.get("SUITE_PROFILE_CHILD"):
+            worker = f"child{os.getpid()}"
         _FILES[kind] = open(pathlib.Path(_DIR) / f"{kind}-{worker}.jsonl", "a")
     _FILES[kind].write(json.dumps(record) + "\n")
     _FILES[kind].flush()
 
 
-def pytest_configure(config):
-    """Wraps JAX's compile entry point and its persistent-cache read (private names of
-    jax 0.9; a JAX without them leaves the compile records out, and says so)."""
-    try:
-        from jax._src import compiler
-        read, compile_ = compiler._cache_read, compiler.compile_or_get_cached
-    except (ImportError, AttributeError) as e:  # pragma: no cover - another JAX
-        print(f"suite_profile: no compile records ({e})", file=sys.stderr)
-        return
+def _hook(compiler, test) -> None:
+    """Wraps ``compiler``'s compile entry point and its persistent-cache read (private names
+    of jax 0.9) so that each compile writes a record naming ``test()``."""
+    read, compile_ = compiler._cache_read, compiler.compile_or_get_cached
 
     def cache_read(module_name, cache_key, *args, **kwargs):
         found = read(module_name, cache_key, *args, **kwargs)
@@ -63,11 +62,62 @@ def pytest_configure(config):
             name = str(computation.operation.attributes["sym_name"]).strip('"')
         except (AttributeError, KeyError):
             name = "?"
-        _write("compiles", {"test": _CURRENT["test"], "module": name, "key": _LOCAL.key,
+        _write("compiles", {"test": test(), "module": name, "key": _LOCAL.key,
                             "hit": _LOCAL.hit, "seconds": time.perf_counter() - start})
         return out
 
     compiler._cache_read, compiler.compile_or_get_cached = cache_read, compile_or_get_cached
+
+
+def pytest_configure(config):
+    """Hooks this worker's compiles, and, through ``tests/profile_child`` on the
+    ``PYTHONPATH`` that child processes inherit, those of every Python process a test
+    starts (they name the test by ``PYTEST_CURRENT_TEST``, which pytest exports)."""
+    try:
+        from jax._src import compiler
+        _hook(compiler, lambda: _CURRENT["test"])
+    except (ImportError, AttributeError) as e:  # pragma: no cover - another JAX
+        print(f"suite_profile: no compile records ({e})", file=sys.stderr)
+        return
+    child = str(pathlib.Path(__file__).resolve().parent / "profile_child")
+    os.environ["SUITE_PROFILE_DIR"] = str(pathlib.Path(_DIR).resolve())
+    os.environ["PYTHONPATH"] = os.pathsep.join(
+        [child, str(pathlib.Path(__file__).resolve().parent)]
+        + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
+
+
+def child_start() -> None:
+    """In a child process (``tests/profile_child/sitecustomize.py``): hooks JAX's compiler
+    the moment it is imported (a child that never imports JAX pays nothing), and at exit
+    writes the child's life, from interpreter start, as one ``children`` record."""
+    import atexit
+    import importlib.abc
+    import importlib.util
+
+    started = time.time()
+    test = lambda: os.environ.get("PYTEST_CURRENT_TEST", "?").split(" ")[0]  # noqa: E731
+
+    class _AfterCompiler(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path, target=None):
+            if name != "jax._src.compiler":
+                return None
+            sys.meta_path.remove(self)
+            spec = importlib.util.find_spec(name)
+            run = spec.loader.exec_module
+
+            def exec_module(module):
+                run(module)
+                try:
+                    _hook(module, test)
+                except AttributeError:  # pragma: no cover - another JAX
+                    pass
+            spec.loader.exec_module = exec_module
+            return spec
+
+    sys.meta_path.insert(0, _AfterCompiler())
+    atexit.register(lambda: _write("children", {
+        "test": test(), "pid": os.getpid(), "argv": " ".join(sys.argv)[:200],
+        "seconds": time.time() - started}))
 
 
 def pytest_runtest_logstart(nodeid, location):
@@ -139,6 +189,19 @@ def report(folder: str | os.PathLike, top: int = 20) -> str:
             f"{s:.1f} s x{count[m]} {m}" for m, s in by_module.most_common(top)))
         lines.append("compile by test: " + " | ".join(
             f"{s:.1f} s {t}" for t, s in by_test.most_common(top)))
+    children = [r for rows in _read(folder, "children").values() for r in rows]
+    if children:
+        life, inside = collections.Counter(), collections.Counter()
+        for r in children:
+            life[r["test"]] += r["seconds"]
+        for worker, rows in _read(folder, "compiles").items():
+            if worker.startswith("child"):
+                for r in rows:
+                    inside[r["test"]] += r["seconds"]
+        lines.append(f"child processes: {len(children)}, alive {sum(life.values()):.0f} s, "
+                     f"compiling {sum(inside.values()):.0f} s")
+        lines.append("children by test (alive, compiling): " + " | ".join(
+            f"{s:.0f} s, {inside[t]:.0f} s {t}" for t, s in life.most_common(top)))
     return "\n".join(lines)
 
 

@@ -1,5 +1,6 @@
 """tests/suite_profile.py (``make test-profile``) records what it says: per-test phases, and
-each compile with its cache key and whether the persistent cache had it."""
+each compile with its cache key and whether the persistent cache had it, in the workers and
+in the processes their tests start."""
 
 import json
 import os
@@ -18,6 +19,11 @@ def test_compiles_twice_the_same_program():
     jax.jit(f)(jnp.ones(3)).block_until_ready()
     jax.clear_caches()  # the in-memory cache forgets; the persistent one answers
     jax.jit(f)(jnp.ones(3)).block_until_ready()
+
+def test_a_child_process_compiles():
+    import subprocess, sys
+    subprocess.run([sys.executable, "-c", "import jax, jax.numpy as jnp; "
+                    "jax.jit(lambda x: x * 3.0)(jnp.ones(2)).block_until_ready()"], check=True)
 """
 
 
@@ -36,11 +42,19 @@ def test_the_profile_records_phases_and_compiles_with_their_cache_hits(tmp_path)
                        env=env, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
     times = [json.loads(line) for line in (out / "times-main.jsonl").read_text().splitlines()]
-    assert [t["when"] for t in times] == ["setup", "call", "teardown"]
-    assert all(t["test"].endswith("::test_compiles_twice_the_same_program") for t in times)
+    assert [t["when"] for t in times] == ["setup", "call", "teardown"] * 2
+    assert [t["test"].split("::")[1] for t in times[::3]] == [
+        "test_compiles_twice_the_same_program", "test_a_child_process_compiles"]
     compiles = [json.loads(line) for line in (out / "compiles-main.jsonl").read_text().splitlines()]
     mine = [c for c in compiles if c["module"] == "jit__lambda"]
     assert [c["hit"] for c in mine] == [False, True] and mine[0]["key"] == mine[1]["key"]
+    assert not [c for c in compiles if c["module"] == "jit__lambda" and "child" in c["test"]]
+    (child,) = out.glob("compiles-child*.jsonl")  # the child's own file, named by its pid
+    theirs = [json.loads(line) for line in child.read_text().splitlines()]
+    assert [c["test"].split("::")[1] for c in theirs if c["module"] == "jit__lambda"] == [
+        "test_a_child_process_compiles"]
+    (life,) = [json.loads(line) for line in next(out.glob("children-*.jsonl")).read_text().splitlines()]
+    assert life["test"].endswith("::test_a_child_process_compiles") and life["seconds"] > 0
     sys.path.insert(0, str(HERE))
     try:
         import suite_profile
@@ -49,3 +63,4 @@ def test_the_profile_records_phases_and_compiles_with_their_cache_hits(tmp_path)
     text = suite_profile.report(out)
     assert "worker main: busy" in text and "jit__lambda" in text
     assert re.search(r"hits [1-9]", text), text
+    assert re.search(r"child processes: 1, alive \d+ s, compiling \d+ s", text), text
