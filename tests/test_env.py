@@ -111,7 +111,10 @@ def test_reset_step_and_scanned_episode_batched(batched):
 def test_envs_of_one_scene_share_one_trace_of_the_physics(env_a, monkeypatch):
     """MJX's step is traced once per model structure in a process, not once per env: a
     second env of the scene (another reward) lowers its step without running MJX's Python
-    again. (A fresh jitted wrapper, so the count does not depend on the tests before.)"""
+    again, and so does a program whose empty fields of ``Data`` carry a mesh (the runner's
+    training and evaluation programs differ so). (A fresh jitted wrapper, so the count does
+    not depend on the tests before.)"""
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
     from mujoco import mjx
 
     from mjxreward.envs import arm
@@ -122,10 +125,16 @@ def test_envs_of_one_scene_share_one_trace_of_the_physics(env_a, monkeypatch):
         traces.append(1)
         return mjx.step(model, data)
 
-    monkeypatch.setattr(arm, "_mjx_step", jax.jit(counted))
+    monkeypatch.setattr(arm, "_mjx_step", arm._plain_empties(jax.jit(counted)))
     action = jnp.zeros(env_a[0].action_size)
     for env in (env_a[0], make("A", "position")):
         jax.jit(env.step).lower(jax.eval_shape(env.reset, jax.random.PRNGKey(0)), action)
+    plain = jax.eval_shape(env_a[0].reset, jax.random.PRNGKey(0))
+    on_mesh = NamedSharding(Mesh(np.array(jax.devices()[:1]), ("env",)), PartitionSpec())
+    marked = jax.tree.map(lambda a: jax.ShapeDtypeStruct(
+        a.shape, a.dtype, sharding=on_mesh if a.size == 0 else None), plain)
+    assert any(a.size == 0 for a in jax.tree.leaves(plain))  # else this checks nothing
+    jax.jit(env_a[0].step).lower(marked, action)
     assert traces == [1]
 
 

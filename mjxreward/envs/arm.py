@@ -86,8 +86,24 @@ from mjxreward.envs.workspace import WORKSPACE_XML
 # function's trace per argument structure, so the envs of one scene in a process (another
 # reward, the next in-process cell) reuse one trace of the physics instead of re-running
 # MJX's Python (docs/cpu.md has the figures). Inside a program XLA inlines them.
-_mjx_step = jax.jit(mjx.step)
-_mjx_kinematics = jax.jit(mjx.kinematics)
+#
+# A trace is reused only for equal input types, and a type includes its sharding: in the
+# runner's training program the zero-size fields of ``Data`` (``act``, ``userdata``, the
+# tendon arrays of a model without tendons) carry the ('seed', 'env') mesh, in its evaluation
+# program none, so a run traced MJX's Python twice (the evaluation's trace took 6.8 s
+# against 4.7 s with one shared, jax 0.9.2, 2026-12-25). An empty array holds nothing: the
+# physics gets fresh ones and its result the caller's back, bit for bit the same run.
+
+
+def _plain_empties(fn):
+    def call(model, d):
+        out = fn(model, jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype) if x.size == 0 else x, d))
+        return jax.tree.map(lambda o, x: x if x.size == 0 else o, out, d)
+    return call
+
+
+_mjx_step = _plain_empties(jax.jit(mjx.step))
+_mjx_kinematics = _plain_empties(jax.jit(mjx.kinematics))
 
 
 def _norm(v, axis=-1):
