@@ -195,12 +195,20 @@ def test_flat_layout_keeps_each_mesh_block_contiguous_and_inverts():
 
     from mjxreward.runner.program import FlatLayout
 
+    # NumPy arrays (the layout uses array methods alone): 100 shapes without 100 compiles.
+    # A JAX array takes the same methods: the first case checks it gives the same rows.
+    lay = FlatLayout(4, 8, 2, 4)
+    x = np.arange(4 * 8 * 3).reshape(4, 8, 3)
+    assert isinstance(lay.flat(x), np.ndarray)
+    assert (np.asarray(lay.flat(jnp.asarray(x))) == lay.flat(x)).all()
+    assert (np.asarray(lay.per_seed(jnp.asarray(lay.flat(x)))) == x).all()
+
     for seeds, n, ds, de in itertools.product((1, 2, 3, 4, 6), (2, 4, 8), (1, 2, 3), (1, 2, 4)):
         if seeds % ds or n % de:
             continue
         lay = FlatLayout(seeds, n, ds, de)
         s_idx, e_idx = np.meshgrid(np.arange(seeds), np.arange(n), indexing="ij")
-        x = jnp.asarray(np.stack([s_idx, e_idx], -1))  # x[s, e] = (s, e)
+        x = np.stack([s_idx, e_idx], -1)  # x[s, e] = (s, e)
         flat = np.asarray(lay.flat(x))
         block = (flat[:, 0] // (seeds // ds)) * de + flat[:, 1] // (n // de)  # device of each row
         assert (np.diff(block) >= 0).all() and len(np.unique(block)) == ds * de, (seeds, n, ds, de)

@@ -48,7 +48,8 @@ def test_the_critic_regresses_both_twins_on_the_smaller_smoothed_target():
     # Different targets than online nets, so that min() picks between real alternatives.
     params = params.replace(target_q=jax.tree.map(lambda x: 1.5 * x, params.target_q))
     tr = _batch(program, jax.random.PRNGKey(0))
-    _, _, m = program.update(params, opt, norm, tr, jax.random.PRNGKey(1))
+    # Jitted: op by op, the update took 14 s of the suite (2026-12-25).
+    _, _, m = jax.jit(program.update)(params, opt, norm, tr, jax.random.PRNGKey(1))
     nets = program.network
     q = np.asarray(nets.q_network.apply(norm, params.q, tr.observation, tr.action))
     next_a = np.tanh(np.asarray(nets.policy_network.apply(norm, params.target_policy,
@@ -61,7 +62,7 @@ def test_the_critic_regresses_both_twins_on_the_smaller_smoothed_target():
     np.testing.assert_allclose(float(m["critic_loss"]), want, rtol=1e-5)
     # Target smoothing changes the target (and so the loss), bounded by its clip.
     noisy = runner.make_program(cfg.replace(target_noise=0.2))
-    _, _, m2 = noisy.update(params, opt, norm, tr, jax.random.PRNGKey(1))
+    _, _, m2 = jax.jit(noisy.update)(params, opt, norm, tr, jax.random.PRNGKey(1))
     assert float(m2["critic_loss"]) != pytest.approx(want, rel=1e-6)
 
 

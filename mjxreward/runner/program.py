@@ -97,7 +97,7 @@ class FlatLayout(NamedTuple):
     device order, so flattening moves no data between devices. (Plain seed-major order
     would split a device's share whenever the env axis is sharded and a device holds more
     than one seed, and XLA would gather the batch at every step.) ``d_seed = d_env = 1``
-    is plain seed-major order.
+    is plain seed-major order. Array methods only, so a NumPy array stays one (no XLA).
 
     >>> lay = FlatLayout(seeds=2, n=4, d_seed=1, d_env=2)
     >>> x = 10 * jnp.arange(2)[:, None] + jnp.arange(4)[None]   # x[s, e] = 10 s + e
@@ -117,7 +117,7 @@ class FlatLayout(NamedTuple):
         ds, de = self.d_seed, self.d_env
         rest = x.shape[2:]
         x = x.reshape((ds, self.seeds // ds, de, self.n // de) + rest)
-        x = jnp.transpose(x, (0, 2, 1, 3) + tuple(range(4, x.ndim)))
+        x = x.transpose((0, 2, 1, 3) + tuple(range(4, x.ndim)))
         return x.reshape((self.seeds * self.n,) + rest)
 
     def per_seed(self, y):
@@ -125,7 +125,7 @@ class FlatLayout(NamedTuple):
         ds, de = self.d_seed, self.d_env
         rest = y.shape[1:]
         y = y.reshape((ds, de, self.seeds // ds, self.n // de) + rest)
-        y = jnp.transpose(y, (0, 2, 1, 3) + tuple(range(4, y.ndim)))
+        y = y.transpose((0, 2, 1, 3) + tuple(range(4, y.ndim)))
         return y.reshape((self.seeds, self.n) + rest)
 
 
