@@ -184,6 +184,41 @@ def test_tiny_train_then_eval(tiny_run, tmp_path, capsys, monkeypatch):
     assert (tmp_path / "diag.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.xdist_group("cli")
+def test_one_episode_evaluation_gives_the_full_evaluation_figures(tiny_run):
+    """On a fixed layout with no start noise every evaluation episode of a deterministic
+    policy is the same episode: one of them gives the means of all (here 6), for every
+    metric, on the real MJX scene. The one-episode evaluation is the tiny run's own
+    (``make_program``'s cache: compiled once for the CLI run above); the full one is
+    compiled here."""
+    import jax
+
+    from mjxreward import runner
+    from mjxreward.runner.rundir import read_run_config
+
+    out, _ = tiny_run
+    cfg = read_run_config(out)[0]
+    one = runner.make_program(cfg)
+    assert one.eval_episodes == 1 and one._eval is not None  # the run's, already compiled
+    full = runner.make_program(cfg, cache=False)
+    full.eval_episodes = 6
+    state = one._init()
+    a = jax.device_get(one._eval(state))
+    b = jax.device_get(jax.jit(full.eval_seeds, in_shardings=(full.state_sharding,),
+                               out_shardings=full.seed_sharding)(state))
+    assert set(a) == set(b) and {"success_rate", "final_distance", "return"} <= set(a)
+    # Outcomes exactly; sums over the episode to float32 rounding (a batch of 2 and one of
+    # 12 are not computed lane for lane by the same vector instructions: 1e-6 relative seen).
+    for k in ("success_rate", "collision_rate"):
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    for k in b:
+        np.testing.assert_allclose(a[k], b[k], rtol=1e-5, atol=1e-6, err_msg=k)
+    assert not np.allclose(b["return"][0], b["return"][1])  # two seeds, two policies
+    # Draws per episode, or start noise: every episode is played.
+    for env in ({"randomize": "local"}, {"init_noise": 0.01}):
+        assert runner.make_program(cfg.replace(env_overrides=env), cache=False).eval_episodes == 2
+
+
 @pytest.mark.slow
 @pytest.mark.xdist_group("cli")
 def test_resume_after_sigkill_on_scene_a_equals_uninterrupted_run(tiny_run, tmp_path,

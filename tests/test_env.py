@@ -377,35 +377,3 @@ def test_scene_length_scale_is_the_start_target_distance():
         want = float(np.linalg.norm(s.default_layout.target - s.home_ee))
         assert env.params.length_scale == pytest.approx(want) and 0.2 < want < 0.6
         assert make(scene, "azimuth").params.length_scale == 1.0  # as printed by default
-
-
-def test_one_episode_evaluation_gives_the_full_evaluation_figures():
-    """On a fixed layout with no start noise every evaluation episode of a deterministic
-    policy is the same episode: one of them gives the means of all (here 6), for every
-    metric, on the real MJX scene."""
-    from mjxreward import runner
-    from mjxreward.runner.program import seed_keys
-
-    cfg = runner.TrainConfig(scene="A", reward="sa", seeds=2, num_envs=8, unroll_length=4,
-                             num_minibatches=2, num_epochs=1, policy_hidden=(16, 16),
-                             value_hidden=(16, 16), episode_length=40, eval_episodes=6,
-                             timesteps=64)
-    one = runner.make_program(cfg, cache=False)
-    full = runner.make_program(cfg, cache=False)
-    assert one.eval_episodes == 1
-    full.eval_episodes = cfg.eval_episodes
-    # One program for the set-up and both evaluations: one compile, not three.
-    both = jax.jit(lambda keys: (lambda st: (one.eval_seeds(st), full.eval_seeds(st)))(
-        one._init_all(keys)))
-    a, b = jax.device_get(both(seed_keys(cfg)))
-    assert set(a) == set(b) and {"success_rate", "final_distance", "return"} <= set(a)
-    # Outcomes exactly; sums over the episode to float32 rounding (a batch of 2 and one of
-    # 12 are not computed lane for lane by the same vector instructions: 1e-6 relative seen).
-    for k in ("success_rate", "collision_rate"):
-        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
-    for k in b:
-        np.testing.assert_allclose(a[k], b[k], rtol=1e-5, atol=1e-6, err_msg=k)
-    assert not np.allclose(b["return"][0], b["return"][1])  # two seeds, two policies
-    # Draws per episode, or start noise: every episode is played.
-    for env in ({"randomize": "local"}, {"init_noise": 0.01}):
-        assert runner.make_program(cfg.replace(env_overrides=env), cache=False).eval_episodes == 6
