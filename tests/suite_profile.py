@@ -79,10 +79,10 @@ def pytest_configure(config):
     except (ImportError, AttributeError) as e:  # pragma: no cover - another JAX
         print(f"suite_profile: no compile records ({e})", file=sys.stderr)
         return
-    child = str(pathlib.Path(__file__).resolve().parent / "profile_child")
+    here = pathlib.Path(__file__).resolve().parent  # profile_child/ imports this module
     os.environ["SUITE_PROFILE_DIR"] = str(pathlib.Path(_DIR).resolve())
     os.environ["PYTHONPATH"] = os.pathsep.join(
-        [child, str(pathlib.Path(__file__).resolve().parent)]
+        [str(here / "profile_child"), str(here)]
         + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
 
 
