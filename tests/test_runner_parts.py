@@ -209,12 +209,12 @@ def test_flat_layout_keeps_each_mesh_block_contiguous_and_inverts():
         lay = FlatLayout(seeds, n, ds, de)
         s_idx, e_idx = np.meshgrid(np.arange(seeds), np.arange(n), indexing="ij")
         x = np.stack([s_idx, e_idx], -1)  # x[s, e] = (s, e)
-        flat = np.asarray(lay.flat(x))
+        flat = lay.flat(x)
         block = (flat[:, 0] // (seeds // ds)) * de + flat[:, 1] // (n // de)  # device of each row
         assert (np.diff(block) >= 0).all() and len(np.unique(block)) == ds * de, (seeds, n, ds, de)
-        assert (np.asarray(lay.per_seed(lay.flat(x))) == np.asarray(x)).all()
+        assert (lay.per_seed(lay.flat(x)) == x).all()
         if ds == de == 1:
-            assert (flat == np.asarray(x).reshape(seeds * n, 2)).all()  # plain seed-major
+            assert (flat == x.reshape(seeds * n, 2)).all()  # plain seed-major
 
 
 def test_a_cell_of_curves_alone_has_no_policy_to_load(tmp_path):
