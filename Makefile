@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 export JAX_COMPILATION_CACHE_DIR ?= $(CURDIR)/.jax_cache
 export JAX_PLATFORMS ?= cpu
 
-.PHONY: venv venv-mplib test test-fast test-profile train bench clean
+.PHONY: venv venv-mplib test test-fast test-profile test-cpu-profile train bench clean
 
 venv: $(VENV)/.installed
 
@@ -29,11 +29,13 @@ $(MPLIB_VENV)/.installed:
 	touch $@
 
 # Notebooks first: the longest items start early, the many short doctests fill the tail.
+SUITE := -n 2 --dist loadgroup -q --nbmake --nbmake-timeout=1800 notebooks tests mjxreward
+
 # Prints its wall time at the end (and keeps pytest's exit status).
 test: venv
 	@$(MAKE) --no-print-directory venv-mplib || echo "no mplib environment: the mplib tests are skipped"
 	@start=$$(date +%s); \
-	$(PY) -m pytest -n 2 --dist loadgroup -q --durations=15 --nbmake --nbmake-timeout=1800 notebooks tests mjxreward; \
+	$(PY) -m pytest --durations=15 $(SUITE); \
 	status=$$?; echo "make test: $$(( $$(date +%s) - start )) s wall, pytest exit status $$status"; exit $$status
 
 # Where the suite's time goes (tests/suite_profile.py): `make test`'s pytest command with a cold
@@ -44,8 +46,21 @@ PROFILE := $(CURDIR)/runs/suite-profile
 test-profile: venv
 	@rm -rf $(PROFILE)
 	-SUITE_PROFILE_DIR=$(PROFILE) JAX_COMPILATION_CACHE_DIR=$(PROFILE)/jax_cache PYTHONPATH=$(CURDIR)/tests \
-	  $(PY) -m pytest -p suite_profile -n 2 --dist loadgroup -q --nbmake --nbmake-timeout=1800 notebooks tests mjxreward
+	  $(PY) -m pytest -p suite_profile $(SUITE)
 	$(PY) tests/suite_profile.py $(PROFILE)
+
+# What the suite's CPU does besides compiling (tests/cpu_profile.py): `make test`'s pytest
+# command with a cold compilation cache under py-spy, which samples every process the suite
+# starts, into runs/cpu-profile; then the CPU seconds per activity (lowering, vmap batching,
+# tracing, imports), per kind of process and per test. Installs py-spy into the venv. For
+# work on the suite's time, not for CI; never beside another run.
+CPU_PROFILE := $(CURDIR)/runs/cpu-profile
+test-cpu-profile: venv
+	@rm -rf $(CPU_PROFILE) && mkdir -p $(CPU_PROFILE)
+	$(PY) -m pip install --quiet py-spy
+	-JAX_COMPILATION_CACHE_DIR=$(CPU_PROFILE)/jax_cache $(VENV)/bin/py-spy record --subprocesses -r 25 \
+	  -f raw -o $(CPU_PROFILE)/samples.txt -- $(PY) -m pytest $(SUITE)
+	$(PY) tests/cpu_profile.py $(CPU_PROFILE)/samples.txt
 
 # The edit loop: the rewards, statistics, layout, docs and scene tests and every doctest,
 # none of which trains. CI runs the full `make test`.

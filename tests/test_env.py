@@ -286,41 +286,44 @@ def test_env_reward_equals_library(reward, env_a, physics_a):
             break
 
 
-@pytest.mark.xdist_group("env")
-def test_carry_and_path_reset_under_brax_autoreset(env_a):
+@pytest.fixture(scope="module")
+def autoreset_a():
+    """Scene A with a fresh layout per episode under Brax's training wrappers (episodes of 3
+    control steps, 2 envs), one physics step per control step: one compiled wrapped step
+    for both tests below."""
     from brax.envs.wrappers.training import wrap
 
-    env = env_a[0]
+    env = make("A", "sa", randomize=True, control_dt=0.04, physics_dt=0.04)
     wrapped = wrap(env, episode_length=3)
-    state = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), 2))
-    step = jax.jit(wrapped.step)
+    return env, jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), 2)), jax.jit(wrapped.step)
+
+
+@pytest.mark.xdist_group("env")
+def test_carry_and_path_reset_under_brax_autoreset(autoreset_a):
+    _, state, step = autoreset_a
     filled, paths = [], []
     for _ in range(7):
-        state = step(state, jnp.full((2, 6), 0.3))
+        state = step(state, jnp.full((2, 6), 0.3, jnp.float32))
         filled.append(np.asarray(state.info["reward_carry"].approach.filled))
         paths.append(np.asarray(state.metrics["path_length"]))
     # episodes of 3 steps: the discipline sequences restart after every auto-reset
     np.testing.assert_array_equal(np.stack(filled)[:, 0], [1, 2, 3, 1, 2, 3, 1])
     paths = np.stack(paths)[:, 0]
-    np.testing.assert_allclose(paths[3], paths[0], rtol=1e-4)  # path length restarts too
+    # path length restarts too: the arm starts from home whatever the episode's layout
+    np.testing.assert_allclose(paths[3], paths[0], rtol=1e-4)
     assert paths[2] > paths[1] > paths[0] > 0
 
 
 @pytest.mark.xdist_group("env")
-def test_randomized_layouts_change_per_episode_under_autoreset():
-    from brax.envs.wrappers.training import wrap
-
-    env = make("A", "sparse", randomize=True, control_dt=0.04, physics_dt=0.04)
-    wrapped = wrap(env, episode_length=2)
-    state = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), 2))
+def test_randomized_layouts_change_per_episode_under_autoreset(autoreset_a):
+    env, state, step = autoreset_a
     targets = [np.asarray(state.pipeline_state.mocap_pos[:, env.scene.target_mocap])]
-    step = jax.jit(wrapped.step)
     for _ in range(4):
-        state = step(state, jnp.zeros((2, 6)))
+        state = step(state, jnp.zeros((2, 6), jnp.float32))
         targets.append(np.asarray(state.pipeline_state.mocap_pos[:, env.scene.target_mocap]))
     assert not np.allclose(targets[0][0], targets[0][1])  # per env
-    assert np.allclose(targets[0], targets[1])  # fixed within an episode
-    assert not np.allclose(targets[0], targets[2])  # new after the auto-reset
+    assert np.allclose(targets[0], targets[1]) and np.allclose(targets[0], targets[2])  # fixed within an episode
+    assert not np.allclose(targets[0], targets[3])  # new after the auto-reset
     obs_target = np.asarray(state.obs[:, 12:15] + state.obs[:, 15:18])
     np.testing.assert_allclose(obs_target, targets[-1], atol=1e-5)
 

@@ -64,3 +64,34 @@ def test_the_profile_records_phases_and_compiles_with_their_cache_hits(tmp_path)
     assert "worker main: busy" in text and "jit__lambda" in text
     assert re.search(r"hits [1-9]", text), text
     assert re.search(r"child processes: 1, alive \d+ s, compiling \d+ s", text), text
+
+
+def test_the_cpu_profile_sorts_samples_by_activity_process_and_test(tmp_path):
+    """tests/cpu_profile.py (``make test-cpu-profile``) on py-spy's raw format, by hand: a
+    worker's command line split over two lines by its newline, a child's holding ``;``,
+    and a lowering that traces counted once, as lowering."""
+    import cpu_profile
+
+    worker = 'process 7:"python -u -c import sys\nexec(eval(sys.stdin.readline()))"'
+    child = 'process 9:"python -c from multiprocessing.spawn import spawn_main; spawn_main()"'
+    lines = [
+        f"{worker};test_a (test_x.py:3);_pjit_lowering (jax/_src/pjit.py:1);"
+        "trace_to_jaxpr (jax/_src/interpreters/partial_eval.py:2) 10",
+        f"{worker};test_b (test_y.py:8);f (numpy/core.py:1) 5",
+        f"{worker};{child};_find_and_load (<frozen importlib._bootstrap>:1) 20",
+        'process 11:"python -m ipykernel_launcher -f k.json";'
+        "_batch_jaxpr_inner (jax/_src/interpreters/batching.py:9) 15",
+    ]
+    path = tmp_path / "samples.txt"
+    path.write_text("\n".join(lines) + "\n")
+    t = cpu_profile.tables(path.read_text().splitlines(keepends=True), rate=5)
+    assert t["total"] == 10.0  # 50 samples at 5 Hz
+    assert t["by_category"] == {"lowering": 2.0, "other": 1.0, "import": 4.0, "vmap batching": 3.0}
+    assert t["by_kind"] == {"worker": {"lowering": 2.0, "other": 1.0}, "child": {"import": 4.0},
+                            "kernel": {"vmap batching": 3.0}}
+    assert t["by_test"] == {"test_x.py::test_a": {"lowering": 2.0}, "test_y.py::test_b": {"other": 1.0}}
+    assert t["processes"]["xdist worker"] == 1 and len(t["by_process"]) == 3
+    text = cpu_profile.report(path, rate=5)
+    assert "CPU seconds of running Python threads: 10" in text
+    assert "import 4 s (40%)" in text and "4 s test_x.py::test_a" not in text
+    assert "2 s test_x.py::test_a: lowering 2" in text
