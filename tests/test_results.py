@@ -8,6 +8,7 @@ is edited by hand, so the report must follow from the curves by today's code.
 import json
 import math
 import pathlib
+import re
 import shutil
 
 import pytest
@@ -25,6 +26,12 @@ RERUNNING = {
 def test_published_tables_are_found():
     # An empty results/ would make the test below vacuous: say so instead.
     assert PUBLISHED, f"no published table under {RESULTS}"
+
+
+#: Published tables whose rebuild test also draws the figures: table3 has every kind
+#: (learning curves, Kaplan-Meier, the sequence-length sweep). The others rewrite report.md
+#: alone (``figures=False``), naming the same figures.
+DRAWN = {"table3"}
 
 
 @pytest.mark.parametrize("table", PUBLISHED, ids=lambda p: p.name)
@@ -52,8 +59,15 @@ def test_report_rebuilds_from_its_curves(table, tmp_path):
         shutil.copy(table / name, tmp_path / name)
     for cell in (table / "heldout").glob("*/"):  # the held-out scores of a heldout_layouts scale
         shutil.copytree(cell, tmp_path / "heldout" / cell.name)
-    rebuilt = ex.rebuild(spec, tmp_path, command="mjxreward experiment --rebuild").read_text()
+    drawn = table.name in DRAWN
+    rebuilt = ex.rebuild(spec, tmp_path, command="mjxreward experiment --rebuild", figures=drawn).read_text()
     assert rebuilt == (table / "report.md").read_text()
+    named = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", rebuilt)
+    assert named, table.name  # every published report has figures
+    if drawn:  # every figure the report names, drawn from the curves alone
+        assert all((tmp_path / name).read_bytes()[:4] == b"\x89PNG" for name in named)
+    else:  # the same report, the figures' names included, and nothing drawn
+        assert not list(tmp_path.glob("*.png"))
     # The rebuild is recorded, after whatever rebuilds the published provenance lists.
     after = json.loads((tmp_path / "provenance.json").read_text())
     assert after["parts"] == prov["parts"] and len(after["rebuilds"]) == len(prov.get("rebuilds", [])) + 1

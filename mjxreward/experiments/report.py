@@ -80,8 +80,10 @@ def read_curves(path: pathlib.Path, cells: Sequence[Mapping]):
     return rows, budgets
 
 
-def rebuild_report(exp: Experiment, cells: Sequence[Mapping] | None = None) -> pathlib.Path:
-    """Writes ``report.md`` and the figures from ``exp.out / "curves.csv"`` alone."""
+def rebuild_report(exp: Experiment, cells: Sequence[Mapping] | None = None,
+                   figures: bool = True) -> pathlib.Path:
+    """Writes ``report.md`` and the figures from ``exp.out / "curves.csv"`` alone; with
+    ``figures=False`` only ``report.md`` (naming the figures a full rebuild draws)."""
     from mjxreward.viz import plots
 
     spec, scale, out = exp.spec, exp.scale, exp.out
@@ -89,7 +91,7 @@ def rebuild_report(exp: Experiment, cells: Sequence[Mapping] | None = None) -> p
     all_rows, budgets = read_curves(out / "curves.csv", cells)
     table = [cell_stats(c, all_rows[cell_name(c)], spec.threshold) for c in cells
              if all_rows[cell_name(c)]]
-    figures = _figures(spec, cells, all_rows, table, out, plots)
+    figure_paths = _figures(spec, cells, all_rows, table, out, plots, draw=figures)
     comps = comparisons(table, spec.baseline_reward)
     lines = [f"# {spec.title}", "",
              f"Experiment `{spec.name}`, scale `{scale}`, {len(cells)} cells. A seed converges "
@@ -164,7 +166,7 @@ def rebuild_report(exp: Experiment, cells: Sequence[Mapping] | None = None) -> p
         lines.append("This table states no figure to compare.")
     lines += heldout_section(out, [cell_name(c) for c in cells], spec.threshold)
     lines += _retried_section(out)
-    lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
+    lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figure_paths]
     lines += ["", "Raw per-seed curves: `curves.csv` (and each cell's `metrics.jsonl`)."]
     report = out / "report.md"
     report.write_text("\n".join(lines) + "\n")
@@ -270,92 +272,110 @@ def _safe_algorithms() -> set[str]:
         return set()
 
 
-def _figures(spec, cells, all_rows, table, out, plots) -> list[pathlib.Path]:
+def _figures(spec, cells, all_rows, table, out, plots, draw: bool = True) -> list[pathlib.Path]:
     """One learning-curve figure per group of cells differing only in the reward, and
-    the sequence-length sweep (the paper's Fig. 12) when the grid varies it."""
-    import matplotlib.pyplot as plt
-
+    the sequence-length sweep (the paper's Fig. 12) when the grid varies it. Returns the
+    figures' paths; with ``draw=False`` the same paths, nothing drawn or written."""
     paths = []
     groups: dict = {}
     for cell in cells:
         key = tuple((k, v) for k, v in cell.items() if k not in ("reward", "sequence_length"))
         groups.setdefault(key, []).append(cell)
     for key, members in groups.items():
-        fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
-        drew = False
+        bands = []  # (panel, colour index, label, grid, low, mean, high)
         for i, cell in enumerate(members):
             rows = all_rows[cell_name(cell)]
             label = cell["reward"] + (f" n={cell['sequence_length']}" if "sequence_length" in cell else "")
-            for ax, metric in zip(axes, ("success_rate", "return")):
+            for panel, metric in enumerate(("success_rate", "return")):
                 curves = plots.curves_by_seed(rows, metric)
                 if not curves:
                     continue
                 grid, mean, std = plots.mean_band(curves)
-                ax.plot(grid, mean, color=f"C{i % 10}", label=label)
                 lo, hi = mean - std, mean + std
                 if metric == "success_rate":  # a rate's band stays in [0, 1]
                     lo, hi = np.clip(lo, 0, 1), np.clip(hi, 0, 1)
-                ax.fill_between(grid, lo, hi, color=f"C{i % 10}", alpha=0.2)
-                drew = True
-        if not drew:
-            plt.close(fig)
+                bands.append((panel, i, label, grid, lo, mean, hi))
+        if not bands:
             continue
-        for ax, metric in zip(axes, ("success rate", "return")):
-            plots.steps_in_millions(ax)
-            ax.set_ylabel(metric)
-            ax.grid(alpha=0.3)
-        axes[0].legend(fontsize=7)
-        title = ", ".join(f"{k}={v}" for k, v in key)
-        fig.suptitle(title)
-        fig.tight_layout()
         path = out / f"curves_{'_'.join(str(v) for _, v in key)}.png"
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
         paths.append(path)
-    km = _km_figure(spec, groups, table, out, plots)
+        if draw:
+            _curves_figure(path, key, bands, plots)
+    km = _km_figure(spec, groups, table, out, plots, draw)
     if km is not None:
         paths.append(km)
     if "sequence_length" in spec.grid:
-        fig, (ax_c, ax_s) = plt.subplots(1, 2, figsize=(11, 3.8))
-        for j, (g, ranked) in enumerate(sweep_ranking(table).items()):
-            by_n = sorted(ranked, key=lambda c: c.cell["sequence_length"])
-            ns = [c.cell["sequence_length"] for c in by_n]
-            label = ", ".join(f"{k}={v}" for k, v in g)
-            conv = [c.survival.median if c.converged else np.nan for c in by_n]
-            ax_c.plot(ns, conv, "o-", color=f"C{j % 10}", label=label)
-            for n, c, y in zip(ns, by_n, conv):
-                if c.converged:
-                    ax_c.annotate(f"{c.converged}/{c.seeds}", (n, y), fontsize=6,
-                                  textcoords="offset points", xytext=(0, 4), ha="center")
-            iq = np.array([c.auc_iqm for c in by_n])
-            ax_s.errorbar(ns, iq[:, 0], yerr=[iq[:, 0] - iq[:, 1], iq[:, 2] - iq[:, 0]], fmt="o-",
-                          color=f"C{j % 10}", label=label, capsize=2)
-        ax_c.set_ylabel("median steps to convergence (gap: beyond budget)")
-        ax_s.set_ylabel("IQM success AUC (95% CI)")
-        ax_s.set_ylim(-0.05, 1.05)
-        for ax in (ax_c, ax_s):
-            ax.set_xlabel("sequence length n")
-            ax.grid(alpha=0.3)
-        ax_s.legend(fontsize=7)
-        fig.tight_layout()
         path = out / "n_sweep.png"
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
         paths.append(path)
+        if draw:
+            _sweep_figure(path, table)
     return paths
 
 
-def _km_figure(spec, groups, table, out, plots) -> pathlib.Path | None:
-    """Kaplan-Meier curves of "not yet converged", one panel per group of cells that differ
-    only in the reward (or n), all rewards in each panel."""
+def _curves_figure(path: pathlib.Path, key, bands, plots) -> None:
+    """The learning curves of one group of cells: success rate and return, mean +- std."""
     import matplotlib.pyplot as plt
 
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    for panel, i, label, grid, lo, mean, hi in bands:
+        axes[panel].plot(grid, mean, color=f"C{i % 10}", label=label)
+        axes[panel].fill_between(grid, lo, hi, color=f"C{i % 10}", alpha=0.2)
+    for ax, metric in zip(axes, ("success rate", "return")):
+        plots.steps_in_millions(ax)
+        ax.set_ylabel(metric)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(", ".join(f"{k}={v}" for k, v in key))
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _sweep_figure(path: pathlib.Path, table) -> None:
+    """The sequence-length sweep: median steps to convergence and IQM success AUC per n."""
+    import matplotlib.pyplot as plt
+
+    fig, (ax_c, ax_s) = plt.subplots(1, 2, figsize=(11, 3.8))
+    for j, (g, ranked) in enumerate(sweep_ranking(table).items()):
+        by_n = sorted(ranked, key=lambda c: c.cell["sequence_length"])
+        ns = [c.cell["sequence_length"] for c in by_n]
+        label = ", ".join(f"{k}={v}" for k, v in g)
+        conv = [c.survival.median if c.converged else np.nan for c in by_n]
+        ax_c.plot(ns, conv, "o-", color=f"C{j % 10}", label=label)
+        for n, c, y in zip(ns, by_n, conv):
+            if c.converged:
+                ax_c.annotate(f"{c.converged}/{c.seeds}", (n, y), fontsize=6,
+                              textcoords="offset points", xytext=(0, 4), ha="center")
+        iq = np.array([c.auc_iqm for c in by_n])
+        ax_s.errorbar(ns, iq[:, 0], yerr=[iq[:, 0] - iq[:, 1], iq[:, 2] - iq[:, 0]], fmt="o-",
+                      color=f"C{j % 10}", label=label, capsize=2)
+    ax_c.set_ylabel("median steps to convergence (gap: beyond budget)")
+    ax_s.set_ylabel("IQM success AUC (95% CI)")
+    ax_s.set_ylim(-0.05, 1.05)
+    for ax in (ax_c, ax_s):
+        ax.set_xlabel("sequence length n")
+        ax.grid(alpha=0.3)
+    ax_s.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _km_figure(spec, groups, table, out, plots, draw: bool = True) -> pathlib.Path | None:
+    """Kaplan-Meier curves of "not yet converged", one panel per group of cells that differ
+    only in the reward (or n), all rewards in each panel; its path (None: no cell has
+    rows), drawn when ``draw``."""
     by_name = {cell_name(c.cell): c for c in table}
     panels = [(key, [by_name[cell_name(m)] for m in members if cell_name(m) in by_name])
               for key, members in groups.items()]
     panels = [(k, cs) for k, cs in panels if cs]
     if not panels:
         return None
+    path = out / "km.png"
+    if not draw:
+        return path
+    import matplotlib.pyplot as plt
+
     cols = min(len(panels), 3)
     rows_ = -(-len(panels) // cols)
     fig, axes = plt.subplots(rows_, cols, figsize=(4.6 * cols, 3.4 * rows_), squeeze=False)
@@ -372,7 +392,6 @@ def _km_figure(spec, groups, table, out, plots) -> pathlib.Path | None:
     for ax in list(axes.flat)[len(panels):]:
         ax.set_visible(False)
     fig.tight_layout()
-    path = out / "km.png"
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path

@@ -275,12 +275,14 @@ def unclean_reason(git: Mapping | None) -> str:
 
 
 def rebuild(spec: ExperimentSpec, out: str | pathlib.Path, scale: str | None = None,
-            command: str | None = None) -> pathlib.Path:
+            command: str | None = None, figures: bool = True) -> pathlib.Path:
     """Rebuilds ``report.md`` and the figures of ``out`` (a run's ``--out`` or a published
     folder such as ``results/table5``) from its ``curves.csv`` with today's statistics,
     training nothing, and records the rebuild (date, command, git revision, versions) under
     ``"rebuilds"`` in its ``provenance.json``. The scale is the provenance's, else ``scale``;
     the cells are the provenance's grid where it records one (a slice run with ``--only``).
+    ``figures=False`` rewrites ``report.md`` alone, drawing nothing (it names the figures a
+    full rebuild draws; those already in ``out`` stay as they are).
 
     Raises:
       FileNotFoundError: ``out`` has no ``curves.csv``.
@@ -297,7 +299,7 @@ def rebuild(spec: ExperimentSpec, out: str | pathlib.Path, scale: str | None = N
         prov = None
     scale = (prov or {}).get("scale") or scale or "default"
     git = git_revision()  # before the rebuild writes its own figures into a tracked folder
-    report = rebuild_report(Experiment(published_slice(spec, prov), scale, out))
+    report = rebuild_report(Experiment(published_slice(spec, prov), scale, out), figures=figures)
     if prov is not None:
         prov.setdefault("rebuilds", []).append({
             "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
