@@ -506,3 +506,43 @@ def test_refused_checkpoints_are_one_line_errors(tiny_run, tmp_path, main):
     lines = err.strip().splitlines()
     assert code == 2 and len(lines) == 1, err[-2000:]
     assert "reward: checkpoint has 'sa', this run has 'sparse'" in lines[0]
+
+
+_LOAD_CHILD = """
+import hashlib, sys
+import jax, numpy as np
+from mjxreward.runner.program import make_program
+from mjxreward.runner.rundir import read_run_config
+
+program = make_program(read_run_config(sys.argv[1])[0]).compile()
+state, metrics = program.step(program.init())
+out = jax.device_get((state, metrics, program.evaluate(state)))
+print(program._step.loaded, program._eval.loaded,
+      hashlib.sha256(b"".join(np.asarray(x).tobytes() for x in jax.tree.leaves(out))).hexdigest())
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.xdist_group("cli")
+def test_a_fresh_process_loads_the_tiny_runs_traced_programs(tiny_run):
+    """Scene A across processes (mjxreward.runner.traced): a fresh process building the
+    tiny run's configuration loads the training and evaluation programs this process traced
+    for it from the store, traces neither, and computes the same bits as this process's
+    programs (one iteration and an evaluation from the initial state)."""
+    import hashlib
+
+    import jax
+
+    from mjxreward import runner
+    from mjxreward.runner.rundir import read_run_config
+
+    run_dir, _ = tiny_run
+    child = subprocess.run([sys.executable, "-c", _LOAD_CHILD, str(run_dir)], capture_output=True,
+                           text=True, timeout=600)
+    assert child.returncode == 0, child.stderr[-3000:]
+    loaded_step, loaded_eval, digest = child.stdout.split()[-3:]
+    assert (loaded_step, loaded_eval) == ("True", "True"), child.stdout
+    program = runner.make_program(read_run_config(run_dir)[0])  # the tiny run's own
+    state, metrics = program.step(program.init())
+    out = jax.device_get((state, metrics, program.evaluate(state)))
+    assert hashlib.sha256(b"".join(np.asarray(x).tobytes() for x in jax.tree.leaves(out))).hexdigest() == digest

@@ -7,7 +7,7 @@ base, the mesh),
 signals, the non-finite stop), ``rundir`` (``config.json``, ``metrics.jsonl``,
 TensorBoard, the learning curve), ``progress`` (terminal output), ``signals`` (SIGINT /
 SIGTERM guard), ``checkpoint`` (orbax checkpoints, refused when corrupted or
-mismatched), ``inference`` (:class:`Policy`: a policy whose weights are program
+mismatched), ``traced`` (traced programs kept on disk for the next process), ``inference`` (:class:`Policy`: a policy whose weights are program
 arguments), ``policy`` (:func:`load_policy`, :func:`evaluate`), ``distributed``
 (multi-process runs).
 """

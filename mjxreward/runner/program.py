@@ -32,6 +32,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from mjxreward.envs.registry import make_env, scene_factory
 from mjxreward.runner.checkpoint import stable_json
+from mjxreward.runner import traced
 from mjxreward.runner.config import TrainConfig
 from mjxreward.runner.inference import Policy, shapes_key
 from mjxreward.runner.registry import get_agent
@@ -289,29 +290,40 @@ class CompiledProgram(abc.ABC):
         inputs = self.init_inputs()
         init = jax.jit(self._init_all, out_shardings=self.state_sharding)
         self._init = lambda: init(*inputs)
-        lowered = jax.jit(
-            self._train_and_pace,
-            in_shardings=(self.state_sharding,),
-            out_shardings=(self.state_sharding, self.seed_sharding),
-            donate_argnums=0,
-        ).lower(self.abstract_state)
-        missing = [k for k in REQUIRED_METRICS if k not in lowered.out_info[1]]
+        key = self._store_key()
+        self._step = traced.compile_state_program(
+            self._train_and_pace, self.abstract_state, self.state_sharding, self.seed_sharding,
+            returns_state=True, key=key and (*key, "step"))
+        missing = [k for k in REQUIRED_METRICS if k not in self._step.metric_names]
         if missing:
+            self._step = None
             raise TypeError(f"{type(self).__name__}.train_iteration must return the metrics "
                             f"{list(REQUIRED_METRICS)} (the run loop's non-finite stop reads "
                             f"them); missing {missing}")
-        self._step = lowered.compile()
-        self._eval = (
-            jax.jit(
-                self.eval_seeds,
-                in_shardings=(self.state_sharding,),
-                out_shardings=self.seed_sharding,
-            )
-            .lower(self.abstract_state)
-            .compile()
-        )
+        self._eval = traced.compile_state_program(
+            self.eval_seeds, self.abstract_state, self.state_sharding, self.seed_sharding,
+            returns_state=False, key=key and (*key, "eval"))
         self.compile_seconds = time.perf_counter() - t0
         return self
+
+    #: Set by :func:`make_program` when it made the env from the config's scene factory.
+    env_from_config = False
+
+    def _store_key(self) -> tuple | None:
+        """What this program is made of, for :mod:`~mjxreward.runner.traced`'s store: its
+        class, configuration and evaluation episodes. None (never stored) for an env given
+        by the caller, which the config does not name, or an agent or scene defined outside
+        this package, whose source the store's key does not cover."""
+        if not self.env_from_config:
+            return None
+        factory = scene_factory(self.config.scene)
+        own = [type(self).__module__, getattr(factory, "__module__", "") or ""]
+        if not all(m == "mjxreward" or m.startswith("mjxreward.") for m in own):
+            return None
+        fingerprint, _ = env_key(self.config)
+        return (f"{type(self).__module__}.{type(self).__qualname__}", fingerprint,
+                f"{factory.__module__}.{getattr(factory, '__qualname__', factory)}",
+                self.eval_episodes, self.episode_length)
 
     def _train_and_pace(self, state):
         """:meth:`train_seeds`, then the env's ``between_iterations`` hook when it has one
@@ -435,10 +447,19 @@ def make_program(config: TrainConfig, env: brax_envs.Env | None = None, devices=
     An explicit ``env`` bypasses the cache.
     """
     cls = get_agent(config.algorithm).program
-    if env is not None or not cache:
-        return cls(config, make_env(config) if env is None else env, devices)
+    if env is not None:
+        return cls(config, env, devices)
+    if not cache:
+        return _from_config(cls(config, make_env(config), devices))
     devs = tuple(jax.devices() if devices is None else devices)
     key = (env_key(config), config.eval_episodes, tuple((d.process_index, d.id) for d in devs))
     if key not in _PROGRAM_CACHE:
-        _PROGRAM_CACHE[key] = cls(config, make_env(config), list(devs))
+        _PROGRAM_CACHE[key] = _from_config(cls(config, make_env(config), list(devs)))
     return _PROGRAM_CACHE[key]
+
+
+def _from_config(program: CompiledProgram) -> CompiledProgram:
+    """Marks a program whose env the config's scene factory made: only such a program is
+    named by its config alone, so only it may be stored (:mod:`~mjxreward.runner.traced`)."""
+    program.env_from_config = True
+    return program
