@@ -404,6 +404,20 @@ def test_two_devices_give_the_per_seed_results_of_one(tmp_path):
         ck.save(1, tree, {{"p": jax.numpy.ones(1)}})
         back, _ = ck.restore(jax.tree.map(
             lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=a.sharding), tree))
+        # A program compiled through jax.export (mjxreward.runner.traced) given a state whose
+        # size-0 leaves come replicated, as an init program gives MJX's empty fields on two
+        # devices, while it asks them sharded: they hold nothing and are placed as asked.
+        from mjxreward.runner import traced
+        zmesh = runner.make_mesh(2, 4)
+        want = {{"x": NamedSharding(zmesh, P("seed")), "empty": NamedSharding(zmesh, P("seed", "env"))}}
+        zabstract = {{k: jax.ShapeDtypeStruct(shape, np.float32, sharding=want[k])
+                      for k, shape in (("x", (2, 3)), ("empty", (2, 4, 0)))}}
+        zprog = traced.compile_state_program(
+            lambda s: ({{"x": s["x"] + 1, "empty": s["empty"]}}, {{"m": s["x"].sum(-1)}}),
+            zabstract, want, NamedSharding(zmesh, P("seed")), True, None)
+        zstate, zm = zprog({{"x": jax.device_put(np.ones((2, 3), np.float32), want["x"]),
+                            "empty": jax.device_put(np.zeros((2, 4, 0), np.float32),
+                                                    NamedSharding(zmesh, P()))}})
         la, lb = jax.tree.leaves(one.params), jax.tree.leaves(two.params)
         lc, ld = jax.tree.leaves(one1.params), jax.tree.leaves(two1.params)
         le, lf = jax.tree.leaves(one3.params), jax.tree.leaves(two3.params)
@@ -422,6 +436,8 @@ def test_two_devices_give_the_per_seed_results_of_one(tmp_path):
                               zip(jax.tree.leaves(resumed.params), lb)),
             empty_shards=[tuple(s.data.shape) for s in back["empty"].addressable_shards],
             empty_read=np.asarray(back["empty"]).shape,
+            zero_size_placed=[np.asarray(zstate["x"]).tolist(), list(zstate["empty"].shape),
+                              np.asarray(zm["m"]).tolist()],
         )
         print("RESULT", json.dumps(out), flush=True)
     """
@@ -441,6 +457,7 @@ def test_two_devices_give_the_per_seed_results_of_one(tmp_path):
     assert res["return_diff"] < 1e-3 and res["success_equal"], res
     assert res["resumed_equal"], res
     assert res["empty_shards"] == [[2, 512, 0], [2, 512, 0]] and res["empty_read"] == [4, 512, 0], res
+    assert res["zero_size_placed"] == [[[2.0] * 3] * 2, [2, 4, 0], [3.0, 3.0]], res
 
 
 def test_mesh_layout():

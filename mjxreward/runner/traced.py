@@ -126,11 +126,17 @@ class StateProgram:
                  exported: bool):
         self._compiled, self._treedef, self._returns_state = compiled, treedef, returns_state
         self.metric_names, self.loaded, self.exported = tuple(metric_names), loaded, exported
+        self._in_shardings = tuple(compiled.input_shardings[0]) if exported else ()
 
     def __call__(self, state):
         if not self.exported:
             return self._compiled(state)
-        out = self._compiled(*self._treedef.flatten_up_to(state))
+        # A zero-size leaf (MJX's empty fields) may come placed otherwise than the program
+        # asks, e.g. replicated from the init program on several devices; it holds nothing,
+        # so placing it as asked moves no data (other leaves come as asked).
+        leaves = [x if getattr(x, "sharding", s) == s else jax.device_put(x, s)
+                  for x, s in zip(self._treedef.flatten_up_to(state), self._in_shardings)]
+        out = self._compiled(*leaves)
         if self._returns_state:
             leaves, metrics = out
             return self._treedef.unflatten(leaves), metrics
