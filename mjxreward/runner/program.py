@@ -5,7 +5,9 @@ All seeds of a configuration train in **one** XLA program: an agent supplies pur
 ``normalizer`` and ``params.policy`` for the deterministic policy; :class:`CompiledProgram`
 ``jax.vmap``-s them over a leading seed axis, evaluates every seed's policy in one batch of
 episodes (:meth:`CompiledProgram.eval_seeds`) and compiles both once, ahead of time (so the
-compile is timed and never repeated). The seed axis -- and,
+compile is timed and never repeated), from their ``jax.export`` form, which
+:mod:`mjxreward.runner.traced` keeps on disk so that the next process of the same
+configuration does not trace them again. The seed axis -- and,
 when the seeds do not fill the devices, the env axis -- is sharded over a
 ``jax.sharding.Mesh`` of all devices (``('seed', 'env')``); jit's SPMD partitioner spreads
 the work.
