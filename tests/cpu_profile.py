@@ -88,7 +88,7 @@ def samples(lines):
             pending = line + "\n"
             continue
         pending = ""
-        procs, frames, rest = [], [], head
+        procs, rest = [], head
         while rest.startswith("process "):  # a command line may hold ';': match up to '";'
             end = rest.find('";', 0)
             end = len(rest) if end < 0 else end

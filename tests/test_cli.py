@@ -509,16 +509,14 @@ def test_refused_checkpoints_are_one_line_errors(tiny_run, tmp_path, main):
 
 
 _LOAD_CHILD = """
-import hashlib, sys
-import jax, numpy as np
+import sys
+from mjxreward.runner.checkpoint import tree_digest
 from mjxreward.runner.program import make_program
 from mjxreward.runner.rundir import read_run_config
 
 program = make_program(read_run_config(sys.argv[1])[0]).compile()
 state, metrics = program.step(program.init())
-out = jax.device_get((state, metrics, program.evaluate(state)))
-print(program._step.loaded, program._eval.loaded,
-      hashlib.sha256(b"".join(np.asarray(x).tobytes() for x in jax.tree.leaves(out))).hexdigest())
+print(program._step.loaded, program._eval.loaded, tree_digest((state, metrics, program.evaluate(state))))
 """
 
 
@@ -529,11 +527,8 @@ def test_a_fresh_process_loads_the_tiny_runs_traced_programs(tiny_run):
     tiny run's configuration loads the training and evaluation programs this process traced
     for it from the store, traces neither, and computes the same bits as this process's
     programs (one iteration and an evaluation from the initial state)."""
-    import hashlib
-
-    import jax
-
     from mjxreward import runner
+    from mjxreward.runner.checkpoint import tree_digest
     from mjxreward.runner.rundir import read_run_config
 
     run_dir, _ = tiny_run
@@ -544,5 +539,4 @@ def test_a_fresh_process_loads_the_tiny_runs_traced_programs(tiny_run):
     assert (loaded_step, loaded_eval) == ("True", "True"), child.stdout
     program = runner.make_program(read_run_config(run_dir)[0])  # the tiny run's own
     state, metrics = program.step(program.init())
-    out = jax.device_get((state, metrics, program.evaluate(state)))
-    assert hashlib.sha256(b"".join(np.asarray(x).tobytes() for x in jax.tree.leaves(out))).hexdigest() == digest
+    assert tree_digest((state, metrics, program.evaluate(state))) == digest

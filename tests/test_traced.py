@@ -1,16 +1,13 @@
 """mjxreward.runner.traced: a program's traced form kept on disk, loaded by the next
 program of the same configuration instead of a trace, and computing the same bits."""
 
-import hashlib
-
 import jax
 import jax.numpy as jnp
-import numpy as np
-import pytest
 
 from mjxreward import runner
 from mjxreward.envs import make_env, make_toy, register_scene
 from mjxreward.runner import traced
+from mjxreward.runner.checkpoint import tree_digest
 from mjxreward.runner.program import make_program
 
 register_scene("toy", make_toy)
@@ -24,8 +21,7 @@ def _digest(program, iterations=3) -> str:
     state = program.init()
     for _ in range(iterations):
         state, metrics = program.step(state)
-    out = jax.device_get((state, metrics, program.evaluate(state)))
-    return hashlib.sha256(b"".join(np.asarray(x).tobytes() for x in jax.tree.leaves(out))).hexdigest()
+    return tree_digest((state, metrics, program.evaluate(state)))
 
 
 def test_a_second_program_loads_its_traced_form_and_computes_the_same_bits(tmp_path, monkeypatch):
