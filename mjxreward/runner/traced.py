@@ -126,16 +126,22 @@ class StateProgram:
                  exported: bool):
         self._compiled, self._treedef, self._returns_state = compiled, treedef, returns_state
         self.metric_names, self.loaded, self.exported = tuple(metric_names), loaded, exported
-        self._in_shardings = tuple(compiled.input_shardings[0]) if exported else ()
+        # A size-0 leaf (MJX's empty fields) may come placed otherwise than the program asks,
+        # e.g. replicated from the init program on several devices; it holds nothing, so it
+        # is placed as asked at each call. The other leaves come as asked.
+        self._empty = ()
+        if exported:
+            shardings = compiled.input_shardings[0]
+            self._empty = tuple((i, shardings[i]) for i, a in enumerate(compiled.in_avals[0])
+                                if a.size == 0)
 
     def __call__(self, state):
         if not self.exported:
             return self._compiled(state)
-        # A zero-size leaf (MJX's empty fields) may come placed otherwise than the program
-        # asks, e.g. replicated from the init program on several devices; it holds nothing,
-        # so placing it as asked moves no data (other leaves come as asked).
-        leaves = [x if getattr(x, "sharding", s) == s else jax.device_put(x, s)
-                  for x, s in zip(self._treedef.flatten_up_to(state), self._in_shardings)]
+        leaves = self._treedef.flatten_up_to(state)
+        for i, s in self._empty:
+            if leaves[i].sharding != s:
+                leaves[i] = jax.device_put(leaves[i], s)
         out = self._compiled(*leaves)
         if self._returns_state:
             leaves, metrics = out
