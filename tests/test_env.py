@@ -1,5 +1,7 @@
 """The Brax env: API, batching, real physics, rewards equal to the library's, bad input."""
 
+import re
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -109,15 +111,17 @@ def test_reset_step_and_scanned_episode_batched(batched):
 
 @pytest.mark.xdist_group("env")
 def test_envs_of_one_scene_share_one_trace_of_the_physics(env_a, monkeypatch):
-    """MJX's step is traced once per model structure in a process, not once per env: a
-    second env of the scene (another reward) lowers its step without running MJX's Python
-    again, and so does a program whose empty fields of ``Data`` carry a mesh (the runner's
-    training and evaluation programs differ so). (A fresh jitted wrapper, so the count does
-    not depend on the tests before.)"""
+    """MJX's step is traced once per model structure in a process, not once per env or per
+    program (mjxreward.envs.physics): the first program traces it twice (the key of its
+    batched module, then the module itself), a second env of the scene (another reward)
+    lowers its step without running MJX's Python again, and so does a program whose empty
+    fields of ``Data`` carry a mesh (the runner's training and evaluation programs differ
+    so). (A fresh module cache and no store, so the count does not depend on the tests
+    before.)"""
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
     from mujoco import mjx
 
-    from mjxreward.envs import arm
+    from mjxreward.envs import arm, physics
 
     traces = []
 
@@ -125,17 +129,21 @@ def test_envs_of_one_scene_share_one_trace_of_the_physics(env_a, monkeypatch):
         traces.append(1)
         return mjx.step(model, data)
 
-    monkeypatch.setattr(arm, "_mjx_step", arm._plain_empties(jax.jit(counted)))
+    monkeypatch.setenv("MJXREWARD_TRACE_STORE", "0")
+    monkeypatch.setattr(physics, "_MODULES", {})
+    monkeypatch.setattr(physics, "_KEYS", {})
+    monkeypatch.setattr(arm, "_mjx_step", arm._plain_empties(physics.batched(counted, "step")))
     action = jnp.zeros(env_a[0].action_size)
     for env in (env_a[0], make("A", "position")):
         jax.jit(env.step).lower(jax.eval_shape(env.reset, jax.random.PRNGKey(0)), action)
+        assert len(traces) == 2
     plain = jax.eval_shape(env_a[0].reset, jax.random.PRNGKey(0))
     on_mesh = NamedSharding(Mesh(np.array(jax.devices()[:1]), ("env",)), PartitionSpec())
     marked = jax.tree.map(lambda a: jax.ShapeDtypeStruct(
         a.shape, a.dtype, sharding=on_mesh if a.size == 0 else None), plain)
     assert any(a.size == 0 for a in jax.tree.leaves(plain))  # else this checks nothing
     jax.jit(env_a[0].step).lower(marked, action)
-    assert traces == [1]
+    assert len(traces) == 2 and len(physics._MODULES) == 2  # the step's and the kinematics'
 
 
 @pytest.mark.xdist_group("env")
@@ -198,6 +206,31 @@ def test_scripted_path_over_the_obstacle_reaches_the_target(env_a):
     assert float(state.metrics["path_length"]) > np.linalg.norm(env.layout.target - env.scene.home_ee)
 
 
+@pytest.mark.xdist_group("env")
+def test_a_control_step_follows_native_mujoco(env_a):
+    """The env's physics (MJX's step through the scene's exported batched module,
+    mjxreward.envs.physics) against native MuJoCo's ``mj_step`` (float64) on the same model:
+    20 control steps of random torques, the joints and the hand to 10 micrometres."""
+    env, step = env_a
+    m = env.mj_model
+    d = mujoco.MjData(m)
+    state = env.reset(jax.random.PRNGKey(0))
+    d.qpos[:] = np.asarray(state.pipeline_state.qpos)
+    d.mocap_pos[:] = np.asarray(state.pipeline_state.mocap_pos)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        action = rng.uniform(-0.3, 0.3, 6).astype(np.float32)
+        state = step(state, jnp.asarray(action))
+        d.ctrl[:] = np.clip(action, -1.0, 1.0) * np.asarray(env.scene.ctrl_limit)
+        for _ in range(env.n_substeps):
+            mujoco.mj_step(m, d)
+    mujoco.mj_kinematics(m, d)  # where the last substep ends, as the env's state holds it
+    assert float(state.done) == 0.0 and np.abs(d.qpos - env.scene.home_qpos).max() > 0.05  # it moved
+    np.testing.assert_allclose(np.asarray(state.pipeline_state.qpos), d.qpos, atol=1e-5)  # rad
+    np.testing.assert_allclose(np.asarray(state.pipeline_state.site_xpos[env.scene.ee_site]),
+                               d.site_xpos[env.scene.ee_site], atol=1e-5)  # m
+
+
 # ------------------------------------------------------------------ rewards
 
 
@@ -224,17 +257,24 @@ def test_the_physics_of_a_step_is_the_scenes_for_every_reward(env_a):
     def traced(env):
         return jax.make_jaxpr(env.physics)(state.pipeline_state, action)
 
+    def text_of(jaxpr):
+        # The batched physics' call names the model's structure, whose static arrays print
+        # as objects at an address: the structures are compared below, by value.
+        return re.sub(r" at 0x[0-9a-f]+", "", str(jaxpr))
+
     want = traced(ref)
-    text = str(want.jaxpr)  # printing a step's jaxpr takes about a second
+    text = text_of(want.jaxpr)  # printing a step's jaxpr takes about a second
     assert len(want.consts) > 10  # the model's arrays are in the comparison
     for reward in sorted(set(R.REWARDS) - set(R.PBRS_REWARDS) - {"sa"}):  # the test below's
-        got = traced(make("A", reward))
-        assert str(got.jaxpr) == text, reward
+        env = make("A", reward)
+        got = traced(env)
+        assert text_of(got.jaxpr) == text, reward
+        assert jax.tree.structure(env.mjx_model) == jax.tree.structure(ref.mjx_model), reward
         assert len(got.consts) == len(want.consts), reward
         for a, b in zip(got.consts, want.consts):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=reward)
     # Other physics is another program: the comparison can fail.
-    assert str(traced(make("A", "sa", control_dt=2 * ENV_DEFAULTS["control_dt"])).jaxpr) != text
+    assert text_of(traced(make("A", "sa", control_dt=2 * ENV_DEFAULTS["control_dt"])).jaxpr) != text
 
 
 @pytest.mark.xdist_group("env")

@@ -105,7 +105,7 @@ def _imports_of(prefix: str) -> set[str]:
 
 
 #: Modules that import nothing of the package, so any layer may read them.
-LEAVES = ("mjxreward._version", "mjxreward._xla")
+LEAVES = ("mjxreward._version", "mjxreward._xla", "mjxreward._exported")
 
 
 def test_leaves_import_nothing_of_the_package():
@@ -194,7 +194,7 @@ OLD_MODULES = ("training", "offpolicy", "env", "scene", "train_toy", "checkpoint
 
 def test_the_package_root_holds_only_the_face_and_the_old_paths_are_gone():
     top = {f.stem for f in PKG.glob("*.py")}
-    assert top == {"__init__", "_version", "_xla"} and (PKG / "cli" / "__init__.py").is_file()
+    assert top == {"__init__", "_version", "_xla", "_exported"} and (PKG / "cli" / "__init__.py").is_file()
     for old in OLD_MODULES:
         with pytest.raises(ModuleNotFoundError):
             importlib.import_module(f"mjxreward.{old}")

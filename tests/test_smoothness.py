@@ -67,6 +67,15 @@ def test_jerk_does_not_depend_on_the_speed_limit(points, speed):
     assert T1 == pytest.approx(T0 * TOP_JOINT_SPEED / speed, rel=1e-9)
 
 
+def test_a_path_that_turns_back_on_itself():
+    """Out and back along one line: two samples fall a rounding error either side of the
+    turn (hypothesis found this path); the timing keeps one of them, and the jerk of
+    stopping and reversing is counted, not the length of the zero step."""
+    out_and_back = [(0.0, 0.796875, 2.0), (0.0, 0.0, 0.0), (0.0, 0.796875, 2.0)]
+    T, J = smoothness(out_and_back)
+    assert T > 2 * smoothness(out_and_back[:2])[0] * 0.99 and np.isfinite(J) and J > 0
+
+
 def test_degenerate_and_bad_paths():
     assert smoothness(None)[0] != smoothness(None)[0]  # NaN: not solved
     assert smoothness([[1.0, 2.0], [1.0, 2.0]]) == (0.0, 0.0)

@@ -4,7 +4,7 @@ program of the same configuration instead of a trace, and computing the same bit
 import jax
 import jax.numpy as jnp
 
-from mjxreward import runner
+from mjxreward import _exported, runner
 from mjxreward.envs import make_env, make_toy, register_scene
 from mjxreward.runner import traced
 from mjxreward.runner.checkpoint import tree_digest
@@ -65,7 +65,7 @@ def test_the_key_covers_what_a_program_is_made_of(monkeypatch):
     assert key != traced.store_key(("eval", 1), leaves)
     assert key != traced.store_key(("step", 1), [jax.ShapeDtypeStruct((2, 4), jnp.float32)])
     assert key != traced.store_key(("step", 1), [jax.ShapeDtypeStruct((2, 3), jnp.int32)])
-    monkeypatch.setattr(traced, "source_fingerprint", lambda: "other source")
+    monkeypatch.setattr(_exported, "source_fingerprint", lambda: "other source")
     assert key != traced.store_key(("step", 1), leaves)
     # The configuration is part of the program's key; another network gives another.
     one = make_program(CFG, cache=False)._store_key()
@@ -88,9 +88,9 @@ def test_a_program_the_config_does_not_name_is_never_stored(tmp_path, monkeypatc
 
 def test_the_store_follows_the_compilation_cache_unless_told(tmp_path, monkeypatch):
     monkeypatch.delenv("MJXREWARD_TRACE_STORE", raising=False)
-    monkeypatch.setattr(traced, "_compilation_cache_dir", lambda: str(tmp_path))
-    assert traced.store_dir() == tmp_path / "mjxreward-traced"
+    monkeypatch.setattr(_exported, "_compilation_cache_dir", lambda: str(tmp_path))
+    assert _exported.store_dir() == tmp_path / "mjxreward-traced"
     monkeypatch.setenv("MJXREWARD_TRACE_STORE", str(tmp_path / "mine"))
-    assert traced.store_dir() == tmp_path / "mine"
+    assert _exported.store_dir() == tmp_path / "mine"
     monkeypatch.setenv("MJXREWARD_TRACE_STORE", "0")
-    assert traced.store_dir() is None
+    assert _exported.store_dir() is None

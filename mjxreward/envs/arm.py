@@ -77,22 +77,22 @@ from mjxreward.rewards import (
     reward_terms,
 )
 from mjxreward.envs.scene import SCENES, ArmScene, Layout, commit_eager, load_scene, point_segment_distance
+from mjxreward.envs import physics
 from mjxreward.envs.curriculum import Curriculum, parse_curriculum
 from mjxreward.envs.layouts import make_layout_mode
 from mjxreward.envs.settings import ENV_DEFAULTS, RANDOMIZE_LEVELS, SCENE_SEQUENCE_LENGTH, check_settings
 from mjxreward.envs.workspace import WORKSPACE_XML
 
-# MJX's step and kinematics as jitted functions of (model, data): JAX caches a jitted
-# function's trace per argument structure, so the envs of one scene in a process (another
-# reward, the next in-process cell) reuse one trace of the physics instead of re-running
-# MJX's Python (docs/cpu.md has the figures). Inside a program XLA inlines them.
+# MJX's step and kinematics, batched once per model structure (mjxreward.envs.physics): every
+# program of a scene, whatever its batch, calls one exported module of each, traced once in a
+# process and kept on disk where a store is set, instead of batching and lowering MJX's
+# physics again for each program (docs/cpu.md has the figures).
 #
-# A trace is reused only for equal input types, and a type includes its sharding: in the
-# runner's training program the zero-size fields of ``Data`` (``act``, ``userdata``, the
+# A traced module is reused only for equal input types, and a type includes its sharding: in
+# the runner's training program the zero-size fields of ``Data`` (``act``, ``userdata``, the
 # tendon arrays of a model without tendons) carry the ('seed', 'env') mesh, in its evaluation
-# program none, so a run traced MJX's Python twice (the evaluation's trace took 6.8 s
-# against 4.7 s with one shared, jax 0.9.2, 2026-12-25). An empty array holds nothing: the
-# physics gets fresh ones and its result the caller's back, bit for bit the same run.
+# program none. An empty array holds nothing: the physics gets fresh ones and its result the
+# caller's back, bit for bit the same run.
 
 
 def _plain_empties(fn):
@@ -102,8 +102,8 @@ def _plain_empties(fn):
     return call
 
 
-_mjx_step = _plain_empties(jax.jit(mjx.step))
-_mjx_kinematics = _plain_empties(jax.jit(mjx.kinematics))
+_mjx_step = _plain_empties(physics.batched(mjx.step, "step"))
+_mjx_kinematics = _plain_empties(physics.batched(mjx.kinematics, "kinematics"))
 
 
 def _norm(v, axis=-1):

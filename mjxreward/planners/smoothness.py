@@ -94,6 +94,10 @@ def smoothness(joint_path, spacing: float = SPACING, speed: float = TOP_JOINT_SP
     if len(q) < 2:
         return 0.0, 0.0
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=-1))])
+    # A path that turns back on itself may put two samples a rounding error either side of
+    # the turn: the step does not advance the arc length, and the spline needs it to.
+    ahead = np.concatenate([[True], np.diff(s) > 0])
+    q, s = q[ahead], s[ahead]
     length = float(s[-1])
     g = CubicSpline(s, q, bc_type="not-a-knot" if len(q) > 3 else "natural", axis=0)
     # In the unit time u = t / T: J is the same for every T, so the integral is taken at

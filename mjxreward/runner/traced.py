@@ -14,7 +14,8 @@ it to every process.
 The store (``<dir>/<key>.jaxexp``) is used when a directory is known:
 ``MJXREWARD_TRACE_STORE=DIR``, else ``mjxreward-traced`` inside JAX's compilation cache
 directory when one is set (the Makefile and the test suite set one);
-``MJXREWARD_TRACE_STORE=0`` turns it off. A key covers everything a program is made of:
+``MJXREWARD_TRACE_STORE=0`` turns it off (:mod:`mjxreward._exported`, which the scenes'
+batched physics shares). A key covers everything a program is made of:
 the program's class and configuration (:func:`~mjxreward.runner.program.env_key`, the
 evaluation episodes), its inputs' shapes, dtypes and shardings, the devices, JAX's
 numerics flags, every source file and scene of the package and the versions of the
@@ -24,66 +25,13 @@ compiled the same way but never stored: their source is not in the key.
 
 from __future__ import annotations
 
-import functools
 import hashlib
-import importlib.metadata
-import importlib.resources
 import json
-import os
-import pathlib
-import re
-import sys
-import tempfile
 from typing import Any, Callable
 
 import jax
 
-#: Libraries whose code is traced into a program (their versions are in every key).
-TRACED_LIBRARIES = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "brax", "flax", "optax", "numpy")
-
-
-@functools.cache
-def source_fingerprint() -> str:
-    """SHA-256 of the package's Python sources and scene files, the traced libraries'
-    versions and Python's: what a stored program was traced from.
-
-    >>> len(source_fingerprint()), source_fingerprint() == source_fingerprint()
-    (64, True)
-    """
-    h = hashlib.sha256()
-    roots = [pathlib.Path(__file__).resolve().parents[1],
-             pathlib.Path(str(importlib.resources.files("mjxreward.scenes")))]
-    for root in roots:
-        for path in sorted(root.rglob("*")):
-            if path.is_file() and "__pycache__" not in path.parts and path.suffix in (".py", ".xml"):
-                h.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
-    for name in TRACED_LIBRARIES:
-        try:
-            h.update(f"{name}={importlib.metadata.version(name)}".encode())
-        except importlib.metadata.PackageNotFoundError:
-            h.update(f"{name}=-".encode())
-    h.update(sys.version.encode())
-    return h.hexdigest()
-
-
-def store_dir() -> pathlib.Path | None:
-    """Where traced programs are kept (see the module's docstring), or None.
-
-    >>> import os
-    >>> os.environ["MJXREWARD_TRACE_STORE"] = "0"
-    >>> store_dir() is None
-    True
-    >>> del os.environ["MJXREWARD_TRACE_STORE"]
-    """
-    chosen = os.environ.get("MJXREWARD_TRACE_STORE")
-    if chosen is not None:
-        return None if chosen in ("", "0") else pathlib.Path(chosen)
-    cache = _compilation_cache_dir()
-    return pathlib.Path(cache) / "mjxreward-traced" if cache else None
-
-
-def _compilation_cache_dir() -> str | None:
-    return jax.config.jax_compilation_cache_dir
+from mjxreward import _exported as store
 
 
 def _signature(leaves) -> list:
@@ -106,7 +54,7 @@ def store_key(parts: tuple, abstract_leaves) -> str:
     True
     """
     flags = [jax.config.jax_enable_x64, str(jax.config.jax_default_matmul_precision)]
-    text = json.dumps([source_fingerprint(), [str(p) for p in parts], _signature(abstract_leaves),
+    text = json.dumps([store.source_fingerprint(), [str(p) for p in parts], _signature(abstract_leaves),
                        flags, [d.platform for d in jax.devices()], jax.process_count()])
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -177,15 +125,11 @@ def compile_state_program(fn: Callable, abstract_state: Any, state_sharding: Any
     leaves, treedef = jax.tree.flatten(abstract_state)
     shardings = tuple(treedef.flatten_up_to(state_sharding))
     donate = tuple(range(len(leaves))) if returns_state else ()
-    folder = store_dir() if key is not None else None
+    folder = store.store_dir() if key is not None else None
     path = folder / f"{store_key(key, leaves)}.jaxexp" if folder is not None else None
 
-    exp, loaded = None, False
-    if path is not None and path.exists():
-        try:
-            exp, loaded = export.deserialize(bytearray(path.read_bytes())), True
-        except Exception:  # an unreadable entry is traced again and overwritten
-            exp = None
+    exp = store.read(path)
+    loaded = exp is not None
     if exp is None:
         def flat(*xs):
             out = fn(treedef.unflatten(xs))
@@ -205,35 +149,11 @@ def compile_state_program(fn: Callable, abstract_state: Any, state_sharding: Any
         except Exception:
             return _plain(fn, abstract_state, state_sharding, metrics_sharding, returns_state)
         exp = export.deserialize(blob)  # the program compiled is always the stored form's
-        if path is not None and _loadable(exp):
-            _write(path, blob)
-    if loaded:
-        _prepare_custom_calls()
+        store.write(path, exp, blob)
     compiled = jax.jit(exp.call, donate_argnums=donate).lower(*leaves).compile()
     outs = jax.tree.unflatten(exp.out_tree, list(exp.out_avals))
     metrics = outs[1] if returns_state else outs
     return StateProgram(compiled, treedef, returns_state, metrics.keys(), loaded, exported=True)
-
-
-#: XLA's own custom calls (sharding annotations), which need nothing from this process.
-_XLA_CUSTOM_CALLS = ("Sharding", "SPMDFullToShardShape", "SPMDShardToFullShape")
-
-
-def _loadable(exp) -> bool:
-    """Whether another process can run ``exp`` from the store: every routine it calls
-    outside XLA is one that :func:`_prepare_custom_calls` readies (LAPACK's)."""
-    targets = set(re.findall(r"custom_call @([\w.]+)", exp.mlir_module()))
-    return all(t.startswith("lapack_") or t in _XLA_CUSTOM_CALLS for t in targets)
-
-
-@functools.cache
-def _prepare_custom_calls() -> None:
-    """Readies the LAPACK routines a stored program may call (MJX's constraint solver uses
-    Cholesky factorisations): JAX loads them into XLA's CPU client only when it lowers a
-    linear-algebra operation, which a process that loads its program never does, and an
-    unloaded routine crashes the process when the program runs. Lowering one tiny
-    Cholesky factorisation loads them all."""
-    jax.jit(jax.lax.linalg.cholesky).lower(jax.ShapeDtypeStruct((1, 1), "float32"))
 
 
 def _plain(fn, abstract_state, state_sharding, metrics_sharding, returns_state) -> StateProgram:
@@ -242,15 +162,3 @@ def _plain(fn, abstract_state, state_sharding, metrics_sharding, returns_state) 
                       donate_argnums=0 if returns_state else ()).lower(abstract_state)
     info = lowered.out_info[1] if returns_state else lowered.out_info
     return StateProgram(lowered.compile(), None, returns_state, info.keys(), False, exported=False)
-
-
-def _write(path: pathlib.Path, blob: bytes | bytearray) -> None:
-    """Writes ``blob`` to ``path`` whole or not at all (another process may be reading)."""
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".jaxexp")
-        with os.fdopen(fd, "wb") as f:
-            f.write(bytes(blob))
-        os.replace(tmp, path)
-    except OSError:  # a read-only or full store only costs the next process a trace
-        pass
