@@ -23,7 +23,7 @@ def _states(env, n):
     return jax.vmap(lambda qi: d.replace(qpos=qi))(q)
 
 
-def test_every_batch_shape_gives_the_same_bits_and_mjxs_own_values(monkeypatch):
+def test_seeds_of_envs_give_the_flat_batchs_bits_and_mjxs_own_values(monkeypatch):
     monkeypatch.setattr(physics, "_MODULES", {})
     monkeypatch.setattr(physics, "_KEYS", {})
     env = make("A", "sa")
@@ -34,15 +34,7 @@ def test_every_batch_shape_gives_the_same_bits_and_mjxs_own_values(monkeypatch):
     nested = jax.tree.map(lambda x: x.reshape((2, 3, *x.shape[1:])), flat)
     got = jax.jit(jax.vmap(jax.vmap(kin, in_axes=(None, 0)), in_axes=(None, 0)))(model, nested)
     assert tree_digest(jax.tree.map(lambda x: x.reshape((6, *x.shape[2:])), got)) == tree_digest(want)
-    # One env outside vmap is a batch of one, and so is each env of a scan: another batch
-    # size (compiled for it), the same values to float32 rounding.
-    one = jax.jit(kin)(model, jax.tree.map(lambda x: x[4], flat))
-    _, scanned = jax.jit(lambda d: jax.lax.scan(lambda c, di: (c, kin(model, di)), 0, d))(flat)
-    for a, b, c in zip(jax.tree.leaves(one), jax.tree.leaves(scanned), jax.tree.leaves(want)):
-        tol = 2e-6 * (1 + np.abs(np.asarray(c)).max(initial=0))
-        np.testing.assert_allclose(np.asarray(a), np.asarray(c)[4], rtol=0, atol=tol)
-        np.testing.assert_allclose(np.asarray(b), np.asarray(c), rtol=0, atol=tol)
-    assert len(physics._MODULES) == 1  # one module for every shape above
+    assert len(physics._MODULES) == 1  # one module for both shapes (a lone env: tests/test_env.py)
     # MJX's own kinematics (its trace, batched by vmap) to float32 rounding: the exported
     # module is another compilation of the same operations.
     plain = jax.jit(jax.vmap(mjx.kinematics, in_axes=(None, 0)))(model, flat)

@@ -11,9 +11,12 @@ persistent compilation cache does not store it. Prints, for one configuration's
 * the batching passes: how many times ``vmap`` batched a loop body (``scan``/``while``).
   Loops whose carry starts seed-independent are batched more than once (JAX's fixpoint
   over the carry's batch axes), which is what ``runner.rollout.tied_to_key`` avoids;
-* ``vmap(env.step)`` traced again, at the same batch and at twice it: the MJX step's
-  jaxpr is cached, but JAX batches it anew for every batch size it has not seen in the
-  process (its batching cache is keyed by the axis size), so each new size pays again.
+* ``vmap(env.step)`` traced again, at the same batch and at twice it. JAX batches a jaxpr
+  anew for every batch size it has not seen in the process (its batching cache is keyed
+  by the axis size); MJX's physics is exempt since it runs as one module exported for a
+  symbolic batch size (:mod:`mjxreward.envs.physics`), so only the rest of the step (the
+  reward, the observation) pays again. The first line pays for that module's export
+  unless the store (:mod:`mjxreward._exported`) already holds it.
 
     python -m mjxreward.bench trace --scene A --algorithm ppo
 
