@@ -35,8 +35,8 @@ from jax import custom_batching
 
 from mjxreward import _exported as store
 
-# key -> (Exported, output treedef); one per model structure and MJX function in a process.
-_MODULES: dict[str, tuple] = {}
+# key -> Exported; one per model structure and MJX function in a process.
+_MODULES: dict[str, object] = {}
 # (name, model treedef, data treedef, leaf types) -> (key, output treedef): traced and
 # hashed once per process.
 _KEYS: dict[tuple, tuple] = {}
@@ -81,7 +81,7 @@ def _module(fn: Callable, name: str, model, data_one):
         _KEYS[sig] = module_key(fn, name, m_tree.unflatten(m_specs), d_tree.unflatten(d_specs))
     key, out_tree = _KEYS[sig]
     if key in _MODULES:
-        return _MODULES[key]
+        return _MODULES[key], out_tree
     folder = store.store_dir()
     path = folder / f"physics-{name}-{key}.jaxexp" if folder is not None else None
     exp = store.read(path)
@@ -97,8 +97,8 @@ def _module(fn: Callable, name: str, model, data_one):
         blob = exp.serialize()
         exp = jax.export.deserialize(blob)  # the module run is always the stored form
         store.write(path, exp, blob)
-    _MODULES[key] = (exp, out_tree)
-    return _MODULES[key]
+    _MODULES[key] = exp
+    return exp, out_tree
 
 
 def _broadcast(tree, batched_flags, size: int):
