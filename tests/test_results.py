@@ -116,3 +116,22 @@ def test_a_rebuild_records_the_tree_as_it_was_before_it_wrote_its_figures(tmp_pa
     assert order == ["git", "report"]
     last = json.loads((tmp_path / "provenance.json").read_text())["rebuilds"][-1]
     assert last["git"] == {"revision": "0123abc", "dirty": False, "untracked": False}
+
+
+QUICKSTART = sorted(p for p in RESULTS.glob("quickstart-fresh*") if (p / "summary.txt").exists())
+
+
+@pytest.mark.parametrize("folder", QUICKSTART, ids=lambda p: p.name)
+def test_the_quick_starts_fresh_seed_summaries_rebuild_from_their_curves(folder):
+    """Each fresh-seed check's summary.txt (per seed: converged, steps to 0.9, the last
+    evaluation; the count with its exact interval) follows from its runs' metrics.jsonl by
+    the published script."""
+    import subprocess
+    import sys
+
+    script = RESULTS / "quickstart-fresh-amd" / "summarize.py"
+    p = subprocess.run([sys.executable, str(script), str(folder)], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert p.stdout == (folder / "summary.txt").read_text()
+    assert len(QUICKSTART) >= 3

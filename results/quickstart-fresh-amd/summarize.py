@@ -1,6 +1,6 @@
 """Per-seed table of the quick start's fresh-seed runs (the format of results/quickstart-fresh/summary.txt)."""
 import json, pathlib, sys
-from mjxreward.experiments.exact import clopper_pearson
+from mjxreward.stats.exact import clopper_pearson
 
 root = pathlib.Path(sys.argv[1])
 lines, k, n = [], 0, 0
