@@ -56,6 +56,14 @@ def test_a_batched_model_takes_mjxs_own_vmap():
     want = jax.jit(jax.vmap(jax.jit(mjx.kinematics)))(models, data)
     assert tree_digest(got) == tree_digest(want)
     assert not np.allclose(got.site_xpos[0], got.site_xpos[1])
+    # Models of batches of envs (the model batched at the outer level only): each model
+    # steps its own envs, as MJX's own vmap does it.
+    envs = jax.tree.map(lambda x: jnp.stack([x, x[::-1]]), _states(env, 3))  # (2 models, 3 envs)
+    per_env = jax.vmap(kin, in_axes=(None, 0))
+    got = jax.jit(jax.vmap(per_env))(models, envs)
+    want = jax.jit(jax.vmap(jax.vmap(jax.jit(mjx.kinematics), in_axes=(None, 0))))(models, envs)
+    np.testing.assert_allclose(got.site_xpos, want.site_xpos, rtol=0, atol=1e-6)
+    assert not np.allclose(got.site_xpos[0, 0], got.site_xpos[1, 2])  # another model, same pose
 
 
 def test_the_key_follows_what_the_physics_computes():

@@ -142,8 +142,9 @@ def batched(fn: Callable, name: str) -> Callable:
     @many.def_vmap
     def _many_rule(axis_size, in_batched, model, data):
         m_batched, d_batched = in_batched
-        if any(jax.tree.leaves(m_batched)):
-            return _per_model(axis_size, m_batched, d_batched, model, data)
+        if any(jax.tree.leaves(m_batched)):  # each model steps its own batch of envs
+            return _per_model(jax.vmap(fn, in_axes=(None, 0)), axis_size, m_batched, d_batched,
+                              model, data)
         data = _broadcast(data, d_batched, axis_size)
         merged = jax.tree.map(lambda x: x.reshape((axis_size * x.shape[1], *x.shape[2:])), data)
         out = many(model, merged)
@@ -159,13 +160,13 @@ def batched(fn: Callable, name: str) -> Callable:
     def _one_rule(axis_size, in_batched, model, data):
         m_batched, d_batched = in_batched
         if any(jax.tree.leaves(m_batched)):
-            return _per_model(axis_size, m_batched, d_batched, model, data)
+            return _per_model(fn, axis_size, m_batched, d_batched, model, data)
         out = many(model, _broadcast(data, d_batched, axis_size))
         return out, jax.tree.map(lambda _: True, out)
 
-    def _per_model(axis_size, m_batched, d_batched, model, data):
+    def _per_model(per_element, axis_size, m_batched, d_batched, model, data):
         axes = jax.tree.map(lambda b: 0 if b else None, (m_batched, d_batched))
-        out = jax.vmap(jax.jit(fn), in_axes=axes, axis_size=axis_size)(model, data)
+        out = jax.vmap(jax.jit(per_element), in_axes=axes, axis_size=axis_size)(model, data)
         return out, jax.tree.map(lambda _: True, out)
 
     return one
