@@ -15,6 +15,7 @@ from their exported form, only not kept).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import importlib.metadata
@@ -95,7 +96,62 @@ def read(path: pathlib.Path | None):
     except Exception:
         return None
     prepare_custom_calls()
+    return text_kept(exp)
+
+
+def text_kept(exp):
+    """``exp`` (a ``jax.export.Exported``), its StableHLO text computed once.
+
+    JAX asks an exported module for its text (``exp.mlir_module()``) at every call site it
+    lowers, and converts the serialised module each time: for a scene's physics, called
+    by every program of the scene, that was a tenth of the suite's lowering time.
+
+    >>> import jax, jax.numpy as jnp
+    >>> exp = text_kept(jax.export.export(jax.jit(jnp.sin))(jax.ShapeDtypeStruct((2,), jnp.float32)))
+    >>> exp.mlir_module() is exp.mlir_module(), "sine" in exp.mlir_module()
+    (True, True)
+    """
+    object.__setattr__(exp, "mlir_module", functools.cache(exp.mlir_module))  # frozen dataclass
     return exp
+
+
+def static(exp):
+    """``exp`` (a ``jax.export.Exported`` with static input shapes) with the shapes of the
+    modules it calls refined to static ones, as JAX refines them before compiling it.
+
+    A program that calls a module exported for a symbolic batch size (a scene's physics,
+    :mod:`mjxreward.envs.physics`) is refined by JAX before every compile: about a second
+    for a training program, in every process that compiles it. Refined once here and
+    stored so, it is compiled as it is. The pass is JAX's own, on the same module, so the
+    program is the one JAX would compile. ``exp`` itself where it needs no refining or
+    this JAX has no such pass.
+
+    >>> import jax, jax.numpy as jnp
+    >>> b, = jax.export.symbolic_shape("b")
+    >>> inner = jax.export.export(jax.jit(jnp.sin))(jax.ShapeDtypeStruct((b,), jnp.float32))
+    >>> outer = jax.export.export(jax.jit(inner.call))(jax.ShapeDtypeStruct((3,), jnp.float32))
+    >>> outer.uses_global_constants, static(outer).uses_global_constants
+    (True, False)
+    >>> x = jnp.arange(3.0)
+    >>> bool(jnp.array_equal(static(outer).call(x), outer.call(x)))
+    True
+    """
+    if not exp.uses_global_constants or not all(
+            all(isinstance(d, int) for d in a.shape) for a in exp.in_avals):
+        return exp
+    try:
+        from jax._src.export import _export
+        from jax._src.interpreters import mlir
+        from jax._src.lib.mlir import ir
+    except ImportError:  # pragma: no cover - another JAX
+        return exp
+    with mlir.make_ir_context():
+        module = ir.Module.parse(exp.mlir_module())
+    module = mlir.refine_polymorphic_shapes(module)
+    with module.context:
+        module.operation.attributes["jax.uses_shape_polymorphism"] = ir.BoolAttr.get(False)
+        blob = _export._module_to_bytecode(module)
+    return dataclasses.replace(exp, mlir_module_serialized=blob, uses_global_constants=False)
 
 
 def write(path: pathlib.Path | None, exp, blob: bytes | bytearray) -> None:

@@ -510,13 +510,26 @@ def test_refused_checkpoints_are_one_line_errors(tiny_run, tmp_path, main):
 
 _LOAD_CHILD = """
 import sys
+from jax._src.interpreters import mlir
+from mjxreward.runner import traced
 from mjxreward.runner.checkpoint import tree_digest
 from mjxreward.runner.program import make_program
 from mjxreward.runner.rundir import read_run_config
 
+refined, in_programs = [], []
+refine, compile_ = mlir.refine_polymorphic_shapes, traced.compile_state_program
+mlir.refine_polymorphic_shapes = lambda module: refined.append(1) or refine(module)
+
+def counted(*args, **kwargs):
+    before = len(refined)
+    out = compile_(*args, **kwargs)
+    in_programs.append(len(refined) - before)
+    return out
+
+traced.compile_state_program = counted
 program = make_program(read_run_config(sys.argv[1])[0]).compile()
 state, metrics = program.step(program.init())
-print(program._step.loaded, program._eval.loaded, tree_digest((state, metrics, program.evaluate(state))))
+print(in_programs, program._step.loaded, program._eval.loaded, tree_digest((state, metrics, program.evaluate(state))))
 """
 
 
@@ -526,7 +539,9 @@ def test_a_fresh_process_loads_the_tiny_runs_traced_programs(tiny_run):
     """Scene A across processes (mjxreward.runner.traced): a fresh process building the
     tiny run's configuration loads the training and evaluation programs this process traced
     for it from the store, traces neither, and computes the same bits as this process's
-    programs (one iteration and an evaluation from the initial state)."""
+    programs (one iteration and an evaluation from the initial state). The stored programs
+    call the physics' module for a symbolic batch with their shapes already refined
+    (mjxreward._exported.static), so JAX refines neither again before compiling it."""
     from mjxreward import runner
     from mjxreward.runner.checkpoint import tree_digest
     from mjxreward.runner.rundir import read_run_config
@@ -535,8 +550,10 @@ def test_a_fresh_process_loads_the_tiny_runs_traced_programs(tiny_run):
     child = subprocess.run([sys.executable, "-c", _LOAD_CHILD, str(run_dir)], capture_output=True,
                            text=True, timeout=600)
     assert child.returncode == 0, child.stderr[-3000:]
-    loaded_step, loaded_eval, digest = child.stdout.split()[-3:]
+    refines, rest = child.stdout.strip().splitlines()[-1].split("]")
+    loaded_step, loaded_eval, digest = rest.split()
     assert (loaded_step, loaded_eval) == ("True", "True"), child.stdout
+    assert refines + "]" == "[0, 0]", child.stdout  # neither program refined again
     program = runner.make_program(read_run_config(run_dir)[0])  # the tiny run's own
     state, metrics = program.step(program.init())
     assert tree_digest((state, metrics, program.evaluate(state))) == digest

@@ -95,7 +95,7 @@ def _module(fn: Callable, name: str, model, data_one):
         exp = jax.export.export(jax.jit(flat))(
             m_specs, [jax.ShapeDtypeStruct((b, *s.shape), s.dtype) for s in d_specs])
         blob = exp.serialize()
-        exp = jax.export.deserialize(blob)  # the module run is always the stored form
+        exp = store.text_kept(jax.export.deserialize(blob))  # the module run is always the stored form
         store.write(path, exp, blob)
     _MODULES[key] = exp
     return exp, out_tree

@@ -145,10 +145,10 @@ def compile_state_program(fn: Callable, abstract_state: Any, state_sharding: Any
         try:
             exp = export.export(jax.jit(flat, in_shardings=shardings, out_shardings=out_shardings,
                                         donate_argnums=donate))(*leaves)
-            blob = exp.serialize()
+            blob = store.static(exp).serialize()
         except Exception:
             return _plain(fn, abstract_state, state_sharding, metrics_sharding, returns_state)
-        exp = export.deserialize(blob)  # the program compiled is always the stored form's
+        exp = store.text_kept(export.deserialize(blob))  # the program compiled is always the stored form's
         store.write(path, exp, blob)
     compiled = jax.jit(exp.call, donate_argnums=donate).lower(*leaves).compile()
     outs = jax.tree.unflatten(exp.out_tree, list(exp.out_avals))
