@@ -104,7 +104,8 @@ def text_kept(exp):
 
     JAX asks an exported module for its text (``exp.mlir_module()``) at every call site it
     lowers, and converts the serialised module each time: for a scene's physics, called
-    by every program of the scene, that was a tenth of the suite's lowering time.
+    by every program of the scene, that was about 50 of the 406 CPU seconds the suite
+    spent lowering (docs/cpu.md, "Refining the physics' shapes once").
 
     >>> import jax, jax.numpy as jnp
     >>> exp = text_kept(jax.export.export(jax.jit(jnp.sin))(jax.ShapeDtypeStruct((2,), jnp.float32)))
