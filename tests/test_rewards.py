@@ -680,7 +680,7 @@ def test_discipline_ring_buffer_equals_brute_force(n, data, rmax):
     rp = ref_params(p)
     stream32 = np.asarray(stream, np.float32)
     _, (bits, index, count, filled, prev, r10, r11) = disc_scan(n)(jnp.float32(initial), jnp.asarray(stream32), p)
-    bits, index, count, filled = map(np.asarray, (bits, index, count, filled))
+    bits, index, count, filled, prev, r10, r11 = map(np.asarray, (bits, index, count, filled, prev, r10, r11))
     all_bits = ref.brute_force_bits(stream32, np.float32(initial))
     for k in range(1, 3 * n + 1):
         P_, m = ref.brute_force_pm(all_bits[:k], n)
@@ -814,7 +814,9 @@ def test_registry_matches_reference(name, seed, p):
     ee, target, obstacles, dists, motion, reached, collided = traj
     final, (total, terms, active, app_count, avo_count) = SCAN_VARIANTS[name](*map(jnp.asarray, traj), p)
     assert set(terms) == set(R.reward_terms(name))
-    total = np.asarray(total)
+    # On the host once: indexing a device array element by element dispatches an op each time.
+    total, active, app_count, avo_count = map(np.asarray, (total, active, app_count, avo_count))
+    terms = {key: np.asarray(value) for key, value in terms.items()}
     for b in range(B):
         if _near_tie(ee, target, b):
             continue
@@ -1048,6 +1050,7 @@ def test_packed_ring_across_word_boundaries(n):
 
     final, (count, filled, r10, r11) = jax.jit(lambda st, xs: jax.lax.scan(body, st, xs))(
         R.discipline_init(n, jnp.float32(2.0)), jnp.asarray(stream))
+    count, filled, r10, r11 = map(np.asarray, (count, filled, r10, r11))
     assert final.words.shape == (-(-n // 32),) and final.words.dtype == jnp.uint32
     for k in range(1, len(stream) + 1):
         P_, m = ref.brute_force_pm(all_bits[:k], n)
