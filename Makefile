@@ -31,11 +31,13 @@ $(MPLIB_VENV)/.installed:
 # Notebooks first: the longest items start early, the many short doctests fill the tail.
 SUITE := -n 2 --dist loadgroup -q --nbmake --nbmake-timeout=1800 notebooks tests mjxreward
 
-# Prints its wall time at the end (and keeps pytest's exit status).
+# Prints its wall time at the end (and keeps pytest's exit status). Bytecode is written even
+# where PYTHONDONTWRITEBYTECODE is set: the suite starts about a hundred Python processes,
+# and each would compile the package's sources again (pytest its rewritten tests too).
 test: venv
 	@$(MAKE) --no-print-directory venv-mplib || echo "no mplib environment: the mplib tests are skipped"
 	@start=$$(date +%s); \
-	$(PY) -m pytest --durations=15 $(SUITE); \
+	env -u PYTHONDONTWRITEBYTECODE $(PY) -m pytest --durations=15 $(SUITE); \
 	status=$$?; echo "make test: $$(( $$(date +%s) - start )) s wall, pytest exit status $$status"; exit $$status
 
 # Where the suite's time goes (tests/suite_profile.py): `make test`'s pytest command with a cold

@@ -26,10 +26,30 @@ jax.config.update("jax_compilation_cache_dir", _CACHE)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 
+import gc  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
+import time  # noqa: E402
 
 import pytest  # noqa: E402
+
+# A full garbage collection scans every live object, and a worker's live objects grow with
+# JAX's caches of the programs it has traced, test after test. Python starts one each time
+# the objects that survived the young collections pass a quarter of those already old:
+# tests/test_env.py with tests/test_training.py in one process made 26 of them in 244 s,
+# 11 s in all (2026-12-25, this repository's 2-core AMD EPYC, python 3.11.7, jax 0.9.2).
+# The young generations are still collected as usual; the full collection runs between
+# tests instead, at most once a minute, so cyclic garbage still goes.
+FULL_GC_INTERVAL_S = 60.0
+gc.set_threshold(*gc.get_threshold()[:2], 2**30)
+_last_full_gc = time.monotonic()
+
+
+def pytest_runtest_teardown(item, nextitem):
+    global _last_full_gc
+    if time.monotonic() - _last_full_gc >= FULL_GC_INTERVAL_S:
+        gc.collect()
+        _last_full_gc = time.monotonic()
 
 
 @pytest.fixture

@@ -408,6 +408,30 @@ def test_iqm_point_is_rliables_aggregate_iqm_bit_for_bit(values, with_nan):
     assert (math.isnan(got) and math.isnan(want)) or got == want
 
 
+def _rliables_interval(x, func, seed):
+    """The interval by rliable's own route (``get_interval_estimates``, one Python call of
+    ``func`` per replicate), with the global RNG seeded as the wrappers seed it."""
+    from rliable import library as rly
+
+    from mjxreward.stats.aggregates import _seeded
+
+    with _seeded(seed):
+        point, ci = rly.get_interval_estimates(
+            {"x": x.reshape(-1, 1)}, lambda s: np.array([func(s)]), reps=stats.REPS,
+            random_state=np.random.RandomState(seed))
+    return float(point["x"][0]), float(ci["x"][0, 0]), float(ci["x"][1, 0])
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.one_of(st.floats(-1e6, 1e6), st.sampled_from([0.0, 0.5, 1.0])), min_size=2, max_size=300),
+       st.integers(0, 2**31 - 1))
+def test_bootstrap_intervals_are_rliables_bit_for_bit(values, seed):
+    # Sizes past 8 and 128 reach NumPy's unrolled and its recursive pairwise sums.
+    x = np.array(values, float)
+    assert stats.mean_interval(x, seed=seed) == _rliables_interval(x, np.mean, seed)
+    assert stats.iqm(x, seed=seed) == _rliables_interval(x, stats.iqm_point, seed)
+
+
 @pytest.mark.parametrize("n, k", [(1, 1), (4, 2), (7, 3), (12, 6)])
 def test_exact_label_assignments_are_every_k_subset_once_in_lexicographic_order(n, k):
     import itertools

@@ -60,22 +60,49 @@ def iqm_point(scores: np.ndarray) -> float:
 
 def iqm(scores: Sequence[float], level: float = LEVEL, seed: int = 0):
     """Interquartile mean of per-seed scores with rliable's stratified bootstrap
-    interval: ``(iqm, low, high)``.
+    interval: ``(iqm, low, high)``, bit for bit what ``rliable.library.
+    get_interval_estimates`` gives (see :func:`_stratified_replicates`).
 
     >>> v, lo, hi = iqm([0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.0, 1.0])
     >>> round(v, 4), bool(lo <= v <= hi)
     (0.7, True)
     """
-    from rliable import library as rly
-
-    x = np.asarray(scores, float).reshape(-1, 1)
+    x = np.asarray(scores, float).reshape(-1)
     if not x.size:
         raise ValueError("iqm needs at least one score")
+    samples = _stratified_replicates(x, seed)
+    lo = int(0.25 * x.size)
+    hi = x.size - lo
+    # iqm_point row by row: the same partition and the same pairwise sum of each row.
+    reps = np.partition(samples, (lo, hi - 1), axis=1)[:, lo:hi].mean(axis=1)
+    return (iqm_point(x), *_percentile_interval(reps, level))
+
+
+def _stratified_replicates(x: np.ndarray, seed: int) -> np.ndarray:
+    """The ``REPS`` resamples, ``(REPS, n)``, that rliable's ``StratifiedBootstrap`` of the
+    one-task scores ``x`` (``n`` seeds) draws with NumPy's global RNG seeded ``seed``.
+
+    rliable draws each replicate's indices with ``np.random.choice(n, (n, 1))``, one call
+    per replicate; one call for all of them reads the same stream (legacy ``randint``
+    draws one 32-bit word per index, with no buffer kept between calls), and the
+    replicates' statistics are then taken row by row in one NumPy call instead of
+    ``REPS`` Python calls: 50 to 75 times faster for 10 seeds (docs/statistics.md). The
+    caller's global RNG state is put back.
+
+    >>> _stratified_replicates(np.array([0.0, 1.0]), seed=0)[:3].tolist()
+    [[0.0, 1.0], [1.0, 0.0], [1.0, 1.0]]
+    """
     with _seeded(seed):
-        point, ci = rly.get_interval_estimates(
-            {"x": x}, lambda s: np.array([iqm_point(s)]), reps=REPS,
-            confidence_interval_size=level, random_state=_rs(seed))
-    return float(point["x"][0]), float(ci["x"][0, 0]), float(ci["x"][1, 0])
+        idx = np.random.choice(x.size, (REPS, x.size), replace=True)
+    return x[idx]
+
+
+def _percentile_interval(reps: np.ndarray, level: float) -> tuple[float, float]:
+    """arch's percentile interval of bootstrap replicates (``conf_int(method=
+    "percentile")``, the method rliable uses), by its own arithmetic."""
+    alpha = (1.0 - level) / 2
+    lower, upper = np.percentile(reps, [100 * alpha, 100 * (1.0 - alpha)])
+    return float(lower), float(upper)
 
 
 def exact_iqm(scores: Sequence[float | Fraction]) -> Fraction:
@@ -171,24 +198,20 @@ def two_sample_interval(x: Sequence[float], y: Sequence[float],
 
 def mean_interval(samples: Sequence[float], level: float = LEVEL, seed: int = 0):
     """Mean over seeds with rliable's stratified bootstrap interval: ``(mean, low, high)``
-    (all equal for one seed).
+    (all equal for one seed), bit for bit what ``rliable.library.get_interval_estimates``
+    gives (see :func:`_stratified_replicates`).
 
     >>> mean_interval([3.0])
     (3.0, 3.0, 3.0)
     """
-    from rliable import library as rly
-
-    x = np.asarray(samples, float).reshape(-1, 1)
+    x = np.asarray(samples, float).reshape(-1)
     if x.size == 0:
         raise ValueError("mean_interval needs at least one sample")
     if x.size == 1:
-        v = float(x[0, 0])
+        v = float(x[0])
         return v, v, v
-    with _seeded(seed):
-        point, ci = rly.get_interval_estimates(
-            {"x": x}, lambda s: np.array([np.mean(s)]), reps=REPS,
-            confidence_interval_size=level, random_state=_rs(seed))
-    return float(point["x"][0]), float(ci["x"][0, 0]), float(ci["x"][1, 0])
+    reps = _stratified_replicates(x, seed).mean(axis=1)
+    return (float(np.mean(x.reshape(-1, 1))), *_percentile_interval(reps, level))
 
 
 def percent_change(new: float | None, base: float | None, lower_is_better: bool = False):
