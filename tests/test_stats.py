@@ -424,12 +424,13 @@ def _rliables_interval(x, func, seed):
 
 @settings(max_examples=40, deadline=None)
 @given(st.lists(st.one_of(st.floats(-1e6, 1e6), st.sampled_from([0.0, 0.5, 1.0])), min_size=2, max_size=300),
-       st.integers(0, 2**31 - 1))
-def test_bootstrap_intervals_are_rliables_bit_for_bit(values, seed):
+       st.integers(0, 2**31 - 1), st.booleans())
+def test_bootstrap_intervals_are_rliables_bit_for_bit(values, seed, with_nan):
     # Sizes past 8 and 128 reach NumPy's unrolled and its recursive pairwise sums.
-    x = np.array(values, float)
-    assert stats.mean_interval(x, seed=seed) == _rliables_interval(x, np.mean, seed)
-    assert stats.iqm(x, seed=seed) == _rliables_interval(x, stats.iqm_point, seed)
+    x = np.array(values + ([math.nan] if with_nan else []), float)
+    for got, want in ((stats.mean_interval(x, seed=seed), _rliables_interval(x, np.mean, seed)),
+                      (stats.iqm(x, seed=seed), _rliables_interval(x, stats.iqm_point, seed))):
+        assert np.array_equal(got, want, equal_nan=True), (got, want)
 
 
 @pytest.mark.parametrize("n, k", [(1, 1), (4, 2), (7, 3), (12, 6)])

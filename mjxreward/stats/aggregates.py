@@ -73,8 +73,10 @@ def iqm(scores: Sequence[float], level: float = LEVEL, seed: int = 0):
     samples = _stratified_replicates(x, seed)
     lo = int(0.25 * x.size)
     hi = x.size - lo
-    # iqm_point row by row: the same partition and the same pairwise sum of each row.
+    # iqm_point row by row: the same partition and the same pairwise sum of each row, and
+    # NaN for a resample holding a NaN (scipy's nan_policy="propagate").
     reps = np.partition(samples, (lo, hi - 1), axis=1)[:, lo:hi].mean(axis=1)
+    reps[np.isnan(samples).any(axis=1)] = np.nan
     return (iqm_point(x), *_percentile_interval(reps, level))
 
 
