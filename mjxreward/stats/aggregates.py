@@ -48,14 +48,22 @@ def iqm_point(scores: np.ndarray) -> float:
     0.75
     """
     a = np.ravel(np.asarray(scores))
-    if a.size == 0 or np.isnan(a).any():  # scipy's empty input and nan_policy="propagate"
+    if a.size == 0:  # scipy's empty input
         return math.nan
-    lo = int(0.25 * a.size)
-    hi = a.size - lo
-    kept = np.partition(a, (lo, hi - 1))[lo:hi]
-    if not np.issubdtype(kept.dtype, np.floating):  # scipy promotes integers to float64
-        kept = kept.astype(np.float64)
-    return float(np.mean(kept))
+    if not np.issubdtype(a.dtype, np.floating):  # scipy promotes integers to float64
+        a = a.astype(np.float64)
+    return float(_iqm_rows(a[None])[0])
+
+
+def _iqm_rows(rows: np.ndarray) -> np.ndarray:
+    """The IQM of each row of ``rows`` (``(k, n)`` floats), by scipy's operations row by
+    row (the same partition and the same pairwise sum of each row); NaN for a row that
+    holds a NaN (scipy's ``nan_policy="propagate"``)."""
+    lo = int(0.25 * rows.shape[1])
+    hi = rows.shape[1] - lo
+    out = np.partition(rows, (lo, hi - 1), axis=1)[:, lo:hi].mean(axis=1)
+    out[np.isnan(rows).any(axis=1)] = np.nan
+    return out
 
 
 def iqm(scores: Sequence[float], level: float = LEVEL, seed: int = 0):
@@ -70,13 +78,7 @@ def iqm(scores: Sequence[float], level: float = LEVEL, seed: int = 0):
     x = np.asarray(scores, float).reshape(-1)
     if not x.size:
         raise ValueError("iqm needs at least one score")
-    samples = _stratified_replicates(x, seed)
-    lo = int(0.25 * x.size)
-    hi = x.size - lo
-    # iqm_point row by row: the same partition and the same pairwise sum of each row, and
-    # NaN for a resample holding a NaN (scipy's nan_policy="propagate").
-    reps = np.partition(samples, (lo, hi - 1), axis=1)[:, lo:hi].mean(axis=1)
-    reps[np.isnan(samples).any(axis=1)] = np.nan
+    reps = _iqm_rows(_stratified_replicates(x, seed))
     return (iqm_point(x), *_percentile_interval(reps, level))
 
 
@@ -213,7 +215,7 @@ def mean_interval(samples: Sequence[float], level: float = LEVEL, seed: int = 0)
         v = float(x[0])
         return v, v, v
     reps = _stratified_replicates(x, seed).mean(axis=1)
-    return (float(np.mean(x.reshape(-1, 1))), *_percentile_interval(reps, level))
+    return (float(np.mean(x)), *_percentile_interval(reps, level))
 
 
 def percent_change(new: float | None, base: float | None, lower_is_better: bool = False):
