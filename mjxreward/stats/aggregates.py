@@ -40,9 +40,10 @@ def _seeded(seed: int):
 
 def iqm_point(scores: np.ndarray) -> float:
     """rliable's ``aggregate_iqm`` (scipy's ``trim_mean(scores, 0.25, axis=None)``) by the
-    same operations, so bit-identical, without scipy's per-call argument handling: the
-    bootstrap calls it once per replication, and that handling was three quarters of the
-    IQM intervals' time in a report rebuild (docs/statistics.md).
+    same operations, so bit-identical, without scipy's per-call argument handling (three
+    quarters of the IQM intervals' time in a report rebuild when rliable called it once
+    per resample; docs/statistics.md). :func:`iqm`'s resamples go through the same
+    row-wise trim, :func:`_iqm_rows`, all at once.
 
     >>> iqm_point(np.array([[0.0], [0.5], [1.0], [4.0]]))
     0.75
